@@ -1,0 +1,142 @@
+"""The `mmsqa` command line: parse, call the library, print a summary, return an exit code."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+from pathlib import Path
+
+from . import __version__
+from .errors import MmsqaError
+
+__all__ = ["main", "versions"]
+
+EPILOG = """\
+Typical use:
+  mmsqa simulate mission --seed 1 --preset small   simulate a mission with known truth
+  mmsqa info mission                               check what a mission holds
+
+A mission is a folder with project.toml (or the path of a project file): it names the LAS/LAZ
+files per sensor, the trajectory (SBET or ASCII) with its accuracy file, the mounting
+calibration and the control.
+"""
+
+
+def versions() -> dict[str, str]:
+    """Versions of mmsqa and the libraries its results depend on (for bug reports and results)."""
+    import platform
+    from importlib.metadata import PackageNotFoundError, version
+
+    out = {"mmsqa": __version__, "python": platform.python_version()}
+    for pkg in ("numpy", "scipy", "laspy", "lazrs", "pyproj", "matplotlib"):
+        try:
+            out[pkg] = version(pkg)
+        except PackageNotFoundError:
+            out[pkg] = "not installed"
+    import pyproj
+
+    out["proj"] = pyproj.proj_version_str
+    return out
+
+
+def _cmd_simulate(args: argparse.Namespace) -> int:
+    from .simulate.mission import simulate
+
+    result = simulate(
+        args.out, seed=args.seed, preset_name=args.preset, show_progress=not args.quiet
+    )
+    print(
+        f"simulated {result.point_count:,} points in {result.files} files "
+        f"({result.seconds_of_scanning:.0f} s of scanning) into {result.folder}"
+    )
+    print(f"project file: {result.project}")
+    return 0
+
+
+def _cmd_info(args: argparse.Namespace) -> int:
+    from .info import format_info, mission_info
+    from .mission import load_mission
+
+    info = mission_info(load_mission(args.mission))
+    if args.json:
+        print(json.dumps(info, indent=2, default=str))
+    else:
+        print(format_info(info))
+    return 1 if any("problem" in f for f in info["files"]) else 0
+
+
+def _cmd_versions(args: argparse.Namespace) -> int:
+    for k, v in versions().items():
+        print(f"{k:12} {v}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="mmsqa",
+        description="Post-mission quality assurance and self-calibration for mobile lidar mapping.",
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("--version", action="version", version=f"mmsqa {__version__}")
+    p.add_argument(
+        "--log-level",
+        default="warning",
+        choices=["debug", "info", "warning", "error"],
+        help="how much to log on stderr (default: warning)",
+    )
+    sub = p.add_subparsers(dest="command", metavar="COMMAND")
+
+    s = sub.add_parser(
+        "simulate",
+        help="simulate a mission with known truth",
+        description="Write a simulated mission (LAZ, SBET, SMRMSG, control, "
+        "calibration, project.toml) and its truth into a new folder.",
+    )
+    s.add_argument("out", type=Path, help="new folder for the mission")
+    s.add_argument("--seed", type=int, default=1, help="random seed (default 1)")
+    s.add_argument(
+        "--preset",
+        default="small",
+        choices=["small", "city"],
+        help="small: under a million points, for tests; city: tens of millions (default small)",
+    )
+    s.add_argument("--quiet", action="store_true", help="no progress bar")
+    s.set_defaults(func=_cmd_simulate)
+
+    i = sub.add_parser(
+        "info",
+        help="summarise a mission's inputs",
+        description="Files, point counts, time spans per pass and sensor, CRS, "
+        "trajectory span and sampling, RMS statistics, control counts.",
+    )
+    i.add_argument("mission", type=Path, help="project file, or folder with project.toml")
+    i.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    i.set_defaults(func=_cmd_info)
+
+    v = sub.add_parser("versions", help="print the versions of mmsqa and its libraries")
+    v.set_defaults(func=_cmd_versions)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=args.log_level.upper(), format="%(levelname)s %(name)s: %(message)s")
+    if args.command is None:
+        parser.print_help()
+        return 2
+    try:
+        return args.func(args)
+    except MmsqaError as exc:
+        print(f"mmsqa: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("mmsqa: interrupted; no partial output was left behind", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,262 @@
+"""Configuration: one frozen dataclass per section, strict TOML loading.
+
+Unknown keys are errors at every level, and so are values of the wrong type; the message names the
+file, the key and what is allowed. Every field documents its meaning and unit in ``metadata["doc"]``,
+which ``mmsqa`` uses to write commented project files and to record the effective config next to
+every result.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+import types
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+from .errors import ConfigError
+
+__all__ = [
+    "SensorInput",
+    "AsciiTrajectoryFormat",
+    "TrajectoryInput",
+    "ProjectSection",
+    "TimeSection",
+    "ProjectConfig",
+    "load_project",
+    "from_mapping",
+    "to_mapping",
+]
+
+
+def _doc(text: str, **kw: Any) -> Any:
+    return field(metadata={"doc": text}, **kw)
+
+
+@dataclass(frozen=True)
+class SensorInput:
+    """One scanner and its point-cloud files (one file per pass is usual)."""
+
+    name: str = _doc("sensor name, as in the calibration file")
+    files: tuple[str, ...] = _doc("LAS/LAZ files or glob patterns, relative to the project file")
+
+
+AsciiColumn = Literal[
+    "time",
+    "lat",
+    "lon",
+    "height",
+    "x",
+    "y",
+    "z",
+    "roll",
+    "pitch",
+    "heading",
+    "rms_north",
+    "rms_east",
+    "rms_down",
+    "skip",
+]
+
+
+@dataclass(frozen=True)
+class AsciiTrajectoryFormat:
+    """Column layout of an ASCII trajectory."""
+
+    columns: tuple[AsciiColumn, ...] = _doc(
+        "column names in file order: time, lat, lon, height (geodetic) or x, y, z (projected, in "
+        "`crs`), roll, pitch, heading, optional rms_north/rms_east/rms_down [m], skip",
+        default=("time", "lat", "lon", "height", "roll", "pitch", "heading"),
+    )
+    delimiter: str = _doc("column separator; empty means any white space", default="")
+    skip_rows: int = _doc("header lines to skip", default=0)
+    angles: Literal["deg", "rad"] = _doc("unit of lat/lon and attitude angles", default="deg")
+    crs: str = _doc("CRS of x/y/z columns; empty: the project CRS", default="")
+    time: Literal["week-seconds", "adjusted-standard", "standard"] = _doc(
+        "time base: GPS seconds of week, adjusted standard GPS time (GPS - 1e9) or GPS seconds",
+        default="week-seconds",
+    )
+
+
+@dataclass(frozen=True)
+class TrajectoryInput:
+    """The post-processed trajectory and its accuracy."""
+
+    file: str = _doc("trajectory file, relative to the project file")
+    format: Literal["sbet", "ascii"] = _doc("sbet (Applanix) or ascii", default="sbet")
+    accuracy: str = _doc(
+        "SMRMSG accuracy file; empty if none (or RMS in ASCII columns)", default=""
+    )
+    datum: str = _doc(
+        "geographic CRS of the trajectory's lat/lon/height; empty: the datum of the project CRS",
+        default="",
+    )
+    ascii: AsciiTrajectoryFormat = _doc(
+        "column layout when format = ascii", default_factory=AsciiTrajectoryFormat
+    )
+
+
+@dataclass(frozen=True)
+class ProjectSection:
+    """Names and the CRS."""
+
+    name: str = _doc("project name, used in reports", default="mission")
+    crs: str = _doc(
+        "CRS of point clouds and control when the LAS files carry none (EPSG:<code> or WKT)",
+        default="",
+    )
+    vertical_unit: float = _doc(
+        "metres per stored height unit; 0: from the CRS (its horizontal unit for a 2-D CRS)",
+        default=0.0,
+    )
+    output: str = _doc("output folder, relative to the project file", default="mmsqa-out")
+
+
+@dataclass(frozen=True)
+class TimeSection:
+    """Time bases."""
+
+    gps_week: int = _doc(
+        "GPS week in which the trajectory starts; 0: found from the point times", default=0
+    )
+
+
+@dataclass(frozen=True)
+class FileRef:
+    """A file reference."""
+
+    file: str = _doc("path, relative to the project file", default="")
+
+
+@dataclass(frozen=True)
+class ProjectConfig:
+    """A project file: the inputs of one mission and the settings that differ from the defaults."""
+
+    project: ProjectSection = _doc("names, CRS, output", default_factory=ProjectSection)
+    sensors: tuple[SensorInput, ...] = _doc("the scanners and their files", default=())
+    trajectory: TrajectoryInput | None = _doc("trajectory and accuracy files", default=None)
+    calibration: FileRef = _doc("mounting calibration file (TOML)", default_factory=FileRef)
+    control: FileRef = _doc("control CSV (id, x, y, z, kind, role)", default_factory=FileRef)
+    time: TimeSection = _doc("time bases", default_factory=TimeSection)
+
+
+# --- strict loading ---------------------------------------------------------------------------
+
+
+def _type_name(tp: Any) -> str:
+    origin = typing.get_origin(tp)
+    if origin is Literal:
+        return " | ".join(repr(a) for a in typing.get_args(tp))
+    if origin is tuple:
+        return f"list of {_type_name(typing.get_args(tp)[0])}"
+    if dataclasses.is_dataclass(tp):
+        return "table"
+    return getattr(tp, "__name__", str(tp))
+
+
+def _convert(value: Any, tp: Any, where: str, source: Path | str) -> Any:
+    origin = typing.get_origin(tp)
+    if origin in (typing.Union, types.UnionType):
+        args = [a for a in typing.get_args(tp) if a is not type(None)]
+        return _convert(value, args[0], where, source)
+    if dataclasses.is_dataclass(tp):
+        if not isinstance(value, dict):
+            raise ConfigError(source, f"{where} must be a table, not {type(value).__name__}")
+        return from_mapping(tp, value, source, where)
+    if origin is tuple:
+        if not isinstance(value, list | tuple):
+            raise ConfigError(source, f"{where} must be a list, not {value!r}")
+        item = typing.get_args(tp)[0]
+        return tuple(_convert(v, item, f"{where}[{i}]", source) for i, v in enumerate(value))
+    if origin is Literal:
+        allowed = typing.get_args(tp)
+        if value not in allowed:
+            raise ConfigError(
+                source,
+                f"{where} = {value!r} is not allowed",
+                f"Use one of {', '.join(map(repr, allowed))}",
+            )
+        return value
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ConfigError(source, f"{where} must be a number, not {value!r}")
+        if value != value:  # NaN
+            raise ConfigError(source, f"{where} is NaN", "Give a finite number")
+        return float(value)
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(source, f"{where} must be a whole number, not {value!r}")
+        return value
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(source, f"{where} must be true or false, not {value!r}")
+        return value
+    if tp is str:
+        if not isinstance(value, str):
+            raise ConfigError(source, f"{where} must be a string, not {value!r}")
+        return value
+    raise TypeError(f"unsupported config type {tp!r}")  # a programming error, not a user's
+
+
+def from_mapping(cls: type, data: dict[str, Any], source: Path | str, where: str = "") -> Any:
+    """Build dataclass ``cls`` from a TOML table, refusing unknown keys and wrong types."""
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = sorted(set(data) - set(fields))
+    if unknown:
+        section = f"[{where}]" if where else "the top level"
+        raise ConfigError(
+            source,
+            f"unknown key {unknown[0]!r} in {section}",
+            f"Valid keys there: {', '.join(sorted(fields))}",
+        )
+    kwargs = {}
+    for name, f in fields.items():
+        key = f"{where}.{name}" if where else name
+        if name in data:
+            kwargs[name] = _convert(data[name], hints[name], key, source)
+        elif f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
+            raise ConfigError(
+                source, f"missing required key {key!r}", f"Add {key} ({f.metadata.get('doc', '')})"
+            )
+    return cls(**kwargs)
+
+
+def to_mapping(obj: Any) -> Any:
+    """Dataclass -> plain dict/list values (for writing the effective config)."""
+    if dataclasses.is_dataclass(obj):
+        return {f.name: to_mapping(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+    if isinstance(obj, tuple | list):
+        return [to_mapping(v) for v in obj]
+    return obj
+
+
+def read_toml(path: Path) -> dict[str, Any]:
+    """Parse a TOML file with a message that names the file and the position of a syntax error."""
+    if not path.is_file():
+        raise ConfigError(path, "the file does not exist")
+    try:
+        with path.open("rb") as fh:
+            return tomllib.load(fh)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(
+            path, f"is not valid TOML ({exc})", "Fix the syntax at that line"
+        ) from None
+
+
+def load_project(path: str | Path) -> ProjectConfig:
+    """Load and validate a project file (``project.toml``)."""
+    path = Path(path)
+    cfg = from_mapping(ProjectConfig, read_toml(path), path)
+    if not cfg.sensors:
+        raise ConfigError(path, "no [[sensors]] are given", "Add a [[sensors]] table per scanner")
+    if cfg.trajectory is None:
+        raise ConfigError(path, "no [trajectory] is given", "Add [trajectory] with file = ...")
+    names = [s.name for s in cfg.sensors]
+    if len(set(names)) != len(names):
+        raise ConfigError(
+            path, f"sensor names repeat: {names}", "Give each [[sensors]] its own name"
+        )
+    return cfg

@@ -1,0 +1,233 @@
+"""The lidar georeferencing model, equations (1) and (2) of Kersting & Friess (2016).
+
+For point i of sensor s measured at time t::
+
+    x_i = p(t) + dp(t) + dR(t) R(t) [ (a_s + da_s) + dB_s B_s S(r_i; drho_s, k_s) ]
+
+Frames and conventions
+----------------------
+* ``x``, ``p``, ``dp``: local ENU frame [m] (:mod:`mmsqa.frames`).
+* ``R = R_local_body`` from the trajectory (:mod:`mmsqa.trajectory`); ``dR = euler_zyx(dtheta)``, a
+  small rotation about the local east, north, up axes [rad] (trajectory attitude correction).
+* ``a``: lever arm, body frame (x forward, y right, z down) [m], from the IMU origin to the
+  scanner origin; ``da`` its correction.
+* ``B = R_body_scanner = euler_zyx((omega, phi, kappa))``, the boresight (mounting) rotation;
+  ``dB = euler_zyx(db)``, a small correction about the body axes [rad].
+* ``r``: scanner-frame vector [m]. The scanner frame has x along the mirror's rotation axis; the
+  beam at scan angle theta points along ``rot_x(theta) @ (0, 0, 1)``, so
+  ``theta = atan2(-r_y, r_z)`` and the scan plane is x = 0.
+* ``S`` applies the scanner corrections: the range offset ``drho`` [m] lengthens the beam, the
+  scan-angle scale ``k`` [-] turns it to ``theta (1 + k)``:
+  ``S(r) = (1 + drho / |r|) rot_x(k theta) r``.
+
+:func:`inverse_georeference` recovers ``r`` from a georeferenced point; :func:`georeference_partials`
+gives the derivatives the adjustment needs, exact at any value of the corrections (tested against
+finite differences in ``tests/test_georeference.py``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .rotation import euler_zyx, euler_zyx_derivatives, rot_x
+from .trajectory import Pose
+
+__all__ = [
+    "SensorCalibration",
+    "SensorCorrection",
+    "Partials",
+    "georeference",
+    "inverse_georeference",
+    "georeference_partials",
+    "scan_angle",
+]
+
+_GX = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
+
+
+def _vec3(value: ArrayLike, name: str) -> NDArray[np.float64]:
+    arr = np.asarray(value, dtype=np.float64).reshape(-1)
+    if arr.shape != (3,) or not np.isfinite(arr).all():
+        raise ValueError(f"{name} must be three finite numbers, got {value!r}")
+    return arr
+
+
+@dataclass(frozen=True)
+class SensorCalibration:
+    """Mounting calibration of one scanner (nominal or estimated)."""
+
+    name: str
+    #: (3,) [m], body frame: IMU origin -> scanner origin
+    lever_arm: NDArray[np.float64]
+    #: (3,) [rad], (omega, phi, kappa): B = R_body_scanner = euler_zyx(boresight)
+    boresight: NDArray[np.float64]
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "lever_arm", _vec3(self.lever_arm, f"{self.name} lever arm"))
+        object.__setattr__(self, "boresight", _vec3(self.boresight, f"{self.name} boresight"))
+
+    @property
+    def matrix(self) -> NDArray[np.float64]:
+        """B = R_body_scanner (3, 3)."""
+        return euler_zyx(self.boresight)
+
+
+@dataclass(frozen=True)
+class SensorCorrection:
+    """Corrections to one sensor's calibration and scanner (the adjustment's unknowns)."""
+
+    #: (3,) lever-arm correction [m], body frame
+    lever_arm: NDArray[np.float64] = field(default_factory=lambda: np.zeros(3))
+    #: (3,) boresight correction [rad], rotations about the body x, y, z axes
+    boresight: NDArray[np.float64] = field(default_factory=lambda: np.zeros(3))
+    #: range offset [m]
+    range_offset: float = 0.0
+    #: scan-angle scale [-]
+    scan_scale: float = 0.0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "lever_arm", _vec3(self.lever_arm, "lever-arm correction"))
+        object.__setattr__(self, "boresight", _vec3(self.boresight, "boresight correction"))
+
+
+def scan_angle(r: ArrayLike) -> NDArray[np.float64]:
+    """Scan angle theta [rad] of scanner-frame vectors (N, 3), in (-pi, pi]."""
+    r = np.asarray(r, dtype=np.float64)
+    return np.arctan2(-r[:, 1], r[:, 2])
+
+
+def _scanner_corrected(
+    r: NDArray[np.float64], corr: SensorCorrection
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """S(r), and what its derivatives need: rot_x(k theta) r, |r| and theta."""
+    rho = np.linalg.norm(r, axis=1)
+    theta = scan_angle(r)
+    turned = (
+        r if corr.scan_scale == 0.0 else np.einsum("nij,nj->ni", rot_x(corr.scan_scale * theta), r)
+    )
+    scale = 1.0 + corr.range_offset / rho
+    return turned * scale[:, None], turned, rho, theta
+
+
+@dataclass(frozen=True)
+class _Model:
+    """The corrected terms of equation (2) for N points."""
+
+    corr: SensorCorrection
+    dp: NDArray[np.float64]  #: (N, 3) dp [m]
+    dtheta: NDArray[np.float64]  #: (N, 3) attitude correction angles [rad]
+    rotation: NDArray[np.float64]  #: (N, 3, 3) dR R
+    mount: NDArray[np.float64]  #: (3, 3) dB B
+    lever: NDArray[np.float64]  #: (3,) a + da [m]
+
+
+def _model(
+    n: int,
+    pose: Pose,
+    sensor: SensorCalibration,
+    correction: SensorCorrection | None,
+    dp: ArrayLike | None,
+    dtheta: ArrayLike | None,
+) -> _Model:
+    corr = correction if correction is not None else SensorCorrection()
+    dp_arr = np.zeros((n, 3)) if dp is None else np.broadcast_to(np.asarray(dp, float), (n, 3))
+    dt_arr = (
+        np.zeros((n, 3)) if dtheta is None else np.broadcast_to(np.asarray(dtheta, float), (n, 3))
+    )
+    rotation = pose.rotation if not dt_arr.any() else euler_zyx(dt_arr) @ pose.rotation
+    mount = euler_zyx(corr.boresight) @ sensor.matrix
+    return _Model(corr, dp_arr, dt_arr, rotation, mount, sensor.lever_arm + corr.lever_arm)
+
+
+def georeference(
+    r: ArrayLike,
+    pose: Pose,
+    sensor: SensorCalibration,
+    correction: SensorCorrection | None = None,
+    dp: ArrayLike | None = None,
+    dtheta: ArrayLike | None = None,
+) -> NDArray[np.float64]:
+    """Equation (2): scanner vectors ``r`` (N, 3) [m] at poses ``pose`` -> local points (N, 3) [m].
+
+    ``dp`` (N, 3) [m] and ``dtheta`` (N, 3) [rad] are trajectory corrections at the points' times;
+    with every correction zero this is equation (1).
+    """
+    r = np.asarray(r, dtype=np.float64)
+    m = _model(len(r), pose, sensor, correction, dp, dtheta)
+    v_s, _, _, _ = _scanner_corrected(r, m.corr)
+    v_b = m.lever + v_s @ m.mount.T
+    return pose.position + m.dp + np.einsum("nij,nj->ni", m.rotation, v_b)
+
+
+def inverse_georeference(
+    x: ArrayLike,
+    pose: Pose,
+    sensor: SensorCalibration,
+    correction: SensorCorrection | None = None,
+    dp: ArrayLike | None = None,
+    dtheta: ArrayLike | None = None,
+) -> NDArray[np.float64]:
+    """Invert :func:`georeference`: local points (N, 3) [m] -> scanner-frame vectors (N, 3) [m]."""
+    x = np.asarray(x, dtype=np.float64)
+    m = _model(len(x), pose, sensor, correction, dp, dtheta)
+    corr = m.corr
+    v_b = np.einsum("nji,nj->ni", m.rotation, x - pose.position - m.dp)
+    v_s = (v_b - m.lever) @ m.mount
+    if corr.range_offset == 0.0 and corr.scan_scale == 0.0:
+        return v_s
+    rho_s = np.linalg.norm(v_s, axis=1)
+    theta = scan_angle(v_s) / (1.0 + corr.scan_scale)
+    back = np.einsum("nij,nj->ni", rot_x(-corr.scan_scale * theta), v_s)
+    return back * ((rho_s - corr.range_offset) / rho_s)[:, None]
+
+
+@dataclass(frozen=True)
+class Partials:
+    """Derivatives of the georeferenced point x (N, 3) with respect to every correction.
+
+    ``d x / d dp`` is the identity and is not stored. Each (N, 3, 3) array holds in column k the
+    derivative with respect to parameter k of its group.
+    """
+
+    point: NDArray[np.float64]  #: (N, 3) x at the given corrections [m]
+    attitude: NDArray[np.float64]  #: (N, 3, 3) d x / d dtheta [m/rad]
+    lever_arm: NDArray[np.float64]  #: (N, 3, 3) d x / d da [m/m]
+    boresight: NDArray[np.float64]  #: (N, 3, 3) d x / d db [m/rad]
+    range_offset: NDArray[np.float64]  #: (N, 3) d x / d drho [m/m]
+    scan_scale: NDArray[np.float64]  #: (N, 3) d x / d k [m]
+
+
+def georeference_partials(
+    r: ArrayLike,
+    pose: Pose,
+    sensor: SensorCalibration,
+    correction: SensorCorrection | None = None,
+    dp: ArrayLike | None = None,
+    dtheta: ArrayLike | None = None,
+) -> Partials:
+    """The point and its partial derivatives at the given corrections (see :class:`Partials`)."""
+    r = np.asarray(r, dtype=np.float64)
+    m = _model(len(r), pose, sensor, correction, dp, dtheta)
+    corr, rot = m.corr, m.rotation
+    v_s, turned, rho, theta = _scanner_corrected(r, corr)
+    v_b = m.lever + v_s @ m.mount.T
+    point = pose.position + m.dp + np.einsum("nij,nj->ni", rot, v_b)
+
+    d_att = euler_zyx_derivatives(m.dtheta)  # (N, 3, 3, 3)
+    attitude = np.einsum("nkij,njl,nl->nik", d_att, pose.rotation, v_b)
+    bs = v_s @ sensor.matrix.T  # B S(r), body frame before dB
+    boresight = np.einsum("nij,kjl,nl->nik", rot, euler_zyx_derivatives(corr.boresight), bs)
+    full = rot @ m.mount  # (N, 3, 3): scanner -> local
+    d_rho = turned / rho[:, None]
+    d_k = (1.0 + corr.range_offset / rho)[:, None] * theta[:, None] * (turned @ _GX.T)
+    return Partials(
+        point=point,
+        attitude=attitude,
+        lever_arm=rot,
+        boresight=boresight,
+        range_offset=np.einsum("nij,nj->ni", full, d_rho),
+        scan_scale=np.einsum("nij,nj->ni", full, d_k),
+    )

@@ -1,0 +1,264 @@
+"""LAS/LAZ 1.2-1.4, point formats 0-10, through laspy with the lazrs backend.
+
+Reading is always in chunks (:meth:`LasSource.chunks`); writing (:class:`LasSink`) keeps the input's
+point format, every dimension, extra bytes, VLRs and CRS, and is atomic.
+
+The CRS comes from the WKT VLR or the GeoTIFF keys. GeoTIFF keys that laspy cannot turn into a CRS
+(a user-defined projected CRS given by its projection code and ellipsoid, as some airborne systems
+write) are interpreted here; heights use VerticalUnitsGeoKey when present.
+"""
+
+from __future__ import annotations
+
+import contextlib
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import laspy
+import numpy as np
+import pyproj
+from numpy.typing import NDArray
+
+from ..errors import CrsError, InputError
+from ..frames import PointCrs
+from .atomic import atomic_path
+
+__all__ = ["LasSource", "LasSink", "xyz_of", "DEFAULT_CHUNK"]
+
+DEFAULT_CHUNK = 1_000_000
+
+
+def _read_errors() -> tuple[type[BaseException], ...]:
+    errors: tuple[type[BaseException], ...] = (laspy.errors.LaspyException, OSError, ValueError)
+    try:
+        import lazrs
+
+        errors += (lazrs.LazrsError,)
+    except ImportError:  # lazrs is a dependency; without it laspy reports LAZ itself
+        pass
+    return errors
+
+
+READ_ERRORS = _read_errors()
+
+_UNIT_TO_METRE = {9001: 1.0, 9002: 0.3048, 9003: 1200.0 / 3937.0}
+
+
+def _geokey_values(header: laspy.LasHeader) -> dict[int, object]:
+    keys_vlr = header.vlrs.get("GeoKeyDirectoryVlr")
+    if not keys_vlr:
+        return {}
+    doubles_vlr = header.vlrs.get("GeoDoubleParamsVlr")
+    ascii_vlr = header.vlrs.get("GeoAsciiParamsVlr")
+    doubles = (
+        [float(d.value if hasattr(d, "value") else d) for d in doubles_vlr[0].doubles]
+        if doubles_vlr
+        else []
+    )
+    text = "".join(ascii_vlr[0].strings) if ascii_vlr else ""
+    out: dict[int, object] = {}
+    for key in keys_vlr[0].geo_keys:
+        if key.tiff_tag_location == 0:
+            out[key.id] = int(key.value_offset)
+        elif key.tiff_tag_location == 34736 and key.value_offset < len(doubles):
+            out[key.id] = doubles[key.value_offset]
+        elif key.tiff_tag_location == 34737:
+            out[key.id] = text[key.value_offset : key.value_offset + key.count].strip("|")
+    return out
+
+
+def _user_defined_crs(keys: dict[int, object], path: Path) -> pyproj.CRS | None:
+    """A projected CRS from ProjectionGeoKey (an EPSG conversion) plus the geographic keys."""
+    conversion = keys.get(3074)
+    if not isinstance(conversion, int) or conversion in (0, 32767):
+        return None
+    unit = keys.get(3076, 9001)
+    if unit != 9001:
+        raise CrsError(
+            path,
+            f"the GeoTIFF keys define a user-defined projected CRS in unit code {unit}",
+            "Set [project] crs in the project file to the CRS of this file",
+        )
+    gcs = keys.get(2048)
+    if isinstance(gcs, int) and 0 < gcs < 32767:
+        geodetic = pyproj.CRS.from_epsg(gcs)
+    else:
+        a, inv_f = keys.get(2057), keys.get(2059)
+        if not isinstance(a, float) or not isinstance(inv_f, float):
+            return None
+        if abs(a - 6378137.0) < 1e-3 and abs(inv_f - 298.257223563) < 1e-9:
+            geodetic = pyproj.CRS.from_epsg(4326)
+        else:
+            ellipsoid = pyproj.crs.datum.CustomEllipsoid(
+                semi_major_axis=a, inverse_flattening=inv_f
+            )
+            geodetic = pyproj.crs.GeographicCRS(
+                datum=pyproj.crs.datum.CustomDatum(ellipsoid=ellipsoid)
+            )
+    op = pyproj.crs.CoordinateOperation.from_epsg(conversion)
+    name = str(keys.get(1026) or keys.get(3073) or op.name).split("|")[0]
+    return pyproj.crs.ProjectedCRS(conversion=op, geodetic_crs=geodetic, name=name)
+
+
+def read_las_crs(header: laspy.LasHeader, path: Path) -> PointCrs | None:
+    """The CRS a LAS header declares, or None when it declares none."""
+    keys = _geokey_values(header)
+    vertical = keys.get(4099)
+    z_to_metre = _UNIT_TO_METRE.get(vertical) if isinstance(vertical, int) else None
+    try:
+        crs = header.parse_crs()
+    except Exception as exc:  # laspy raises its own and pyproj errors for broken VLRs
+        raise CrsError(
+            path,
+            f"the CRS in the file header cannot be read ({exc})",
+            "Set [project] crs in the project file",
+        ) from None
+    if crs is None and keys:
+        crs = _user_defined_crs(keys, path)
+    if crs is None:
+        return None
+    return PointCrs.from_crs(crs, z_to_metre, source=str(path))
+
+
+def xyz_of(points: laspy.ScaleAwarePointRecord) -> NDArray[np.float64]:
+    """Scaled coordinates (N, 3) in the file's CRS units."""
+    return np.column_stack([np.asarray(points.x), np.asarray(points.y), np.asarray(points.z)])
+
+
+@dataclass
+class LasSource:
+    """One LAS/LAZ file opened for chunked reading. Use as a context manager."""
+
+    path: Path
+    header: laspy.LasHeader
+    _reader: laspy.LasReader
+
+    @classmethod
+    def open(cls, path: str | Path, only: tuple[str, ...] = ()) -> LasSource:
+        """Open ``path``; ``only`` names LAZ layers to decompress (e.g. ``("gps_time",)``), which
+        makes reading a few dimensions of a LAS 1.4 LAZ file much faster. Others read as zero."""
+        path = Path(path)
+        if not path.is_file():
+            raise InputError(
+                path, "the point-cloud file does not exist", "Check the [[sensors]] files"
+            )
+        try:
+            selection = laspy.DecompressionSelection.all()
+            if only:
+                selection = laspy.DecompressionSelection.XY_RETURNS_CHANNEL
+                for name in only:
+                    selection |= laspy.DecompressionSelection[name.upper()]
+            reader = laspy.open(
+                path, laz_backend=laspy.LazBackend.LazrsParallel, decompression_selection=selection
+            )
+        except READ_ERRORS as exc:
+            raise InputError(
+                path,
+                f"is not a readable LAS/LAZ file ({exc})",
+                "The file is damaged or truncated; copy or export it again",
+            ) from None
+        return cls(path, reader.header, reader)
+
+    def __enter__(self) -> LasSource:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        self._reader.close()
+
+    @property
+    def point_count(self) -> int:
+        return int(self.header.point_count)
+
+    @property
+    def has_gps_time(self) -> bool:
+        return "gps_time" in self.header.point_format.dimension_names
+
+    @property
+    def adjusted_standard_time(self) -> bool:
+        """True when gps_time is adjusted standard GPS time, False for GPS seconds of week."""
+        return bool(int(self.header.global_encoding.gps_time_type))
+
+    def crs(self, fallback: PointCrs | None = None) -> PointCrs:
+        """The file's CRS, else ``fallback`` (the project CRS); an error when neither exists."""
+        crs = read_las_crs(self.header, self.path)
+        if crs is None:
+            if fallback is None:
+                raise CrsError(
+                    self.path,
+                    "the file declares no CRS (no WKT or GeoTIFF keys) and the project names none",
+                    'Set [project] crs = "EPSG:<code>" in the project file',
+                )
+            return fallback
+        return crs
+
+    def chunks(self, size: int = DEFAULT_CHUNK) -> Iterator[laspy.ScaleAwarePointRecord]:
+        """Yield the points in chunks of at most ``size``; NaN-free by construction (integers)."""
+        try:
+            yield from self._reader.chunk_iterator(size)
+        except READ_ERRORS as exc:
+            raise InputError(
+                self.path, f"is damaged or truncated ({exc})", "Export the file again"
+            ) from None
+
+    def require_gps_time(self) -> None:
+        if not self.has_gps_time:
+            raise InputError(
+                self.path,
+                f"point format {self.header.point_format.id} has no GPS time",
+                "mmsqa needs per-point GPS time: export with point format 1, 3, 5 or 6-10",
+            )
+
+
+class LasSink:
+    """Chunked, atomic LAS/LAZ writer that keeps a template header's format, VLRs and CRS.
+
+    Compression follows the target's suffix (.laz or .las). The file appears under its name only
+    when :meth:`close` succeeds; an exception inside the ``with`` block leaves nothing behind.
+    """
+
+    def __init__(self, path: str | Path, header: laspy.LasHeader, protect: tuple[Path, ...] = ()):
+        self.path = Path(path)
+        self.header = header
+        self._atomic = atomic_path(self.path, protect)
+        self._writer: laspy.LasWriter | None = None
+        self._protect = protect
+
+    def __enter__(self) -> LasSink:
+        tmp = self._atomic.__enter__()
+        compress = self.path.suffix.lower() == ".laz"
+        self._writer = laspy.open(
+            tmp,
+            mode="w",
+            header=self.header,
+            do_compress=compress,
+            laz_backend=laspy.LazBackend.LazrsParallel if compress else None,
+        )
+        return self
+
+    def write(self, points: laspy.ScaleAwarePointRecord) -> None:
+        assert self._writer is not None, "use LasSink as a context manager"
+        self._writer.write_points(points)
+
+    def __exit__(self, exc_type, exc, tb) -> None:  # noqa: ANN001
+        try:
+            if self._writer is not None:
+                self._writer.close()
+        finally:
+            self._atomic.__exit__(exc_type, exc, tb)
+
+
+@contextlib.contextmanager
+def open_sources(paths: list[Path]) -> Iterator[list[LasSource]]:
+    """Open several files at once, closing them all afterwards."""
+    sources: list[LasSource] = []
+    try:
+        for p in paths:
+            sources.append(LasSource.open(p))
+        yield sources
+    finally:
+        for s in sources:
+            s.close()

@@ -1,0 +1,188 @@
+"""A mission: the project file resolved into its inputs, the local frame and the time base."""
+
+from __future__ import annotations
+
+import glob
+import logging
+from dataclasses import dataclass, field
+from functools import cached_property
+from pathlib import Path
+
+import numpy as np
+import pyproj
+from numpy.typing import NDArray
+
+from .config import ProjectConfig, load_project
+from .errors import ConfigError, CrsError, InputError
+from .frames import LocalFrame, PointCrs, crs_from_user
+from .georeference import SensorCalibration
+from .gpstime import week_seconds_from_adjusted
+from .io.ascii_trajectory import read_ascii_trajectory
+from .io.calibration import read_calibration
+from .io.control import ControlSet, read_control
+from .io.las import LasSource
+from .io.sbet import read_sbet
+from .io.smrmsg import read_smrmsg
+from .trajectory import LocalTrajectory, Trajectory, TrajectoryAccuracy
+
+__all__ = ["Mission", "load_mission", "PROJECT_FILE"]
+
+log = logging.getLogger(__name__)
+PROJECT_FILE = "project.toml"
+
+
+def project_path(path: str | Path) -> Path:
+    """A project file, or a folder holding ``project.toml``."""
+    path = Path(path)
+    if path.is_dir():
+        path = path / PROJECT_FILE
+    if not path.is_file():
+        raise ConfigError(
+            path, "no project file here", "Give a project TOML file or a folder with project.toml"
+        )
+    return path
+
+
+@dataclass
+class Mission:
+    """Everything one survey delivered, loaded and checked."""
+
+    path: Path  #: the project file
+    config: ProjectConfig
+    files: dict[str, list[Path]]  #: sensor name -> point-cloud files
+    point_crs: PointCrs
+    trajectory: Trajectory
+    accuracy: TrajectoryAccuracy | None
+    calibration: dict[str, SensorCalibration]
+    control: ControlSet | None
+    frame: LocalFrame
+    #: geographic CRS of the trajectory's lat/lon/height (by default the point CRS's datum)
+    trajectory_datum: pyproj.CRS | None = None
+    #: GPS week of the trajectory start, from the config or found from the first adjusted times
+    gps_week: int | None = None
+    _warned: set[str] = field(default_factory=set, repr=False)
+
+    @property
+    def root(self) -> Path:
+        return self.path.parent
+
+    @cached_property
+    def local_trajectory(self) -> LocalTrajectory:
+        return self.trajectory.in_frame(
+            self.frame, self.trajectory_datum or self.point_crs.geodetic
+        )
+
+    def point_times(self, source: LasSource, gps_time: NDArray[np.float64]) -> NDArray[np.float64]:
+        """A file's GPS times converted to trajectory seconds."""
+        if not source.adjusted_standard_time:
+            return np.asarray(gps_time, dtype=np.float64)
+        t, week = week_seconds_from_adjusted(gps_time, self.trajectory.span, self.gps_week)
+        if self.gps_week is None:
+            self.gps_week = week
+            log.info("GPS week %d found from the point times of %s", week, source.path.name)
+        return t
+
+    def all_files(self) -> list[tuple[str, Path]]:
+        return [(s, p) for s, paths in self.files.items() for p in paths]
+
+
+def _resolve_files(cfg: ProjectConfig, root: Path, path: Path) -> dict[str, list[Path]]:
+    files: dict[str, list[Path]] = {}
+    for sensor in cfg.sensors:
+        found: list[Path] = []
+        for pattern in sensor.files:
+            full = str(root / pattern)
+            matches = (
+                sorted(Path(m) for m in glob.glob(full)) if glob.has_magic(full) else [Path(full)]
+            )
+            if not matches or not all(m.is_file() for m in matches):
+                raise InputError(
+                    path,
+                    f"sensor {sensor.name}: no file matches {pattern!r}",
+                    "Check the [[sensors]] files patterns (relative to the project file)",
+                )
+            found.extend(matches)
+        files[sensor.name] = found
+    return files
+
+
+def _point_crs(cfg: ProjectConfig, files: dict[str, list[Path]], path: Path) -> PointCrs:
+    fallback = None
+    if cfg.project.crs:
+        crs = crs_from_user(cfg.project.crs, str(path))
+        fallback = PointCrs.from_crs(crs, cfg.project.vertical_unit or None, source=str(path))
+    found: PointCrs | None = None
+    for paths in files.values():
+        for p in paths:
+            with LasSource.open(p) as src:
+                crs = src.crs(fallback)
+            if found is None:
+                found = crs
+            elif not crs.crs.equals(found.crs) or crs.z_to_metre != found.z_to_metre:
+                raise CrsError(
+                    p,
+                    f"its CRS ({crs.describe()}) differs from {found.source} ({found.describe()})",
+                    "Reproject the files to one CRS",
+                )
+    assert found is not None
+    if cfg.project.vertical_unit:
+        found = PointCrs(found.crs, cfg.project.vertical_unit, found.source)
+    return found
+
+
+def _frame(traj: Trajectory, crs: PointCrs) -> LocalFrame:
+    """ENU frame at the centre of the trajectory's bounding box, at its mean height."""
+    lat = 0.5 * (traj.lat.min() + traj.lat.max())
+    lon = 0.5 * (traj.lon.min() + traj.lon.max())
+    return LocalFrame.at(crs.geodetic, float(lat), float(lon), float(traj.height.mean()))
+
+
+def load_mission(path: str | Path) -> Mission:
+    """Load a project file (or a folder with ``project.toml``) and check its inputs."""
+    path = project_path(path)
+    cfg = load_project(path)
+    root = path.parent
+    files = _resolve_files(cfg, root, path)
+    point_crs = _point_crs(cfg, files, path)
+    tcfg = cfg.trajectory
+    assert tcfg is not None
+    accuracy = None
+    if tcfg.format == "sbet":
+        trajectory = read_sbet(root / tcfg.file)
+    else:
+        trajectory, accuracy = read_ascii_trajectory(
+            root / tcfg.file, tcfg.ascii, point_crs.crs, cfg.time.gps_week
+        )
+    if tcfg.accuracy:
+        accuracy = read_smrmsg(root / tcfg.accuracy)
+    datum = None
+    if tcfg.datum:
+        datum = crs_from_user(tcfg.datum, str(path))
+        if not datum.is_geographic:
+            raise ConfigError(path, f"trajectory.datum {tcfg.datum!r} is not a geographic CRS")
+        datum = datum.to_3d()
+    if not cfg.calibration.file:
+        raise ConfigError(path, "no [calibration] file is given", "Add [calibration] file = ...")
+    calibration = read_calibration(root / cfg.calibration.file)
+    for name in files:
+        if name not in calibration:
+            raise ConfigError(
+                root / cfg.calibration.file,
+                f"no calibration for sensor {name!r}",
+                f"Add a [sensors.{name}] table",
+            )
+    control = read_control(root / cfg.control.file) if cfg.control.file else None
+    frame = _frame(trajectory, point_crs)
+    return Mission(
+        path,
+        cfg,
+        files,
+        point_crs,
+        trajectory,
+        accuracy,
+        calibration,
+        control,
+        frame,
+        trajectory_datum=datum,
+        gps_week=cfg.time.gps_week or None,
+    )

@@ -1,0 +1,391 @@
+"""Simulate a whole mission and write it in exactly the formats a real survey delivers.
+
+Output folder::
+
+    project.toml              the project file (inputs, CRS)
+    calibration.toml          the nominal mounting calibration (with its errors)
+    trajectory.sbet           the recorded trajectory (with its errors)
+    trajectory.smrmsg         its reported accuracy
+    control.csv               surveyed control and check points (with survey noise)
+    lidar/passNN_S.laz        LAS 1.4 / format 6, adjusted standard GPS time, WKT CRS
+    truth/                    what really happened: truth.toml, calibration.toml, trajectory.sbet,
+                              control.csv, surfaces.csv and lidar/passNN_S.laz with the true
+                              coordinates, the scanner vector, the surface id and the range noise
+
+The LAS points are georeferenced the way the real system does it: with the recorded trajectory and
+the nominal calibration. Scanning is streamed chunk by chunk, so missions of any size fit in memory.
+"""
+
+from __future__ import annotations
+
+import csv
+import datetime as dt
+import io
+import logging
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import laspy
+import numpy as np
+import tomli_w
+
+from .. import __version__
+from ..errors import OutputError
+from ..frames import LocalFrame, PointCrs, crs_from_user
+from ..georeference import SensorCalibration, georeference
+from ..gpstime import ADJUSTED_OFFSET, SECONDS_PER_WEEK, gps_seconds_from_utc
+from ..io.atomic import atomic_write_text
+from ..io.calibration import write_calibration
+from ..io.control import ControlSet, write_control
+from ..io.las import LasSink
+from ..io.sbet import write_sbet
+from ..io.smrmsg import write_smrmsg
+from ..progress import progress
+from ..trajectory import ARCMIN, LocalTrajectory, Pose, Trajectory, TrajectoryAccuracy
+from .corridor import build_corridor
+from .motion import drive
+from .perturb import trajectory_errors
+from .presets import SimulationConfig, preset
+from .scanner import beam_directions, fire, unit_beams
+
+__all__ = ["simulate", "SimulationResult", "TRUTH_DIMS"]
+
+log = logging.getLogger(__name__)
+
+#: extra dimensions of the truth LAZ files
+TRUTH_DIMS = (
+    ("surface_id", np.int32, "id of the scene surface hit (truth/surfaces.csv)"),
+    ("target_id", np.int32, "index of the target disc hit, -1 for none"),
+    ("scanner_x", np.float64, "scanner-frame vector x [m]"),
+    ("scanner_y", np.float64, "scanner-frame vector y [m]"),
+    ("scanner_z", np.float64, "scanner-frame vector z [m]"),
+    ("range_noise", np.float32, "range noise added to the true range [m]"),
+)
+
+
+@dataclass(frozen=True)
+class SimulationResult:
+    folder: Path
+    project: Path
+    point_count: int
+    files: int
+    seconds_of_scanning: float
+
+
+def _las_header(crs: PointCrs, offset: np.ndarray, scale: float, truth: bool) -> laspy.LasHeader:
+    header = laspy.LasHeader(point_format=6, version="1.4")
+    header.offsets = offset
+    header.scales = np.array([scale] * 3)
+    header.global_encoding.gps_time_type = laspy.header.GpsTimeType.STANDARD
+    header.add_crs(crs.crs)
+    header.system_identifier = "mmsqa simulated MMS"
+    header.generating_software = f"mmsqa {__version__}"
+    if truth:
+        header.add_extra_dims(
+            [
+                laspy.ExtraBytesParams(name, dtype, description=doc[:31])
+                for name, dtype, doc in TRUTH_DIMS
+            ]
+        )
+    return header
+
+
+def _calibrations(cfg: SimulationConfig, rng: np.random.Generator):
+    true, nominal, errors = {}, {}, {}
+    for spec in cfg.scanners:
+        t = SensorCalibration(spec.name, np.array(spec.lever_arm), np.radians(spec.boresight_deg))
+        d_bore = np.radians(cfg.boresight_error_deg) * rng.choice([-1.0, 1.0], 3)
+        d_lever = cfg.lever_arm_error * rng.choice([-1.0, 1.0], 3)
+        true[spec.name] = t
+        # nominal = true + error; the adjustment must find the correction = -error
+        nominal[spec.name] = SensorCalibration(
+            spec.name, t.lever_arm + d_lever, t.boresight + d_bore
+        )
+        errors[spec.name] = {
+            "lever_arm_m": d_lever.tolist(),
+            "boresight_deg": np.degrees(d_bore).tolist(),
+        }
+    return true, nominal, errors
+
+
+def _accuracy(
+    cfg: SimulationConfig, time: np.ndarray, rms: np.ndarray, t_sow: np.ndarray
+) -> TrajectoryAccuracy:
+    step = 1.0 / cfg.accuracy_rate
+    t_acc = np.arange(np.ceil(t_sow[0]), t_sow[-1], step)
+    pos = np.column_stack([np.interp(t_acc, t_sow, rms[:, k]) for k in range(3)])
+    grow = (pos.sum(1) / np.sum(cfg.base_rms))[:, None]
+    vel = np.array([0.004, 0.004, 0.006]) * grow
+    att = (
+        np.array([0.005, 0.005, 0.015]) * 60.0 * ARCMIN * grow
+    )  # 0.005 deg roll/pitch, 0.015 heading
+    return TrajectoryAccuracy(t_acc, pos, vel, att)
+
+
+def _write_project(out: Path, cfg: SimulationConfig, sensors: list[str]) -> Path:
+    text = f"""# mmsqa project: a mission simulated by `mmsqa simulate` (preset {cfg.preset}).
+# Paths are relative to this file. The truth is in truth/ and is not an input.
+
+[project]
+name = "simulated-{cfg.preset}"
+output = "qa"
+
+[trajectory]
+file = "trajectory.sbet"
+format = "sbet"
+accuracy = "trajectory.smrmsg"
+
+[calibration]
+file = "calibration.toml"
+
+[control]
+file = "control.csv"
+"""
+    for name in sensors:
+        text += f'\n[[sensors]]\nname = "{name}"\nfiles = ["lidar/*_{name}.laz"]\n'
+    path = out / "project.toml"
+    atomic_write_text(path, text)
+    return path
+
+
+def _select_control(cfg, corridor, rng, crs, frame):
+    cands = corridor.control
+    planes = [c for c in cands if c[0] == "plane"]
+    targets = [c for c in cands if c[0] == "target"]
+
+    def pick(items, n):
+        return [items[i] for i in sorted(rng.choice(len(items), min(n, len(items)), replace=False))]
+
+    chosen = pick(planes, cfg.control_planes) + pick(targets, cfg.control_targets)
+    n = len(chosen)
+    roles = np.where(rng.random(n) < cfg.check_fraction, "check", "control")
+    if (roles == "check").sum() < 2:
+        roles[rng.choice(n, 2, replace=False)] = "check"
+    true_local = np.array([c[2] for c in chosen])
+    noisy_local = true_local + rng.normal(0.0, cfg.survey_sigma, true_local.shape)
+    to_crs = lambda p: crs.from_ecef(frame.to_ecef(p))  # noqa: E731
+    ids = tuple(f"{'T' if c[0] == 'target' else 'P'}{i + 1:03d}" for i, c in enumerate(chosen))
+    kinds = np.array([c[0] for c in chosen])
+    sig = np.full(n, cfg.survey_sigma)
+    surveyed = ControlSet(ids, to_crs(noisy_local), kinds, roles, sig, sig)
+    truth = ControlSet(ids, to_crs(true_local), kinds, roles, sig, sig)
+    return surveyed, truth, [c[1] for c in chosen]
+
+
+def simulate(
+    out: str | Path,
+    seed: int = 1,
+    preset_name: str = "small",
+    config: SimulationConfig | None = None,
+    show_progress: bool = True,
+) -> SimulationResult:
+    """Simulate a mission into folder ``out`` (created; must be empty or absent)."""
+    out = Path(out)
+    if out.exists() and any(out.iterdir()):
+        raise OutputError(
+            f"{out}: the folder is not empty; choose a new folder for the simulated mission"
+        )
+    cfg = config or preset(preset_name)
+    rng = np.random.default_rng(seed)
+    crs = PointCrs.from_crs(crs_from_user(cfg.crs))
+    frame = LocalFrame.at(
+        crs.geodetic, np.radians(cfg.origin_lat), np.radians(cfg.origin_lon), cfg.origin_height
+    )
+    corridor = build_corridor(cfg, rng)
+    motion = drive(cfg, corridor)
+    scene = corridor.scene
+
+    gps0 = gps_seconds_from_utc(dt.datetime.fromisoformat(cfg.start_utc))
+    week = int(gps0 // SECONDS_PER_WEEK)
+    sow = gps0 - week * SECONDS_PER_WEEK + motion.time
+    wander = 0.4 + 1e-4 * motion.time
+
+    from ..frames import ecef_to_geodetic
+
+    lat, lon, h = ecef_to_geodetic(frame.geocentric, crs.geodetic, frame.to_ecef(motion.position))
+    plain = Trajectory(sow, lat, lon, h, motion.roll, motion.pitch, motion.heading)
+    true_sbet = Trajectory.from_local(
+        plain.in_frame(frame, crs.geodetic), frame, crs.geodetic, wander
+    )
+    true_local = true_sbet.in_frame(frame, crs.geodetic)
+    errs = trajectory_errors(cfg, motion.time, motion.passes, rng)
+    rec_sbet = Trajectory.from_local(
+        LocalTrajectory(sow, true_local.position + errs.position, true_local.rotation),
+        frame,
+        crs.geodetic,
+        wander,
+    )
+    rec_local = rec_sbet.in_frame(frame, crs.geodetic)
+    accuracy = _accuracy(cfg, motion.time, errs.rms, sow)
+    calib_true, calib_nominal, calib_errors = _calibrations(cfg, rng)
+
+    # files a survey delivers
+    (out / "lidar").mkdir(parents=True, exist_ok=True)
+    (out / "truth" / "lidar").mkdir(parents=True, exist_ok=True)
+    write_sbet(out / "trajectory.sbet", rec_sbet)
+    write_smrmsg(out / "trajectory.smrmsg", accuracy)
+    write_calibration(
+        out / "calibration.toml",
+        calib_nominal,
+        "nominal values, as used to georeference the LAS files",
+    )
+    surveyed, control_truth, control_surfaces = _select_control(cfg, corridor, rng, crs, frame)
+    write_control(out / "control.csv", surveyed)
+
+    # the scanning, streamed pass by pass, sensor by sensor, chunk by chunk
+    centre = crs.from_ecef(frame.to_ecef(np.zeros((1, 3))))[0]
+    offset = np.round(centre / 1000.0) * 1000.0
+    las_header = _las_header(crs, offset, 0.001, truth=False)
+    truth_header = _las_header(crs, offset, 0.00001, truth=True)
+    to_crs = lambda p: crs.from_ecef(frame.to_ecef(p))  # noqa: E731
+    week_start_adjusted = week * SECONDS_PER_WEEK - ADJUSTED_OFFSET
+    total = 0
+    bar = progress(
+        total=len(cfg.scanners)
+        * sum(int(np.ceil((pe - ps) / cfg.chunk_seconds)) for ps, pe in motion.passes),
+        desc="scanning",
+        unit="chunk",
+        disable=not show_progress,
+    )
+    for j, spec in enumerate(cfg.scanners):
+        phase = np.radians(0.37 * (j + 1))
+        for k, (ps, pe) in enumerate(motion.passes, start=1):
+            name = f"pass{k:02d}_{spec.name}.laz"
+            with (
+                LasSink(out / "lidar" / name, las_header) as sink,
+                LasSink(out / "truth" / "lidar" / name, truth_header) as truth_sink,
+            ):
+                for a in np.arange(ps, pe, cfg.chunk_seconds):
+                    ta, tb = sow[0] + a, sow[0] + min(a + cfg.chunk_seconds, pe)
+                    total += _scan_chunk(
+                        spec,
+                        j,
+                        k,
+                        fire(spec, ta, tb, phase),
+                        scene,
+                        rng,
+                        true_local,
+                        rec_local,
+                        calib_true[spec.name],
+                        calib_nominal[spec.name],
+                        to_crs,
+                        week_start_adjusted,
+                        sink,
+                        truth_sink,
+                    )
+                    bar.update(1)
+    bar.close()
+
+    # the truth
+    truth = out / "truth"
+    write_sbet(truth / "trajectory.sbet", true_sbet)
+    write_calibration(truth / "calibration.toml", calib_true, "true values")
+    write_control(truth / "control.csv", control_truth)
+    _write_surfaces(truth / "surfaces.csv", scene.surface_table())
+    summary = {
+        "simulation": {
+            "seed": seed,
+            "preset": cfg.preset,
+            "mmsqa": __version__,
+            "gps_week": week,
+            "points": total,
+            "config": _plain(asdict(cfg)),
+        },
+        "frame": {
+            "origin_lat_deg": cfg.origin_lat,
+            "origin_lon_deg": cfg.origin_lon,
+            "origin_height_m": cfg.origin_height,
+        },
+        "passes": [
+            {"number": k, "start": float(sow[0] + a), "end": float(sow[0] + b), "direction": d}
+            for k, ((a, b), d) in enumerate(zip(motion.passes, motion.directions, strict=True), 1)
+        ],
+        "episodes": [
+            {
+                "kind": e.kind,
+                "start": float(sow[0] + e.start),
+                "end": float(sow[0] + e.end),
+                "peak_m": e.peak,
+                "direction_enu": list(e.direction),
+            }
+            for e in errs.episodes
+        ],
+        "calibration_errors": {"comment": "nominal - true", **calib_errors},
+        "control_surfaces": dict(zip(control_truth.ids, map(int, control_surfaces), strict=True)),
+    }
+    atomic_write_text(truth / "truth.toml", tomli_w.dumps(summary))
+    project = _write_project(out, cfg, [s.name for s in cfg.scanners])
+    log.info("simulated %d points into %s", total, out)
+    return SimulationResult(
+        out, project, total, len(cfg.scanners) * cfg.passes, sum(b - a for a, b in motion.passes)
+    )
+
+
+def _scan_chunk(
+    spec,
+    j,
+    k,
+    pulses,
+    scene,
+    rng,
+    true_local,
+    rec_local,
+    calib_true,
+    calib_nominal,
+    to_crs,
+    week_start_adjusted,
+    sink,
+    truth_sink,
+) -> int:
+    """Scan one chunk of pulses; write the delivered and the true points; return their number."""
+    pose = true_local.pose_at(pulses.time)
+    origins, dirs = beam_directions(pose, calib_true, pulses.theta)
+    hits = scene.cast(origins, dirs, spec.max_range, k, rng)
+    keep = np.isfinite(hits.range)
+    n = int(keep.sum())
+    if n == 0:
+        return 0
+    t, theta, rng_true = pulses.time[keep], pulses.theta[keep], hits.range[keep]
+    noise = rng.normal(0.0, spec.range_noise, n)
+    r = unit_beams(theta) * (rng_true + noise)[:, None]
+    x_true = georeference(r, Pose(pose.position[keep], pose.rotation[keep]), calib_true)
+    x_rec = georeference(r, rec_local.pose_at(t), calib_nominal)
+    intensity = hits.reflectivity[keep] * np.sqrt(10.0 / np.maximum(rng_true, 10.0))
+    intensity = np.clip(intensity * (1 + 0.05 * rng.standard_normal(n)), 0, 1) * 65535
+    for target, xyz, is_truth in ((sink, x_rec, False), (truth_sink, x_true, True)):
+        rec = laspy.ScaleAwarePointRecord.zeros(n, header=target.header)
+        c = to_crs(xyz)
+        rec.x, rec.y, rec.z = c[:, 0], c[:, 1], c[:, 2]
+        rec.gps_time = t + week_start_adjusted
+        rec.intensity = intensity.astype(np.uint16)
+        rec.return_number = np.ones(n, np.uint8)
+        rec.number_of_returns = np.ones(n, np.uint8)
+        rec.scanner_channel = np.full(n, j, np.uint8)
+        rec.scan_angle = np.round(np.degrees(theta) / 0.006).astype(np.int16)
+        rec.point_source_id = np.full(n, k, np.uint16)
+        if is_truth:
+            rec.surface_id = hits.surface_id[keep]
+            rec.target_id = hits.target_id[keep]
+            rec.scanner_x, rec.scanner_y, rec.scanner_z = r[:, 0], r[:, 1], r[:, 2]
+            rec.range_noise = noise.astype(np.float32)
+        target.write(rec)
+    return n
+
+
+def _plain(value):
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items() if v is not None and v != {}}
+    if isinstance(value, list | tuple):
+        return [_plain(v) for v in value]
+    return value
+
+
+def _write_surfaces(path: Path, rows: list[dict]) -> None:
+    """Surface table; centres and normals in the simulator's ENU frame (truth.toml [frame])."""
+    fields = ["id", "kind", "cx", "cy", "cz", "nx", "ny", "nz", "half_u", "half_v"]
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=fields, lineterminator="\n")
+    w.writeheader()
+    for row in rows:
+        w.writerow({k: (f"{v:.6f}" if isinstance(v, float) else v) for k, v in row.items()})
+    atomic_write_text(path, buf.getvalue())

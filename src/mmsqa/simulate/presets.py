@@ -1,0 +1,97 @@
+"""Parameters of a simulated mission, and the named presets (``small`` for tests, ``city`` for
+benchmarks)."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+__all__ = ["ScannerSpec", "SimulationConfig", "PRESETS", "preset"]
+
+
+@dataclass(frozen=True)
+class ScannerSpec:
+    """One profile scanner: its true mounting and its measurement properties."""
+
+    name: str
+    #: true lever arm, body frame (x forward, y right, z down) [m]
+    lever_arm: tuple[float, float, float]
+    #: true boresight omega, phi, kappa [deg] (B = Rz(kappa) Ry(phi) Rx(omega))
+    boresight_deg: tuple[float, float, float]
+    line_rate: float = 20.0  #: scan lines per second [Hz]
+    angle_step_deg: float = 1.2  #: angular step between pulses in a line [deg]
+    max_range: float = 60.0  #: [m]
+    range_noise: float = 0.005  #: 1-sigma range noise [m]
+
+
+@dataclass(frozen=True)
+class SimulationConfig:
+    """Everything that shapes a simulated mission (all lengths [m], times [s], angles [deg])."""
+
+    preset: str = "small"
+    #: corridor legs: (length [m], turn to the next leg [deg, left positive], grade [-])
+    legs: tuple[tuple[float, float, float], ...] = ((110.0, 35.0, 0.010), (90.0, 0.0, 0.005))
+    passes: int = 4  #: passes along the corridor, alternating direction
+    speed: float = 8.0  #: driving speed in the corridor [m/s]
+    scanners: tuple[ScannerSpec, ...] = (
+        ScannerSpec("S1", (0.90, -0.55, -0.45), (0.0, -10.0, 45.0)),
+        ScannerSpec("S2", (0.90, 0.55, -0.45), (0.0, -10.0, 135.0)),
+    )
+    #: nominal-calibration errors (nominal = true + error), drawn with random sign
+    boresight_error_deg: float = 0.05
+    lever_arm_error: float = 0.02
+    #: recorded-trajectory errors (recorded = true + error), local ENU [m]
+    offset_sigma: float = 0.02  #: constant offset per axis
+    drift: float = 0.01  #: slow drift amplitude over the mission
+    outage_pass: int = 2  #: the pass with the GNSS outage
+    outage_duration: float = 12.0  #: [s]
+    outage_peak: float = 0.30  #: peak position error and RMS in the outage [m]
+    multipath_pass: int = 3  #: a smaller degradation in this pass (0: none)
+    multipath_peak: float = 0.06
+    multipath_duration: float = 6.0
+    base_rms: tuple[float, float, float] = (0.012, 0.012, 0.020)  #: N, E, D position RMS [m]
+    #: control
+    control_planes: int = 24
+    control_targets: int = 6
+    check_fraction: float = 0.3
+    survey_sigma: float = 0.01  #: survey noise per coordinate [m]
+    #: where and when
+    origin_lat: float = 48.1500
+    origin_lon: float = 11.5800
+    origin_height: float = 565.0  #: ellipsoidal [m]
+    crs: str = "EPSG:25832"  #: ETRS89 / UTM zone 32N, ellipsoidal heights
+    start_utc: str = "2026-06-17T08:00:00"
+    trajectory_rate: float = 200.0  #: [Hz]
+    accuracy_rate: float = 1.0  #: SMRMSG rate [Hz]
+    chunk_seconds: float = 0.5  #: scanning is simulated in chunks of this length
+    extra: dict = field(default_factory=dict, compare=False)
+
+    def with_(self, **changes: object) -> SimulationConfig:
+        return dataclasses.replace(self, **changes)
+
+
+def _city() -> SimulationConfig:
+    fast = dict(line_rate=100.0, angle_step_deg=0.5, max_range=80.0)
+    return SimulationConfig(
+        preset="city",
+        legs=((500.0, 30.0, 0.010), (450.0, -40.0, 0.004), (400.0, 0.0, -0.006)),
+        speed=10.0,
+        scanners=(
+            ScannerSpec("S1", (0.90, -0.55, -0.45), (0.0, -10.0, 45.0), **fast),
+            ScannerSpec("S2", (0.90, 0.55, -0.45), (0.0, -10.0, 135.0), **fast),
+        ),
+        outage_duration=30.0,
+        multipath_duration=10.0,
+        control_planes=120,
+        control_targets=30,
+        chunk_seconds=0.1,
+    )
+
+
+PRESETS = {"small": SimulationConfig(), "city": _city()}
+
+
+def preset(name: str) -> SimulationConfig:
+    if name not in PRESETS:
+        raise ValueError(f"unknown preset {name!r}; choose one of {', '.join(PRESETS)}")
+    return PRESETS[name]

@@ -1,0 +1,29 @@
+"""Shared fixtures: the real files in ../shared/data (skipped when absent) and one small
+simulated mission per test session."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+SHARED_DATA = ROOT.parent / "shared" / "data"
+
+
+def shared_file(*parts: str) -> Path:
+    """A file of ../shared/data; the test is skipped when that folder is absent."""
+    path = SHARED_DATA.joinpath(*parts)
+    if not path.exists():
+        pytest.skip(f"real data not available: {path}")
+    return path
+
+
+@pytest.fixture(scope="session")
+def small_mission(tmp_path_factory) -> Path:
+    """A simulated mission (preset small, seed 7): the folder with project.toml and truth/."""
+    from mmsqa.simulate.mission import simulate
+
+    out = tmp_path_factory.mktemp("sim") / "mission"
+    simulate(out, seed=7, preset_name="small", show_progress=False)
+    return out

@@ -1,0 +1,57 @@
+import subprocess
+import sys
+
+from mmsqa import __version__
+from mmsqa.cli import main, versions
+
+
+def test_version_and_help(capsys):
+    try:
+        main(["--version"])
+    except SystemExit as exc:
+        assert exc.code == 0
+    assert __version__ in capsys.readouterr().out
+    try:
+        main(["--help"])
+    except SystemExit:
+        pass
+    out = capsys.readouterr().out
+    assert "simulate" in out and "info" in out and "Typical use" in out
+
+
+def test_no_command_prints_help(capsys):
+    assert main([]) == 2
+    assert "usage: mmsqa" in capsys.readouterr().out
+
+
+def test_info_of_a_mission(small_mission, capsys):
+    assert main(["info", str(small_mission)]) == 0
+    out = capsys.readouterr().out
+    assert "pass04_S2.laz" in out and "GPS week 2423" in out
+
+
+def test_info_json(small_mission, capsys):
+    import json
+
+    assert main(["info", "--json", str(small_mission / "project.toml")]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert len(data["files"]) == 8
+
+
+def test_errors_become_messages_and_exit_code_2(tmp_path, capsys):
+    assert main(["info", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("mmsqa: error: ") and "no project file here" in err
+
+
+def test_versions_lists_the_libraries(capsys):
+    v = versions()
+    assert {"mmsqa", "laspy", "lazrs", "pyproj", "proj", "numpy"} <= set(v)
+    assert main(["versions"]) == 0
+
+
+def test_console_script_runs():
+    r = subprocess.run(
+        [sys.executable, "-m", "mmsqa.cli", "--version"], capture_output=True, text=True
+    )
+    assert r.returncode == 0 and __version__ in r.stdout

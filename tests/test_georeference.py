@@ -1,0 +1,111 @@
+"""Equations (1)/(2): forward, inverse and partial derivatives (against finite differences)."""
+
+import numpy as np
+import pytest
+
+from mmsqa.georeference import (
+    SensorCalibration,
+    SensorCorrection,
+    georeference,
+    georeference_partials,
+    inverse_georeference,
+    scan_angle,
+)
+from mmsqa.rotation import euler_zyx, rot_x
+from mmsqa.trajectory import Pose
+
+
+@pytest.fixture
+def setup():
+    rng = np.random.default_rng(3)
+    n = 50
+    pose = Pose(rng.normal(0, 100, (n, 3)), euler_zyx(rng.normal(0, [0.05, 0.05, 2.0], (n, 3))))
+    sensor = SensorCalibration("S", [0.9, -0.55, -0.45], np.radians([0.5, -10.0, 45.0]))
+    theta = rng.uniform(-np.pi, np.pi, n)
+    r = (rot_x(theta) @ [0.0, 0.0, 1.0]) * rng.uniform(2, 60, n)[:, None]
+    corr = SensorCorrection([0.02, -0.01, 0.015], np.radians([0.05, -0.03, 0.04]), 0.004, 2e-4)
+    dp = rng.normal(0, 0.1, (n, 3))
+    dth = rng.normal(0, 1e-3, (n, 3))
+    return r, pose, sensor, corr, dp, dth
+
+
+def test_scan_angle_convention():
+    theta = np.radians([0.0, 30.0, -120.0, 179.0])
+    r = (rot_x(theta) @ [0.0, 0.0, 1.0]) * 5.0
+    np.testing.assert_allclose(scan_angle(r), theta, atol=1e-12)
+    np.testing.assert_allclose(r[:, 0], 0.0, atol=1e-15)  # the scan plane is x = 0
+
+
+def test_equation_1_by_hand():
+    pose = Pose(np.array([[10.0, 20.0, 30.0]]), euler_zyx([[0.0, 0.0, np.pi / 2]]))
+    sensor = SensorCalibration("S", [1.0, 0.0, 0.0], [0.0, 0.0, 0.0])
+    x = georeference([[0.0, 0.0, 5.0]], pose, sensor)
+    # R maps body x to local y (heading 90 about z), body z stays z
+    np.testing.assert_allclose(x, [[10.0, 21.0, 35.0]], atol=1e-12)
+
+
+def test_inverse_then_forward_is_identity_with_corrections(setup):
+    r, pose, sensor, corr, dp, dth = setup
+    x = georeference(r, pose, sensor, corr, dp, dth)
+    back = inverse_georeference(x, pose, sensor, corr, dp, dth)
+    np.testing.assert_allclose(back, r, atol=1e-9)
+    np.testing.assert_allclose(
+        inverse_georeference(georeference(r, pose, sensor), pose, sensor), r, atol=1e-10
+    )
+
+
+def test_corrections_change_the_point_as_expected(setup):
+    r, pose, sensor, _, _, _ = setup
+    x0 = georeference(r, pose, sensor)
+    x1 = georeference(r, pose, sensor, SensorCorrection(range_offset=0.01))
+    np.testing.assert_allclose(np.linalg.norm(x1 - x0, axis=1), 0.01, atol=1e-12)
+    x2 = georeference(r, pose, sensor, dp=[0.1, 0.0, 0.0])
+    np.testing.assert_allclose(x2 - x0, np.tile([0.1, 0.0, 0.0], (len(r), 1)), atol=1e-12)
+
+
+def _fd(f, x0, h):
+    out = []
+    for k in range(len(x0)):
+        e = np.zeros(len(x0))
+        e[k] = h
+        out.append((f(x0 + e) - f(x0 - e)) / (2 * h))
+    return np.stack(out, axis=-1)
+
+
+def test_partials_match_finite_differences(setup):
+    r, pose, sensor, corr, dp, dth = setup
+    p = georeference_partials(r, pose, sensor, corr, dp, dth)
+    np.testing.assert_allclose(p.point, georeference(r, pose, sensor, corr, dp, dth), atol=1e-12)
+
+    def with_corr(**kw):
+        base = dict(
+            lever_arm=corr.lever_arm,
+            boresight=corr.boresight,
+            range_offset=corr.range_offset,
+            scan_scale=corr.scan_scale,
+        )
+        base.update(kw)
+        return georeference(r, pose, sensor, SensorCorrection(**base), dp, dth)
+
+    fd = _fd(lambda v: with_corr(lever_arm=v), corr.lever_arm, 1e-3)  # linear: exact
+    np.testing.assert_allclose(p.lever_arm, fd, atol=1e-8)
+    fd = _fd(lambda v: with_corr(boresight=v), corr.boresight, 1e-7)
+    np.testing.assert_allclose(p.boresight, fd, atol=1e-6)
+    fd = _fd(lambda v: with_corr(range_offset=v[0]), np.array([corr.range_offset]), 1e-3)
+    np.testing.assert_allclose(p.range_offset, fd[..., 0], atol=1e-8)
+    fd = _fd(lambda v: with_corr(scan_scale=v[0]), np.array([corr.scan_scale]), 1e-7)
+    np.testing.assert_allclose(p.scan_scale, fd[..., 0], atol=1e-5)
+    # attitude corrections are per point: perturb all points' angle k together
+    for k in range(3):
+        e = np.zeros(3)
+        e[k] = 1e-7
+        fd = (
+            georeference(r, pose, sensor, corr, dp, dth + e)
+            - georeference(r, pose, sensor, corr, dp, dth - e)
+        ) / 2e-7
+        np.testing.assert_allclose(p.attitude[:, :, k], fd, atol=1e-5)
+
+
+def test_bad_calibration_values_are_refused():
+    with pytest.raises(ValueError, match="S lever arm must be three finite numbers"):
+        SensorCalibration("S", [0.0, np.nan, 0.0], [0.0, 0.0, 0.0])

@@ -1,0 +1,188 @@
+"""Control CSV, calibration TOML and ASCII trajectories: values and every error message."""
+
+import numpy as np
+import pytest
+
+from mmsqa.config import AsciiTrajectoryFormat
+from mmsqa.errors import ConfigError, InputError
+from mmsqa.georeference import SensorCalibration
+from mmsqa.io.ascii_trajectory import read_ascii_trajectory
+from mmsqa.io.calibration import read_calibration, write_calibration
+from mmsqa.io.control import read_control, write_control
+
+GOOD = "id,x,y,z,kind,role\nP1,691834.2,5336170.8,566.85,plane,control\nT1,691900,5336180,567,target,check\n"
+
+
+def _write(tmp_path, text, name="control.csv"):
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+def test_control_reads_and_round_trips(tmp_path):
+    c = read_control(_write(tmp_path, GOOD))
+    assert c.ids == ("P1", "T1")
+    assert c.counts() == {"plane/control": 1, "target/check": 1}
+    np.testing.assert_allclose(c.sigma_h, 0.01)
+    write_control(tmp_path / "b.csv", c)
+    d = read_control(tmp_path / "b.csv")
+    np.testing.assert_allclose(d.xyz, c.xyz)
+    assert list(d.role) == ["control", "check"]
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("", "the control file is empty"),
+        ("id,x,y,kind,role\n", "lacks the column"),
+        ("id,x,y,z,kind,role\nP1,1,2\n", "line 2 has 3 columns"),
+        (
+            "id,x,y,z,kind,role\nP1,1,two,3,plane,control\n",
+            r"line 2 \(id P1\): a coordinate or sigma is not a number",
+        ),
+        ("id,x,y,z,kind,role\nP1,1,nan,3,plane,control\n", "NaN or infinite"),
+        ("id,x,y,z,kind,role\nP1,1,2,3,pole,control\n", "kind 'pole' is not one of"),
+        ("id,x,y,z,kind,role\nP1,1,2,3,plane,maybe\n", "role 'maybe' is not one of"),
+        (
+            "id,x,y,z,kind,role\nP1,1,2,3,plane,control\nP1,1,2,3,plane,check\n",
+            "id 'P1' appears twice",
+        ),
+        (
+            "id,x,y,z,kind,role,sigma_h,sigma_v\nP1,1,2,3,plane,control,0,0.01\n",
+            "sigmas must be positive",
+        ),
+    ],
+)
+def test_control_errors(tmp_path, text, message):
+    with pytest.raises(InputError, match=message):
+        read_control(_write(tmp_path, text))
+
+
+def test_control_missing(tmp_path):
+    with pytest.raises(InputError, match="the control file does not exist"):
+        read_control(tmp_path / "none.csv")
+
+
+def test_calibration_round_trip(tmp_path):
+    cal = {"S1": SensorCalibration("S1", [0.9, -0.55, -0.45], np.radians([0.01, -10.0, 45.0]))}
+    write_calibration(tmp_path / "c.toml", cal)
+    back = read_calibration(tmp_path / "c.toml")
+    np.testing.assert_allclose(back["S1"].lever_arm, cal["S1"].lever_arm, atol=1e-6)
+    np.testing.assert_allclose(back["S1"].boresight, cal["S1"].boresight, atol=1e-10)
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        (
+            "[sensors.S1]\nlever_arm_m = [0, 0, 0]\nboresight_deg = [0, 0]\n",
+            "boresight_deg must be a list of three",
+        ),
+        (
+            "[sensors.S1]\nlever_arm_m = [0, 0, 0]\nboresight_deg = [0, 0, 0]\nrange = 1\n",
+            "unknown key 'range' in",
+        ),
+        ("units = 'm'\n", "unknown key 'units' at the top level"),
+        ("# nothing\n", r"no \[sensors.NAME\] tables"),
+        ("[sensors.S1\n", "is not valid TOML"),
+        (
+            "[sensors.S1]\nlever_arm_m = [0, nan, 0]\nboresight_deg = [0, 0, 0]\n",
+            "lever_arm_m must be a list of three finite",
+        ),
+    ],
+)
+def test_calibration_errors(tmp_path, text, message):
+    with pytest.raises(ConfigError, match=message):
+        read_calibration(_write(tmp_path, text, "c.toml"))
+
+
+def test_ascii_trajectory_geodetic_degrees(tmp_path):
+    rows = "\n".join(
+        f"{288000 + 0.005 * i:.3f} 48.15 {11.58 + 1e-6 * i:.7f} 567.0 0.1 -0.2 {90 + 0.01 * i:.3f} 0.02 0.02 0.03"
+        for i in range(10)
+    )
+    p = _write(tmp_path, "# time lat lon h r p h rms\n" + rows + "\n", "traj.txt")
+    fmt = AsciiTrajectoryFormat(
+        columns=(
+            "time",
+            "lat",
+            "lon",
+            "height",
+            "roll",
+            "pitch",
+            "heading",
+            "rms_north",
+            "rms_east",
+            "rms_down",
+        )
+    )
+    traj, acc = read_ascii_trajectory(p, fmt)
+    assert len(traj) == 10
+    assert np.degrees(traj.heading[0]) == pytest.approx(90.0)
+    assert np.degrees(traj.roll[0]) == pytest.approx(0.1)
+    assert acc is not None and acc.total_position_rms[0] == pytest.approx(
+        np.sqrt(0.02**2 * 2 + 0.03**2)
+    )
+
+
+def test_ascii_trajectory_projected_adjusted_time(tmp_path):
+    import pyproj
+
+    rows = "\n".join(
+        f"{2423 * 604800 + 288000 + 0.005 * i - 1e9:.4f},691850.0,{5336170.0 + 0.05 * i},567.0,0,0,45"
+        for i in range(5)
+    )
+    p = _write(tmp_path, "t,x,y,z,r,p,h\n" + rows + "\n", "traj.csv")
+    fmt = AsciiTrajectoryFormat(
+        columns=("time", "x", "y", "z", "roll", "pitch", "heading"),
+        delimiter=",",
+        skip_rows=1,
+        time="adjusted-standard",
+    )
+    traj, acc = read_ascii_trajectory(p, fmt, pyproj.CRS("EPSG:25832"))
+    assert acc is None
+    assert traj.time[0] == pytest.approx(288000.0, abs=1e-4)
+    assert np.degrees(traj.lat[0]) == pytest.approx(48.15, abs=1e-3)
+
+
+@pytest.mark.parametrize(
+    ("columns", "text", "message"),
+    [
+        (
+            ("time", "lat", "lon", "height", "roll", "pitch"),
+            "1 2 3 4 5 6\n",
+            "names no 'heading' column",
+        ),
+        (("time", "roll", "pitch", "heading"), "1 2 3 4\n", "neither lat/lon/height nor x/y/z"),
+        (
+            ("time", "lat", "lon", "height", "roll", "pitch", "heading"),
+            "1 2 x 4 5 6 7\n",
+            "cannot read the columns",
+        ),
+        (
+            ("time", "lat", "lon", "height", "roll", "pitch", "heading", "skip"),
+            "1 2 3 4 5 6 7\n2 2 3 4 5 6 7\n",
+            "the file has 7 columns, the layout names 8",
+        ),
+        (
+            ("time", "lat", "lon", "height", "roll", "pitch", "heading"),
+            "1 2 3 4 5 6 7\n2 2 nan 4 5 6 7\n",
+            "line 2 holds NaN",
+        ),
+        (
+            ("time", "x", "y", "z", "roll", "pitch", "heading"),
+            "1 2 3 4 5 6 7\n2 2 3 4 5 6 7\n",
+            "x/y/z columns need a CRS",
+        ),
+    ],
+)
+def test_ascii_trajectory_errors(tmp_path, columns, text, message):
+    with pytest.raises(InputError, match=message):
+        read_ascii_trajectory(
+            _write(tmp_path, text, "t.txt"), AsciiTrajectoryFormat(columns=columns)
+        )
+
+
+def test_ascii_trajectory_missing(tmp_path):
+    with pytest.raises(InputError, match="the trajectory file does not exist"):
+        read_ascii_trajectory(tmp_path / "x.txt", AsciiTrajectoryFormat())

@@ -1,0 +1,113 @@
+"""Loading a mission: the project file resolved, and every way its inputs can disagree."""
+
+import shutil
+
+import laspy
+import numpy as np
+import pytest
+
+from mmsqa.errors import ConfigError, CrsError, InputError, TimeRangeError
+from mmsqa.info import format_info, mission_info
+from mmsqa.mission import load_mission
+from mmsqa.pointstream import stream_points
+
+
+@pytest.fixture
+def copy(small_mission, tmp_path):
+    """A copy of the small mission's inputs with pass 1 only (cheap to modify)."""
+    dst = tmp_path / "m"
+    dst.mkdir()
+    for name in (
+        "project.toml",
+        "calibration.toml",
+        "trajectory.sbet",
+        "trajectory.smrmsg",
+        "control.csv",
+    ):
+        shutil.copy(small_mission / name, dst / name)
+    (dst / "lidar").mkdir()
+    for s in ("S1", "S2"):
+        shutil.copy(small_mission / "lidar" / f"pass01_{s}.laz", dst / "lidar" / f"pass01_{s}.laz")
+    return dst
+
+
+def test_load_and_info(copy):
+    m = load_mission(copy)
+    assert m.point_crs.crs.to_epsg() == 25832
+    info = mission_info(m)
+    assert m.gps_week == 2423
+    assert [f["point_source_ids"] for f in info["files"]] == [[1], [1]]
+    text = format_info(info)
+    for expected in (
+        "EPSG:25832",
+        "200.0 Hz",
+        "total position RMS",
+        "plane/control",
+        "pass01_S1.laz",
+    ):
+        assert expected in text
+
+
+def test_points_of_another_week_name_both_time_ranges(copy):
+    p = copy / "project.toml"
+    p.write_text(p.read_text() + "\n[time]\ngps_week = 2422\n")
+    m = load_mission(copy)
+    with pytest.raises(
+        TimeRangeError,
+        match=r"pass01_S1.laz: \d+ of \d+ point times \(89\d+\.\d+ to 89\d+\.\d+ s, GPS seconds of week\) fall outside "
+        r"the trajectory .*trajectory.sbet \(288018.000 to 288\d+\.\d+ s\)",
+    ):
+        next(stream_points(m, "S1", m.files["S1"][0]))
+    assert "PROBLEM" in format_info(mission_info(m))
+
+
+def test_file_without_crs_needs_the_project_crs(copy):
+    path = copy / "lidar" / "pass01_S1.laz"
+    las = laspy.read(path)
+    las.header.vlrs.clear()
+    las.header.global_encoding.wkt = False
+    las.write(path)
+    with pytest.raises(CrsError, match="pass01_S1.laz: the file declares no CRS"):
+        load_mission(copy)
+    p = copy / "project.toml"
+    p.write_text(p.read_text().replace("[project]\n", '[project]\ncrs = "EPSG:25832"\n'))
+    assert load_mission(copy).point_crs.crs.to_epsg() == 25832
+
+
+def test_files_in_different_crs_are_refused(copy):
+    path = copy / "lidar" / "pass01_S2.laz"
+    las = laspy.read(path)
+    las.header.vlrs.clear()
+    las.header.add_crs(__import__("pyproj").CRS("EPSG:32632"))
+    las.write(path)
+    with pytest.raises(CrsError, match="pass01_S2.laz: its CRS .* differs from"):
+        load_mission(copy)
+
+
+def test_sensor_without_calibration(copy):
+    cal = copy / "calibration.toml"
+    cal.write_text(cal.read_text().replace("[sensors.S2]", "[sensors.S9]"))
+    with pytest.raises(ConfigError, match="calibration.toml: no calibration for sensor 'S2'"):
+        load_mission(copy)
+
+
+def test_pattern_that_matches_nothing(copy):
+    (copy / "lidar" / "pass01_S2.laz").unlink()
+    with pytest.raises(
+        InputError, match=r"project.toml: sensor S2: no file matches 'lidar/\*_S2.laz'"
+    ):
+        load_mission(copy)
+
+
+def test_no_project_file(tmp_path):
+    with pytest.raises(ConfigError, match="no project file here"):
+        load_mission(tmp_path)
+
+
+def test_inputs_are_not_modified(copy):
+    before = {p: p.read_bytes() for p in copy.rglob("*") if p.is_file()}
+    m = load_mission(copy)
+    mission_info(m)
+    for batch in stream_points(m, "S1", m.files["S1"][0]):
+        assert np.isfinite(batch.scanner).all()
+    assert {p: p.read_bytes() for p in copy.rglob("*") if p.is_file()} == before
