@@ -74,3 +74,41 @@ def test_unknown_crs_is_a_clear_error():
 def test_geocentric_crs_is_refused_as_point_crs():
     with pytest.raises(CrsError, match="geocentric CRS"):
         PointCrs.from_crs(pyproj.CRS("EPSG:4978"))
+
+
+def test_fast_crs_to_local_equals_pyproj():
+    crs, frame = _frame()
+    rng = np.random.default_rng(5)
+    n = 200_000
+    for extent in (150.0, 3000.0):  # one chunk of a street, and a whole town
+        x = 691850 + rng.uniform(-extent, extent, n)
+        y = 5336170 + rng.uniform(-extent / 3, extent / 3, n)
+        z = 565 + rng.uniform(-5, 30, n)
+        fast = crs.to_local(frame, x, y, z)
+        exact = frame.from_ecef(crs.to_ecef(x, y, z))
+        assert np.abs(fast - exact).max() < 1e-7
+
+
+def test_fast_crs_to_local_falls_back_to_pyproj_when_the_fit_is_poor(monkeypatch):
+    import mmsqa.frames as frames
+
+    crs, frame = _frame()
+    rng = np.random.default_rng(6)
+    x = 691850 + rng.uniform(-500, 500, 10_000)
+    y = 5336170 + rng.uniform(-500, 500, 10_000)
+    z = np.full(10_000, 565.0)
+    monkeypatch.setattr(frames, "FIT_TOLERANCE", 0.0)  # no fit is good enough
+    calls = []
+    real = PointCrs.to_ecef
+    monkeypatch.setattr(
+        PointCrs, "to_ecef", lambda self, *a: calls.append(len(a[0])) or real(self, *a)
+    )
+    out = crs.to_local(frame, x, y, z)
+    assert calls[-1] == 10_000  # every point went through pyproj
+    np.testing.assert_allclose(out, frame.from_ecef(real(crs, x, y, z)), atol=1e-9)
+
+
+def test_coordinates_pyproj_cannot_transform_are_named():
+    feet = PointCrs.from_crs(pyproj.CRS("EPSG:2992"), source="autzen.las")
+    with pytest.raises(CrsError, match=r"autzen.las: 1 of 2 points could not be transformed"):
+        feet.to_ecef([637000.0, np.nan], [851000.0, 851000.0], [400.0, 400.0])

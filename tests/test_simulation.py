@@ -51,7 +51,7 @@ def test_inverse_then_forward_reproduces_every_point(mission):
     n = 0
     for sensor, path in mission.all_files():
         for batch in stream_points(mission, sensor, path, chunk_size=200_000):
-            x = georeference(batch.scanner, batch.pose, mission.calibration[sensor])
+            x = georeference(batch.scanner, batch.pose(), mission.calibration[sensor])
             worst = max(worst, float(np.abs(x - batch.local).max()))
             n += len(x)
     assert n > 300_000

@@ -10,6 +10,7 @@ from pathlib import Path
 
 from . import __version__
 from .errors import MmsqaError
+from .provenance import versions
 
 __all__ = ["main", "versions"]
 
@@ -22,23 +23,6 @@ A mission is a folder with project.toml (or the path of a project file): it name
 files per sensor, the trajectory (SBET or ASCII) with its accuracy file, the mounting
 calibration and the control.
 """
-
-
-def versions() -> dict[str, str]:
-    """Versions of mmsqa and the libraries its results depend on (for bug reports and results)."""
-    import platform
-    from importlib.metadata import PackageNotFoundError, version
-
-    out = {"mmsqa": __version__, "python": platform.python_version()}
-    for pkg in ("numpy", "scipy", "laspy", "lazrs", "pyproj", "matplotlib"):
-        try:
-            out[pkg] = version(pkg)
-        except PackageNotFoundError:
-            out[pkg] = "not installed"
-    import pyproj
-
-    out["proj"] = pyproj.proj_version_str
-    return out
 
 
 def _cmd_simulate(args: argparse.Namespace) -> int:

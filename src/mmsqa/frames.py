@@ -68,6 +68,31 @@ def _unit_factor(crs: pyproj.CRS) -> float:
     return float(factors[0]) if factors else 1.0
 
 
+#: largest error [m] the fitted CRS -> local transform may have before pyproj is used for all points
+FIT_TOLERANCE = 1e-7
+
+
+_BLOCK = 65536
+
+
+def _cubic_design(
+    u: NDArray, v: NDArray, w: NDArray, out: NDArray | None = None
+) -> NDArray[np.float64]:
+    """Monomials u^a v^b (a + b <= 3), each times 1 and w, as rows: (20, N), into ``out``."""
+    d = np.empty((20, u.size)) if out is None else out
+    d[0] = 1.0
+    d[1], d[2] = u, v
+    np.multiply(u, u, out=d[3])
+    np.multiply(u, v, out=d[4])
+    np.multiply(v, v, out=d[5])
+    np.multiply(d[3], u, out=d[6])
+    np.multiply(d[3], v, out=d[7])
+    np.multiply(d[5], u, out=d[8])
+    np.multiply(d[5], v, out=d[9])
+    np.multiply(d[:10], w, out=d[10:])
+    return d
+
+
 @dataclass(frozen=True)
 class PointCrs:
     """The CRS of point coordinates, with how to read their heights.
@@ -138,7 +163,7 @@ class PointCrs:
         if not np.isfinite(out).all():
             raise CrsError(
                 self.source,
-                f"{int((~np.isfinite(out).all(axis=1)).sum())} coordinates could not be "
+                f"{int((~np.isfinite(out).all(axis=1)).sum())} of {len(out)} points could not be "
                 f"transformed from {self.crs.name} to ECEF",
                 "Check that the CRS is right for these coordinates and that PROJ has the grids it needs",
             )
@@ -150,6 +175,43 @@ class PointCrs:
         out = np.column_stack(self._backward.transform(ecef[:, 0], ecef[:, 1], ecef[:, 2]))
         if self.z_to_metre != 1.0:
             out[:, 2] /= self.z_to_metre
+        return out
+
+    def to_local(
+        self, frame: LocalFrame, x: ArrayLike, y: ArrayLike, z: ArrayLike
+    ) -> NDArray[np.float64]:
+        """Point-CRS coordinates -> local frame (N, 3) [m], fast and exact to ``FIT_TOLERANCE``.
+
+        The transform is smooth, and exactly linear in the height for a fixed horizontal
+        position; over the extent of one chunk of points it is a cubic polynomial in the
+        horizontal coordinates (times 1 and h) to far below a micrometre. The polynomial is fitted
+        to exact pyproj results at anchor points over the chunk's bounding box and checked against
+        pyproj at sample points of the chunk; if the check fails, or the chunk is small, every
+        point goes through pyproj.
+        """
+        x, y, z = (np.asarray(a, dtype=np.float64) for a in (x, y, z))
+        exact = lambda a, b, c: frame.from_ecef(self.to_ecef(a, b, c))  # noqa: E731
+        if x.size < 5000:
+            return exact(x, y, z)
+        lo = np.array([x.min(), y.min(), z.min()])
+        hi = np.array([x.max(), y.max(), z.max()])
+        centre, half = 0.5 * (lo + hi), np.maximum(0.5 * (hi - lo), 1.0)
+        g = np.linspace(-1.0, 1.0, 7)
+        au, av, aw = (a.ravel() for a in np.meshgrid(g, g, [-1.0, 1.0], indexing="ij"))
+        anchors = centre + np.column_stack([au, av, aw]) * half
+        coef, *_ = np.linalg.lstsq(_cubic_design(au, av, aw).T, exact(*anchors.T), rcond=None)
+        pick = np.linspace(0, x.size - 1, 64).astype(np.int64)
+        u, v, w = ((a - c) / h for a, c, h in zip((x, y, z), centre, half, strict=True))
+        fitted = _cubic_design(u[pick], v[pick], w[pick]).T @ coef
+        if np.abs(fitted - exact(x[pick], y[pick], z[pick])).max() > FIT_TOLERANCE:
+            return exact(x, y, z)
+        out = np.empty((x.size, 3))
+        design = np.empty((20, min(x.size, _BLOCK)))  # reused: no fresh pages per block
+        for a in range(0, x.size, _BLOCK):
+            b = min(a + _BLOCK, x.size)
+            d = _cubic_design(u[a:b], v[a:b], w[a:b], design[:, : b - a])
+            for j in range(3):  # vector-matrix products: fast whatever BLAS threading does
+                out[a:b, j] = coef[:, j] @ d
         return out
 
     def describe(self) -> str:

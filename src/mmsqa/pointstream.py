@@ -1,22 +1,31 @@
 """Stream a mission's points: read in chunks, align times, move to the local frame, invert the
-georeferencing back to scanner-frame vectors with the nominal calibration."""
+georeferencing back to scanner-frame vectors with the nominal calibration.
+
+The per-point work runs in blocks of ``BLOCK`` points (small enough to stay in the processor's
+caches) on a pool of threads: numpy releases the GIL in its array loops, so blocks run in
+parallel on all cores.
+"""
 
 from __future__ import annotations
 
+import os
 from collections.abc import Iterator
-from dataclasses import dataclass
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import laspy
 import numpy as np
 from numpy.typing import NDArray
 
-from .georeference import inverse_georeference
+from .georeference import SensorCalibration
 from .io.las import DEFAULT_CHUNK, LasSource, xyz_of
 from .mission import Mission
-from .trajectory import Pose
+from .trajectory import LocalTrajectory, Pose
 
-__all__ = ["PointBatch", "stream_points"]
+__all__ = ["PointBatch", "stream_points", "BLOCK"]
+
+BLOCK = 65536
 
 
 @dataclass(frozen=True)
@@ -28,23 +37,64 @@ class PointBatch:
     points: laspy.ScaleAwarePointRecord  #: the chunk as read (every dimension)
     time: NDArray[np.float64]  #: (N,) trajectory seconds
     local: NDArray[np.float64]  #: (N, 3) [m], local ENU
-    pose: Pose  #: vehicle poses at the point times
     scanner: NDArray[np.float64]  #: (N, 3) [m], scanner-frame vectors (nominal calibration)
+    trajectory: LocalTrajectory = field(repr=False)
+
+    def pose(self, index: NDArray[np.int64] | slice = slice(None)) -> Pose:
+        """Vehicle poses at the times of the points ``index`` (all by default), on demand."""
+        return self.trajectory.pose_at(self.time[index], self.path)
+
+
+def _scanner_vectors(
+    traj: LocalTrajectory, calib: SensorCalibration, t: NDArray, local: NDArray, out: NDArray
+) -> None:
+    """``out = B^T (R(t)^T (x - p(t)) - a)``: equation (1) inverted, nominal calibration."""
+    v = traj.to_body(t, local, check=False)
+    v -= calib.lever_arm
+    b = calib.matrix
+    for k in range(3):  # v @ B without BLAS threads for a 3 x 3 product
+        out[:, k] = v[:, 0] * b[0, k] + v[:, 1] * b[1, k] + v[:, 2] * b[2, k]
 
 
 def stream_points(
-    mission: Mission, sensor: str, path: Path, chunk_size: int = DEFAULT_CHUNK
+    mission: Mission,
+    sensor: str,
+    path: Path,
+    chunk_size: int = DEFAULT_CHUNK,
+    workers: int | None = None,
 ) -> Iterator[PointBatch]:
-    """Yield :class:`PointBatch` chunks of one file; never holds more than one chunk."""
+    """Yield :class:`PointBatch` chunks of one file; never holds more than one chunk.
+
+    ``workers``: threads for the per-point work and LAZ decompression (all cores by default; 1 in
+    worker processes that each stream their own files).
+    """
     calib = mission.calibration[sensor]
     traj = mission.local_trajectory
-    with LasSource.open(path) as src:
+    workers = workers or os.cpu_count() or 1
+    with LasSource.open(path, threads=workers > 1) as src, ThreadPoolExecutor(workers) as pool:
         src.require_gps_time()
-        crs = mission.point_crs
         for points in src.chunks(chunk_size):
             t = mission.point_times(src, np.asarray(points.gps_time))
+            traj.check_times(t, path)
             xyz = xyz_of(points)
-            local = mission.frame.from_ecef(crs.to_ecef(xyz[:, 0], xyz[:, 1], xyz[:, 2]))
-            pose = traj.pose_at(t, path)
-            r = inverse_georeference(local, pose, calib)
-            yield PointBatch(sensor, path, points, t, local, pose, r)
+            local = np.empty_like(xyz)
+            scanner = np.empty_like(xyz)
+            jobs = [
+                pool.submit(
+                    _block, mission, traj, calib, t[a:b], xyz[a:b], local[a:b], scanner[a:b]
+                )
+                for a, b in _blocks(len(t))
+            ]
+            for job in jobs:
+                job.result()
+            yield PointBatch(sensor, path, points, t, local, scanner, traj)
+
+
+def _blocks(n: int) -> list[tuple[int, int]]:
+    return [(a, min(a + BLOCK, n)) for a in range(0, n, BLOCK)]
+
+
+def _block(mission, traj, calib, t, xyz, local, scanner) -> None:  # noqa: ANN001
+    """One block: CRS -> local frame, then back to scanner-frame vectors (results in place)."""
+    local[:] = mission.point_crs.to_local(mission.frame, xyz[:, 0], xyz[:, 1], xyz[:, 2])
+    _scanner_vectors(traj, calib, t, local, scanner)

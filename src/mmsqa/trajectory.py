@@ -22,7 +22,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .errors import InputError, TimeRangeError
 from .frames import LocalFrame, ecef_to_geodetic, geodetic_to_ecef
-from .rotation import euler_zyx, euler_zyx_from_matrix, matrix_to_rotvec, rotvec_to_matrix
+from .rotation import euler_zyx, euler_zyx_from_matrix, matrix_to_rotvec
 
 __all__ = ["Trajectory", "TrajectoryAccuracy", "LocalTrajectory", "Pose"]
 
@@ -175,8 +175,9 @@ class LocalTrajectory:
     """The trajectory in the local frame, ready for interpolation.
 
     Position is interpolated linearly (at 200 Hz and road dynamics the error is a few micrometres);
-    attitude by spherical linear interpolation of rotations, computed as
-    ``R(t) = R_i exp(f log(R_i^T R_{i+1}))`` with the per-interval rotation vectors cached.
+    attitude by spherical linear interpolation of rotations,
+    ``R(t) = R_i exp(f log(R_i^T R_{i+1}))``, evaluated with unit quaternions and the per-interval
+    rotation vectors cached.
     """
 
     time: NDArray[np.float64]  #: (N,) [s]
@@ -185,9 +186,16 @@ class LocalTrajectory:
     source: Path | None = field(default=None, compare=False)
 
     def __post_init__(self) -> None:
+        from scipy.spatial.transform import Rotation
+
         _check_time(self.time, self.source, "trajectory")
         steps = np.swapaxes(self.rotation[:-1], -1, -2) @ self.rotation[1:]
-        object.__setattr__(self, "_increments", matrix_to_rotvec(steps))
+        increments = matrix_to_rotvec(steps)
+        object.__setattr__(self, "_increments", increments)
+        object.__setattr__(self, "_angles", np.linalg.norm(increments, axis=1))
+        # unit quaternions (x, y, z, w) of the samples, for interpolation without matrices
+        object.__setattr__(self, "_quat", Rotation.from_matrix(self.rotation[:-1]).as_quat())
+        object.__setattr__(self, "_dpos", np.diff(self.position, axis=0))
 
     @property
     def span(self) -> tuple[float, float]:
@@ -209,13 +217,87 @@ class LocalTrajectory:
                 "cloud's GPS time is of another week, set [time] gps_week",
             )
 
+    def _locate(self, t: NDArray[np.float64]) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+        """Interval index i and fraction f in [0, 1] of each time."""
+        i = np.clip(np.searchsorted(self.time, t, side="right") - 1, 0, self.time.size - 2)
+        t0 = self.time[i]
+        return i, (t - t0) / (self.time[i + 1] - t0)
+
     def pose_at(self, t: ArrayLike, what: str | Path = "points") -> Pose:
         """Interpolated poses at times ``t`` (M,) [s]; every ``t`` must lie inside the trajectory."""
         t = np.asarray(t, dtype=np.float64)
         self.check_times(t, what)
-        i = np.clip(np.searchsorted(self.time, t, side="right") - 1, 0, self.time.size - 2)
-        t0 = self.time[i]
-        f = (t - t0) / (self.time[i + 1] - t0)
-        p = self.position[i] + f[:, None] * (self.position[i + 1] - self.position[i])
-        step = rotvec_to_matrix(f[:, None] * self._increments[i])  # type: ignore[attr-defined]
-        return Pose(p, self.rotation[i] @ step)
+        i, f = self._locate(t)
+        p = self.position[i] + f[:, None] * self._dpos[i]  # type: ignore[attr-defined]
+        return Pose(p, self._slerp(i, f))
+
+    def to_body(
+        self, t: ArrayLike, x: ArrayLike, what: str | Path = "points", check: bool = True
+    ) -> NDArray[np.float64]:
+        """``R(t)^T (x - p(t))``: local points (M, 3) as body-frame vectors at their times.
+
+        The same interpolation as :meth:`pose_at`, applied to the vectors without forming the
+        rotation matrices (the hot path of reading: about half the work).
+        """
+        t = np.asarray(t, dtype=np.float64)
+        if check:
+            self.check_times(t, what)
+        i, f = self._locate(t)
+        d = np.asarray(x, dtype=np.float64) - self.position[i] - f[:, None] * self._dpos[i]  # type: ignore[attr-defined]
+        r = self.rotation[i]
+        u0 = r[:, 0, 0] * d[:, 0] + r[:, 1, 0] * d[:, 1] + r[:, 2, 0] * d[:, 2]
+        u1 = r[:, 0, 1] * d[:, 0] + r[:, 1, 1] * d[:, 1] + r[:, 2, 1] * d[:, 2]
+        u2 = r[:, 0, 2] * d[:, 0] + r[:, 1, 2] * d[:, 1] + r[:, 2, 2] * d[:, 2]
+        # exp(f K)^T u = u - a (w x u) + b w x (w x u), Rodrigues with a, b of the angle f |w|
+        w = self._increments[i]  # type: ignore[attr-defined]
+        theta = self._angles[i]  # type: ignore[attr-defined]
+        phi = f * theta
+        tiny = theta < 1e-6
+        safe = np.where(tiny, 1.0, theta)
+        a = np.where(tiny, f, np.sin(phi) / safe)
+        b = np.where(tiny, 0.5 * f * f, (1.0 - np.cos(phi)) / (safe * safe))
+        w0, w1, w2 = w[:, 0], w[:, 1], w[:, 2]
+        c0, c1, c2 = w1 * u2 - w2 * u1, w2 * u0 - w0 * u2, w0 * u1 - w1 * u0
+        e0, e1, e2 = w1 * c2 - w2 * c1, w2 * c0 - w0 * c2, w0 * c1 - w1 * c0
+        out = np.empty((t.size, 3))
+        out[:, 0] = u0 - a * c0 + b * e0
+        out[:, 1] = u1 - a * c1 + b * e1
+        out[:, 2] = u2 - a * c2 + b * e2
+        return out
+
+    def _slerp(self, i: NDArray[np.int64], f: NDArray[np.float64]) -> NDArray[np.float64]:
+        """R_i exp(f w_i) as matrices (M, 3, 3), through quaternions: q = q_i (x) dq."""
+        theta = self._angles[i]  # type: ignore[attr-defined]
+        w_i = self._increments[i]  # type: ignore[attr-defined]
+        half = 0.5 * f * theta
+        tiny = theta < 1e-9
+        scale = np.where(tiny, 0.5 * f, np.sin(half) / np.where(tiny, 1.0, theta))
+        dw, dx, dy, dz = np.cos(half), scale * w_i[:, 0], scale * w_i[:, 1], scale * w_i[:, 2]
+        q = self._quat[i]  # type: ignore[attr-defined]
+        ax, ay, az, aw = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+        w = aw * dw - ax * dx - ay * dy - az * dz
+        x = aw * dx + ax * dw + ay * dz - az * dy
+        y = aw * dy - ax * dz + ay * dw + az * dx
+        z = aw * dz + ax * dy - ay * dx + az * dw
+        out = np.empty((i.size, 3, 3))
+        xx, yy, zz, xy, xz, yz, wx, wy, wz = (
+            x * x,
+            y * y,
+            z * z,
+            x * y,
+            x * z,
+            y * z,
+            w * x,
+            w * y,
+            w * z,
+        )
+        out[:, 0, 0] = 1.0 - 2.0 * (yy + zz)
+        out[:, 0, 1] = 2.0 * (xy - wz)
+        out[:, 0, 2] = 2.0 * (xz + wy)
+        out[:, 1, 0] = 2.0 * (xy + wz)
+        out[:, 1, 1] = 1.0 - 2.0 * (xx + zz)
+        out[:, 1, 2] = 2.0 * (yz - wx)
+        out[:, 2, 0] = 2.0 * (xz - wy)
+        out[:, 2, 1] = 2.0 * (yz + wx)
+        out[:, 2, 2] = 1.0 - 2.0 * (xx + yy)
+        return out

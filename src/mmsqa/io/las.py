@@ -135,9 +135,10 @@ class LasSource:
     _reader: laspy.LasReader
 
     @classmethod
-    def open(cls, path: str | Path, only: tuple[str, ...] = ()) -> LasSource:
+    def open(cls, path: str | Path, only: tuple[str, ...] = (), threads: bool = True) -> LasSource:
         """Open ``path``; ``only`` names LAZ layers to decompress (e.g. ``("gps_time",)``), which
-        makes reading a few dimensions of a LAS 1.4 LAZ file much faster. Others read as zero."""
+        makes reading a few dimensions of a LAS 1.4 LAZ file much faster. Others read as zero.
+        ``threads``: decompress LAZ on all cores (off inside worker processes)."""
         path = Path(path)
         if not path.is_file():
             raise InputError(
@@ -149,9 +150,8 @@ class LasSource:
                 selection = laspy.DecompressionSelection.XY_RETURNS_CHANNEL
                 for name in only:
                     selection |= laspy.DecompressionSelection[name.upper()]
-            reader = laspy.open(
-                path, laz_backend=laspy.LazBackend.LazrsParallel, decompression_selection=selection
-            )
+            backend = laspy.LazBackend.LazrsParallel if threads else laspy.LazBackend.Lazrs
+            reader = laspy.open(path, laz_backend=backend, decompression_selection=selection)
         except READ_ERRORS as exc:
             raise InputError(
                 path,

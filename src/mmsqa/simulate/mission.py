@@ -41,6 +41,7 @@ from ..io.las import LasSink
 from ..io.sbet import write_sbet
 from ..io.smrmsg import write_smrmsg
 from ..progress import progress
+from ..provenance import provenance
 from ..trajectory import ARCMIN, LocalTrajectory, Pose, Trajectory, TrajectoryAccuracy
 from .corridor import build_corridor
 from .motion import drive
@@ -311,6 +312,7 @@ def simulate(
             for e in errs.episodes
         ],
         "calibration_errors": {"comment": "nominal - true", **calib_errors},
+        "provenance": provenance(),
         "control_surfaces": dict(zip(control_truth.ids, map(int, control_surfaces), strict=True)),
     }
     atomic_write_text(truth / "truth.toml", tomli_w.dumps(summary))

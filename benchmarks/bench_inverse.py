@@ -1,0 +1,143 @@
+"""Benchmark: read a mission, align times, invert the georeferencing of every point.
+
+Prints points per second for plain laspy LAZ reading of the same files (the floor; lazrs
+decompresses on all cores) and for the mmsqa stream (read + time conversion + CRS to the local
+frame + trajectory interpolation + inverse georeferencing), in one process and with one process per
+core over the files, the ratios, and the peak memory of each, measured in separate processes.
+
+    python benchmarks/bench_inverse.py [--mission FOLDER] [--chunk N]
+
+Without --mission, the city preset is simulated once into benchmarks/data/city.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import resource
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+
+
+def _plain(mission: Path, chunk: int) -> dict:
+    import laspy
+
+    from mmsqa.mission import load_mission
+
+    m = load_mission(mission)
+    n = 0
+    t0 = time.perf_counter()
+    for _, path in m.all_files():
+        with laspy.open(path, laz_backend=laspy.LazBackend.LazrsParallel) as reader:
+            for pts in reader.chunk_iterator(chunk):
+                # touch what the stream needs: scaled coordinates and time
+                _ = pts.x, pts.y, pts.z, pts.gps_time
+                n += len(pts)
+    return {"points": n, "seconds": time.perf_counter() - t0}
+
+
+def _mmsqa(mission: Path, chunk: int) -> dict:
+    from mmsqa.mission import load_mission
+    from mmsqa.pointstream import stream_points
+
+    m = load_mission(mission)
+    _ = m.local_trajectory  # built once per mission, as in every stage
+    n = 0
+    t0 = time.perf_counter()
+    for sensor, path in m.all_files():
+        for batch in stream_points(m, sensor, path, chunk):
+            n += len(batch.scanner)
+    return {"points": n, "seconds": time.perf_counter() - t0}
+
+
+def _one_file(job: tuple[str, str, str, int]) -> int:
+    from mmsqa.mission import load_mission
+    from mmsqa.pointstream import stream_points
+
+    mission, sensor, path, chunk = job
+    m = load_mission(mission)
+    return sum(len(b.scanner) for b in stream_points(m, sensor, Path(path), chunk, workers=1))
+
+
+def _mmsqa_parallel(mission: Path, chunk: int) -> dict:
+    from mmsqa.mission import load_mission
+    from mmsqa.parallel import default_workers, map_processes
+
+    m = load_mission(mission)
+    jobs = [(str(mission), s, str(p), chunk) for s, p in m.all_files()]
+    t0 = time.perf_counter()
+    n = sum(map_processes(_one_file, jobs))
+    seconds = time.perf_counter() - t0
+    child = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+    return {"points": n, "seconds": seconds, "workers": default_workers(), "peak_worker_mb": child}
+
+
+def _phase(name: str, mission: Path, chunk: int) -> dict:
+    """Run one phase in a fresh process so that its peak memory is its own."""
+    out = subprocess.run(
+        [
+            sys.executable,
+            __file__,
+            "--phase",
+            name,
+            "--mission",
+            str(mission),
+            "--chunk",
+            str(chunk),
+        ],
+        check=True,
+        capture_output=True,
+        text=True,
+    )
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    ap.add_argument("--mission", type=Path, default=HERE / "data" / "city")
+    ap.add_argument("--chunk", type=int, default=1_000_000)
+    ap.add_argument("--phase", choices=["plain", "mmsqa", "parallel"], help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    if args.phase:
+        run = {"plain": _plain, "mmsqa": _mmsqa, "parallel": _mmsqa_parallel}[args.phase]
+        result = run(args.mission, args.chunk)
+        result["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+        print(json.dumps(result))
+        return
+    if not (args.mission / "project.toml").exists():
+        from mmsqa.simulate.mission import simulate
+
+        print(f"simulating the city mission into {args.mission} (once) ...", flush=True)
+        simulate(args.mission, seed=1, preset_name="city")
+    plain = _phase("plain", args.mission, args.chunk)
+    ours = _phase("mmsqa", args.mission, args.chunk)
+    par = _phase("parallel", args.mission, args.chunk)
+    rate_plain = plain["points"] / plain["seconds"]
+    rate_ours = ours["points"] / ours["seconds"]
+    print(f"mission            {args.mission}")
+    print(f"points             {ours['points']:,}")
+    print(
+        f"plain laspy read   {rate_plain / 1e6:8.2f} M points/s   {plain['seconds']:7.1f} s   "
+        f"peak {plain['peak_rss_mb']:7.0f} MB"
+    )
+    print(
+        f"mmsqa read+inverse {rate_ours / 1e6:8.2f} M points/s   {ours['seconds']:7.1f} s   "
+        f"peak {ours['peak_rss_mb']:7.0f} MB"
+    )
+    rate_par = par["points"] / par["seconds"]
+    print(
+        f"mmsqa, {par['workers']} processes  {rate_par / 1e6:8.2f} M points/s   {par['seconds']:7.1f} s   "
+        f"peak {par['peak_worker_mb']:7.0f} MB per process"
+    )
+    print(f"ratio              {rate_ours / rate_plain:8.2f} of plain reading speed (one process)")
+    print(f"ratio              {rate_par / rate_plain:8.2f} of plain reading speed (all cores)")
+
+
+if __name__ == "__main__":
+    main()

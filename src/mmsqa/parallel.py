@@ -1,0 +1,50 @@
+"""Local parallel execution over independent pieces (files, tiles): the embedded default executor.
+
+Work is spread over processes, not threads: the LAZ codec holds the GIL while it decompresses, so
+only processes use all cores for a stream of LAZ files.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+from collections.abc import Callable, Iterable
+from concurrent.futures import ProcessPoolExecutor
+from typing import TypeVar
+
+__all__ = ["map_processes", "default_workers"]
+
+_ONE_THREAD = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+T = TypeVar("T")
+R = TypeVar("R")
+
+
+def default_workers() -> int:
+    """All cores this process may use."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+def map_processes(fn: Callable[[T], R], items: Iterable[T], workers: int | None = None) -> list[R]:
+    """``[fn(item) for item in items]`` on ``workers`` processes (all cores by default), in order.
+
+    ``fn`` must be a module-level function; with one worker, or one item, it runs in this process.
+    """
+    items = list(items)
+    workers = min(workers or default_workers(), len(items)) if items else 1
+    if workers <= 1:
+        return [fn(item) for item in items]
+    ctx = multiprocessing.get_context("spawn")  # safe with the threads of laspy/lazrs and BLAS
+    saved = {k: os.environ.get(k) for k in _ONE_THREAD}
+    os.environ.update(_ONE_THREAD)  # one process per core: no thread pools inside them
+    try:
+        with ProcessPoolExecutor(workers, mp_context=ctx) as pool:
+            return list(pool.map(fn, items))
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
