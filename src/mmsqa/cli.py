@@ -18,6 +18,7 @@ EPILOG = """\
 Typical use:
   mmsqa simulate mission --seed 1 --preset small   simulate a mission with known truth
   mmsqa info mission                               check what a mission holds
+  mmsqa segment mission                            segment the trajectory by position accuracy
 
 A mission is a folder with project.toml (or the path of a project file): it names the LAS/LAZ
 files per sensor, the trajectory (SBET or ASCII) with its accuracy file, the mounting
@@ -49,6 +50,31 @@ def _cmd_info(args: argparse.Namespace) -> int:
     else:
         print(format_info(info))
     return 1 if any("problem" in f for f in info["files"]) else 0
+
+
+def _cmd_segment(args: argparse.Namespace) -> int:
+    from .mission import load_mission
+    from .pipeline import segment_stage
+
+    stage = segment_stage(load_mission(args.mission), args.out, args.segments)
+    seg = stage.segmentation
+    flagged = [r for r in stage.rows if r["flag"]]
+    print(
+        f"{len(seg.intervals)} laser-on interval(s), {len(seg.segments)} segment(s) -> {stage.folder}"
+    )
+    print(f"{'seg':>4} {'int':>4} {'start [s]':>12} {'end [s]':>12} {'dur [s]':>8} {'RMS mean':>9} "
+          f"{'RMS max':>8} {'ctrl':>5}  flag")  # fmt: skip
+    for r in stage.rows:
+        print(f"{r['segment']:4d} {r['interval']:4d} {r['start']:12.3f} {r['end']:12.3f} {r['duration']:8.1f} "
+              f"{r.get('rms_mean', float('nan')):9.3f} {r.get('rms_max', float('nan')):8.3f} "
+              f"{r['control']:5d}  {r['flag']}")  # fmt: skip
+    if flagged:
+        print(f"warning: {len(flagged)} segment(s) without control: their corrections rest on tie planes "
+              "and continuity alone")  # fmt: skip
+    print(
+        f"edit {stage.folder / 'segments.csv'} and run again with --segments to change the segments"
+    )
+    return 0
 
 
 def _cmd_versions(args: argparse.Namespace) -> int:
@@ -99,6 +125,18 @@ def build_parser() -> argparse.ArgumentParser:
     i.add_argument("mission", type=Path, help="project file, or folder with project.toml")
     i.add_argument("--json", action="store_true", help="print JSON instead of a table")
     i.set_defaults(func=_cmd_info)
+
+    g = sub.add_parser("segment", help="segment the trajectory by position accuracy",
+                       description="Find the laser-on intervals, split them where the total position "
+                       "RMS jumps, and write the segments (an editable CSV), their table and a figure.")  # fmt: skip
+    g.add_argument("mission", type=Path, help="project file, or folder with project.toml")
+    g.add_argument(
+        "--segments", type=Path, help="an edited segments CSV to use instead of the automatic split"
+    )
+    g.add_argument(
+        "--out", type=Path, help="output folder (default: the project's output folder/segments)"
+    )
+    g.set_defaults(func=_cmd_segment)
 
     v = sub.add_parser("versions", help="print the versions of mmsqa and its libraries")
     v.set_defaults(func=_cmd_versions)

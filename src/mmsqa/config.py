@@ -24,6 +24,7 @@ __all__ = [
     "TrajectoryInput",
     "ProjectSection",
     "TimeSection",
+    "SegmentConfig",
     "ProjectConfig",
     "load_project",
     "from_mapping",
@@ -124,6 +125,29 @@ class TimeSection:
 
 
 @dataclass(frozen=True)
+class SegmentConfig:
+    """Trajectory segmentation by position accuracy (section 3.2 of the paper)."""
+
+    laser_gap: float = _doc(
+        "a gap in the point times longer than this ends a laser-on interval [s]", default=2.0
+    )
+    rms_jump: float = _doc(
+        "split where the total position RMS changes by more than this from the segment's start [m]",
+        default=0.03,
+    )
+    rms_jump_relative: float = _doc(
+        "... and by more than this fraction of the segment's starting RMS [-]", default=0.5
+    )
+    min_duration: float = _doc("shortest segment [s]", default=3.0)
+    max_duration: float = _doc("longest segment; longer ones are split evenly [s]", default=60.0)
+    control_radius: float = _doc(
+        "control counts as available while the vehicle is within this distance of it [m]",
+        default=30.0,
+    )
+    min_ties: int = _doc("segments with no control and fewer tie planes are flagged", default=10)
+
+
+@dataclass(frozen=True)
 class FileRef:
     """A file reference."""
 
@@ -140,6 +164,7 @@ class ProjectConfig:
     calibration: FileRef = _doc("mounting calibration file (TOML)", default_factory=FileRef)
     control: FileRef = _doc("control CSV (id, x, y, z, kind, role)", default_factory=FileRef)
     time: TimeSection = _doc("time bases", default_factory=TimeSection)
+    segment: SegmentConfig = _doc("trajectory segmentation", default_factory=SegmentConfig)
 
 
 # --- strict loading ---------------------------------------------------------------------------
@@ -258,5 +283,16 @@ def load_project(path: str | Path) -> ProjectConfig:
     if len(set(names)) != len(names):
         raise ConfigError(
             path, f"sensor names repeat: {names}", "Give each [[sensors]] its own name"
+        )
+    seg = cfg.segment
+    for key in ("laser_gap", "rms_jump", "min_duration", "max_duration", "control_radius"):
+        if getattr(seg, key) <= 0:
+            raise ConfigError(path, f"segment.{key} must be positive, not {getattr(seg, key)}")
+    if seg.max_duration < 2 * seg.min_duration:
+        raise ConfigError(
+            path,
+            f"segment.max_duration ({seg.max_duration} s) must be at least twice "
+            f"segment.min_duration ({seg.min_duration} s)",
+            "so that a long segment can be split into parts no shorter than the minimum",
         )
     return cfg

@@ -1,0 +1,114 @@
+"""Figures (matplotlib, Agg backend), written atomically as PNG."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ..io.atomic import atomic_path
+from ..segmentation import Segmentation
+from ..trajectory import TrajectoryAccuracy
+
+__all__ = ["plot_segmentation", "INTERVALS_PER_FIGURE"]
+
+INTERVALS_PER_FIGURE = 8
+
+
+def _runs(t: np.ndarray, step: float) -> list[tuple[float, float]]:
+    """Runs of sorted times with gaps of at most 1.5 ``step``: (start, length) for broken_barh."""
+    if t.size == 0:
+        return []
+    breaks = np.flatnonzero(np.diff(t) > 1.5 * step)
+    starts = np.concatenate([[t[0]], t[breaks + 1]])
+    ends = np.concatenate([t[breaks], [t[-1]]])
+    return [(float(a), float(max(b - a, step))) for a, b in zip(starts, ends, strict=True)]
+
+
+def plot_segmentation(
+    seg: Segmentation,
+    accuracy: TrajectoryAccuracy | None,
+    rows: list[dict],
+    path: str | Path,
+    title: str = "",
+) -> list[Path]:
+    """The paper's Figures 2 and 3: total position RMS over each laser-on interval, the segment
+    boundaries, and a strip where control is available. One PNG per ``INTERVALS_PER_FIGURE``
+    intervals (``path``, or ``path`` with -2, -3, ... for further pages). Returns the files."""
+    import matplotlib.pyplot as plt
+
+    path = Path(path)
+    n = len(seg.intervals)
+    written = []
+    for p, first in enumerate(range(0, n, INTERVALS_PER_FIGURE), start=1):
+        page = range(first, min(first + INTERVALS_PER_FIGURE, n))
+        fig = segmentation_figure(seg, accuracy, rows, page, title)
+        target = path if p == 1 else path.with_name(f"{path.stem}-{p}{path.suffix}")
+        with atomic_path(target) as tmp:
+            fig.savefig(tmp, format="png", dpi=110)
+        plt.close(fig)
+        written.append(target)
+    return written
+
+
+def segmentation_figure(
+    seg: Segmentation,
+    accuracy: TrajectoryAccuracy | None,
+    rows: list[dict],
+    page: range,
+    title: str = "",
+):  # noqa: ANN201 (a matplotlib Figure)
+    """The figure for the laser-on intervals of ``page`` (0-based indices), not yet saved."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    page = list(page)
+    fig, axes = plt.subplots(len(page), 1, figsize=(12, 2.4 * len(page) + 0.8), squeeze=False)
+    for ax, k in zip(axes[:, 0], page, strict=True):
+        a, b = seg.intervals[k]
+        top = 0.05
+        if accuracy is not None:
+            inner = accuracy.time[(accuracy.time > a) & (accuracy.time < b)]
+            t = np.concatenate([[a], inner, [b]])
+            rms = np.interp(t, accuracy.time, accuracy.total_position_rms)
+            ax.plot(t - a, rms, color="black", lw=1.2)
+            top = max(top, float(rms.max()) * 1.15)
+        mine = [(i, s) for i, s in enumerate(seg.segments) if s.interval == k + 1]
+        for j, (i, s) in enumerate(mine):
+            flagged = bool(rows[i].get("flag"))
+            colour = "#f4cccc" if flagged else ("#dde8f5" if j % 2 == 0 else "#eef3fa")
+            ax.axvspan(s.start - a, s.end - a, color=colour, lw=0, zorder=0)
+            label_colour = "firebrick" if flagged else "dimgray"
+            mid = 0.5 * (s.start + s.end) - a
+            ax.text(
+                mid, top * 0.93, str(i + 1), ha="center", va="top", fontsize=8, color=label_colour
+            )
+            if j:
+                ax.axvline(s.start - a, color="tab:red", lw=1.0, ls="--")
+        ctrl = seg.control_available
+        ctrl = ctrl[(ctrl >= a) & (ctrl <= b)]
+        strip = (-0.12 * top, 0.07 * top)
+        ax.broken_barh([(s - a, w) for s, w in _runs(ctrl, 0.1)], strip, color="tab:blue")
+        ax.set_ylim(-0.14 * top, top)
+        ax.set_xlim(0, b - a)
+        ax.set_ylabel("RMS [m]")
+        ax.set_title(f"laser-on interval {k + 1}: {a:.1f} to {b:.1f} s (GPS seconds of week)",
+                     fontsize=10, loc="left")  # fmt: skip
+        ax.grid(alpha=0.3)
+    axes[-1, 0].set_xlabel("time since interval start [s]")
+    handles = [
+        Line2D([], [], color="black", label="total position RMS"),
+        Line2D([], [], color="tab:red", ls="--", label="segment boundary"),
+        Patch(color="tab:blue", label="control available"),
+        Patch(color="#f4cccc", label="segment without control"),
+    ]
+    fig.legend(handles=handles, loc="upper right", ncol=4, fontsize=8, frameon=False)
+    fig.suptitle(
+        title or "Trajectory segmentation by position accuracy", x=0.01, ha="left", fontsize=11
+    )
+    fig.tight_layout(rect=(0, 0, 1, 0.97))
+    return fig
