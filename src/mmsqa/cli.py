@@ -77,6 +77,29 @@ def _cmd_segment(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_planes(args: argparse.Namespace) -> int:
+    from .io.segments import read_segments
+    from .mission import load_mission
+    from .pipeline import planes_stage
+    from .segmentation import laser_on_intervals
+
+    mission = load_mission(args.mission)
+    seg = None
+    if args.segments:
+        cfg = mission.config.segment
+        seg = read_segments(
+            args.segments, laser_on_intervals(mission, cfg.laser_gap), cfg.min_duration
+        )
+    stage = planes_stage(mission, args.out, seg)
+    seen = sum(o.seen for o in stage.control)
+    print(f"{stage.patches} planar patches, {stage.candidates} tie planes found, {len(stage.ties)} selected, "
+          f"{stage.ambiguous} ambiguous groups dropped -> {stage.folder}")  # fmt: skip
+    print(f"control: {seen} sightings in {len(stage.control)} file neighbourhoods")
+    if stage.unseen:
+        print(f"warning: control not seen well by any pass: {', '.join(stage.unseen)}")
+    return 0
+
+
 def _cmd_versions(args: argparse.Namespace) -> int:
     for k, v in versions().items():
         print(f"{k:12} {v}")
@@ -137,6 +160,19 @@ def build_parser() -> argparse.ArgumentParser:
         "--out", type=Path, help="output folder (default: the project's output folder/segments)"
     )
     g.set_defaults(func=_cmd_segment)
+
+    q = sub.add_parser("planes", help="extract, match and select tie planes; locate control",
+                       description="Extract planar patches per sensor and pass, match them across "
+                       "passes and sensors into tie planes, select them, and find the control in the "
+                       "lidar data.")  # fmt: skip
+    q.add_argument("mission", type=Path, help="project file, or folder with project.toml")
+    q.add_argument(
+        "--segments", type=Path, help="segments CSV (default: the automatic segmentation)"
+    )
+    q.add_argument(
+        "--out", type=Path, help="output folder (default: the project's output folder/planes)"
+    )
+    q.set_defaults(func=_cmd_planes)
 
     v = sub.add_parser("versions", help="print the versions of mmsqa and its libraries")
     v.set_defaults(func=_cmd_versions)

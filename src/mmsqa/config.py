@@ -25,6 +25,7 @@ __all__ = [
     "ProjectSection",
     "TimeSection",
     "SegmentConfig",
+    "PlanesConfig",
     "ProjectConfig",
     "load_project",
     "from_mapping",
@@ -148,6 +149,58 @@ class SegmentConfig:
 
 
 @dataclass(frozen=True)
+class PlanesConfig:
+    """Tie planes and control in the lidar data (section 3.1 of the paper)."""
+
+    tile_size: float = _doc("planes are extracted tile by tile, tiles this wide [m]", default=40.0)
+    tile_idle: float = _doc(
+        "a tile is processed once no point fell in it for this long [s]", default=8.0
+    )
+    cell_size: float = _doc("cells in which local planarity is tested [m]", default=0.8)
+    min_cell_points: int = _doc("fewest points in a cell that is tested", default=6)
+    cell_thickness: float = _doc(
+        "a planar cell's points lie within this RMS of its plane [m]", default=0.012
+    )
+    max_angle: float = _doc(
+        "a cell joins a region if its normal is within this angle [deg]", default=2.0
+    )
+    region_distance: float = _doc(
+        "... and its centroid within this distance of the region's plane [m]", default=0.02
+    )
+    min_cells: int = _doc("fewest cells in a patch", default=4)
+    min_points: int = _doc("fewest points in a patch", default=40)
+    max_thickness: float = _doc("largest RMS of a patch's points from its plane [m]", default=0.015)
+    samples_per_patch: int = _doc(
+        "points per patch kept for the adjustment, spread over time", default=48
+    )
+    match_angle: float = _doc(
+        "patches of one surface in two passes differ in normal by less than this [deg]", default=2.0
+    )
+    match_distance: float = _doc(
+        "... and in offset by less than this (the trajectory error before adjustment) [m]",
+        default=0.4,
+    )
+    match_overlap: float = _doc(
+        "... and overlap in their plane by at least this many m^2", default=1.0
+    )
+    min_area: float = _doc("smallest tie plane, per patch [m^2]", default=2.0)
+    max_tie_planes: int = _doc("cap on the number of tie planes selected", default=5000)
+    per_segment_class: int = _doc(
+        "tie planes wanted per segment and orientation class before the rest is filled by quality",
+        default=4,
+    )
+    control_radius: float = _doc(
+        "lidar points within this distance of a control point form its plane [m]", default=1.0
+    )
+    target_radius: float = _doc(
+        "lidar points within this distance of a target are searched for it [m]", default=0.6
+    )
+    control_min_points: int = _doc(
+        "fewest lidar points around a control point for it to count as seen", default=15
+    )
+
+
+@dataclass(frozen=True)
 class FileRef:
     """A file reference."""
 
@@ -165,6 +218,9 @@ class ProjectConfig:
     control: FileRef = _doc("control CSV (id, x, y, z, kind, role)", default_factory=FileRef)
     time: TimeSection = _doc("time bases", default_factory=TimeSection)
     segment: SegmentConfig = _doc("trajectory segmentation", default_factory=SegmentConfig)
+    planes: PlanesConfig = _doc(
+        "tie planes and control in the lidar data", default_factory=PlanesConfig
+    )
 
 
 # --- strict loading ---------------------------------------------------------------------------

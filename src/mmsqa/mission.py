@@ -82,6 +82,13 @@ class Mission:
             log.info("GPS week %d found from the point times of %s", week, source.path.name)
         return t
 
+    def control_local(self) -> NDArray[np.float64]:
+        """(N, 3) control coordinates in the local frame [m] (empty without control)."""
+        if self.control is None or len(self.control) == 0:
+            return np.zeros((0, 3))
+        xyz = self.control.xyz
+        return self.point_crs.to_local(self.frame, xyz[:, 0], xyz[:, 1], xyz[:, 2])
+
     def all_files(self) -> list[tuple[str, Path]]:
         return [(s, p) for s, paths in self.files.items() for p in paths]
 

@@ -36,7 +36,10 @@ def map_processes(fn: Callable[[T], R], items: Iterable[T], workers: int | None 
     workers = min(workers or default_workers(), len(items)) if items else 1
     if workers <= 1:
         return [fn(item) for item in items]
-    ctx = multiprocessing.get_context("spawn")  # safe with the threads of laspy/lazrs and BLAS
+    # fork where there is one: it needs no `if __name__ == "__main__"` guard in the caller's
+    # script, and the workers start no thread pools of their own (LAZ decompression single-threaded)
+    methods = multiprocessing.get_all_start_methods()
+    ctx = multiprocessing.get_context("fork" if "fork" in methods else "spawn")
     saved = {k: os.environ.get(k) for k in _ONE_THREAD}
     os.environ.update(_ONE_THREAD)  # one process per core: no thread pools inside them
     try:

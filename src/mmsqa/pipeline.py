@@ -9,6 +9,8 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 from .io.segments import read_segments, write_segments
 from .mission import Mission
 from .provenance import write_record
@@ -23,7 +25,7 @@ from .segmentation import (
     segment_mission,
 )
 
-__all__ = ["SegmentStage", "segment_stage", "output_folder"]
+__all__ = ["SegmentStage", "segment_stage", "PlanesStage", "planes_stage", "output_folder"]
 
 log = logging.getLogger(__name__)
 
@@ -70,3 +72,56 @@ def segment_stage(
                  edited=str(edited) if edited else "", intervals=len(seg.intervals),
                  segments=len(seg.segments))  # fmt: skip
     return SegmentStage(seg, rows, folder, figures)
+
+
+@dataclass(frozen=True)
+class PlanesStage:
+    ties: list  #: the selected tie planes (mmsqa.planes.match.TiePlane)
+    candidates: int  #: tie planes found before selection
+    ambiguous: int  #: groups of patches dropped because they did not agree on one plane
+    patches: int  #: patches extracted in all files
+    control: list  #: mmsqa.control.ControlObservation of every control point in every file
+    unseen: list[str]  #: ids of control points that no file sees well
+    files: list[tuple[str, str, int]]  #: (sensor, path, pass) of every file
+    folder: Path
+
+
+def planes_stage(mission: Mission, out: str | Path | None = None, segmentation: Segmentation | None = None,
+                 workers: int | None = None) -> PlanesStage:  # fmt: skip
+    """Extract planes per sensor and pass, match them into tie planes, select, locate control
+    (section 3.1); write the tie planes, counts, control table, samples and a map."""
+    from .control import locate_control
+    from .parallel import map_processes
+    from .planes.extract import scan_file
+    from .planes.match import match_patches
+    from .planes.select import select_tie_planes
+    from .report.planes import write_planes_outputs
+
+    cfg = mission.config.planes
+    folder = output_folder(mission, "planes", out)
+    if segmentation is None:
+        segmentation = segment_mission(mission)
+    jobs = [(str(mission.path), k) for k in range(len(mission.all_files()))]
+    scans = map_processes(scan_file, jobs, workers)
+    patches = [p for s in scans for p in s.patches]
+    ties, ambiguous = match_patches(patches, cfg)
+    selected = select_tie_planes(ties, cfg, segmentation)
+    kinds = [] if mission.control is None else list(mission.control.kind)
+    observations = locate_control(mission.control_local(), kinds, scans, cfg)
+    seen = {o.control for o in observations if o.seen}
+    ids = [] if mission.control is None else list(mission.control.ids)
+    unseen = [ids[c] for c in range(len(ids)) if c not in seen]
+    files = []
+    for s in scans:
+        times = np.concatenate([p.sample_t for p in s.patches]) if s.patches else np.zeros(0)
+        mid = float(np.median(times)) if times.size else np.nan
+        k = next((i + 1 for i, (a, b) in enumerate(segmentation.intervals) if a <= mid <= b), 0)
+        files.append((s.sensor, s.path, k))
+    stage = PlanesStage(
+        selected, len(ties), ambiguous, len(patches), observations, unseen, files, folder
+    )
+    write_planes_outputs(mission, stage, segmentation)
+    write_record(folder / "planes-run.toml", cfg, project=str(mission.path), patches=len(patches),
+                 tie_planes_found=len(ties), tie_planes_selected=len(selected), ambiguous=ambiguous,
+                 control_unseen=unseen)  # fmt: skip
+    return stage

@@ -1,0 +1,1 @@
+"""Tie planes: extraction per sensor and pass, correspondence across them, selection."""

@@ -1,0 +1,318 @@
+"""Planar patches per sensor and pass: tile by tile, chunk by chunk, in bounded memory.
+
+Within a tile the points are binned into cubic cells of ``cell_size``. A cell whose points are
+planar (thin: RMS off the fitted plane below ``cell_thickness``; spread in two directions, not a
+line) is a planar cell. Planar cells grow into regions over their 26-neighbours while the cell's
+normal stays within ``max_angle`` of the region's normal and its centroid within
+``region_distance`` of the region's plane; the region's plane is refitted from all its points as
+it grows. A region with enough points and cells becomes a patch. Vegetation (volume scatter),
+poles (lines), cars (curved) and cell-sized clutter never form planar regions of that size.
+
+Each patch keeps sufficient statistics (point count, sums and second moments) to refit its
+plane, the centroids of its cells (its footprint) and an evenly-timed sample of its points with
+their scanner-frame vectors for the adjustment.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..config import PlanesConfig
+
+__all__ = ["Patch", "PlaneFit", "fit_plane", "extract_patches", "TileBuffer"]
+
+
+@dataclass(frozen=True)
+class PlaneFit:
+    centroid: NDArray[np.float64]  #: (3,) [m], local frame
+    normal: NDArray[np.float64]  #: (3,) unit
+    eigenvalues: NDArray[np.float64]  #: (3,) ascending [m^2]
+
+    @property
+    def thickness(self) -> float:
+        """RMS distance of the points from the plane [m]."""
+        return float(np.sqrt(max(self.eigenvalues[0], 0.0)))
+
+    @property
+    def offset(self) -> float:
+        """d in n . x + d = 0."""
+        return float(-self.normal @ self.centroid)
+
+
+def fit_plane(n: float, s: NDArray, ss: NDArray) -> PlaneFit:
+    """Plane from the count, sum (3,) and sum of outer products (3, 3) of points."""
+    c = s / n
+    cov = ss / n - np.outer(c, c)
+    w, v = np.linalg.eigh(cov)
+    normal = v[:, 0]
+    if normal[2] < -1e-9 or (abs(normal[2]) <= 1e-9 and normal[0] < 0):
+        normal = -normal  # a sign convention so that equal planes have equal normals
+    return PlaneFit(c, normal, w)
+
+
+@dataclass(eq=False)  # a patch is itself: compared by identity
+class Patch:
+    """A planar region found in one file (one pass of one sensor)."""
+
+    file: int  #: index of the file in the mission's list
+    n: int
+    s: NDArray[np.float64]  #: (3,) sum of points [m]
+    ss: NDArray[np.float64]  #: (3, 3) sum of outer products [m^2]
+    cells: NDArray[np.float64]  #: (k, 3) centroids of its cells [m]
+    t_min: float
+    t_max: float
+    #: samples for the adjustment: (m, 3) local [m], (m,) time [s], (m, 3) scanner vector [m],
+    #: (m,) index of the point in its file
+    sample_xyz: NDArray[np.float64] = field(repr=False)
+    sample_t: NDArray[np.float64] = field(repr=False)
+    sample_r: NDArray[np.float64] = field(repr=False)
+    sample_index: NDArray[np.int64] = field(repr=False)
+
+    @property
+    def plane(self) -> PlaneFit:
+        return fit_plane(self.n, self.s, self.ss)
+
+    cell_area: float = 1.0  #: area of one cell face [m^2]
+
+    @property
+    def area(self) -> float:
+        """Approximate area [m^2]: the number of its cells times a cell face."""
+        return float(len(self.cells)) * self.cell_area
+
+
+def _cell_stats(p: NDArray, inv: NDArray, m: int):
+    cnt = np.bincount(inv, minlength=m).astype(np.float64)
+    s = np.stack([np.bincount(inv, p[:, k], m) for k in range(3)], axis=1)
+    ss = np.empty((m, 3, 3))
+    for a in range(3):
+        for b in range(a, 3):
+            ss[:, a, b] = ss[:, b, a] = np.bincount(inv, p[:, a] * p[:, b], m)
+    return cnt, s, ss
+
+
+def extract_patches(
+    file_index: int,
+    xyz: NDArray[np.float64],
+    t: NDArray[np.float64],
+    r: NDArray[np.float64],
+    index: NDArray[np.int64],
+    cfg: PlanesConfig,
+) -> list[Patch]:
+    """Planar patches among the points of one tile of one file."""
+    if len(xyz) < cfg.min_points:
+        return []
+    size = cfg.cell_size
+    origin = xyz.min(axis=0)
+    key3 = np.floor((xyz - origin) / size).astype(np.int64)
+    dims = key3.max(axis=0) + 3
+    flat = (key3[:, 0] + 1) * dims[1] * dims[2] + (key3[:, 1] + 1) * dims[2] + (key3[:, 2] + 1)
+    ukeys, inv = np.unique(flat, return_inverse=True)
+    m = ukeys.size
+    cnt, s, ss = _cell_stats(xyz - origin, inv, m)
+    ok = cnt >= cfg.min_cell_points
+    c = s[ok] / cnt[ok, None]
+    cov = ss[ok] / cnt[ok, None, None] - c[:, :, None] * c[:, None, :]
+    w, v = np.linalg.eigh(cov)
+    planar = (np.sqrt(np.maximum(w[:, 0], 0)) < cfg.cell_thickness) & (
+        np.sqrt(np.maximum(w[:, 1], 0)) > 0.15 * size
+    )
+    cells = np.flatnonzero(ok)[planar]
+    if cells.size == 0:
+        return []
+    normals = v[planar][:, :, 0]
+    centroid = c[planar]
+    order = np.argsort(w[planar][:, 0])  # grow from the thinnest cells
+    lookup = {int(k): i for i, k in enumerate(ukeys[cells])}
+    region = np.full(cells.size, -1)
+    cos_max = np.cos(np.radians(cfg.max_angle))
+    offsets = [dx * dims[1] * dims[2] + dy * dims[2] + dz
+               for dx in (-1, 0, 1) for dy in (-1, 0, 1) for dz in (-1, 0, 1) if dx or dy or dz]  # fmt: skip
+    regions: list[list[int]] = []
+    for seed in order:
+        if region[seed] >= 0:
+            continue
+        rid = len(regions)
+        members = [seed]
+        region[seed] = rid
+        n_acc = cnt[cells[seed]]
+        s_acc = s[cells[seed]].copy()
+        ss_acc = ss[cells[seed]].copy()
+        plane = fit_plane(n_acc, s_acc, ss_acc)
+        queue = deque([seed])
+        while queue:
+            cur = queue.popleft()
+            base = int(ukeys[cells[cur]])
+            for off in offsets:
+                j = lookup.get(base + off)
+                if j is None or region[j] >= 0:
+                    continue
+                if abs(normals[j] @ plane.normal) < cos_max:
+                    continue
+                if abs(plane.normal @ (centroid[j] - plane.centroid)) > cfg.region_distance:
+                    continue
+                region[j] = rid
+                members.append(j)
+                queue.append(j)
+                k = cells[j]
+                n_acc += cnt[k]
+                s_acc += s[k]
+                ss_acc += ss[k]
+                if len(members) % 4 == 0:
+                    plane = fit_plane(n_acc, s_acc, ss_acc)
+        regions.append(members)
+    patches = []
+    cell_region = np.full(m, -1)
+    cell_region[cells] = region
+    point_region = cell_region[inv]
+    by_region = np.argsort(point_region, kind="stable")
+    first = np.searchsorted(point_region[by_region], np.arange(len(regions) + 1))
+    for rid, members in enumerate(regions):
+        if len(members) < cfg.min_cells:
+            continue
+        sel = by_region[first[rid] : first[rid + 1]]
+        if sel.size < cfg.min_points:
+            continue
+        pts = xyz[sel]
+        n_pts = float(sel.size)
+        sum_ = pts.sum(axis=0)
+        fit = fit_plane(n_pts, sum_, pts.T @ pts)
+        if fit.thickness > cfg.max_thickness:
+            continue
+        # keep the points close to the final plane, and an evenly-timed sample of them
+        dist = np.abs((pts - fit.centroid) @ fit.normal)
+        keep = sel[dist < 2.5 * max(fit.thickness, 0.003)]
+        if keep.size < cfg.min_points:
+            continue
+        kp = xyz[keep]
+        order_t = keep[np.argsort(t[keep], kind="stable")]
+        pick = order_t[
+            np.linspace(0, order_t.size - 1, min(cfg.samples_per_patch, order_t.size)).astype(
+                np.int64
+            )
+        ]
+        patch = Patch(
+            file=file_index,
+            n=int(keep.size),
+            s=kp.sum(axis=0),
+            ss=kp.T @ kp,
+            cells=centroid[members] + origin,
+            t_min=float(t[keep].min()),
+            t_max=float(t[keep].max()),
+            sample_xyz=xyz[pick],
+            sample_t=t[pick],
+            sample_r=r[pick],
+            sample_index=index[pick],
+            cell_area=size * size,
+        )
+        patches.append(patch)
+    return patches
+
+
+class TileBuffer:
+    """Collects a file's points per tile and hands a tile over once the vehicle has left it."""
+
+    def __init__(self, cfg: PlanesConfig):
+        self.cfg = cfg
+        self.parts: dict[tuple[int, int], list[tuple]] = {}
+        self.last: dict[tuple[int, int], float] = {}
+
+    def add(self, xyz, t, r, index):  # noqa: ANN001, ANN201
+        """Add a chunk; yield (xyz, t, r, index) of every tile that is complete now."""
+        tile = np.floor(xyz[:, :2] / self.cfg.tile_size).astype(np.int64)
+        key = tile[:, 0] * 1_000_003 + tile[:, 1]
+        order = np.argsort(key, kind="stable")
+        uk, start = np.unique(key[order], return_index=True)
+        bounds = [*start, len(order)]
+        for i in range(len(uk)):
+            sel = order[bounds[i] : bounds[i + 1]]
+            k = (int(tile[sel[0], 0]), int(tile[sel[0], 1]))
+            self.parts.setdefault(k, []).append((xyz[sel], t[sel], r[sel], index[sel]))
+            self.last[k] = float(t[sel].max())
+        now = float(t.max()) if t.size else 0.0
+        done = [k for k, last in self.last.items() if now - last > self.cfg.tile_idle]
+        for k in done:
+            yield self._pop(k)
+
+    def flush(self):  # noqa: ANN201
+        for k in list(self.parts):
+            yield self._pop(k)
+
+    def _pop(self, k):  # noqa: ANN001, ANN202
+        parts = self.parts.pop(k)
+        self.last.pop(k)
+        return tuple(np.concatenate([p[i] for p in parts]) for i in range(4))
+
+
+@dataclass
+class NearControl:
+    """Lidar points of one file around one control point (for :mod:`mmsqa.control`)."""
+
+    xyz: list = field(default_factory=list)  #: local [m]
+    t: list = field(default_factory=list)  #: [s]
+    r: list = field(default_factory=list)  #: scanner vectors [m]
+    intensity: list = field(default_factory=list)
+    index: list = field(default_factory=list)
+
+    def arrays(self) -> tuple[NDArray, NDArray, NDArray, NDArray, NDArray]:
+        if not self.xyz:
+            z = np.zeros((0, 3))
+            return z, np.zeros(0), z, np.zeros(0), np.zeros(0, np.int64)
+        return (np.concatenate(self.xyz), np.concatenate(self.t), np.concatenate(self.r),
+                np.concatenate(self.intensity), np.concatenate(self.index))  # fmt: skip
+
+
+@dataclass
+class FileScan:
+    """What one file contributes: its patches and the points around each control point."""
+
+    file: int
+    sensor: str
+    path: str
+    points: int
+    patches: list[Patch]
+    near_control: dict[int, NearControl]
+
+
+def scan_file(job: tuple[str, int]) -> FileScan:
+    """Extract the patches of file ``job[1]`` of the mission ``job[0]`` (a worker-process task)."""
+    from scipy.spatial import cKDTree
+
+    from ..mission import load_mission
+    from ..pointstream import stream_points
+
+    mission = load_mission(job[0])
+    k = job[1]
+    sensor, path = mission.all_files()[k]
+    cfg = mission.config.planes
+    tiles = TileBuffer(cfg)
+    patches: list[Patch] = []
+    ctrl_local = mission.control_local()
+    tree = cKDTree(ctrl_local) if len(ctrl_local) else None
+    near: dict[int, NearControl] = {}
+    reach = max(cfg.control_radius, cfg.target_radius)
+    offset = 0
+    for batch in stream_points(mission, sensor, path, workers=1):
+        n = len(batch.time)
+        index = np.arange(offset, offset + n)
+        offset += n
+        for tile in tiles.add(batch.local, batch.time, batch.scanner, index):
+            patches += extract_patches(k, *tile, cfg)
+        if tree is not None:
+            dist, which = tree.query(batch.local, distance_upper_bound=reach)
+            hit = np.flatnonzero(np.isfinite(dist))
+            intensity = np.asarray(batch.points.intensity)
+            for c in np.unique(which[hit]):
+                sel = hit[which[hit] == c]
+                nc = near.setdefault(int(c), NearControl())
+                nc.xyz.append(batch.local[sel])
+                nc.t.append(batch.time[sel])
+                nc.r.append(batch.scanner[sel])
+                nc.intensity.append(intensity[sel].astype(np.float64))
+                nc.index.append(index[sel])
+    for tile in tiles.flush():
+        patches += extract_patches(k, *tile, cfg)
+    return FileScan(k, sensor, str(path), offset, patches, near)

@@ -1,0 +1,144 @@
+"""Correspondence: patches of one surface seen in different passes and by different sensors.
+
+Two patches of different files correspond when their normals agree within ``match_angle``, each
+centroid lies within ``match_distance`` of the other's plane (the trajectory error before the
+adjustment), and they overlap in their plane: at least ``match_overlap`` m^2 and at least 30% of
+the smaller patch. The overlap test is what keeps parallel but distinct surfaces apart (a wall
+and the recess next to it, the road and the sidewalk a curb higher): they lie side by side, not
+on top of each other. Corresponding patches are joined transitively into tie planes; a tie plane
+whose patches do not agree with their common plane is split back into its files' patches and
+dropped (reported as ambiguous).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
+
+from ..config import PlanesConfig
+from .extract import Patch, PlaneFit, fit_plane
+
+__all__ = ["TiePlane", "match_patches", "candidate_pairs"]
+
+GRID = 10.0  #: [m] hash grid for candidate pairs
+MIN_FRACTION = 0.3
+
+
+@dataclass(eq=False)
+class TiePlane:
+    """One surface seen in several files: its patches and their common plane."""
+
+    id: int
+    patches: list[Patch]
+
+    @property
+    def plane(self) -> PlaneFit:
+        n = sum(p.n for p in self.patches)
+        return fit_plane(n, sum(p.s for p in self.patches), sum(p.ss for p in self.patches))
+
+    @property
+    def files(self) -> set[int]:
+        return {p.file for p in self.patches}
+
+    @property
+    def points(self) -> int:
+        return sum(p.n for p in self.patches)
+
+    @property
+    def t_min(self) -> float:
+        return min(p.t_min for p in self.patches)
+
+    @property
+    def t_max(self) -> float:
+        return max(p.t_max for p in self.patches)
+
+
+def _bbox(p: Patch, pad: float) -> tuple[NDArray, NDArray]:
+    return p.cells.min(axis=0) - pad, p.cells.max(axis=0) + pad
+
+
+def candidate_pairs(patches: list[Patch], pad: float) -> NDArray[np.int64]:
+    """Pairs (i, j), i < j, of patches of different files whose padded boxes intersect."""
+    lo = np.array([_bbox(p, pad)[0] for p in patches])
+    hi = np.array([_bbox(p, pad)[1] for p in patches])
+    files = np.array([p.file for p in patches])
+    cells: dict[tuple[int, int], list[int]] = {}
+    for i in range(len(patches)):
+        for gx in range(int(np.floor(lo[i, 0] / GRID)), int(np.floor(hi[i, 0] / GRID)) + 1):
+            for gy in range(int(np.floor(lo[i, 1] / GRID)), int(np.floor(hi[i, 1] / GRID)) + 1):
+                cells.setdefault((gx, gy), []).append(i)
+    pairs = []
+    for members in cells.values():
+        m = np.array(members)
+        if m.size < 2:
+            continue
+        a, b = np.triu_indices(m.size, 1)
+        pairs.append(np.column_stack([m[a], m[b]]))
+    if not pairs:
+        return np.zeros((0, 2), np.int64)
+    pairs = np.unique(np.sort(np.vstack(pairs), axis=1), axis=0)
+    i, j = pairs[:, 0], pairs[:, 1]
+    keep = (files[i] != files[j]) & np.all(lo[i] <= hi[j], axis=1) & np.all(lo[j] <= hi[i], axis=1)
+    return pairs[keep]
+
+
+def _overlap(a: Patch, b: Patch, plane: PlaneFit, cell: float) -> tuple[float, float]:
+    """In-plane overlap of two patches: area [m^2] and fraction of the smaller one."""
+    n = plane.normal
+    u = np.cross(n, [0.0, 0.0, 1.0]) if abs(n[2]) < 0.9 else np.cross(n, [1.0, 0.0, 0.0])
+    u /= np.linalg.norm(u)
+    v = np.cross(n, u)
+    basis = np.column_stack([u, v])
+    pa, pb = a.cells @ basis, b.cells @ basis
+    small, big = (pa, pb) if len(pa) <= len(pb) else (pb, pa)
+    hits = cKDTree(big).query(small, distance_upper_bound=0.75 * cell)[0]
+    shared = int(np.isfinite(hits).sum())
+    return shared * cell * cell, shared / len(small)
+
+
+def match_patches(patches: list[Patch], cfg: PlanesConfig) -> tuple[list[TiePlane], int]:
+    """Tie planes from the patches of all files; returns them and the number of ambiguous groups."""
+    if not patches:
+        return [], 0
+    planes = [p.plane for p in patches]
+    pairs = candidate_pairs(patches, cfg.match_distance + cfg.cell_size)
+    cos_max = np.cos(np.radians(cfg.match_angle))
+    good = []
+    for i, j in pairs:
+        pi, pj = planes[i], planes[j]
+        if abs(pi.normal @ pj.normal) < cos_max:
+            continue
+        if abs(pi.normal @ (pj.centroid - pi.centroid)) > cfg.match_distance:
+            continue
+        if abs(pj.normal @ (pi.centroid - pj.centroid)) > cfg.match_distance:
+            continue
+        area, fraction = _overlap(patches[i], patches[j], pi, cfg.cell_size)
+        if area >= cfg.match_overlap and fraction >= MIN_FRACTION:
+            good.append((i, j))
+    n = len(patches)
+    if not good:
+        return [], 0
+    g = np.array(good)
+    graph = coo_matrix((np.ones(len(g)), (g[:, 0], g[:, 1])), shape=(n, n))
+    _, label = connected_components(graph, directed=False)
+    ties, ambiguous = [], 0
+    for lab in np.unique(label[np.unique(g)]):
+        members = [patches[k] for k in np.flatnonzero(label == lab)]
+        tie = TiePlane(len(ties), members)
+        common = tie.plane
+        agree = all(
+            abs(common.normal @ p.plane.normal) >= cos_max
+            and abs(common.normal @ (p.plane.centroid - common.centroid)) <= cfg.match_distance
+            for p in members
+        )
+        if not agree:
+            ambiguous += 1
+            continue
+        if len(tie.files) >= 2:
+            ties.append(tie)
+    return ties, ambiguous

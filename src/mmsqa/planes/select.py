@@ -1,0 +1,69 @@
+"""Selection of tie planes by documented criteria.
+
+1. **Quality**: every patch at least ``min_area`` m^2 (the extractor already bounds thickness and
+   point count), the tie plane seen in at least two files (passes or sensors).
+2. **Orientation diversity**: each plane gets a class — ``horizontal`` (normal within 10 deg of
+   the vertical), ``vertical-NNN`` (normal within 10 deg of the horizontal, binned by the
+   normal's azimuth in 30-degree steps, folded to 0-180 deg), or ``sloped``. Horizontal planes
+   fix heights, vertical planes of different azimuths fix the two horizontal directions: each
+   constrains different parameters.
+3. **Distribution over time**: for every trajectory segment and every class, the
+   ``per_segment_class`` best planes that the segment sees are taken first, so that every segment
+   is tied.
+4. **Cap**: the rest is filled by quality (points x area / thickness) up to ``max_tie_planes``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..config import PlanesConfig
+from ..segmentation import Segmentation
+from .match import TiePlane
+
+__all__ = ["orientation_class", "select_tie_planes", "quality"]
+
+
+def orientation_class(normal: np.ndarray) -> str:
+    nz = abs(float(normal[2]))
+    if nz >= np.cos(np.radians(10.0)):
+        return "horizontal"
+    if nz <= np.sin(np.radians(10.0)):
+        az = np.degrees(np.arctan2(normal[0], normal[1])) % 180.0
+        return f"vertical-{int(az // 30) * 30:03d}"
+    return "sloped"
+
+
+def quality(tie: TiePlane) -> float:
+    area = sum(p.area for p in tie.patches)
+    thick = max(np.mean([p.plane.thickness for p in tie.patches]), 1e-3)
+    return tie.points * area / thick
+
+
+def select_tie_planes(
+    ties: list[TiePlane], cfg: PlanesConfig, segmentation: Segmentation | None = None
+) -> list[TiePlane]:
+    """The selected tie planes, best first within the order of the criteria above."""
+    ok = [t for t in ties if len(t.files) >= 2 and all(p.area >= cfg.min_area for p in t.patches)]
+    ok.sort(key=quality, reverse=True)
+    chosen: dict[int, TiePlane] = {}
+    if segmentation is not None:
+        classes = {t.id: orientation_class(t.plane.normal) for t in ok}
+        for seg in segmentation.segments:
+            taken: dict[str, int] = {}
+            for t in ok:
+                if t.t_max < seg.start or t.t_min > seg.end:
+                    continue
+                sees = any(
+                    ((p.sample_t >= seg.start) & (p.sample_t <= seg.end)).any() for p in t.patches
+                )
+                c = classes[t.id]
+                if sees and taken.get(c, 0) < cfg.per_segment_class:
+                    taken[c] = taken.get(c, 0) + 1
+                    chosen[t.id] = t
+    for t in ok:
+        if len(chosen) >= cfg.max_tie_planes:
+            break
+        chosen.setdefault(t.id, t)
+    out = [t for t in ok if t.id in chosen][: cfg.max_tie_planes]
+    return out

@@ -1,0 +1,158 @@
+"""Outputs of the planes stage, for a person to inspect and for the adjustment to use.
+
+* ``tie-planes.csv``: one row per selected tie plane (class, centroid and normal in the local
+  frame, files, passes, sensors, points, area, thickness, time span);
+* ``tie-counts.csv``: counts per pass pair, per sensor pair, per orientation class, per segment;
+* ``control-in-lidar.csv``: every control point in every file that has points around it;
+* ``tie-samples.npz``: the sampled points of every selected tie plane and seen control point
+  (local xyz, time, scanner vector, file, plane or control index) — the adjustment's input;
+* ``tie-planes.png``: a map of the corridor with the tie planes coloured by orientation class and
+  the control points.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from itertools import combinations
+
+import numpy as np
+
+from ..io.atomic import atomic_path
+from ..planes.select import orientation_class
+from .tables import write_table
+
+__all__ = ["write_planes_outputs", "tie_plane_rows", "count_rows"]
+
+
+def tie_plane_rows(stage) -> list[dict]:  # noqa: ANN001
+    rows = []
+    for t in stage.ties:
+        pl = t.plane
+        files = sorted(t.files)
+        rows.append({
+            "id": t.id, "class": orientation_class(pl.normal),
+            "cx": pl.centroid[0], "cy": pl.centroid[1], "cz": pl.centroid[2],
+            "nx": pl.normal[0], "ny": pl.normal[1], "nz": pl.normal[2],
+            "files": len(files), "passes": len({stage.files[f][2] for f in files}),
+            "sensors": ";".join(sorted({stage.files[f][0] for f in files})),
+            "points": t.points, "area_m2": sum(p.area for p in t.patches),
+            "thickness_mm": 1000 * float(np.mean([p.plane.thickness for p in t.patches])),
+            "t_min": t.t_min, "t_max": t.t_max,
+        })  # fmt: skip
+    return rows
+
+
+def count_rows(stage, segmentation) -> list[dict]:  # noqa: ANN001
+    """Counts of selected tie planes per pass pair, sensor pair, class and segment."""
+    c: Counter = Counter()
+    for t in stage.ties:
+        files = sorted(t.files)
+        passes = sorted({stage.files[f][2] for f in files})
+        sensors = sorted({stage.files[f][0] for f in files})
+        for a, b in combinations(passes, 2):
+            c[("pass pair", f"{a}-{b}")] += 1
+        for a, b in combinations(sensors, 2):
+            c[("sensor pair", f"{a}-{b}")] += 1
+        for s in sensors:
+            if sum(stage.files[f][0] == s for f in files) >= 2:
+                c[("sensor pair", f"{s}-{s}")] += 1
+        c[("class", orientation_class(t.plane.normal))] += 1
+        for n, seg in enumerate(segmentation.segments, start=1):
+            if any(((p.sample_t >= seg.start) & (p.sample_t <= seg.end)).any() for p in t.patches):
+                c[("segment", str(n))] += 1
+    for n in range(1, len(segmentation.segments) + 1):
+        c.setdefault(("segment", str(n)), 0)
+    order = {"pass pair": 0, "sensor pair": 1, "class": 2, "segment": 3}
+    keys = sorted(c, key=lambda k: (order[k[0]], int(k[1]) if k[0] == "segment" else 0, k[1]))
+    return [{"group": g, "key": k, "tie_planes": c[(g, k)]} for g, k in keys]
+
+
+def _samples(stage) -> dict[str, np.ndarray]:  # noqa: ANN001
+    parts: dict[str, list] = {k: [] for k in ("xyz", "t", "r", "file", "plane", "index")}
+    for t in stage.ties:
+        for p in t.patches:
+            m = len(p.sample_t)
+            parts["xyz"].append(p.sample_xyz)
+            parts["t"].append(p.sample_t)
+            parts["r"].append(p.sample_r)
+            parts["file"].append(np.full(m, p.file))
+            parts["plane"].append(np.full(m, t.id))
+            parts["index"].append(p.sample_index)
+    out = {f"tie_{k}": (np.concatenate(v) if v else np.zeros((0, 3) if k in ("xyz", "r") else 0))
+           for k, v in parts.items()}  # fmt: skip
+    seen = [o for o in stage.control if o.seen]
+    out["control_xyz"] = np.concatenate([o.sample_xyz for o in seen]) if seen else np.zeros((0, 3))
+    out["control_t"] = np.concatenate([o.sample_t for o in seen]) if seen else np.zeros(0)
+    out["control_r"] = np.concatenate([o.sample_r for o in seen]) if seen else np.zeros((0, 3))
+    out["control_file"] = (
+        np.concatenate([np.full(len(o.sample_t), o.file) for o in seen]) if seen else np.zeros(0)
+    )
+    out["control_index"] = (
+        np.concatenate([np.full(len(o.sample_t), o.control) for o in seen]) if seen else np.zeros(0)
+    )
+    return out
+
+
+def _map(mission, stage, path) -> None:  # noqa: ANN001
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(12, 8))
+    classes = sorted({orientation_class(t.plane.normal) for t in stage.ties})
+    cmap = plt.get_cmap("tab10")
+    for i, cls in enumerate(classes):
+        pts = np.vstack([p.cells for t in stage.ties if orientation_class(t.plane.normal) == cls
+                         for p in t.patches[:1]] or [np.zeros((0, 3))])  # fmt: skip
+        ax.scatter(pts[:, 0], pts[:, 1], s=2, color=cmap(i % 10), label=f"{cls}")
+    ctrl = mission.control_local()
+    if len(ctrl):
+        seen = {o.control for o in stage.control if o.seen}
+        ok = np.array([c in seen for c in range(len(ctrl))])
+        ax.scatter(
+            ctrl[ok, 0],
+            ctrl[ok, 1],
+            marker="^",
+            s=40,
+            facecolor="none",
+            edgecolor="black",
+            label="control, seen",
+        )
+        if (~ok).any():
+            ax.scatter(
+                ctrl[~ok, 0], ctrl[~ok, 1], marker="x", s=50, color="red", label="control, not seen"
+            )
+    ax.set_aspect("equal")
+    ax.set_xlabel("east [m] (local frame)")
+    ax.set_ylabel("north [m] (local frame)")
+    ax.set_title(f"{len(stage.ties)} tie planes by orientation class, and the control", loc="left")
+    ax.legend(markerscale=4, fontsize=8, loc="best")
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png", dpi=100)
+    plt.close(fig)
+
+
+def write_planes_outputs(mission, stage, segmentation) -> None:  # noqa: ANN001
+    folder = stage.folder
+    write_table(folder / "tie-planes.csv", tie_plane_rows(stage))
+    write_table(folder / "tie-counts.csv", count_rows(stage, segmentation))
+    ids = [] if mission.control is None else list(mission.control.ids)
+    roles = [] if mission.control is None else list(mission.control.role)
+    rows = [{"id": ids[o.control], "kind": o.kind, "role": roles[o.control], "sensor": stage.files[o.file][0],
+             "pass": stage.files[o.file][2], "seen": o.seen, "problem": o.problem, "points": o.points,
+             "separation_m": float(np.linalg.norm(o.separation)) if o.seen else None,
+             "time": o.time} for o in stage.control]  # fmt: skip
+    for cid in stage.unseen:
+        if not any(r["id"] == cid for r in rows):
+            rows.append(
+                {"id": cid, "seen": False, "problem": "no lidar points around it in any file"}
+            )
+    write_table(folder / "control-in-lidar.csv", rows,
+                ["id", "kind", "role", "sensor", "pass", "seen", "problem", "points", "separation_m", "time"])  # fmt: skip
+    with atomic_path(folder / "tie-samples.npz") as tmp:
+        with open(tmp, "wb") as fh:
+            np.savez_compressed(fh, **_samples(stage))
+    _map(mission, stage, folder / "tie-planes.png")

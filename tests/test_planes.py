@@ -1,0 +1,139 @@
+"""Tie planes on the simulated mission, checked against the scene surface each point hit.
+
+Figures measured here (seed 7) are recorded in the issue notes; the assertions hold the
+present level so that a regression shows.
+"""
+
+import csv
+from collections import Counter
+
+import laspy
+import numpy as np
+import pytest
+
+from mmsqa.mission import load_mission
+from mmsqa.pipeline import planes_stage
+from mmsqa.planes.extract import Patch, fit_plane
+from mmsqa.planes.match import match_patches
+from mmsqa.planes.select import orientation_class
+
+CLUTTER = {"pole", "trunk", "crown", "car"}
+
+
+@pytest.fixture(scope="module")
+def run(small_mission, tmp_path_factory):
+    m = load_mission(small_mission)
+    stage = planes_stage(m, tmp_path_factory.mktemp("planes"), workers=2)
+    kinds = {
+        int(r["id"]): r["kind"]
+        for r in csv.DictReader((small_mission / "truth" / "surfaces.csv").open())
+    }
+    sid = {k: np.asarray(laspy.read(small_mission / "truth" / "lidar" / p.name).surface_id)
+           for k, (_, p) in enumerate(m.all_files())}  # fmt: skip
+    return m, stage, kinds, sid
+
+
+def _majorities(tie, sid):
+    out = []
+    for p in tie.patches:
+        top, n = Counter(sid[p.file][p.sample_index].tolist()).most_common(1)[0]
+        out.append((top, n / len(p.sample_index)))
+    return out
+
+
+def test_tie_planes_are_single_surfaces(run):
+    _, stage, kinds, sid = run
+    assert len(stage.ties) >= 40
+    maj = [_majorities(t, sid) for t in stage.ties]
+    joined = sum(len({s for s, _ in m}) > 1 for m in maj)
+    clean = sum(len({s for s, _ in m}) == 1 and min(f for _, f in m) >= 0.9 for m in maj)
+    assert joined / len(stage.ties) <= 0.03
+    assert clean / len(stage.ties) >= 0.8
+    assert not any(kinds[s] in CLUTTER for m in maj for s, _ in m)  # no tie plane on clutter
+
+
+def test_tie_planes_span_passes_sensors_and_orientations(run):
+    _, stage, _, _ = run
+    classes = {orientation_class(t.plane.normal) for t in stage.ties}
+    assert "horizontal" in classes and len([c for c in classes if c.startswith("vertical")]) >= 3
+    passes = {stage.files[f][2] for t in stage.ties for f in t.files}
+    assert passes == {1, 2, 3, 4}
+    assert any(len({stage.files[f][0] for f in t.files}) == 2 for t in stage.ties)
+
+
+def test_plane_control_is_located(run):
+    m, stage, _, _ = run
+    kinds = list(m.control.kind)
+    planes = [c for c in range(len(kinds)) if kinds[c] == "plane"]
+    seen = {o.control for o in stage.control if o.seen and o.kind == "plane"}
+    assert len(seen) / len(planes) >= 0.75
+    seps = [np.linalg.norm(o.separation) for o in stage.control if o.seen and o.kind == "plane"]
+    assert np.median(seps) < 0.15  # decimetres at most before the adjustment
+
+
+def test_outputs_are_written(run):
+    _, stage, _, _ = run
+    f = stage.folder
+    for name in ("tie-planes.csv", "tie-counts.csv", "control-in-lidar.csv", "tie-samples.npz",
+                 "tie-planes.png", "planes-run.toml"):  # fmt: skip
+        assert (f / name).stat().st_size > 0, name
+    rows = list(csv.DictReader((f / "tie-planes.csv").open()))
+    assert len(rows) == len(stage.ties)
+    counts = {r["group"] for r in csv.DictReader((f / "tie-counts.csv").open())}
+    assert counts == {"pass pair", "sensor pair", "class", "segment"}
+    s = np.load(f / "tie-samples.npz")
+    assert s["tie_xyz"].shape[0] == s["tie_t"].shape[0] == s["tie_r"].shape[0] > 1000
+
+
+def _patch(file, centre, normal, size=4.0, n=200, seed=0):
+    rng = np.random.default_rng(seed)
+    normal = np.asarray(normal, float) / np.linalg.norm(normal)
+    u = np.cross(normal, [0, 0, 1.0]) if abs(normal[2]) < 0.9 else np.cross(normal, [1.0, 0, 0])
+    u /= np.linalg.norm(u)
+    v = np.cross(normal, u)
+    a, b = rng.uniform(-size / 2, size / 2, (2, n))
+    pts = np.asarray(centre) + np.outer(a, u) + np.outer(b, v)
+    cells = np.asarray(centre) + np.array(
+        [[x, y] for x in np.arange(-1.6, 1.7, 0.8) for y in np.arange(-1.6, 1.7, 0.8)]
+    ) @ np.vstack([u, v])
+    z = np.zeros((0, 3))
+    return Patch(
+        file,
+        n,
+        pts.sum(0),
+        pts.T @ pts,
+        cells,
+        0.0,
+        1.0,
+        z,
+        np.zeros(0),
+        z,
+        np.zeros(0, np.int64),
+        0.64,
+    )
+
+
+def test_a_wall_and_the_recess_beside_it_do_not_match():
+    from mmsqa.config import PlanesConfig
+
+    cfg = PlanesConfig()
+    wall = _patch(0, [0, 0, 2], [0, 1, 0])
+    recess = _patch(1, [4.0, 0.6, 2], [0, 1, 0])  # beside it, 0.6 m back: no overlap
+    same = _patch(1, [0.5, 0.2, 2], [0, 1, 0])  # the wall seen 20 cm off in another pass
+    ties, _ = match_patches([wall, recess, same], cfg)
+    assert len(ties) == 1 and {p.file for p in ties[0].patches} == {0, 1}
+    assert recess not in ties[0].patches
+
+
+def test_fit_plane_orientation_convention():
+    pts = np.array([[0, 0, 1.0], [1, 0, 1.0], [0, 1, 1.0], [1, 1, 1.0]])
+    fit = fit_plane(4, pts.sum(0), pts.T @ pts)
+    np.testing.assert_allclose(fit.normal, [0, 0, 1], atol=1e-12)
+    assert fit.offset == pytest.approx(-1.0)
+
+
+def test_cli_planes(small_mission, tmp_path, capsys):
+    from mmsqa.cli import main
+
+    assert main(["planes", str(small_mission), "--out", str(tmp_path / "p")]) == 0
+    assert "tie planes found" in capsys.readouterr().out
