@@ -204,3 +204,41 @@ def test_simulate_refuses_a_folder_that_is_not_empty(tmp_path):
     with pytest.raises(OutputError, match="the folder is not empty"):
         simulate(tmp_path / "x")
     assert (tmp_path / "x" / "keep.txt").read_text() == "mine"
+
+
+def test_replace_only_a_simulated_mission(tmp_path):
+    from mmsqa.errors import OutputError
+    from mmsqa.simulate.mission import simulate
+    from mmsqa.simulate.presets import preset
+
+    cfg = preset("small").with_(
+        legs=((30.0, 0.0, 0.01),), passes=2, control_planes=3, control_targets=1
+    )
+    first = simulate(tmp_path / "m", seed=1, config=cfg, show_progress=False)
+    again = simulate(tmp_path / "m", seed=2, config=cfg, show_progress=False, replace=True)
+    assert again.folder == first.folder and (tmp_path / "m" / "project.toml").is_file()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["m"]  # no temporary folders left
+    (tmp_path / "mine").mkdir()
+    (tmp_path / "mine" / "notes.txt").write_text("keep")
+    with pytest.raises(
+        OutputError, match="not a mission simulated by mmsqa; refusing to replace it"
+    ):
+        simulate(tmp_path / "mine", config=cfg, show_progress=False, replace=True)
+    assert (tmp_path / "mine" / "notes.txt").read_text() == "keep"
+
+
+def test_a_failed_simulation_leaves_nothing(tmp_path, monkeypatch):
+    import mmsqa.simulate.mission as sim
+    from mmsqa.simulate.presets import preset
+
+    cfg = preset("small").with_(
+        legs=((30.0, 0.0, 0.01),), passes=2, control_planes=3, control_targets=1
+    )
+
+    def boom(*a, **k):
+        raise RuntimeError("disk full")
+
+    monkeypatch.setattr(sim, "_write_project", boom)
+    with pytest.raises(RuntimeError, match="disk full"):
+        sim.simulate(tmp_path / "m", config=cfg, show_progress=False)
+    assert list(tmp_path.iterdir()) == []

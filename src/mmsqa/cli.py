@@ -29,9 +29,8 @@ calibration and the control.
 def _cmd_simulate(args: argparse.Namespace) -> int:
     from .simulate.mission import simulate
 
-    result = simulate(
-        args.out, seed=args.seed, preset_name=args.preset, show_progress=not args.quiet
-    )
+    result = simulate(args.out, seed=args.seed, preset_name=args.preset,
+                      show_progress=not args.quiet, replace=args.replace)  # fmt: skip
     print(
         f"simulated {result.point_count:,} points in {result.files} files "
         f"({result.seconds_of_scanning:.0f} s of scanning) into {result.folder}"
@@ -137,6 +136,8 @@ def build_parser() -> argparse.ArgumentParser:
         help="small: under a million points, for tests; city: tens of millions (default small)",
     )
     s.add_argument("--quiet", action="store_true", help="no progress bar")
+    s.add_argument("--replace", action="store_true",
+                   help="replace a mission simulated before in OUT (nothing else is ever replaced)")  # fmt: skip
     s.set_defaults(func=_cmd_simulate)
 
     i = sub.add_parser(

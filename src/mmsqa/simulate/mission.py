@@ -19,9 +19,13 @@ the nominal calibration. Scanning is streamed chunk by chunk, so missions of any
 from __future__ import annotations
 
 import csv
+import dataclasses
 import datetime as dt
 import io
 import logging
+import os
+import shutil
+import tempfile
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -179,13 +183,40 @@ def simulate(
     preset_name: str = "small",
     config: SimulationConfig | None = None,
     show_progress: bool = True,
+    replace: bool = False,
 ) -> SimulationResult:
-    """Simulate a mission into folder ``out`` (created; must be empty or absent)."""
+    """Simulate a mission into folder ``out`` (absent or empty; with ``replace``, a mission
+    simulated before is replaced). The mission is built in a temporary folder beside ``out`` and
+    renamed into place when complete: a failed or interrupted run leaves nothing half-written."""
     out = Path(out)
     if out.exists() and any(out.iterdir()):
-        raise OutputError(
-            f"{out}: the folder is not empty; choose a new folder for the simulated mission"
-        )
+        if not replace:
+            raise OutputError(
+                f"{out}: the folder is not empty; choose a new folder for the simulated mission, "
+                "or replace a mission simulated before with --replace"
+            )
+        if not (out / "truth" / "truth.toml").is_file():
+            raise OutputError(f"{out}: not a mission simulated by mmsqa; refusing to replace it")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    work = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".partial", dir=out.parent))
+    try:
+        result = _simulate_into(work, seed, preset_name, config, show_progress)
+        old = None
+        if out.exists():
+            old = out.with_name(f".{out.name}.old-{os.getpid()}")
+            os.replace(out, old)
+        os.replace(work, out)
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+    except BaseException:
+        shutil.rmtree(work, ignore_errors=True)
+        raise
+    return dataclasses.replace(result, folder=out, project=out / result.project.name)
+
+
+def _simulate_into(
+    out: Path, seed: int, preset_name: str, config: SimulationConfig | None, show_progress: bool
+) -> SimulationResult:
     cfg = config or preset(preset_name)
     rng = np.random.default_rng(seed)
     crs = PointCrs.from_crs(crs_from_user(cfg.crs))
