@@ -256,6 +256,13 @@ def _control_count(ctrl: list[NDArray], a: float, b: float) -> int:
     return sum(bool(((t >= a) & (t <= b)).any()) for t in ctrl)
 
 
+def _mean_rms(accuracy: TrajectoryAccuracy, a: float, b: float) -> float:
+    """Time-average of the total position RMS over [a, b] (linear between the records)."""
+    t = np.concatenate([[a], accuracy.time[(accuracy.time > a) & (accuracy.time < b)], [b]])
+    rms = np.interp(t, accuracy.time, accuracy.total_position_rms)
+    return float(np.trapezoid(rms, t) / (b - a))
+
+
 def split_interval(
     start: float,
     end: float,
@@ -273,12 +280,7 @@ def split_interval(
         rms = np.interp(t, accuracy.time, total)
         cuts = _jump_boundaries(t, rms, cfg)
         edges = [start, *cuts, end]
-        mids = [
-            np.interp(0.5 * (a + b), accuracy.time, total)
-            for a, b in zip(edges[:-1], edges[1:], strict=True)
-        ]
-        level = [float(np.mean(rms[(t >= a) & (t <= b)])) if ((t >= a) & (t <= b)).any() else m
-                 for a, b, m in zip(edges[:-1], edges[1:], mids, strict=True)]  # fmt: skip
+        level = [_mean_rms(accuracy, a, b) for a, b in zip(edges[:-1], edges[1:], strict=True)]
         edges = _merge_short(edges, level, cfg.min_duration)
         edges = _refine(edges, accuracy, cfg.min_duration)
     return _split_long(edges, cfg, ctrl)
