@@ -2,8 +2,9 @@
 georeferencing back to scanner-frame vectors with the nominal calibration.
 
 The per-point work runs in blocks of ``BLOCK`` points (small enough to stay in the processor's
-caches) on a pool of threads: numpy releases the GIL in its array loops, so blocks run in
-parallel on all cores.
+caches) on a pool of threads. numpy releases the GIL only inside its array loops, so the threads
+gain little (about 4% on 2 cores); the parallelism that pays is one process per file
+(:mod:`mmsqa.parallel`).
 """
 
 from __future__ import annotations
