@@ -27,3 +27,19 @@ def small_mission(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("sim") / "mission"
     simulate(out, seed=7, preset_name="small", show_progress=False)
     return out
+
+
+@pytest.fixture(scope="session")
+def mission(small_mission):
+    """The small simulated mission, loaded."""
+    from mmsqa.mission import load_mission
+
+    return load_mission(small_mission)
+
+
+@pytest.fixture(scope="session")
+def truth(small_mission) -> dict:
+    """The small mission's truth.toml (passes, GNSS episodes, calibration errors)."""
+    import tomllib
+
+    return tomllib.loads((small_mission / "truth" / "truth.toml").read_text())

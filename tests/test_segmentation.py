@@ -1,30 +1,17 @@
 """Trajectory segmentation by position accuracy, the editable segments file and the figure."""
 
-import tomllib
-
 import numpy as np
 import pytest
 
 from mmsqa.config import SegmentConfig
 from mmsqa.errors import ConfigError, InputError
 from mmsqa.io.segments import format_segments, read_segments, write_segments
-from mmsqa.mission import load_mission
 from mmsqa.pipeline import segment_stage
 from mmsqa.report.figures import plot_segmentation, segmentation_figure
 from mmsqa.segmentation import Segment, Segmentation, laser_on_intervals, split_interval
 from mmsqa.trajectory import TrajectoryAccuracy
 
 CFG = SegmentConfig()
-
-
-@pytest.fixture(scope="module")
-def mission(small_mission):
-    return load_mission(small_mission)
-
-
-@pytest.fixture(scope="module")
-def truth(small_mission):
-    return tomllib.loads((small_mission / "truth" / "truth.toml").read_text())
 
 
 @pytest.fixture(scope="module")

@@ -1,7 +1,5 @@
 """The simulated mission: formats, known truth and the georeferencing model on every point."""
 
-import tomllib
-
 import laspy
 import numpy as np
 import pytest
@@ -11,18 +9,7 @@ from mmsqa.io.calibration import read_calibration
 from mmsqa.io.control import read_control
 from mmsqa.io.las import LasSource, xyz_of
 from mmsqa.io.sbet import read_sbet
-from mmsqa.mission import load_mission
 from mmsqa.pointstream import stream_points
-
-
-@pytest.fixture(scope="module")
-def mission(small_mission):
-    return load_mission(small_mission)
-
-
-@pytest.fixture(scope="module")
-def truth(small_mission):
-    return tomllib.loads((small_mission / "truth" / "truth.toml").read_text())
 
 
 def test_layout_and_formats(small_mission, mission):
