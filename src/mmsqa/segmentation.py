@@ -137,10 +137,8 @@ def control_times(mission: Mission, radius: float, step: float = 0.1) -> list[ND
     traj = mission.local_trajectory
     t = np.arange(traj.span[0], traj.span[1], step)
     pos = traj.pose_at(t).position
-    xyz = control.xyz
-    local = mission.point_crs.to_local(mission.frame, xyz[:, 0], xyz[:, 1], xyz[:, 2])
     out = []
-    for p in local:
+    for p in mission.control_local():
         near = np.linalg.norm(pos[:, :2] - p[:2], axis=1) < radius
         out.append(t[near])
     return out
@@ -211,11 +209,12 @@ def _refine(
     edges = list(edges)
     for _ in range(2):
         for k in range(1, len(edges) - 1):
-            i0 = int(np.searchsorted(g, edges[k - 1]))
-            i1 = int(np.searchsorted(g, edges[k + 1]))
-            cand = np.arange(
-                int(np.ceil(i0 + min_duration / step)), int(i1 - min_duration / step) + 1
-            )
+            i0 = int(np.searchsorted(g, edges[k - 1]))  # g[i0] >= the previous boundary
+            i1 = int(np.searchsorted(g, edges[k + 1], side="right")) - 1  # g[i1] <= the next one
+            # a millisecond of margin: boundaries are rounded to the segments file's resolution
+            shortest = min_duration + 1e-3
+            cand = np.arange(i0, i1 + 1)
+            cand = cand[(g[cand] - edges[k - 1] >= shortest) & (edges[k + 1] - g[cand] >= shortest)]
             if cand.size == 0:
                 continue
             cost = sse(i0, cand) + sse(cand, i1)
@@ -258,8 +257,7 @@ def _control_count(ctrl: list[NDArray], a: float, b: float) -> int:
 
 def _mean_rms(accuracy: TrajectoryAccuracy, a: float, b: float) -> float:
     """Time-average of the total position RMS over [a, b] (linear between the records)."""
-    t = np.concatenate([[a], accuracy.time[(accuracy.time > a) & (accuracy.time < b)], [b]])
-    rms = np.interp(t, accuracy.time, accuracy.total_position_rms)
+    t, rms = accuracy.total_rms_over(a, b)
     return float(np.trapezoid(rms, t) / (b - a))
 
 
@@ -274,10 +272,7 @@ def split_interval(
     ctrl = ctrl or []
     edges = [start, end]
     if accuracy is not None:
-        inside = (accuracy.time > start) & (accuracy.time < end)
-        t = np.concatenate([[start], accuracy.time[inside], [end]])
-        total = accuracy.total_position_rms
-        rms = np.interp(t, accuracy.time, total)
+        t, rms = accuracy.total_rms_over(start, end)
         cuts = _jump_boundaries(t, rms, cfg)
         edges = [start, *cuts, end]
         level = [_mean_rms(accuracy, a, b) for a, b in zip(edges[:-1], edges[1:], strict=True)]
@@ -335,14 +330,7 @@ def describe_segments(
         row: dict = {"segment": n, "interval": s.interval, "start": s.start, "end": s.end,
                      "duration": s.duration}  # fmt: skip
         if accuracy is not None:
-            t = np.concatenate(
-                [
-                    [s.start],
-                    accuracy.time[(accuracy.time > s.start) & (accuracy.time < s.end)],
-                    [s.end],
-                ]
-            )
-            rms = np.interp(t, accuracy.time, accuracy.total_position_rms)
+            _, rms = accuracy.total_rms_over(s.start, s.end)
             row.update(
                 rms_min=float(rms.min()), rms_mean=float(rms.mean()), rms_max=float(rms.max())
             )

@@ -156,6 +156,12 @@ class TrajectoryAccuracy:
         """(N,) sqrt(N^2 + E^2 + D^2) [m]: the quantity the segmentation works on."""
         return np.sqrt((self.position_rms**2).sum(axis=1))
 
+    def total_rms_over(self, a: float, b: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Total position RMS [m] over [a, b]: the times [s] ``a``, every record inside, ``b``,
+        and the RMS at them (linear between records)."""
+        t = np.concatenate([[a], self.time[(self.time > a) & (self.time < b)], [b]])
+        return t, np.interp(t, self.time, self.total_position_rms)
+
     def position_rms_at(self, t: ArrayLike) -> NDArray[np.float64]:
         """(M, 3) N, E, D position RMS [m] linearly interpolated at times ``t`` (clamped at ends)."""
         t = np.asarray(t, dtype=np.float64)

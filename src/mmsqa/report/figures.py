@@ -72,9 +72,7 @@ def segmentation_figure(
         a, b = seg.intervals[k]
         top = 0.05
         if accuracy is not None:
-            inner = accuracy.time[(accuracy.time > a) & (accuracy.time < b)]
-            t = np.concatenate([[a], inner, [b]])
-            rms = np.interp(t, accuracy.time, accuracy.total_position_rms)
+            t, rms = accuracy.total_rms_over(a, b)
             ax.plot(t - a, rms, color="black", lw=1.2)
             top = max(top, float(rms.max()) * 1.15)
         mine = [(i, s) for i, s in enumerate(seg.segments) if s.interval == k + 1]
