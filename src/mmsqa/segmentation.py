@@ -242,7 +242,7 @@ def _split_long(edges: list[float], cfg: SegmentConfig, ctrl: list[NDArray]) -> 
                 ):
                     continue
                 score = min(
-                    _control_count(ctrl, x, y) for x, y in zip(bounds[:-1], bounds[1:], strict=True)
+                    _count_in(ctrl, x, y) for x, y in zip(bounds[:-1], bounds[1:], strict=True)
                 )
                 if score > best_score:
                     best, best_score = cand, score
@@ -251,8 +251,9 @@ def _split_long(edges: list[float], cfg: SegmentConfig, ctrl: list[NDArray]) -> 
     return out
 
 
-def _control_count(ctrl: list[NDArray], a: float, b: float) -> int:
-    return sum(bool(((t >= a) & (t <= b)).any()) for t in ctrl)
+def _count_in(times: list[NDArray], a: float, b: float) -> int:
+    """How many of the time arrays (one per control point or tie plane) have a time in [a, b]."""
+    return sum(bool(((t >= a) & (t <= b)).any()) for t in times)
 
 
 def _mean_rms(accuracy: TrajectoryAccuracy, a: float, b: float) -> float:
@@ -334,8 +335,8 @@ def describe_segments(
             row.update(
                 rms_min=float(rms.min()), rms_mean=float(rms.mean()), rms_max=float(rms.max())
             )
-        row["control"] = _control_count(ctrl or [], s.start, s.end)
-        row["ties"] = None if tie_times is None else _control_count(tie_times, s.start, s.end)
+        row["control"] = _count_in(ctrl or [], s.start, s.end)
+        row["ties"] = None if tie_times is None else _count_in(tie_times, s.start, s.end)
         weak = row["control"] == 0 and (row["ties"] is None or row["ties"] < min_ties)
         row["flag"] = ("no control" + ("" if row["ties"] is None else ", few ties")) if weak else ""
         rows.append(row)

@@ -10,7 +10,6 @@ write) are interpreted here; heights use VerticalUnitsGeoKey when present.
 
 from __future__ import annotations
 
-import contextlib
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -249,16 +248,3 @@ class LasSink:
                 self._writer.close()
         finally:
             self._atomic.__exit__(exc_type, exc, tb)
-
-
-@contextlib.contextmanager
-def open_sources(paths: list[Path]) -> Iterator[list[LasSource]]:
-    """Open several files at once, closing them all afterwards."""
-    sources: list[LasSource] = []
-    try:
-        for p in paths:
-            sources.append(LasSource.open(p))
-        yield sources
-    finally:
-        for s in sources:
-            s.close()
