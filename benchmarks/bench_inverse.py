@@ -15,12 +15,12 @@ from __future__ import annotations
 import argparse
 import json
 import resource
-import subprocess
 import sys
 import time
 from pathlib import Path
 
-HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from common import CITY, ensure_mission, run_phase  # noqa: E402
 
 
 def _plain(mission: Path, chunk: int) -> dict:
@@ -76,31 +76,11 @@ def _mmsqa_parallel(mission: Path, chunk: int) -> dict:
     return {"points": n, "seconds": seconds, "workers": default_workers(), "peak_worker_mb": child}
 
 
-def _phase(name: str, mission: Path, chunk: int) -> dict:
-    """Run one phase in a fresh process so that its peak memory is its own."""
-    out = subprocess.run(
-        [
-            sys.executable,
-            __file__,
-            "--phase",
-            name,
-            "--mission",
-            str(mission),
-            "--chunk",
-            str(chunk),
-        ],
-        check=True,
-        capture_output=True,
-        text=True,
-    )
-    return json.loads(out.stdout.strip().splitlines()[-1])
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    ap.add_argument("--mission", type=Path, default=HERE / "data" / "city")
+    ap.add_argument("--mission", type=Path, default=CITY)
     ap.add_argument("--chunk", type=int, default=1_000_000)
     ap.add_argument("--phase", choices=["plain", "mmsqa", "parallel"], help=argparse.SUPPRESS)
     args = ap.parse_args()
@@ -110,14 +90,10 @@ def main() -> None:
         result["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
         print(json.dumps(result))
         return
-    if not (args.mission / "project.toml").exists():
-        from mmsqa.simulate.mission import simulate
-
-        print(f"simulating the city mission into {args.mission} (once) ...", flush=True)
-        simulate(args.mission, seed=1, preset_name="city")
-    plain = _phase("plain", args.mission, args.chunk)
-    ours = _phase("mmsqa", args.mission, args.chunk)
-    par = _phase("parallel", args.mission, args.chunk)
+    ensure_mission(args.mission)
+    plain = run_phase(__file__, "plain", args.mission, "--chunk", str(args.chunk))
+    ours = run_phase(__file__, "mmsqa", args.mission, "--chunk", str(args.chunk))
+    par = run_phase(__file__, "parallel", args.mission, "--chunk", str(args.chunk))
     rate_plain = plain["points"] / plain["seconds"]
     rate_ours = ours["points"] / ours["seconds"]
     print(f"mission            {args.mission}")

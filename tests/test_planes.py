@@ -47,8 +47,8 @@ def test_tie_planes_are_single_surfaces(run):
     maj = [_majorities(t, sid) for t in stage.ties]
     joined = sum(len({s for s, _ in m}) > 1 for m in maj)
     clean = sum(len({s for s, _ in m}) == 1 and min(f for _, f in m) >= 0.9 for m in maj)
-    assert joined / len(stage.ties) <= 0.03
-    assert clean / len(stage.ties) >= 0.8
+    assert joined / len(stage.ties) < 0.01
+    assert clean / len(stage.ties) >= 0.95
     assert not any(kinds[s] in CLUTTER for m in maj for s, _ in m)  # no tie plane on clutter
 
 
@@ -71,16 +71,55 @@ def test_plane_control_is_located(run):
     assert np.median(seps) < 0.15  # decimetres at most before the adjustment
 
 
+def test_targets_are_located_where_the_recorded_trajectory_put_them(run, small_mission):
+    """Each look at a target is compared with the true centre moved by the mean error of the
+    delivered points on that disc at that time (the truth as georeferenced with the recorded
+    trajectory and calibration)."""
+    from mmsqa.io.control import read_control
+    from mmsqa.io.las import LasSource
+
+    m, stage, _, _ = run
+    true = read_control(small_mission / "truth" / "control.csv")
+    true_local = m.point_crs.to_local(m.frame, *true.xyz.T)
+    looks = [o for o in stage.control if o.kind == "target"]
+    assert looks
+    errors, missed = [], []
+    for k, (_, path) in enumerate(m.all_files()):
+        mine = [o for o in looks if o.file == k]
+        if not mine:
+            continue
+        delivered = laspy.read(path)
+        t = m.point_times(LasSource.open(path), np.asarray(delivered.gps_time))
+        d = m.point_crs.to_local(m.frame, delivered.x, delivered.y, delivered.z)
+        tf = laspy.read(small_mission / "truth" / "lidar" / path.name)
+        x = m.point_crs.to_local(m.frame, tf.x, tf.y, tf.z)
+        on_disc = np.asarray(tf.target_id) >= 0
+        for o in mine:
+            sel = on_disc & (np.linalg.norm(x - true_local[o.control], axis=1) < 0.4)
+            sel &= np.abs(t - o.time) < 1.0  # this look only
+            if o.seen:
+                expected = true_local[o.control] + (d[sel] - x[sel]).mean(axis=0)
+                errors.append(np.linalg.norm(o.centroid - expected))
+            elif sel.sum() >= 12 and "partly" not in o.problem:
+                missed.append((m.control.ids[o.control], k, o.problem))
+    assert len(errors) >= 5
+    assert max(errors) < 0.05 and np.median(errors) < 0.03  # "a few centimetres"
+    assert not missed  # a well-scanned target (12 points or more, all round) is always found
+
+
 def test_outputs_are_written(run):
     _, stage, _, _ = run
     f = stage.folder
-    for name in ("tie-planes.csv", "tie-counts.csv", "control-in-lidar.csv", "tie-samples.npz",
+    for name in ("tie-planes.csv", "tie-counts.csv", "control-in-lidar.csv", "control-summary.csv", "tie-samples.npz",
                  "tie-planes.png", "planes-run.toml"):  # fmt: skip
         assert (f / name).stat().st_size > 0, name
     rows = list(csv.DictReader((f / "tie-planes.csv").open()))
     assert len(rows) == len(stage.ties)
     counts = {r["group"] for r in csv.DictReader((f / "tie-counts.csv").open())}
     assert counts == {"pass pair", "sensor pair", "class", "segment"}
+    summary = list(csv.DictReader((f / "control-summary.csv").open()))
+    assert {r["verdict"] for r in summary} <= {"located", "seen badly", "not seen"}
+    assert len(summary) == len(stage.unseen) + sum(r["verdict"] == "located" for r in summary)
     s = np.load(f / "tie-samples.npz")
     assert s["tie_xyz"].shape[0] == s["tie_t"].shape[0] == s["tie_r"].shape[0] > 1000
 

@@ -180,6 +180,11 @@ class PlanesConfig:
         "... and in offset by less than this (the trajectory error before adjustment) [m]",
         default=0.4,
     )
+    match_consistency: float = _doc(
+        "the patches of one tie plane lie within this angle of their common normal; the ones that"
+        " lean further are dropped from it [deg]",
+        default=0.5,
+    )
     match_overlap: float = _doc(
         "... and overlap in their plane by at least this many m^2", default=1.0
     )
@@ -195,6 +200,7 @@ class PlanesConfig:
     target_radius: float = _doc(
         "lidar points within this distance of a target are searched for it [m]", default=0.6
     )
+    target_size: float = _doc("diameter of the targets (discs) [m]", default=0.6)
     control_min_points: int = _doc(
         "fewest lidar points around a control point for it to count as seen", default=15
     )

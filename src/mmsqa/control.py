@@ -7,9 +7,11 @@ on a planar surface, and the centre of each target, in every pass and sensor tha
   that the adjustment removes and the report shows.
 * A **target**: the lidar points within ``target_radius``; the host plane as above, then the bright
   points on it (intensity above the midpoint between the host's median and the brightest points):
-  their centroid, on the plane, is the target's centre, scanned at their mean time.
+  their centroid, on the plane, is the target's centre, scanned at their mean time. A target
+  whose host surface was not scanned all round it (at the edge of the strip, partly hidden) is
+  seen badly: only part of its disc is there, and the centroid would be off.
 
-A control point is *seen* by a file when at least ``control_min_points`` points (targets: 5
+A control point is *seen* by a file when at least ``control_min_points`` points (targets: 7
 bright points) support the fit and the fit is thinner than 1.5 cm; otherwise it is *seen badly*
 and reported, as are control points that no file sees.
 """
@@ -27,7 +29,10 @@ from .planes.extract import FileScan, PlaneFit, fit_plane
 __all__ = ["ControlObservation", "locate_control", "fit_plane_robust"]
 
 INLIER = 0.015  #: [m]
-MIN_BRIGHT = 5
+MIN_BRIGHT = 7  #: fewer bright points place the centre no better than 5 cm
+SECTORS = 8  #: a target counts as fully scanned if its host surface shows on every side ...
+LOOK_GAP = 1.0  #: [s]
+RING = 0.35  #: ... within this distance of the disc's edge [m]
 
 
 @dataclass
@@ -73,18 +78,83 @@ def fit_plane_robust(
     return fit_plane(len(pts), pts.sum(0), pts.T @ pts), best
 
 
+def _surrounded(dark: NDArray, normal: NDArray, radius: float) -> int:
+    """On how many of ``SECTORS`` sides around a target's centre the host surface was scanned
+    just outside the disc. A target at the edge of the scanned strip, or half hidden, shows only
+    part of its disc, and the centroid of its bright points is then off by up to its radius."""
+    u = (
+        np.cross(normal, [0.0, 0.0, 1.0])
+        if abs(normal[2]) < 0.9
+        else np.cross(normal, [1.0, 0.0, 0.0])
+    )
+    u /= np.linalg.norm(u)
+    v = np.cross(normal, u)
+    a, b = dark @ u, dark @ v
+    ring = np.hypot(a, b) < radius + RING
+    sector = np.floor((np.arctan2(b[ring], a[ring]) + np.pi) / (2 * np.pi) * SECTORS).astype(int)
+    return int(np.unique(np.clip(sector, 0, SECTORS - 1)).size)
+
+
+def _disc_centre(
+    bright: NDArray, dark: NDArray, start: NDArray, normal: NDArray, radius: float
+) -> NDArray:
+    """The centre of a disc of known ``radius`` from its edge, in the plane through ``start``.
+
+    The centroid of a few bright points is off by a good part of the point spacing. The edge is
+    better: between every bright point and its nearest dark neighbour (and every dark point near
+    the disc and its nearest bright one) lies a point of the edge, to half the spacing. A circle of
+    the known radius is fitted to those midpoints by Gauss-Newton; if the fit is weak (fewer than
+    six midpoints) or wanders off, the centroid stands."""
+    from scipy.spatial import cKDTree
+
+    u = (
+        np.cross(normal, [0.0, 0.0, 1.0])
+        if abs(normal[2]) < 0.9
+        else np.cross(normal, [1.0, 0.0, 0.0])
+    )
+    u /= np.linalg.norm(u)
+    basis = np.column_stack([u, np.cross(normal, u)])
+    b2, d2 = (bright - start) @ basis, (dark - start) @ basis
+    d2 = d2[np.hypot(*d2.T) < radius + RING]
+    if len(d2) < 3:
+        return start
+    _, nd = cKDTree(d2).query(b2)
+    _, nb = cKDTree(b2).query(d2)
+    mid = np.unique(np.vstack([0.5 * (b2 + d2[nd]), 0.5 * (d2 + b2[nb])]), axis=0)
+    if len(mid) < 6:
+        return start
+    c = np.zeros(2)
+    for _ in range(10):
+        rel = mid - c
+        dist = np.maximum(np.hypot(*rel.T), 1e-9)
+        jac = -rel / dist[:, None]
+        step = np.linalg.lstsq(jac, -(dist - radius), rcond=None)[0]
+        c += step
+        if np.linalg.norm(step) < 1e-5:
+            break
+    if not np.all(np.isfinite(c)) or np.linalg.norm(c) > 0.5 * radius:
+        return start
+    return start + basis @ c
+
+
 def _spread(t: NDArray, k: int) -> NDArray[np.int64]:
     order = np.argsort(t, kind="stable")
     return order[np.linspace(0, len(order) - 1, min(k, len(order))).astype(np.int64)]
 
 
+def _looks(t: NDArray) -> list[NDArray[np.int64]]:
+    """The points of one control point in one file, split where the scan times jump by more than
+    ``LOOK_GAP``: a scanner may see a point twice in one file (a facade target from two places),
+    with different trajectory errors each time, so every look is its own observation."""
+    order = np.argsort(t, kind="stable")
+    cut = np.flatnonzero(np.diff(t[order]) > LOOK_GAP) + 1
+    return np.split(order, cut)
+
+
 def _observe(
-    c: int, kind: str, surveyed: NDArray, scan: FileScan, cfg: PlanesConfig
-) -> ControlObservation | None:
-    nc = scan.near_control.get(c)
-    if nc is None:
-        return None
-    xyz, t, r, intensity, _ = nc.arrays()
+    c: int, kind: str, surveyed: NDArray, file: int, points: tuple, cfg: PlanesConfig
+) -> ControlObservation:
+    xyz, t, r, intensity = points
     radius = cfg.control_radius if kind == "plane" else cfg.target_radius
     near = np.linalg.norm(xyz - surveyed, axis=1) <= radius
     xyz, t, r, intensity = xyz[near], t[near], r[near], intensity[near]
@@ -92,28 +162,39 @@ def _observe(
                  separation=np.full(3, np.nan), time=float(t.mean()) if t.size else np.nan)  # fmt: skip
     if len(xyz) < max(cfg.control_min_points, 3):
         return ControlObservation(
-            c, scan.file, kind, False, f"only {len(xyz)} lidar points around it", **empty
+            c, file, kind, False, f"only {len(xyz)} lidar points around it", **empty
         )
     fit, inl = fit_plane_robust(xyz, seed=c)
     n_in = int(inl.sum())
     if n_in < cfg.control_min_points or fit.thickness > INLIER:
-        return ControlObservation(c, scan.file, kind, False, f"no clear plane ({n_in} points, RMS "
+        return ControlObservation(c, file, kind, False, f"no clear plane ({n_in} points, RMS "
                                   f"{fit.thickness * 1000:.1f} mm)", **empty)  # fmt: skip
     if kind == "plane":
         dist = float(fit.normal @ (surveyed - fit.centroid))
         pick = np.flatnonzero(inl)[_spread(t[inl], cfg.samples_per_patch)]
-        return ControlObservation(c, scan.file, kind, True, "", n_in, fit.thickness, fit.normal, fit.centroid,
+        return ControlObservation(c, file, kind, True, "", n_in, fit.thickness, fit.normal, fit.centroid,
                                   -dist * fit.normal, float(t[inl].mean()), xyz[pick], t[pick], r[pick])  # fmt: skip
     host = intensity[inl]
     level = 0.5 * (np.median(host) + np.percentile(host, 98))
     bright = inl & (intensity > level)
-    if bright.sum() < MIN_BRIGHT or np.median(host) >= level:
-        return ControlObservation(c, scan.file, kind, False, f"no bright target found ({int(bright.sum())} bright points)",
-                                  **{**empty, "points": n_in})  # fmt: skip
+    if np.median(host) >= level or bright.sum() == 0:
+        return ControlObservation(
+            c, file, kind, False, "no bright target on the plane", **{**empty, "points": n_in}
+        )
+    if bright.sum() < MIN_BRIGHT:
+        return ControlObservation(c, file, kind, False, f"too few points on the target ({int(bright.sum())} bright, "
+                                  f"{MIN_BRIGHT} needed)", **{**empty, "points": n_in})  # fmt: skip
     centre = xyz[bright].mean(axis=0)
     centre -= fit.normal * (fit.normal @ (centre - fit.centroid))  # onto the plane
+    sides = _surrounded(xyz[inl & ~bright] - centre, fit.normal, 0.5 * cfg.target_size)
+    if sides < SECTORS:
+        return ControlObservation(c, file, kind, False, f"target only partly scanned (host surface on {sides} "
+                                  f"of {SECTORS} sides)", **{**empty, "points": n_in})  # fmt: skip
+    centre = _disc_centre(
+        xyz[bright], xyz[inl & ~bright], centre, fit.normal, 0.5 * cfg.target_size
+    )
     pick = np.flatnonzero(bright)[_spread(t[bright], cfg.samples_per_patch)]
-    return ControlObservation(c, scan.file, kind, True, "", int(bright.sum()), fit.thickness, fit.normal, centre,
+    return ControlObservation(c, file, kind, True, "", int(bright.sum()), fit.thickness, fit.normal, centre,
                               centre - surveyed, float(t[bright].mean()), xyz[pick], t[pick], r[pick])  # fmt: skip
 
 
@@ -124,7 +205,11 @@ def locate_control(
     out = []
     for c, (surveyed, kind) in enumerate(zip(control_local, kinds, strict=True)):
         for scan in scans:
-            obs = _observe(c, kind, surveyed, scan, cfg)
-            if obs is not None:
-                out.append(obs)
+            nc = scan.near_control.get(c)
+            if nc is None:
+                continue
+            xyz, t, r, intensity, _ = nc.arrays()
+            for look in _looks(t):
+                points = (xyz[look], t[look], r[look], intensity[look])
+                out.append(_observe(c, kind, surveyed, scan.file, points, cfg))
     return out

@@ -84,6 +84,7 @@ class PlanesStage:
     unseen: list[str]  #: ids of control points that no file sees well
     files: list[tuple[str, str, int]]  #: (sensor, path, pass) of every file
     folder: Path
+    points: int = 0  #: points read in all files
 
 
 def planes_stage(mission: Mission, out: str | Path | None = None, segmentation: Segmentation | None = None,
@@ -117,9 +118,8 @@ def planes_stage(mission: Mission, out: str | Path | None = None, segmentation: 
         mid = float(np.median(times)) if times.size else np.nan
         k = next((i + 1 for i, (a, b) in enumerate(segmentation.intervals) if a <= mid <= b), 0)
         files.append((s.sensor, s.path, k))
-    stage = PlanesStage(
-        selected, len(ties), ambiguous, len(patches), observations, unseen, files, folder
-    )
+    stage = PlanesStage(selected, len(ties), ambiguous, len(patches), observations, unseen, files,
+                        folder, sum(s.points for s in scans))  # fmt: skip
     write_planes_outputs(mission, stage, segmentation)
     write_record(folder / "planes-run.toml", cfg, project=str(mission.path), patches=len(patches),
                  tie_planes_found=len(ties), tie_planes_selected=len(selected), ambiguous=ambiguous,

@@ -173,7 +173,13 @@ def extract_patches(
     for rid, members in enumerate(regions):
         if len(members) < cfg.min_cells:
             continue
+        members = _trim(np.asarray(members), cells, cnt, s, ss, normals, centroid, cfg)
+        if len(members) < cfg.min_cells:
+            continue
+        keep_cell = np.zeros(m, bool)
+        keep_cell[cells[members]] = True
         sel = by_region[first[rid] : first[rid + 1]]
+        sel = sel[keep_cell[inv[sel]]]
         if sel.size < cfg.min_points:
             continue
         pts = xyz[sel]
@@ -184,7 +190,7 @@ def extract_patches(
             continue
         # keep the points close to the final plane, and an evenly-timed sample of them
         dist = np.abs((pts - fit.centroid) @ fit.normal)
-        keep = sel[dist < 2.5 * max(fit.thickness, 0.003)]
+        keep = sel[dist < 2.0 * max(fit.thickness, 0.003)]
         if keep.size < cfg.min_points:
             continue
         kp = xyz[keep]
@@ -210,6 +216,29 @@ def extract_patches(
         )
         patches.append(patch)
     return patches
+
+
+def _trim(members, cells, cnt, s, ss, normals, centroid, cfg: PlanesConfig):  # noqa: ANN001, ANN202
+    """Drop the cells at a region's rim that do not fit its final plane.
+
+    Growing compares each cell with the plane as it was when the cell was reached, so a region can
+    creep a few decimetres over a gentle crease (the crown between two road lanes of opposite cross
+    slope): the cells there lean by a degree or two and lie a centimetre or two off. Against the
+    region's final plane they stand out; trimming them, refitting and repeating keeps the patch
+    on one surface."""
+    cos_keep = np.cos(np.radians(cfg.max_angle / 3.0))
+    for _ in range(3):
+        k = cells[members]
+        fit = fit_plane(cnt[k].sum(), s[k].sum(axis=0), ss[k].sum(axis=0))
+        ok = (np.abs(normals[members] @ fit.normal) >= cos_keep) & (
+            np.abs((centroid[members] - fit.centroid) @ fit.normal) <= 0.5 * cfg.region_distance
+        )
+        if ok.all():
+            break
+        members = members[ok]
+        if len(members) < cfg.min_cells:
+            break
+    return members
 
 
 class TileBuffer:

@@ -7,7 +7,8 @@ the smaller patch. The overlap test is what keeps parallel but distinct surfaces
 and the recess next to it, the road and the sidewalk a curb higher): they lie side by side, not
 on top of each other. Corresponding patches are joined transitively into tie planes; a tie plane
 whose patches do not agree with their common plane is split back into its files' patches and
-dropped (reported as ambiguous).
+dropped (reported as ambiguous). Within a group, patches that lean more than
+``match_consistency`` from the common normal are dropped first (see :func:`_consistent`).
 """
 
 from __future__ import annotations
@@ -101,6 +102,28 @@ def _overlap(a: Patch, b: Patch, plane: PlaneFit, cell: float) -> tuple[float, f
     return shared * cell * cell, shared / len(small)
 
 
+def _consistent(members: list[Patch], cfg: PlanesConfig) -> list[Patch]:
+    """Drop, worst first, the patches whose normal leans more than ``match_consistency`` from the
+    group's common plane.
+
+    Pairwise matching is transitive: a patch that spans a gentle crease (the end of a sidewalk
+    running into a plaza) links the patches of both surfaces into one group. Patches of one
+    surface agree in normal far better than the pairwise tolerance (which must allow for the
+    errors before adjustment), so the ones of the other surface stand out against the common
+    normal."""
+    cos_keep = np.cos(np.radians(cfg.match_consistency))
+    members = list(members)
+    while len(members) > 2:
+        n = sum(p.n for p in members)
+        common = fit_plane(n, sum(p.s for p in members), sum(p.ss for p in members))
+        cos = np.array([abs(common.normal @ p.plane.normal) for p in members])
+        worst = int(np.argmin(cos))
+        if cos[worst] >= cos_keep:
+            break
+        members.pop(worst)
+    return members
+
+
 def match_patches(patches: list[Patch], cfg: PlanesConfig) -> tuple[list[TiePlane], int]:
     """Tie planes from the patches of all files; returns them and the number of ambiguous groups."""
     if not patches:
@@ -128,7 +151,7 @@ def match_patches(patches: list[Patch], cfg: PlanesConfig) -> tuple[list[TiePlan
     _, label = connected_components(graph, directed=False)
     ties, ambiguous = [], 0
     for lab in np.unique(label[np.unique(g)]):
-        members = [patches[k] for k in np.flatnonzero(label == lab)]
+        members = _consistent([patches[k] for k in np.flatnonzero(label == lab)], cfg)
         tie = TiePlane(len(ties), members)
         common = tie.plane
         agree = all(

@@ -3,7 +3,9 @@
 * ``tie-planes.csv``: one row per selected tie plane (class, centroid and normal in the local
   frame, files, passes, sensors, points, area, thickness, time span);
 * ``tie-counts.csv``: counts per pass pair, per sensor pair, per orientation class, per segment;
-* ``control-in-lidar.csv``: every control point in every file that has points around it;
+* ``control-in-lidar.csv``: every look (file and time) at every control point that has points
+  around it, located or why not;
+* ``control-summary.csv``: per control point: located, seen badly (and why) or not seen;
 * ``tie-samples.npz``: the sampled points of every selected tie plane and seen control point
   (local xyz, time, scanner vector, file, plane or control index) — the adjustment's input;
 * ``tie-planes.png``: a map of the corridor with the tie planes coloured by orientation class and
@@ -135,6 +137,25 @@ def _map(mission, stage, path) -> None:  # noqa: ANN001
     plt.close(fig)
 
 
+def control_summary_rows(mission, stage) -> list[dict]:  # noqa: ANN001
+    """One row per control point: in how many looks (pass, sensor, time) it was located, in how
+    many it was seen badly and why, and a verdict: ``located``, ``seen badly`` or ``not seen``."""
+    if mission.control is None:
+        return []
+    rows = []
+    for c, cid in enumerate(mission.control.ids):
+        mine = [o for o in stage.control if o.control == c]
+        good = [o for o in mine if o.seen]
+        bad = [o for o in mine if not o.seen and o.points > 0]
+        verdict = "located" if good else ("seen badly" if bad else "not seen")
+        problems = sorted({o.problem.split(" (")[0] for o in bad})
+        rows.append({"id": cid, "kind": mission.control.kind[c], "role": mission.control.role[c],
+                     "verdict": verdict, "looks_located": len(good), "looks_bad": len(bad),
+                     "passes": " ".join(str(p) for p in sorted({stage.files[o.file][2] for o in good})),
+                     "problems": "; ".join(problems)})  # fmt: skip
+    return rows
+
+
 def write_planes_outputs(mission, stage, segmentation) -> None:  # noqa: ANN001
     folder = stage.folder
     write_table(folder / "tie-planes.csv", tie_plane_rows(stage))
@@ -152,6 +173,7 @@ def write_planes_outputs(mission, stage, segmentation) -> None:  # noqa: ANN001
             )
     write_table(folder / "control-in-lidar.csv", rows,
                 ["id", "kind", "role", "sensor", "pass", "seen", "problem", "points", "separation_m", "time"])  # fmt: skip
+    write_table(folder / "control-summary.csv", control_summary_rows(mission, stage))
     with atomic_path(folder / "tie-samples.npz") as tmp:
         with open(tmp, "wb") as fh:
             np.savez_compressed(fh, **_samples(stage))

@@ -25,7 +25,9 @@ CROSS_SLOPE = 0.025  #: road surface falls towards the curb
 SIDEWALK_SLOPE = 0.015  #: sidewalk rises towards the buildings
 JUNCTION = LANE + SIDEWALK + 2.5  #: half size of a junction square
 PLAZA = 30.0  #: half size of the squares at both ends (where the vehicle turns)
-TARGET_RADIUS = 0.15  #: radius of the white target discs [m]
+TARGET_RADIUS = (
+    0.3  #: radius of the white target discs (60 cm, a common size for mobile mapping) [m]
+)
 
 REFL = {
     "road": 0.12,

@@ -33,9 +33,10 @@ class SimulationConfig:
     legs: tuple[tuple[float, float, float], ...] = ((110.0, 35.0, 0.010), (90.0, 0.0, 0.005))
     passes: int = 4  #: passes along the corridor, alternating direction
     speed: float = 8.0  #: driving speed in the corridor [m/s]
+    #: the small preset scans 40 lines/s: 20 cm line spacing, enough points on a 60 cm target
     scanners: tuple[ScannerSpec, ...] = (
-        ScannerSpec("S1", (0.90, -0.55, -0.45), (0.0, -10.0, 45.0)),
-        ScannerSpec("S2", (0.90, 0.55, -0.45), (0.0, -10.0, 135.0)),
+        ScannerSpec("S1", (0.90, -0.55, -0.45), (0.0, -10.0, 45.0), line_rate=40.0),
+        ScannerSpec("S2", (0.90, 0.55, -0.45), (0.0, -10.0, 135.0), line_rate=40.0),
     )
     #: nominal-calibration errors (nominal = true + error), drawn with random sign
     boresight_error_deg: float = 0.05

@@ -1,0 +1,88 @@
+"""Benchmark: the planes stage (extraction per file and tile, matching, selection, control).
+
+Prints points per second of the whole stage (all files, one process per core over the files),
+its ratio to plain laspy LAZ reading of the same files (the floor; lazrs decompresses on all
+cores), and the peak memory of each, measured in separate processes.
+
+    python benchmarks/bench_planes.py [--mission FOLDER]
+
+Without --mission, the city preset is simulated once into benchmarks/data/city.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import resource
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from common import CITY, ensure_mission, run_phase  # noqa: E402
+
+
+def _plain(mission: Path) -> dict:
+    import laspy
+
+    from mmsqa.mission import load_mission
+
+    m = load_mission(mission)
+    n = 0
+    t0 = time.perf_counter()
+    for _, path in m.all_files():
+        with laspy.open(path, laz_backend=laspy.LazBackend.LazrsParallel) as reader:
+            for pts in reader.chunk_iterator(1_000_000):
+                _ = pts.x, pts.y, pts.z, pts.gps_time, pts.intensity
+                n += len(pts)
+    return {"points": n, "seconds": time.perf_counter() - t0}
+
+
+def _planes(mission: Path) -> dict:
+    from mmsqa.mission import load_mission
+    from mmsqa.parallel import default_workers
+    from mmsqa.pipeline import planes_stage
+
+    m = load_mission(mission)
+    t0 = time.perf_counter()
+    with tempfile.TemporaryDirectory() as out:
+        stage = planes_stage(m, out)
+    seconds = time.perf_counter() - t0
+    child = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+    return {"points": stage.points, "seconds": seconds, "workers": default_workers(),
+            "peak_worker_mb": child, "patches": stage.patches, "ties": len(stage.ties),
+            "candidates": stage.candidates}  # fmt: skip
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    ap.add_argument("--mission", type=Path, default=CITY)
+    ap.add_argument("--phase", choices=["plain", "planes"], help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    if args.phase:
+        result = {"plain": _plain, "planes": _planes}[args.phase](args.mission)
+        result["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+        print(json.dumps(result))
+        return
+    ensure_mission(args.mission)
+    plain = run_phase(__file__, "plain", args.mission)
+    ours = run_phase(__file__, "planes", args.mission)
+    rate_plain = plain["points"] / plain["seconds"]
+    rate = ours["points"] / ours["seconds"]
+    print(f"mission            {args.mission}")
+    print(f"points             {ours['points']:,}")
+    print(f"plain laspy read   {rate_plain / 1e6:8.2f} M points/s   {plain['seconds']:7.1f} s   "
+          f"peak {plain['peak_rss_mb']:7.0f} MB")  # fmt: skip
+    print(f"mmsqa planes       {rate / 1e6:8.2f} M points/s   {ours['seconds']:7.1f} s   "
+          f"peak {ours['peak_rss_mb']:7.0f} MB main, {ours['peak_worker_mb']:7.0f} MB per worker "
+          f"({ours['workers']} workers)")  # fmt: skip
+    print(f"found              {ours['patches']:,} patches, {ours['candidates']:,} tie planes, "
+          f"{ours['ties']:,} selected")  # fmt: skip
+    print(f"ratio              {rate / rate_plain:8.2f} of plain reading speed")
+
+
+if __name__ == "__main__":
+    main()
