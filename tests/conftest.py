@@ -43,3 +43,11 @@ def truth(small_mission) -> dict:
     import tomllib
 
     return tomllib.loads((small_mission / "truth" / "truth.toml").read_text())
+
+
+@pytest.fixture(scope="session")
+def planes(mission, tmp_path_factory):
+    """The planes stage on the small mission (segmented automatically)."""
+    from mmsqa.pipeline import planes_stage
+
+    return planes_stage(mission, tmp_path_factory.mktemp("planes"), workers=2)

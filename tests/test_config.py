@@ -35,7 +35,7 @@ def test_minimal_project_with_defaults(tmp_path):
     [
         (
             MINIMAL + "[project2]\n",
-            r"unknown key 'project2' in the top level. Valid keys there: calibration",
+            r"unknown key 'project2' in the top level. Valid keys there: adjust, calibration",
         ),
         (
             MINIMAL.replace('crs = "EPSG:25832"', 'crs = "EPSG:25832"\ncolour = 1'),

@@ -11,8 +11,6 @@ import laspy
 import numpy as np
 import pytest
 
-from mmsqa.mission import load_mission
-from mmsqa.pipeline import planes_stage
 from mmsqa.planes.extract import Patch, fit_plane
 from mmsqa.planes.match import match_patches
 from mmsqa.planes.select import orientation_class
@@ -21,9 +19,8 @@ CLUTTER = {"pole", "trunk", "crown", "car"}
 
 
 @pytest.fixture(scope="module")
-def run(small_mission, tmp_path_factory):
-    m = load_mission(small_mission)
-    stage = planes_stage(m, tmp_path_factory.mktemp("planes"), workers=2)
+def run(small_mission, mission, planes):
+    m, stage = mission, planes
     kinds = {
         int(r["id"]): r["kind"]
         for r in csv.DictReader((small_mission / "truth" / "surfaces.csv").open())

@@ -52,7 +52,7 @@ def test_segments_tile_each_interval_and_respect_the_durations(stage):
         assert mine[0].start == a and mine[-1].end == b
         for s, t in zip(mine, mine[1:], strict=False):
             assert s.end == t.start
-        assert all(CFG.min_duration - 1e-6 <= s.duration <= CFG.max_duration for s in mine)
+        assert all(CFG.shortest - 1e-6 <= s.duration <= CFG.max_duration for s in mine)
 
 
 def test_max_duration_splits_evenly_and_prefers_control():
@@ -73,12 +73,23 @@ def test_max_duration_splits_evenly_and_prefers_control():
         assert CFG.min_duration <= b - a <= CFG.max_duration
 
 
-def test_a_single_jump_gives_one_boundary_at_the_jump():
+def test_a_single_jump_gives_one_boundary_at_the_jump_and_shoulders_beside_it():
     t = np.arange(0.0, 41.0)
-    rms = np.where(t < 17.0, 0.02, 0.12)
+    rms = np.where(t < 17.0, 0.02, 0.04)  # both levels below poor_rms
     acc = TrajectoryAccuracy(t, np.column_stack([rms, rms, rms]) / np.sqrt(3))
     edges = split_interval(0.0, 40.0, acc, CFG)
-    assert len(edges) == 3 and abs(edges[1] - 16.5) < 0.6
+    assert len(edges) == 5 and abs(edges[2] - 16.5) < 0.6
+    np.testing.assert_allclose(np.diff(edges)[1:3], CFG.poor_max_duration)  # the shoulders
+
+
+def test_poor_gnss_is_cut_into_short_segments():
+    t = np.arange(0.0, 41.0)
+    rms = np.where((t >= 17.0) & (t < 29.0), 0.20, 0.02)
+    acc = TrajectoryAccuracy(t, np.column_stack([rms, rms, rms]) / np.sqrt(3))
+    edges = np.array(split_interval(0.0, 40.0, acc, CFG))
+    inside = np.diff(edges)[(edges[:-1] >= 16.0) & (edges[1:] <= 30.0)]
+    assert inside.size >= 4 and inside.max() <= CFG.poor_max_duration + 1e-9
+    assert np.diff(edges).min() >= CFG.shortest
 
 
 def test_segment_table_and_flags(stage):
@@ -108,7 +119,7 @@ def test_segments_without_control_are_flagged(stage, mission):
 def test_written_file_round_trips_unchanged(stage, tmp_path):
     seg = stage.segmentation
     path = stage.folder / "segments.csv"
-    back = read_segments(path, list(seg.intervals), CFG.min_duration)
+    back = read_segments(path, list(seg.intervals), CFG.shortest)
     assert back.segments == seg.segments
     write_segments(tmp_path / "again.csv", back)
     assert (tmp_path / "again.csv").read_bytes() == path.read_bytes()
@@ -216,7 +227,7 @@ def test_each_bad_edit_has_its_own_message(stage, tmp_path, change, message):
     seg = stage.segmentation
     path = _edited(stage, tmp_path, change)
     with pytest.raises(InputError, match=message):
-        read_segments(path, list(seg.intervals), CFG.min_duration)
+        read_segments(path, list(seg.intervals), CFG.shortest)
 
 
 def _interval2(stage, tmp_path, fix):
@@ -237,7 +248,7 @@ def test_bad_edits_inside_an_interval(stage, tmp_path):
         return lines
 
     with pytest.raises(InputError, match=r"line \d+: a gap between .* after the segment on line"):
-        read_segments(_interval2(stage, tmp_path, gap), intervals, CFG.min_duration)
+        read_segments(_interval2(stage, tmp_path, gap), intervals, CFG.shortest)
 
     def overlap(lines, rows):
         c = lines[rows[2]].split(",")
@@ -245,26 +256,26 @@ def test_bad_edits_inside_an_interval(stage, tmp_path):
         return lines
 
     with pytest.raises(InputError, match=r"line \d+: an overlap between"):
-        read_segments(_interval2(stage, tmp_path, overlap), intervals, CFG.min_duration)
+        read_segments(_interval2(stage, tmp_path, overlap), intervals, CFG.shortest)
 
     def unsorted(lines, rows):
         lines[rows[0]], lines[rows[1]] = lines[rows[1]], lines[rows[0]]
         return lines
 
     with pytest.raises(InputError, match=r"line \d+: the rows are not sorted"):
-        read_segments(_interval2(stage, tmp_path, unsorted), intervals, CFG.min_duration)
+        read_segments(_interval2(stage, tmp_path, unsorted), intervals, CFG.shortest)
 
     def short(lines, rows):
         a, b = lines[rows[0]].split(","), lines[rows[1]].split(",")
-        cut = repr(round(float(a[1]) + 1.0, 3))
+        cut = repr(round(float(a[1]) + 0.5, 3))
         lines[rows[0]] = f"2,{a[1]},{cut}"
         lines[rows[1]] = f"2,{cut},{b[2]}"
         return lines
 
     with pytest.raises(
-        InputError, match=r"line \d+: the segment lasts 1.000 s, less than the minimum 3.0 s"
+        InputError, match=r"line \d+: the segment lasts 0.500 s, less than the minimum 1.0 s"
     ):
-        read_segments(_interval2(stage, tmp_path, short), intervals, CFG.min_duration)
+        read_segments(_interval2(stage, tmp_path, short), intervals, CFG.shortest)
 
 
 def test_missing_segments_file(tmp_path):

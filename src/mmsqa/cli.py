@@ -8,6 +8,8 @@ import logging
 import sys
 from pathlib import Path
 
+import numpy as np
+
 from . import __version__
 from .errors import MmsqaError
 from .provenance import versions
@@ -76,19 +78,23 @@ def _cmd_segment(args: argparse.Namespace) -> int:
     return 0
 
 
-def _cmd_planes(args: argparse.Namespace) -> int:
+def _segmentation(mission, segments: Path | None):  # noqa: ANN001, ANN202
+    """The edited segments file if one is given, else the automatic segmentation."""
     from .io.segments import read_segments
+    from .segmentation import laser_on_intervals, segment_mission
+
+    cfg = mission.config.segment
+    if segments:
+        return read_segments(segments, laser_on_intervals(mission, cfg.laser_gap), cfg.shortest)
+    return segment_mission(mission)
+
+
+def _cmd_planes(args: argparse.Namespace) -> int:
     from .mission import load_mission
     from .pipeline import planes_stage
-    from .segmentation import laser_on_intervals
 
     mission = load_mission(args.mission)
-    seg = None
-    if args.segments:
-        cfg = mission.config.segment
-        seg = read_segments(
-            args.segments, laser_on_intervals(mission, cfg.laser_gap), cfg.min_duration
-        )
+    seg = _segmentation(mission, args.segments) if args.segments else None
     stage = planes_stage(mission, args.out, seg)
     seen = sum(o.seen for o in stage.control)
     print(f"{stage.patches} planar patches, {stage.candidates} tie planes found, {len(stage.ties)} selected, "
@@ -96,6 +102,40 @@ def _cmd_planes(args: argparse.Namespace) -> int:
     print(f"control: {seen} sightings in {len(stage.control)} file neighbourhoods")
     if stage.unseen:
         print(f"warning: control not seen well by any pass: {', '.join(stage.unseen)}")
+    return 0
+
+
+def _cmd_adjust(args: argparse.Namespace) -> int:
+    from .adjust.data import AdjustmentData
+    from .mission import load_mission
+    from .pipeline import adjust_stage, planes_stage
+
+    mission = load_mission(args.mission)
+    seg = _segmentation(mission, args.segments)
+    if args.planes:
+        samples = AdjustmentData.load(Path(args.planes) / "tie-samples.npz")
+    else:
+        planes = planes_stage(mission, None, seg)
+        samples = AdjustmentData.from_stage(mission, planes)
+    stage = adjust_stage(mission, samples, seg, args.out)
+    s = stage.summary
+    state = "converged" if s["converged"] else "did NOT converge"
+    print(f"adjustment {state} in {s['iterations']} iterations ({s['rounds']} rounds): sigma0 {s['sigma0']:.3f}, "
+          f"redundancy {s['redundancy']:,} -> {stage.folder}")  # fmt: skip
+    for name in stage.corrections.sensors:
+        c = stage.corrections.sensor_correction(name)
+        bs = ", ".join(f"{v:+.4f}" for v in np.degrees(c.boresight))
+        la = ", ".join(f"{v * 1000:+.1f}" for v in c.lever_arm)
+        print(f"  {name}: boresight [{bs}] deg, lever arm [{la}] mm")
+    for role in ("control", "check"):
+        r = s["separation"][role]
+        if r["looks"]:
+            print(f"  {role} points: RMS separation {r['rms_before'] * 100:.1f} cm before, "
+                  f"{r['rms_after'] * 100:.1f} cm after ({int(r['points'])} points, {int(r['looks'])} looks)")  # fmt: skip
+    if stage.result.removed:
+        print(f"  removed: {len(stage.result.removed)} observation groups (see removed.csv)")
+    for w in s["warnings"]:
+        print(f"warning: {w}")
     return 0
 
 
@@ -174,6 +214,21 @@ def build_parser() -> argparse.ArgumentParser:
         "--out", type=Path, help="output folder (default: the project's output folder/planes)"
     )
     q.set_defaults(func=_cmd_planes)
+
+    a = sub.add_parser("adjust", help="the self-calibration block adjustment",
+                       description="Estimate boresight, lever-arm and scanner corrections per sensor and "
+                       "trajectory corrections per segment from the tie planes and the control; report "
+                       "precision, residuals, removed observations and what the data cannot determine.")  # fmt: skip
+    a.add_argument("mission", type=Path, help="project file, or folder with project.toml")
+    a.add_argument("--planes", type=Path,
+                   help="a planes output folder (with tie-samples.npz) to use instead of running the planes stage")  # fmt: skip
+    a.add_argument(
+        "--segments", type=Path, help="segments CSV (default: the automatic segmentation)"
+    )
+    a.add_argument(
+        "--out", type=Path, help="output folder (default: the project's output folder/adjust)"
+    )
+    a.set_defaults(func=_cmd_adjust)
 
     v = sub.add_parser("versions", help="print the versions of mmsqa and its libraries")
     v.set_defaults(func=_cmd_versions)

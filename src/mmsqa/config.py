@@ -26,6 +26,7 @@ __all__ = [
     "TimeSection",
     "SegmentConfig",
     "PlanesConfig",
+    "AdjustConfig",
     "ProjectConfig",
     "load_project",
     "from_mapping",
@@ -134,13 +135,27 @@ class SegmentConfig:
     )
     rms_jump: float = _doc(
         "split where the total position RMS changes by more than this from the segment's start [m]",
-        default=0.03,
+        default=0.005,
     )
     rms_jump_relative: float = _doc(
-        "... and by more than this fraction of the segment's starting RMS [-]", default=0.5
+        "... and by more than this fraction of the segment's starting RMS [-]", default=0.25
     )
-    min_duration: float = _doc("shortest segment [s]", default=3.0)
+    min_duration: float = _doc(
+        "pieces between RMS jumps shorter than this are merged into a neighbour [s]", default=3.0
+    )
+    shortest: float = _doc(
+        "no segment, found or in an edited segments file, may be shorter than this [s]", default=1.0
+    )
     max_duration: float = _doc("longest segment; longer ones are split evenly [s]", default=60.0)
+    poor_rms: float = _doc(
+        "a segment whose mean total position RMS exceeds this is poor GNSS ... [m]", default=0.05
+    )
+    poor_max_duration: float = _doc(
+        "... and is split evenly into segments no longer than this; segments next to a jump are"
+        " cut this far from it. The quadratic pieces can then follow an error that changes"
+        " quickly (these short segments may be shorter than min_duration) [s]",
+        default=2.5,
+    )
     control_radius: float = _doc(
         "control counts as available while the vehicle is within this distance of it [m]",
         default=30.0,
@@ -207,6 +222,74 @@ class PlanesConfig:
 
 
 @dataclass(frozen=True)
+class AdjustConfig:
+    """The self-calibration block adjustment (sections 2-3 of the paper). Every group of unknowns
+    can be estimated or held fixed, and has an a-priori sigma that keeps it near zero where the
+    data say little."""
+
+    boresight: bool = _doc("estimate the boresight angle corrections per sensor", default=True)
+    boresight_sigma: float = _doc("a-priori sigma of a boresight correction [deg]", default=0.5)
+    lever_arm: bool = _doc("estimate the lever-arm corrections per sensor", default=True)
+    lever_arm_sigma: float = _doc("a-priori sigma of a lever-arm correction [m]", default=0.10)
+    range_offset: bool = _doc("estimate a range offset per sensor", default=False)
+    range_offset_sigma: float = _doc("a-priori sigma of the range offset [m]", default=0.05)
+    scan_scale: bool = _doc("estimate a scan-angle scale per sensor", default=False)
+    scan_scale_sigma: float = _doc("a-priori sigma of the scan-angle scale [-]", default=0.001)
+    position: bool = _doc(
+        "estimate trajectory position corrections (quadratic per segment, continuous in value and"
+        " slope)",
+        default=True,
+    )
+    position_sigma_min: float = _doc(
+        "smallest a-priori sigma of a position correction, whatever the accuracy file says [m]",
+        default=0.005,
+    )
+    position_sigma: float = _doc(
+        "a-priori sigma of a position correction where there is no accuracy file [m]", default=0.05
+    )
+    prior_correlation: float = _doc(
+        "the trajectory errors that the accuracy file describes are correlated over about this"
+        " long [s]",
+        default=10.0,
+    )
+    prior_bias: float = _doc(
+        "a-priori sigma of a position bias common to the whole mission, on top of the accuracy"
+        " file's RMS (a base station or datum error) [m]",
+        default=0.03,
+    )
+    attitude: bool = _doc(
+        "estimate trajectory attitude corrections (same model as the position)", default=True
+    )
+    attitude_sigma_min: float = _doc(
+        "smallest a-priori sigma of an attitude correction [deg]", default=0.002
+    )
+    attitude_sigma: float = _doc(
+        "a-priori sigma of an attitude correction where the accuracy file has none [deg]",
+        default=0.02,
+    )
+    attitude_bias: float = _doc(
+        "a-priori sigma of an attitude bias common to the whole mission [deg]", default=0.005
+    )
+    point_sigma: float = _doc(
+        "a-priori sigma of a lidar point's distance from its plane (range noise and surface"
+        " roughness) [m]",
+        default=0.005,
+    )
+    target_sigma: float = _doc(
+        "a-priori sigma of a target centre located in the lidar data, per axis [m]", default=0.02
+    )
+    max_iterations: int = _doc("most Gauss-Newton iterations per solve", default=15)
+    tolerance: float = _doc(
+        "converged when no parameter changes by more than this fraction of its a-priori sigma",
+        default=1e-4,
+    )
+    outlier_threshold: float = _doc(
+        "observations whose standardized residual exceeds this are removed [sigma]", default=4.0
+    )
+    max_rounds: int = _doc("most rounds of outlier removal and re-solving", default=8)
+
+
+@dataclass(frozen=True)
 class FileRef:
     """A file reference."""
 
@@ -227,6 +310,7 @@ class ProjectConfig:
     planes: PlanesConfig = _doc(
         "tie planes and control in the lidar data", default_factory=PlanesConfig
     )
+    adjust: AdjustConfig = _doc("the block adjustment", default_factory=AdjustConfig)
 
 
 # --- strict loading ---------------------------------------------------------------------------
@@ -347,7 +431,8 @@ def load_project(path: str | Path) -> ProjectConfig:
             path, f"sensor names repeat: {names}", "Give each [[sensors]] its own name"
         )
     seg = cfg.segment
-    for key in ("laser_gap", "rms_jump", "min_duration", "max_duration", "control_radius"):
+    for key in ("laser_gap", "rms_jump", "min_duration", "shortest", "max_duration", "poor_max_duration",
+                "control_radius"):  # fmt: skip
         if getattr(seg, key) <= 0:
             raise ConfigError(path, f"segment.{key} must be positive, not {getattr(seg, key)}")
     if seg.max_duration < 2 * seg.min_duration:
@@ -356,5 +441,12 @@ def load_project(path: str | Path) -> ProjectConfig:
             f"segment.max_duration ({seg.max_duration} s) must be at least twice "
             f"segment.min_duration ({seg.min_duration} s)",
             "so that a long segment can be split into parts no shorter than the minimum",
+        )
+    if seg.poor_max_duration < 2 * seg.shortest:
+        raise ConfigError(
+            path,
+            f"segment.poor_max_duration ({seg.poor_max_duration} s) must be at least twice "
+            f"segment.shortest ({seg.shortest} s)",
+            "so that poor-GNSS segments can be split into parts no shorter than the shortest",
         )
     return cfg

@@ -56,9 +56,16 @@ class ControlObservation:
 
 
 def fit_plane_robust(
-    xyz: NDArray[np.float64], seed: int = 0, tries: int = 60
+    xyz: NDArray[np.float64],
+    seed: int = 0,
+    tries: int = 60,
+    through: NDArray[np.float64] | None = None,
+    reach: float = np.inf,
 ) -> tuple[PlaneFit, NDArray[np.bool_]]:
-    """The plane with the most points within ``INLIER``, refitted to them; and the inlier mask."""
+    """The plane with the most points within ``INLIER``, refitted to them; and the inlier mask.
+
+    With ``through``, only planes passing within ``reach`` of that point count: a control point
+    lies on its plane, and the wall behind a point on the ground may have more points."""
     rng = np.random.default_rng(seed)
     best = np.zeros(len(xyz), bool)
     for _ in range(tries):
@@ -67,9 +74,13 @@ def fit_plane_robust(
         norm = np.linalg.norm(n)
         if norm < 1e-6:
             continue
+        if through is not None and abs((through - a) @ n) / norm > reach:
+            continue
         inl = np.abs((xyz - a) @ (n / norm)) < INLIER
         if inl.sum() > best.sum():
             best = inl
+    if best.sum() < 3:
+        return fit_plane(len(xyz), xyz.sum(0), xyz.T @ xyz), np.zeros(len(xyz), bool)
     for _ in range(2):  # refine on the inliers
         pts = xyz[best]
         fit = fit_plane(len(pts), pts.sum(0), pts.T @ pts)
@@ -164,7 +175,7 @@ def _observe(
         return ControlObservation(
             c, file, kind, False, f"only {len(xyz)} lidar points around it", **empty
         )
-    fit, inl = fit_plane_robust(xyz, seed=c)
+    fit, inl = fit_plane_robust(xyz, seed=c, through=surveyed, reach=cfg.match_distance)
     n_in = int(inl.sum())
     if n_in < cfg.control_min_points or fit.thickness > INLIER:
         return ControlObservation(c, file, kind, False, f"no clear plane ({n_in} points, RMS "

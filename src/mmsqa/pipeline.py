@@ -25,7 +25,8 @@ from .segmentation import (
     segment_mission,
 )
 
-__all__ = ["SegmentStage", "segment_stage", "PlanesStage", "planes_stage", "output_folder"]
+__all__ = ["SegmentStage", "segment_stage", "PlanesStage", "planes_stage", "AdjustStage", "adjust_stage",
+           "output_folder"]  # fmt: skip
 
 log = logging.getLogger(__name__)
 
@@ -55,7 +56,7 @@ def segment_stage(
     intervals = laser_on_intervals(mission, cfg.laser_gap)
     ctrl = control_in_reach(mission, cfg.control_radius)
     if edited is not None:
-        seg = read_segments(edited, intervals, cfg.min_duration)
+        seg = read_segments(edited, intervals, cfg.shortest)
         seg = Segmentation(seg.intervals, seg.segments, availability(ctrl))
     else:
         seg = segment_mission(mission, cfg, intervals, ctrl)
@@ -125,3 +126,41 @@ def planes_stage(mission: Mission, out: str | Path | None = None, segmentation: 
                  tie_planes_found=len(ties), tie_planes_selected=len(selected), ambiguous=ambiguous,
                  control_unseen=unseen)  # fmt: skip
     return stage
+
+
+@dataclass(frozen=True)
+class AdjustStage:
+    result: object  #: mmsqa.adjust.adjustment.AdjustmentResult
+    corrections: object  #: mmsqa.adjust.corrections.Corrections
+    separations: list  #: mmsqa.adjust.check.Separation of every look at every control point
+    summary: dict
+    folder: Path
+
+
+def adjust_stage(mission: Mission, samples, segmentation: Segmentation,
+                 out: str | Path | None = None) -> AdjustStage:  # noqa: ANN001 # fmt: skip
+    """The self-calibration block adjustment (sections 2-3): estimate the corrections from the
+    tie planes and the control of ``samples`` (a :class:`mmsqa.adjust.data.AdjustmentData`),
+    measure control and check points before and after, and write the results."""
+    from .adjust.adjustment import adjust
+    from .adjust.check import control_separations
+    from .adjust.corrections import Corrections
+    from .adjust.solve import evaluate
+    from .report.adjustment import write_adjust_outputs
+
+    cfg = mission.config.adjust
+    folder = output_folder(mission, "adjust", out)
+    result = adjust(mission, samples, segmentation, cfg)
+    before = evaluate(result.problem, np.zeros(result.layout.size))
+    removed = {g.control for g in result.problem.planes if g.removed and g.control >= 0}
+    removed |= {t.control for t in result.problem.targets if t.removed}
+    seps = control_separations(samples, result.layout, result.theta, result.problem.calibration,
+                               mission.local_trajectory, removed)  # fmt: skip
+    corrections = Corrections.from_result(result.layout, result.theta, result.covariance)
+    summary = write_adjust_outputs(folder, result, before, seps, corrections, segmentation)
+    write_record(folder / "adjust-run.toml", cfg, project=str(mission.path),
+                 sigma0=result.sigma0, iterations=len(result.iterations), converged=result.converged,
+                 removed=len(result.removed), warnings=len(result.warnings))  # fmt: skip
+    for w in result.warnings:
+        log.warning("%s", w)
+    return AdjustStage(result, corrections, seps, summary, folder)

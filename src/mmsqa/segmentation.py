@@ -10,9 +10,14 @@
 4. Each boundary is then moved, within the minimum-duration limits, to where it best separates the
    RMS levels on its two sides (least squares on log RMS): the boundary of a GNSS outage lands on
    the jump, not on the first threshold crossing of a slope next to it.
-5. Segments longer than ``max_duration`` are split evenly, at the split points that leave the
-   most control in every part.
-6. Segments with no control and fewer than ``min_ties`` tie planes are flagged: the adjustment can
+5. Next to every jump, a long segment is cut ``poor_max_duration`` from it (a *shoulder*): the
+   trajectory error starts to change at the jump, and a short quadratic piece can bend with it.
+6. Segments of poor GNSS (mean RMS above ``poor_rms``) are split evenly into parts no longer than
+   ``poor_max_duration``, so that the corrections can follow an error that changes quickly (a 30 cm
+   outage over 12 s needs knots every few seconds); other segments longer than ``max_duration``
+   are split evenly, at the split points that leave the most control in every part. No segment
+   is shorter than ``shortest``.
+7. Segments with no control and fewer than ``min_ties`` tie planes are flagged: the adjustment can
    determine their corrections only through the continuity with their neighbours.
 
 All times are trajectory seconds; RMS in metres.
@@ -222,11 +227,15 @@ def _refine(
     return edges
 
 
-def _split_long(edges: list[float], cfg: SegmentConfig, ctrl: list[NDArray]) -> list[float]:
-    """Split segments longer than ``max_duration`` evenly, preferring splits that keep control."""
+def _split_long(
+    edges: list[float], cfg: SegmentConfig, ctrl: list[NDArray], longest: list[float] | None = None
+) -> list[float]:
+    """Split segments longer than their longest duration (``max_duration``, or ``longest`` per
+    segment) evenly, preferring splits that keep control."""
     out = [edges[0]]
-    for a, b in zip(edges[:-1], edges[1:], strict=True):
-        parts = int(np.ceil((b - a) / cfg.max_duration - 1e-9))
+    longest = longest or [cfg.max_duration] * (len(edges) - 1)
+    for a, b, top in zip(edges[:-1], edges[1:], longest, strict=True):
+        parts = int(np.ceil((b - a) / top - 1e-9))
         if parts > 1:
             # try shifting the even split points by up to a third of a part, keep the best
             base = a + (b - a) * np.arange(1, parts) / parts
@@ -236,10 +245,7 @@ def _split_long(edges: list[float], cfg: SegmentConfig, ctrl: list[NDArray]) -> 
             for shift in shifts[np.argsort(np.abs(shifts), kind="stable")]:  # even split first
                 cand = np.clip(base + shift, a + cfg.min_duration, b - cfg.min_duration)
                 bounds = np.concatenate([[a], cand, [b]])
-                if (
-                    np.diff(bounds).min() < cfg.min_duration
-                    or np.diff(bounds).max() > cfg.max_duration
-                ):
+                if np.diff(bounds).min() < cfg.min_duration or np.diff(bounds).max() > top:
                     continue
                 score = min(
                     _count_in(ctrl, x, y) for x, y in zip(bounds[:-1], bounds[1:], strict=True)
@@ -247,6 +253,22 @@ def _split_long(edges: list[float], cfg: SegmentConfig, ctrl: list[NDArray]) -> 
                 if score > best_score:
                     best, best_score = cand, score
             out.extend(float(v) for v in best)
+        out.append(b)
+    return out
+
+
+def _shoulders(edges: list[float], cfg: SegmentConfig) -> list[float]:
+    """Cut a long segment ``poor_max_duration`` from each end where the RMS jumps: the trajectory
+    error starts to change at the jump, and a quadratic piece that long can bend with it."""
+    out = [edges[0]]
+    for k, (a, b) in enumerate(zip(edges[:-1], edges[1:], strict=True)):
+        room = cfg.poor_max_duration + cfg.min_duration
+        cut_a = k > 0 and b - a >= room
+        cut_b = k < len(edges) - 2 and b - a >= room + (cfg.poor_max_duration if cut_a else 0.0)
+        if cut_a:
+            out.append(a + cfg.poor_max_duration)
+        if cut_b:
+            out.append(b - cfg.poor_max_duration)
         out.append(b)
     return out
 
@@ -279,6 +301,11 @@ def split_interval(
         level = [_mean_rms(accuracy, a, b) for a, b in zip(edges[:-1], edges[1:], strict=True)]
         edges = _merge_short(edges, level, cfg.min_duration)
         edges = _refine(edges, accuracy, cfg.min_duration)
+        edges = _shoulders(edges, cfg)
+        # poor GNSS: the error changes quickly, so the quadratic pieces must be short to follow it
+        longest = [cfg.poor_max_duration if _mean_rms(accuracy, a, b) > cfg.poor_rms else cfg.max_duration
+                   for a, b in zip(edges[:-1], edges[1:], strict=True)]  # fmt: skip
+        return _split_long(edges, cfg, ctrl, longest)
     return _split_long(edges, cfg, ctrl)
 
 

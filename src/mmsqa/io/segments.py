@@ -56,7 +56,7 @@ def write_segments(path: str | Path, seg: Segmentation) -> None:
 
 
 def read_segments(
-    path: str | Path, intervals: list[tuple[float, float]], min_duration: float
+    path: str | Path, intervals: list[tuple[float, float]], shortest: float
 ) -> Segmentation:
     """Read and validate an edited segments file against the mission's laser-on intervals."""
     path = Path(path)
@@ -99,9 +99,9 @@ def read_segments(
         if a < lo - EDGE_TOLERANCE or b > hi + EDGE_TOLERANCE:
             raise InputError(path, f"line {n}: segment {a}-{b} s is not inside laser-on interval {k} "
                              f"({_fmt(lo)} to {_fmt(hi)} s)")  # fmt: skip
-        if b - a < min_duration - 1e-3:  # the file holds milliseconds
+        if b - a < shortest - 1e-3:  # the file holds milliseconds
             raise InputError(path, f"line {n}: the segment lasts {b - a:.3f} s, less than the minimum "
-                             f"{min_duration} s", "Join it with a neighbour, or lower segment.min_duration")  # fmt: skip
+                             f"{shortest} s", "Join it with a neighbour, or lower segment.shortest")  # fmt: skip
         if segments:
             pn, prev = segments[-1]
             if k < prev.interval or (k == prev.interval and a < prev.start):

@@ -6,8 +6,8 @@
 * ``control-in-lidar.csv``: every look (file and time) at every control point that has points
   around it, located or why not;
 * ``control-summary.csv``: per control point: located, seen badly (and why) or not seen;
-* ``tie-samples.npz``: the sampled points of every selected tie plane and seen control point
-  (local xyz, time, scanner vector, file, plane or control index) — the adjustment's input;
+* ``tie-samples.npz``: the sampled points of every selected tie plane and every look at a control
+  point (:class:`mmsqa.adjust.data.AdjustmentData`) — the adjustment's input;
 * ``tie-planes.png``: a map of the corridor with the tie planes coloured by orientation class and
   the control points.
 """
@@ -67,32 +67,6 @@ def count_rows(stage, segmentation) -> list[dict]:  # noqa: ANN001
     order = {"pass pair": 0, "sensor pair": 1, "class": 2, "segment": 3}
     keys = sorted(c, key=lambda k: (order[k[0]], int(k[1]) if k[0] == "segment" else 0, k[1]))
     return [{"group": g, "key": k, "tie_planes": c[(g, k)]} for g, k in keys]
-
-
-def _samples(stage) -> dict[str, np.ndarray]:  # noqa: ANN001
-    parts: dict[str, list] = {k: [] for k in ("xyz", "t", "r", "file", "plane", "index")}
-    for t in stage.ties:
-        for p in t.patches:
-            m = len(p.sample_t)
-            parts["xyz"].append(p.sample_xyz)
-            parts["t"].append(p.sample_t)
-            parts["r"].append(p.sample_r)
-            parts["file"].append(np.full(m, p.file))
-            parts["plane"].append(np.full(m, t.id))
-            parts["index"].append(p.sample_index)
-    out = {f"tie_{k}": (np.concatenate(v) if v else np.zeros((0, 3) if k in ("xyz", "r") else 0))
-           for k, v in parts.items()}  # fmt: skip
-    seen = [o for o in stage.control if o.seen]
-    out["control_xyz"] = np.concatenate([o.sample_xyz for o in seen]) if seen else np.zeros((0, 3))
-    out["control_t"] = np.concatenate([o.sample_t for o in seen]) if seen else np.zeros(0)
-    out["control_r"] = np.concatenate([o.sample_r for o in seen]) if seen else np.zeros((0, 3))
-    out["control_file"] = (
-        np.concatenate([np.full(len(o.sample_t), o.file) for o in seen]) if seen else np.zeros(0)
-    )
-    out["control_index"] = (
-        np.concatenate([np.full(len(o.sample_t), o.control) for o in seen]) if seen else np.zeros(0)
-    )
-    return out
 
 
 def _map(mission, stage, path) -> None:  # noqa: ANN001
@@ -174,7 +148,7 @@ def write_planes_outputs(mission, stage, segmentation) -> None:  # noqa: ANN001
     write_table(folder / "control-in-lidar.csv", rows,
                 ["id", "kind", "role", "sensor", "pass", "seen", "problem", "points", "separation_m", "time"])  # fmt: skip
     write_table(folder / "control-summary.csv", control_summary_rows(mission, stage))
-    with atomic_path(folder / "tie-samples.npz") as tmp:
-        with open(tmp, "wb") as fh:
-            np.savez_compressed(fh, **_samples(stage))
+    from ..adjust.data import AdjustmentData
+
+    AdjustmentData.from_stage(mission, stage).save(folder / "tie-samples.npz")
     _map(mission, stage, folder / "tie-planes.png")

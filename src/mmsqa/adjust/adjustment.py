@@ -1,0 +1,230 @@
+"""The whole adjustment: build the problem from the planes stage's samples, solve, remove
+outliers round by round, and work out the precision and the diagnostics.
+
+Robustness. After each solve the residuals are tested, and what fails is removed before the
+next solve; every removal is listed with its reason:
+
+* a **tie plane** whose patches (one per file) do not agree after the adjustment: the mean
+  residual of some patch lies more than ``outlier_threshold`` robust sigmas (and more than three
+  point sigmas) off the plane. A wrong match, or an object that moved between passes;
+* single **points** further than ``outlier_threshold`` robust sigmas from their plane;
+* the **control point** (plane or target) with the largest standardized residual, if it exceeds
+  ``outlier_threshold``, one per round, as in data snooping, so that one bad point does not
+  drag good ones out with it.
+
+Check points never enter the adjustment; :mod:`mmsqa.adjust.check` measures them before and after.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..config import AdjustConfig
+from ..segmentation import Segmentation
+from .data import AdjustmentData
+from .model import Layout, PointSet
+from .solve import Iteration, Normals, PlaneGroup, Problem, TargetLook, solve
+
+__all__ = ["Removal", "AdjustmentResult", "adjust", "build_problem"]
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class Removal:
+    what: str  #: "tie plane 12", "points of tie plane 3", "control P004", "target look T025 ..."
+    reason: str
+    round: int
+
+
+@dataclass
+class AdjustmentResult:
+    layout: Layout
+    theta: NDArray[np.float64]  #: the estimated parameters
+    covariance: NDArray[np.float64]  #: a-posteriori covariance of theta
+    sigma0: float  #: a-posteriori standard deviation of unit weight
+    redundancy: int
+    converged: bool
+    iterations: list[Iteration]
+    removed: list[Removal]
+    normals: Normals  #: at the solution
+    problem: Problem
+    warnings: list[str] = field(default_factory=list)
+
+    @property
+    def std(self) -> NDArray[np.float64]:
+        return np.sqrt(np.diag(self.covariance))
+
+
+def build_problem(
+    mission, data: AdjustmentData, segmentation: Segmentation, cfg: AdjustConfig
+) -> Problem:  # noqa: ANN001
+    from .spline import TrajectorySpline
+
+    spline = TrajectorySpline.from_segmentation(segmentation)
+    sensors = tuple(sorted(set(data.file_sensor.tolist())))
+    layout = Layout.build(sensors, spline, cfg, mission.accuracy)
+    traj = mission.local_trajectory
+    sensor_of_file = np.array([sensors.index(s) for s in data.file_sensor], dtype=np.int64)
+    calibration = {s: mission.calibration[s] for s in sensors}
+    planes: list[PlaneGroup] = []
+    order = np.argsort(data.tie_plane, kind="stable")
+    ids, start = np.unique(data.tie_plane[order], return_index=True)
+    bounds = [*start, len(order)]
+    all_tie = PointSet.build(data.tie_r, data.tie_t, sensor_of_file[data.tie_file], traj, spline)
+    for k, pid in enumerate(ids):
+        sel = order[bounds[k] : bounds[k + 1]]
+        planes.append(PlaneGroup(f"tie plane {pid}", all_tie.subset(sel), data.tie_file[sel],
+                                 np.ones(sel.size, bool)))  # fmt: skip
+    targets: list[TargetLook] = []
+    used = data.control_role == "control"
+    pts_all = PointSet.build(data.control_r, data.control_t,
+                             sensor_of_file[data.control_file], traj, spline)  # fmt: skip
+    looks_per_control = np.bincount(data.look_control, minlength=len(data.control_ids))
+    for c in np.flatnonzero(used):
+        looks = np.flatnonzero(data.look_control == c)
+        if looks.size == 0:
+            continue
+        cid = data.control_ids[c]
+        if data.control_kind[c] == "plane":
+            sel = np.flatnonzero(np.isin(data.control_look, looks))
+            planes.append(PlaneGroup(f"control {cid}", pts_all.subset(sel), data.control_file[sel],
+                                     np.ones(sel.size, bool), int(c), data.control_local[c],
+                                     data.control_sigma[c]))  # fmt: skip
+            continue
+        sh, sv = data.control_sigma[c]
+        survey = np.array([sh, sh, sv])
+        sigma = np.sqrt(cfg.target_sigma**2 + looks_per_control[c] * survey**2)
+        for lk in looks:
+            sel = np.flatnonzero(data.control_look == lk)
+            targets.append(TargetLook(int(c), int(data.look_file[lk]), data.look_centre[lk],
+                                      data.control_xyz[sel], pts_all.subset(sel),
+                                      data.control_local[c], sigma))  # fmt: skip
+    return Problem(layout, calibration, planes, targets, cfg.point_sigma)
+
+
+def _robust_sigma(v: NDArray[np.float64]) -> float:
+    if v.size == 0:
+        return 0.0
+    return float(1.4826 * np.median(np.abs(v - np.median(v))))
+
+
+def _test(
+    prob: Problem, ne: Normals, data: AdjustmentData, cfg: AdjustConfig, rnd: int
+) -> list[Removal]:
+    """Find and remove the outliers at the present solution."""
+    removed: list[Removal] = []
+    thr = cfg.outlier_threshold
+    ties = [
+        (g, s)
+        for g, s in zip(prob.planes, ne.planes, strict=True)
+        if s is not None and g.control < 0
+    ]
+    if ties:
+        all_res = np.concatenate([s.residual for _, s in ties])
+        scale = max(_robust_sigma(all_res), 0.3 * prob.point_sigma)
+        # patch means: one per tie plane and file
+        means = []
+        for g, s in ties:
+            files = g.file[g.active]
+            for f in np.unique(files):
+                means.append((g, f, float(s.residual[files == f].mean())))
+        spread = max(_robust_sigma(np.array([m for _, _, m in means])), 0.3 * prob.point_sigma)
+        worst: dict[int, tuple[float, int]] = {}
+        for g, f, m in means:
+            if abs(m) > thr * spread and abs(m) > 3 * prob.point_sigma:
+                if abs(m) > worst.get(id(g), (0.0, -1))[0]:
+                    worst[id(g)] = (abs(m), int(f))
+        for g, _ in ties:
+            if id(g) in worst:
+                m, f = worst[id(g)]
+                g.removed = True
+                sensor = data.file_sensor[f]
+                removed.append(Removal(g.label, f"its patch in pass {data.file_pass[f]} of {sensor} lies "
+                                       f"{m * 1000:.1f} mm off the plane of the others ({m / spread:.1f} robust "
+                                       "sigma): a wrong match or a surface that moved", rnd))  # fmt: skip
+        n_points, n_planes = 0, 0
+        for g, s in ties:
+            if g.removed:
+                continue
+            idx = np.flatnonzero(g.active)
+            bad = np.abs(s.residual) > thr * scale
+            if bad.any() and (~bad).sum() >= 4:
+                g.active[idx[bad]] = False
+                n_points += int(bad.sum())
+                n_planes += 1
+        if n_points:
+            removed.append(Removal(f"{n_points} points of {n_planes} tie planes",
+                                   f"further than {thr:g} robust sigma ({thr * scale * 1000:.1f} mm) from their plane",
+                                   rnd))  # fmt: skip
+    # control: the worst standardized residual, one control point per round
+    z: list[tuple[float, int, str]] = []
+    for g, s in zip(prob.planes, ne.planes, strict=True):
+        if g.control >= 0 and s is not None and not g.removed:
+            sig = np.hypot(
+                np.hypot(*s.normal[:2]) * g.survey_sigma[0], s.normal[2] * g.survey_sigma[1]
+            )
+            z.append((abs(s.survey_residual) / sig, g.control,
+                      f"the surveyed point lies {s.survey_residual * 1000:+.1f} mm off its lidar plane"))  # fmt: skip
+    by_target: dict[int, list] = {}
+    for tl, r in zip(prob.targets, ne.targets, strict=True):
+        if r is not None:
+            by_target.setdefault(tl.control, []).append((tl, r))
+    for c, items in by_target.items():
+        zz = np.array([np.abs(r / tl.sigma).max() for tl, r in items])
+        sep = np.median([np.linalg.norm(r) for _, r in items])
+        z.append((float(np.median(zz)), c, f"its lidar centre lies {sep * 1000:.1f} mm from the surveyed position "
+                  f"(median of {len(items)} looks)"))  # fmt: skip
+    if z:
+        score, c, why = max(z)
+        if score > thr:
+            cid = data.control_ids[c]
+            for g in prob.planes:
+                if g.control == c:
+                    g.removed = True
+            for tl in prob.targets:
+                if tl.control == c:
+                    tl.removed = True
+            removed.append(Removal(f"control {cid}", f"{why} ({score:.1f} sigma): a bad survey, a moved or "
+                                   "misidentified point", rnd))  # fmt: skip
+    return removed
+
+
+def adjust(
+    mission, data: AdjustmentData, segmentation: Segmentation, cfg: AdjustConfig | None = None
+) -> AdjustmentResult:  # noqa: ANN001
+    """Estimate the corrections from the tie planes and control of ``data``."""
+    from .diagnose import diagnose
+
+    cfg = cfg if cfg is not None else mission.config.adjust
+    prob = build_problem(mission, data, segmentation, cfg)
+    theta = np.zeros(prob.layout.size)
+    removed: list[Removal] = []
+    iterations: list[Iteration] = []
+    for rnd in range(1, cfg.max_rounds + 1):
+        theta, ne, its, converged = solve(prob, theta, cfg.max_iterations, cfg.tolerance)
+        iterations += its
+        found = _test(prob, ne, data, cfg, rnd)
+        log.info("round %d: %d iterations, %d removals", rnd, len(its), len(found))
+        removed += found
+        # stray points alone do not call for another round of testing, only for a final solve
+        if not any(" points of " not in r.what for r in found):
+            break
+    if found:
+        theta, ne, its, converged = solve(prob, theta, cfg.max_iterations, cfg.tolerance)
+        iterations += its
+    redundancy = ne.observations - ne.plane_unknowns - prob.layout.size
+    sigma0 = float(np.sqrt(ne.cost / max(redundancy, 1)))
+    inv = np.linalg.inv(ne.matrix)
+    result = AdjustmentResult(prob.layout, theta, sigma0**2 * inv, sigma0, redundancy, converged,
+                              iterations, removed, ne, prob)  # fmt: skip
+    result.warnings = diagnose(result, data, segmentation)
+    if not converged:
+        result.warnings.insert(
+            0, f"the adjustment did not converge in {cfg.max_iterations} iterations"
+        )
+    return result

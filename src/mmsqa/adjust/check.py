@@ -1,0 +1,94 @@
+"""Separation between the lidar data and the surveyed control, before and after the adjustment,
+for every look at every control and check point.
+
+* A point on a plane: the lidar points of the look, corrected, are fitted with a plane; the
+  separation is the surveyed point's offset from it, along the plane's normal (lidar minus
+  survey), as a 3-vector along that normal.
+* A target: the located centre moves as its bright points move; the separation is the 3-D
+  vector from the surveyed position to it.
+
+Check points never enter the adjustment; this is where they are measured.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..planes.extract import fit_plane
+from .data import AdjustmentData
+from .model import Layout, PointSet, point_rows
+
+__all__ = ["Separation", "control_separations", "summary"]
+
+
+@dataclass(frozen=True)
+class Separation:
+    control: int
+    id: str
+    role: str  #: "control" or "check"
+    kind: str  #: "plane" or "target"
+    file: int
+    time: float  #: [s]
+    normal: NDArray[np.float64]  #: (3,) lidar plane normal (targets: the host plane's)
+    before: NDArray[np.float64]  #: (3,) lidar minus survey [m]
+    after: NDArray[np.float64]  #: (3,)
+    used: bool  #: entered the adjustment (control not removed as an outlier)
+
+
+def _plane_offset(x: NDArray, q: NDArray) -> tuple[NDArray, NDArray]:
+    fit = fit_plane(len(x), x.sum(axis=0), x.T @ x)
+    d = float(fit.normal @ (fit.centroid - q))  # lidar plane minus survey, along the normal
+    return d * fit.normal, fit.normal
+
+
+def control_separations(
+    data: AdjustmentData,
+    layout: Layout,
+    theta: NDArray[np.float64],
+    calibration: dict,
+    trajectory,  # noqa: ANN001
+    removed: set[int] = frozenset(),
+) -> list[Separation]:
+    """Every look at every control and check point; ``removed``: control indices the adjustment
+    dropped as outliers."""
+    if len(data.look_control) == 0:
+        return []
+    sensor_of_file = np.array([layout.sensors.index(s) for s in data.file_sensor], dtype=np.int64)
+    pts = PointSet.build(data.control_r, data.control_t, sensor_of_file[data.control_file],
+                         trajectory, layout.spline)  # fmt: skip
+    after, _, _ = point_rows(layout, theta, pts, calibration, derivatives=False)
+    out = []
+    for lk in range(len(data.look_control)):
+        c = int(data.look_control[lk])
+        sel = data.control_look == lk
+        q = data.control_local[c]
+        kind = str(data.control_kind[c])
+        if kind == "plane":
+            b, normal = _plane_offset(data.control_xyz[sel], q)
+            a, _ = _plane_offset(after[sel], q)
+        else:
+            normal = data.look_normal[lk]
+            b = data.look_centre[lk] - q
+            a = b + (after[sel] - data.control_xyz[sel]).mean(axis=0)
+        role = str(data.control_role[c])
+        out.append(Separation(c, str(data.control_ids[c]), role, kind, int(data.look_file[lk]),
+                              float(data.look_time[lk]), normal, b, a,
+                              role == "control" and c not in removed))  # fmt: skip
+    return out
+
+
+def summary(seps: list[Separation], role: str) -> dict[str, float]:
+    """RMS, mean and largest 3-D separation [m] of the looks of one role, before and after."""
+    sel = [s for s in seps if s.role == role]
+    out: dict[str, float] = {
+        "looks": float(len(sel)),
+        "points": float(len({s.control for s in sel})),
+    }
+    for when in ("before", "after"):
+        d = np.array([np.linalg.norm(getattr(s, when)) for s in sel])
+        out[f"rms_{when}"] = float(np.sqrt(np.mean(d**2))) if d.size else np.nan
+        out[f"max_{when}"] = float(d.max()) if d.size else np.nan
+    return out

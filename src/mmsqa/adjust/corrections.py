@@ -1,0 +1,100 @@
+"""The estimated corrections as a self-contained object: saved next to the adjustment's results
+(``corrections.npz``) and read back by ``mmsqa apply`` to correct the points of the mission.
+
+Units: lever arm and position [m], boresight and attitude [rad]; frames as in
+:mod:`mmsqa.georeference` (lever arm and boresight in the body frame, position and attitude in
+the local ENU frame).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..errors import InputError
+from ..georeference import SensorCorrection
+from ..io.atomic import atomic_path
+from .model import Layout
+from .spline import TrajectorySpline
+
+__all__ = ["Corrections"]
+
+FORMAT = "mmsqa-corrections-1"
+
+
+@dataclass(frozen=True)
+class Corrections:
+    sensors: tuple[str, ...]
+    sensor: NDArray[
+        np.float64
+    ]  #: (S, 8) boresight x y z [rad], lever arm x y z [m], range offset [m], scan scale
+    sensor_std: NDArray[np.float64]  #: (S, 8), 0 where held fixed
+    spline: TrajectorySpline
+    position: NDArray[np.float64]  #: (coefficients, 3) east, north, up [m]
+    attitude: NDArray[np.float64]  #: (coefficients, 3) about east, north, up [rad]
+    position_cov: NDArray[np.float64]  #: (3 * coefficients, 3 * coefficients)
+
+    @classmethod
+    def from_result(cls, layout: Layout, theta: NDArray, covariance: NDArray) -> Corrections:
+        pad = np.append(theta, 0.0)
+        std = np.append(np.sqrt(np.diag(covariance)), 0.0)
+        n = layout.spline.size
+        if layout.position >= 0:
+            sl = slice(layout.position, layout.position + 3 * n)
+            pos_cov = covariance[sl, sl]
+        else:
+            pos_cov = np.zeros((3 * n, 3 * n))
+        return cls(layout.sensors, pad[layout.sensor_index], std[layout.sensor_index], layout.spline,
+                   layout.position_coefficients(theta).copy(), layout.attitude_coefficients(theta).copy(),
+                   pos_cov)  # fmt: skip
+
+    def sensor_correction(self, name: str) -> SensorCorrection:
+        v = self.sensor[self.sensors.index(name)]
+        return SensorCorrection(v[3:6], v[0:3], float(v[6]), float(v[7]))
+
+    def position_at(self, t: ArrayLike) -> NDArray[np.float64]:
+        """(M, 3) position correction [m] east, north, up at times ``t`` [s]."""
+        return self.spline.evaluate(self.position, t)
+
+    def attitude_at(self, t: ArrayLike) -> NDArray[np.float64]:
+        """(M, 3) attitude correction [rad] about east, north, up."""
+        return self.spline.evaluate(self.attitude, t)
+
+    def position_std_at(self, t: ArrayLike) -> NDArray[np.float64]:
+        """(M, 3) a-posteriori standard deviation [m] of the position correction."""
+        cols, vals = self.spline.basis(t)
+        out = np.zeros((len(cols), 3))
+        for ax in range(3):
+            idx = 3 * cols + ax
+            sub = self.position_cov[idx[:, :, None], idx[:, None, :]]  # (M, 3, 3)
+            out[:, ax] = np.sqrt(np.maximum(np.einsum("mi,mij,mj->m", vals, sub, vals), 0.0))
+        return out
+
+    def save(self, path: str | Path) -> None:
+        with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+            np.savez_compressed(
+                fh, format=np.array(FORMAT), sensors=np.array(self.sensors), sensor=self.sensor,
+                sensor_std=self.sensor_std, intervals=np.array(self.spline.intervals),
+                knots=np.concatenate(self.spline.knots), first=self.spline.first,
+                knot_counts=np.array([len(k) for k in self.spline.knots]),
+                position=self.position, attitude=self.attitude, position_cov=self.position_cov,
+            )  # fmt: skip
+
+    @classmethod
+    def load(cls, path: str | Path) -> Corrections:
+        path = Path(path)
+        fix = "Give the corrections.npz that `mmsqa adjust` wrote."
+        try:
+            z = np.load(path, allow_pickle=False)
+        except (OSError, ValueError) as exc:
+            raise InputError(path, f"cannot read the corrections ({exc})", fix) from exc
+        with z:
+            if "format" not in z.files or str(z["format"]) != FORMAT:
+                raise InputError(path, "not an mmsqa corrections file", fix)
+            knots = np.split(z["knots"], np.cumsum(z["knot_counts"])[:-1])
+            spline = TrajectorySpline(tuple(map(tuple, z["intervals"])), tuple(knots), z["first"])
+            return cls(tuple(str(s) for s in z["sensors"]), z["sensor"], z["sensor_std"], spline,
+                       z["position"], z["attitude"], z["position_cov"])  # fmt: skip

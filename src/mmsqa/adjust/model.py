@@ -1,0 +1,270 @@
+"""The adjustment's unknowns and equation (2) written for sampled points.
+
+Parameter vector (only the groups the config estimates, in this order):
+
+* per sensor: boresight corrections (3) [rad] about the body x, y, z axes; lever-arm corrections
+  (3) [m] in the body frame; range offset [m]; scan-angle scale [-];
+* trajectory position corrections: one (east, north, up) triple [m] per spline coefficient
+  (:mod:`mmsqa.adjust.spline`);
+* trajectory attitude corrections: one triple of small rotations about east, north, up [rad] per
+  spline coefficient.
+
+The tie-plane parameters are not in the vector: the solver eliminates them plane by plane.
+
+Every sampled point depends on at most ``K = 8 + 9 + 9`` parameters (its sensor's eight, three
+spline coefficients of position and three of attitude). :func:`point_rows` gives, per point, the
+point at the current parameters, the indices of those parameters and the derivatives (N, 3, K); a
+parameter that is held fixed has the index ``layout.size`` (a dummy column the solver drops).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..config import AdjustConfig
+from ..georeference import SensorCalibration, SensorCorrection, georeference_partials
+from ..trajectory import Pose, TrajectoryAccuracy
+from .spline import DEGREE, TrajectorySpline
+
+__all__ = ["Layout", "point_rows", "SENSOR_PARAMS"]
+
+#: the parameters of one sensor, in order: name, group, unit
+SENSOR_PARAMS = (
+    ("boresight x", "boresight", "rad"),
+    ("boresight y", "boresight", "rad"),
+    ("boresight z", "boresight", "rad"),
+    ("lever arm x", "lever_arm", "m"),
+    ("lever arm y", "lever_arm", "m"),
+    ("lever arm z", "lever_arm", "m"),
+    ("range offset", "range_offset", "m"),
+    ("scan scale", "scan_scale", "-"),
+)
+AXES = ("east", "north", "up")
+N_SENSOR = len(SENSOR_PARAMS)
+K = N_SENSOR + 2 * 3 * (DEGREE + 1)
+
+
+@dataclass(frozen=True)
+class Layout:
+    """Where every unknown sits in the parameter vector, and its a-priori sigma."""
+
+    sensors: tuple[str, ...]
+    spline: TrajectorySpline
+    sensor_index: NDArray[np.int64]  #: (S, 8) index of each sensor parameter, ``size`` if fixed
+    position: int  #: index of the first position coefficient, -1 if not estimated
+    attitude: int  #: index of the first attitude coefficient, -1 if not estimated
+    names: tuple[str, ...]
+    groups: tuple[str, ...]  #: e.g. "boresight S1", "position 2" (interval), "attitude 2"
+    #: (G, G) a-priori information: diagonal for the sensor parameters, banded Gram matrices for
+    #: the trajectory (:func:`trajectory_prior`)
+    prior: NDArray[np.float64]
+
+    @property
+    def size(self) -> int:
+        return len(self.names)
+
+    @property
+    def sigma(self) -> NDArray[np.float64]:
+        """A-priori sigma of every parameter alone (radians, metres): 1 / sqrt(diag(prior))."""
+        return 1.0 / np.sqrt(np.diag(self.prior))
+
+    @classmethod
+    def build(
+        cls,
+        sensors: tuple[str, ...],
+        spline: TrajectorySpline,
+        cfg: AdjustConfig,
+        accuracy: TrajectoryAccuracy | None,
+    ) -> Layout:
+        names: list[str] = []
+        groups: list[str] = []
+        sigma: list[float] = []
+        on = {"boresight": cfg.boresight, "lever_arm": cfg.lever_arm,
+              "range_offset": cfg.range_offset, "scan_scale": cfg.scan_scale}  # fmt: skip
+        prior = {"boresight": np.radians(cfg.boresight_sigma), "lever_arm": cfg.lever_arm_sigma,
+                 "range_offset": cfg.range_offset_sigma, "scan_scale": cfg.scan_scale_sigma}  # fmt: skip
+        index = np.full((len(sensors), N_SENSOR), -1, np.int64)
+        blocks: list[tuple[int, NDArray[np.float64]]] = []
+        for s, name in enumerate(sensors):
+            for k, (pname, group, _) in enumerate(SENSOR_PARAMS):
+                if on[group]:
+                    index[s, k] = len(names)
+                    names.append(f"{pname} {name}")
+                    groups.append(f"{group.replace('_', ' ')} {name}")
+                    sigma.append(prior[group])
+        start = {}
+        for which in ("position", "attitude"):  # the trajectory groups, same model for both
+            start[which] = -1
+            if not getattr(cfg, which):
+                continue
+            start[which] = len(names)
+            blocks.append((len(names), trajectory_prior(spline, accuracy, which, cfg)))
+            for j in range(spline.size):
+                iv = spline.interval_of_coefficient(j) + 1
+                for ax in AXES:
+                    names.append(f"{which} {ax} c{j}")
+                    groups.append(f"{which} {iv}")
+                    sigma.append(np.nan)
+        position, attitude = start["position"], start["attitude"]
+        index[index < 0] = len(names)
+        prior = np.diag(1.0 / np.nan_to_num(np.array(sigma), nan=np.inf) ** 2)
+        for start, block in blocks:
+            prior[start : start + len(block), start : start + len(block)] = block
+        return cls(tuple(sensors), spline, index, position, attitude, tuple(names), tuple(groups),
+                   prior)  # fmt: skip
+
+    # --- the parameter vector as corrections ------------------------------------------------
+
+    def sensor_correction(self, theta: NDArray[np.float64], s: int) -> SensorCorrection:
+        v = np.append(theta, 0.0)[self.sensor_index[s]]
+        return SensorCorrection(v[3:6], v[0:3], float(v[6]), float(v[7]))
+
+    def position_coefficients(self, theta: NDArray[np.float64]) -> NDArray[np.float64]:
+        """(coefficients, 3) east, north, up [m]."""
+        if self.position < 0:
+            return np.zeros((self.spline.size, 3))
+        return theta[self.position : self.position + 3 * self.spline.size].reshape(-1, 3)
+
+    def attitude_coefficients(self, theta: NDArray[np.float64]) -> NDArray[np.float64]:
+        """(coefficients, 3) rotations about east, north, up [rad]."""
+        if self.attitude < 0:
+            return np.zeros((self.spline.size, 3))
+        return theta[self.attitude : self.attitude + 3 * self.spline.size].reshape(-1, 3)
+
+
+def _rms_at(acc: TrajectoryAccuracy | None, which: str, t: NDArray, cfg: AdjustConfig) -> NDArray:
+    """(M, 3) a-priori sigma of the position [m] or attitude [rad] correction at times ``t``,
+    about east, north, up, from the accuracy file (floored), or the config's default."""
+    if which == "position":
+        if acc is None:
+            return np.full((t.size, 3), cfg.position_sigma)
+        ned = acc.position_rms_at(t)
+        return np.maximum(ned[:, [1, 0, 2]], cfg.position_sigma_min)
+    if acc is None or acc.attitude_rms is None:
+        return np.full((t.size, 3), np.radians(cfg.attitude_sigma))
+    rph = np.column_stack([np.interp(t, acc.time, acc.attitude_rms[:, k]) for k in range(3)])
+    level = rph[:, :2].max(axis=1)
+    return np.maximum(
+        np.column_stack([level, level, rph[:, 2]]), np.radians(cfg.attitude_sigma_min)
+    )
+
+
+def trajectory_prior(
+    spline: TrajectorySpline, acc: TrajectoryAccuracy | None, which: str, cfg: AdjustConfig
+) -> NDArray[np.float64]:
+    """The prior information (3 * coefficients, 3 * coefficients) of one trajectory group.
+
+    Per axis, the trajectory error is modelled as a bias common to the whole mission plus a part
+    that follows the accuracy file: ``e(t) = b + sigma(t) z(t)``, with ``b`` of sigma
+    ``prior_bias`` and ``z`` a unit Ornstein-Uhlenbeck process of correlation time
+    ``prior_correlation``. A quadratic B-spline coefficient stands for the correction near its
+    Greville abscissa (the mean of its inner knots), so the coefficients get the covariance
+    ``C = sb^2 1 1^T + D R D`` (``D`` the RMS at those times, ``R`` the process's correlation),
+    and the prior information is ``C^-1``: the tridiagonal inverse of ``D R D`` (the process is
+    Markov) corrected for the bias by Sherman-Morrison.
+
+    What that means: every correction is held near the accuracy file's RMS at its time, tight
+    where the GNSS is good and free where it is poor; a bias common to the mission (a base
+    station, a datum) is left to the control to find; corrections of neighbouring segments are
+    correlated as the process says.
+    """
+    n = spline.size
+    g = np.array([np.mean(spline.support_knots(j)) for j in range(n)])
+    sig = _rms_at(acc, which, g, cfg)
+    bias = cfg.prior_bias if which == "position" else np.radians(cfg.attitude_bias)
+    rho = np.exp(-np.diff(g) / cfg.prior_correlation)
+    q = 1.0 / (1.0 - rho**2)  # per gap between neighbouring coefficients
+    diag = np.ones(n)
+    diag[:-1] += q - 1.0
+    diag[1:] += q - 1.0
+    off = -rho * q
+    info = np.zeros((3 * n, 3 * n))
+    k = np.arange(n)
+    for ax in range(3):
+        d = 1.0 / sig[:, ax]
+        a = (
+            np.diag(diag * d * d)
+            + np.diag(off * d[:-1] * d[1:], 1)
+            + np.diag(off * d[:-1] * d[1:], -1)
+        )
+        if bias > 0:
+            a1 = a.sum(axis=1)
+            a = a - np.outer(a1, a1) / (1.0 / bias**2 + a1.sum())
+        info[np.ix_(3 * k + ax, 3 * k + ax)] = a
+    return info
+
+
+@dataclass(frozen=True)
+class PointSet:
+    """Sampled points with what does not change between iterations: poses, basis, sensors."""
+
+    r: NDArray[np.float64]  #: (N, 3) scanner vectors
+    t: NDArray[np.float64]  #: (N,)
+    sensor: NDArray[np.int64]  #: (N,) index into layout.sensors
+    pose: Pose
+    cols: NDArray[np.int64]  #: (N, 3) spline coefficients
+    weights: NDArray[np.float64]  #: (N, 3) their basis values
+
+    @classmethod
+    def build(cls, r, t, sensor, trajectory, spline: TrajectorySpline) -> PointSet:  # noqa: ANN001
+        cols, w = spline.basis(t)
+        return cls(np.asarray(r, float), np.asarray(t, float), np.asarray(sensor, np.int64),
+                   trajectory.pose_at(t), cols, w)  # fmt: skip
+
+    def subset(self, idx: NDArray[np.int64]) -> PointSet:
+        return PointSet(self.r[idx], self.t[idx], self.sensor[idx],
+                        Pose(self.pose.position[idx], self.pose.rotation[idx]),
+                        self.cols[idx], self.weights[idx])  # fmt: skip
+
+
+def point_rows(
+    layout: Layout,
+    theta: NDArray[np.float64],
+    pts: PointSet,
+    calibration: dict[str, SensorCalibration],
+    derivatives: bool = True,
+) -> tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.float64]]:
+    """Points (N, 3) at the parameters ``theta``; parameter indices (N, K); d x / d theta
+    (N, 3, K). With ``derivatives=False`` only the points are computed."""
+    n = len(pts.t)
+    x = np.empty((n, 3))
+    cols = np.full((n, K), layout.size, np.int64)
+    jac = np.zeros((n, 3, K)) if derivatives else np.zeros((0, 3, K))
+    pos = layout.position_coefficients(theta)
+    att = layout.attitude_coefficients(theta)
+    dp = np.einsum("nj,nja->na", pts.weights, pos[pts.cols])
+    dth = np.einsum("nj,nja->na", pts.weights, att[pts.cols])
+    for s, name in enumerate(layout.sensors):
+        sel = np.flatnonzero(pts.sensor == s)
+        if sel.size == 0:
+            continue
+        pose = Pose(pts.pose.position[sel], pts.pose.rotation[sel])
+        corr = layout.sensor_correction(theta, s)
+        part = georeference_partials(pts.r[sel], pose, calibration[name], corr, dp[sel], dth[sel])
+        x[sel] = part.point
+        if not derivatives:
+            continue
+        cols[sel, :N_SENSOR] = layout.sensor_index[s]
+        jac[sel, :, 0:3] = part.boresight
+        jac[sel, :, 3:6] = part.lever_arm
+        jac[sel, :, 6] = part.range_offset
+        jac[sel, :, 7] = part.scan_scale
+        if layout.attitude >= 0:
+            base = N_SENSOR + 3 * (DEGREE + 1)
+            for j in range(DEGREE + 1):
+                c = layout.attitude + 3 * pts.cols[sel, j]
+                for a in range(3):
+                    cols[sel, base + 3 * j + a] = c + a
+                    jac[sel, :, base + 3 * j + a] = (
+                        pts.weights[sel, j, None] * part.attitude[:, :, a]
+                    )
+    if derivatives and layout.position >= 0:
+        for j in range(DEGREE + 1):
+            c = layout.position + 3 * pts.cols[:, j]
+            for a in range(3):
+                cols[:, N_SENSOR + 3 * j + a] = c + a
+                jac[:, a, N_SENSOR + 3 * j + a] = pts.weights[:, j]
+    return x, cols, jac

@@ -1,0 +1,253 @@
+"""Gauss-Newton on the normal equations, with the plane parameters eliminated plane by plane.
+
+Observations and their a-priori sigmas:
+
+* every sampled point i of tie plane j: ``n_j . (x_i - c_j) + d_j = 0``, sigma ``point_sigma``;
+* a control point q on a plane: the lidar points around it in every look form one plane, and
+  ``n . (q - c) + d = 0`` with the survey sigma along the normal;
+* a target: the lidar centre of each look, moved as its bright points move, equals the surveyed
+  position (three equations), sigma ``sqrt(target_sigma^2 + looks * survey_sigma^2)`` per axis, so
+  that the survey error, common to all looks, counts once;
+* the priors: every parameter near zero, the trajectory as its accuracy file says
+  (:class:`mmsqa.adjust.model.Layout`, :func:`mmsqa.adjust.model.trajectory_prior`).
+
+Each plane is re-fitted to its corrected points at every iteration; its three parameters (two
+tilts of the normal and the offset, about that fit) are solved with the global ones and
+eliminated by their 3x3 Schur complement, so the reduced system holds only the global parameters
+and is a sum over planes.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.linalg import cho_factor, cho_solve
+
+from ..planes.extract import fit_plane
+from .model import Layout, PointSet, point_rows
+
+__all__ = ["Problem", "PlaneGroup", "TargetLook", "solve", "Iteration", "evaluate"]
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class PlaneGroup:
+    """One plane and its points: a tie plane, or the lidar plane around a control point."""
+
+    label: str  #: "tie 12" or "control P004"
+    points: PointSet
+    file: NDArray[np.int64]  #: (m,) file of each point
+    active: NDArray[np.bool_]  #: (m,) points still in the adjustment
+    control: int = -1  #: index of the control point, -1 for a tie plane
+    survey: NDArray[np.float64] | None = None  #: surveyed point (3,) of a control plane
+    survey_sigma: NDArray[np.float64] | None = None  #: (2,) horizontal, vertical [m]
+    removed: bool = False
+
+
+@dataclass
+class TargetLook:
+    """One look at a target: its located centre and the bright points it came from."""
+
+    control: int
+    file: int
+    centre: NDArray[np.float64]  #: (3,) located centre, as delivered
+    delivered: NDArray[np.float64]  #: (m, 3) the bright points as delivered
+    points: PointSet
+    survey: NDArray[np.float64]  #: (3,)
+    sigma: NDArray[np.float64]  #: (3,) per axis
+    removed: bool = False
+
+
+@dataclass
+class Problem:
+    layout: Layout
+    calibration: dict  #: sensor name -> SensorCalibration (nominal)
+    planes: list[PlaneGroup]
+    targets: list[TargetLook]
+    point_sigma: float
+
+
+@dataclass
+class Iteration:
+    number: int
+    cost: float  #: weighted sum of squared residuals, priors included
+    max_step: float  #: largest parameter change in units of its a-priori sigma
+
+
+@dataclass
+class PlaneResidual:
+    """The state of one plane at given parameters."""
+
+    normal: NDArray[np.float64]
+    centroid: NDArray[np.float64]
+    residual: NDArray[np.float64]  #: (m,) of the active points [m]
+    survey_residual: float = np.nan  #: surveyed point off the plane, along the normal [m]
+
+
+@dataclass
+class Normals:
+    """The reduced normal equations and what comes with them."""
+
+    matrix: NDArray[np.float64]  #: (G, G), priors included
+    data: NDArray[np.float64]  #: (G, G), the observations alone
+    rhs: NDArray[np.float64]  #: (G,) J^T W f
+    cost: float
+    observations: int
+    plane_unknowns: int
+    planes: list[PlaneResidual | None] = field(default_factory=list)
+    targets: list[NDArray[np.float64] | None] = field(default_factory=list)  #: residual (3,)
+
+
+def _basis(normal: NDArray) -> tuple[NDArray, NDArray]:
+    u = (
+        np.cross(normal, [0.0, 0.0, 1.0])
+        if abs(normal[2]) < 0.9
+        else np.cross(normal, [1.0, 0.0, 0.0])
+    )
+    u /= np.linalg.norm(u)
+    return u, np.cross(normal, u)
+
+
+def _scatter(n_mat, rhs, uniq, block, vec) -> None:  # noqa: ANN001
+    n_mat[np.ix_(uniq, uniq)] += block
+    rhs[uniq] += vec
+
+
+def _plane_normals(prob: Problem, g: PlaneGroup, theta, n_mat, d_mat, rhs):  # noqa: ANN001, ANN202
+    """Add plane ``g``'s reduced contribution; return its cost, observations and residuals."""
+    idx = np.flatnonzero(g.active)
+    pts = g.points.subset(idx)
+    x, cols, jac = point_rows(prob.layout, theta, pts, prob.calibration)
+    m = len(x)
+    fit = fit_plane(m, x.sum(axis=0), x.T @ x)
+    n0, c0 = fit.normal, fit.centroid
+    u, v = _basis(n0)
+    rel = x - c0
+    f = rel @ n0
+    h = np.column_stack([rel @ u, rel @ v, np.ones(m)])
+    w = np.full(m, 1.0 / prob.point_sigma**2)
+    grow = np.einsum("a,mak->mk", n0, jac)
+    uniq, inv = np.unique(cols, return_inverse=True)
+    a = np.zeros((m, uniq.size))
+    a[np.arange(m)[:, None], inv.reshape(m, -1)] = grow
+    npp = (h * w[:, None]).T @ h
+    bp = h.T @ (w * f)
+    cost = float(w @ f**2)
+    nobs = m
+    if g.survey is not None:
+        q = g.survey - c0
+        sig = np.hypot(np.hypot(n0[0], n0[1]) * g.survey_sigma[0], n0[2] * g.survey_sigma[1])
+        hq = np.array([q @ u, q @ v, 1.0])
+        fq = q @ n0
+        npp += np.outer(hq, hq) / sig**2
+        bp += hq * fq / sig**2
+        cost += fq**2 / sig**2
+        nobs += 1
+    aw = a * w[:, None]
+    ngg = aw.T @ a
+    npg = h.T @ aw
+    bg = aw.T @ f
+    try:
+        s = np.linalg.solve(npp, np.column_stack([npg, bp]))
+    except np.linalg.LinAlgError:
+        return 0.0, 0, None
+    ngg_red = ngg - npg.T @ s[:, :-1]
+    bg_red = bg - npg.T @ s[:, -1]
+    _scatter(n_mat, rhs, uniq, ngg_red, bg_red)
+    d_mat[np.ix_(uniq, uniq)] += ngg
+    # the plane at its optimum for these parameters, and the residuals about it
+    dp = -s[:, -1]
+    cost -= float(bp @ s[:, -1])
+    res = f + h @ dp
+    normal = n0 + dp[0] * u + dp[1] * v
+    scale = np.linalg.norm(normal)
+    state = PlaneResidual(normal / scale, c0 - n0 * dp[2], res / scale)
+    if g.survey is not None:
+        state.survey_residual = float(state.normal @ (g.survey - state.centroid))
+    return cost, nobs, state
+
+
+def _target_normals(prob: Problem, tl: TargetLook, theta, n_mat, d_mat, rhs):  # noqa: ANN001, ANN202
+    x, cols, jac = point_rows(prob.layout, theta, tl.points, prob.calibration)
+    centre = tl.centre + (x - tl.delivered).mean(axis=0)
+    r = centre - tl.survey
+    uniq, inv = np.unique(cols, return_inverse=True)
+    jc = np.zeros((3, uniq.size))
+    m = len(x)
+    for k in range(cols.shape[1]):
+        np.add.at(jc, (slice(None), inv.reshape(m, -1)[:, k]), jac[:, :, k].T / m)
+    w = 1.0 / tl.sigma**2
+    jw = jc * w[:, None]
+    _scatter(n_mat, rhs, uniq, jw.T @ jc, jw.T @ r)
+    d_mat[np.ix_(uniq, uniq)] += jw.T @ jc
+    return float(w @ r**2), 3, r
+
+
+def normal_equations(prob: Problem, theta: NDArray[np.float64]) -> Normals:
+    size = prob.layout.size
+    n_mat = np.zeros((size + 1, size + 1))
+    d_mat = np.zeros((size + 1, size + 1))
+    rhs = np.zeros(size + 1)
+    cost, nobs, unknown = 0.0, 0, 0
+    plane_states: list = []
+    for g in prob.planes:
+        if g.removed or g.active.sum() < 4:
+            plane_states.append(None)
+            continue
+        c, o, state = _plane_normals(prob, g, theta, n_mat, d_mat, rhs)
+        cost += c
+        nobs += o
+        unknown += 3 if state is not None else 0
+        plane_states.append(state)
+    target_states: list = []
+    for tl in prob.targets:
+        if tl.removed:
+            target_states.append(None)
+            continue
+        c, o, r = _target_normals(prob, tl, theta, n_mat, d_mat, rhs)
+        cost += c
+        nobs += o
+        target_states.append(r)
+    data = d_mat[:size, :size].copy()
+    n_mat = n_mat[:size, :size]
+    prior = prob.layout.prior
+    n_mat += prior
+    rhs = rhs[:size] + prior @ theta
+    cost += float(theta @ prior @ theta)
+    nobs += size
+    return Normals(n_mat, data, rhs, cost, nobs, unknown, plane_states, target_states)
+
+
+def solve(
+    prob: Problem,
+    theta: NDArray[np.float64],
+    max_iterations: int,
+    tolerance: float,
+) -> tuple[NDArray[np.float64], Normals, list[Iteration], bool]:
+    """Gauss-Newton from ``theta`` until no parameter moves by more than ``tolerance`` of its
+    a-priori sigma. Returns the parameters, the normal equations at them, the iterations and
+    whether it converged."""
+    history: list[Iteration] = []
+    converged = False
+    theta = theta.copy()
+    for it in range(1, max_iterations + 1):
+        ne = normal_equations(prob, theta)
+        factor = cho_factor(ne.matrix)
+        step = -cho_solve(factor, ne.rhs)
+        theta += step
+        size = float(np.max(np.abs(step) / prob.layout.sigma)) if step.size else 0.0
+        history.append(Iteration(it, ne.cost, size))
+        log.info("iteration %d: cost %.6g, largest step %.3g sigma", it, ne.cost, size)
+        if size < tolerance:
+            converged = True
+            break
+    return theta, normal_equations(prob, theta), history, converged
+
+
+def evaluate(prob: Problem, theta: NDArray[np.float64]) -> Normals:
+    """The residuals of every observation at ``theta`` (no solving)."""
+    return normal_equations(prob, theta)

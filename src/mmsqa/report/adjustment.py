@@ -1,0 +1,161 @@
+"""Outputs of the adjust stage.
+
+* ``adjustment.toml``: the summary a surveyor reads first: convergence, sigma0, the calibration
+  corrections with their standard deviations, residuals per observation group before and after,
+  control and check points, removed observations, warnings;
+* ``parameters.csv``: every estimated parameter with its value, standard deviation and prior;
+* ``correlations.csv``: the largest correlation between every two parameter groups;
+* ``trajectory-corrections.csv``: the position and attitude corrections every 0.5 s of laser-on
+  time, with the position's standard deviation (the paper's Figure 4);
+* ``separations.csv``: every look at every control and check point, before and after;
+* ``removed.csv``: every removed observation and why;
+* ``corrections.npz``: the corrections, for ``mmsqa apply``.
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+
+from ..io.atomic import atomic_write_text
+from .tables import write_table
+
+__all__ = ["write_adjust_outputs", "group_residuals", "group_correlations"]
+
+UNITS = {"boresight": ("deg", np.degrees(1.0)), "lever": ("m", 1.0), "range": ("m", 1.0),
+         "scan": ("-", 1.0), "position": ("m", 1.0), "attitude": ("deg", np.degrees(1.0))}  # fmt: skip
+
+
+def _rms(v: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(np.square(v)))) if np.size(v) else float("nan")
+
+
+def group_residuals(result, before) -> dict[str, dict[str, float]]:  # noqa: ANN001
+    """RMS residual per observation group, before (no corrections) and after [m]."""
+    prob = result.problem
+    out: dict[str, dict[str, float]] = {}
+    for when, ne in (("before", before), ("after", result.normals)):
+        tie = [
+            s.residual
+            for g, s in zip(prob.planes, ne.planes, strict=True)
+            if s is not None and g.control < 0
+        ]
+        ctrl = [s.survey_residual for g, s in zip(prob.planes, ne.planes, strict=True)
+                if s is not None and g.control >= 0]  # fmt: skip
+        tgt = [np.linalg.norm(r) for r in ne.targets if r is not None]
+        out.setdefault("tie plane points", {})[when] = (
+            _rms(np.concatenate(tie)) if tie else float("nan")
+        )
+        out.setdefault("control on planes", {})[when] = _rms(np.array(ctrl))
+        out.setdefault("control targets (3-D)", {})[when] = _rms(np.array(tgt))
+    return out
+
+
+def group_correlations(result) -> list[dict]:  # noqa: ANN001
+    """The largest absolute correlation between the parameters of every two groups."""
+    cov = result.covariance
+    sd = np.sqrt(np.diag(cov))
+    corr = cov / np.outer(sd, sd)
+    groups = np.array(result.layout.groups)
+    names = list(dict.fromkeys(groups))
+    rows = []
+    for i, a in enumerate(names):
+        ia = np.flatnonzero(groups == a)
+        for b in names[i + 1 :]:
+            ib = np.flatnonzero(groups == b)
+            block = np.abs(corr[np.ix_(ia, ib)])
+            k = np.unravel_index(np.argmax(block), block.shape)
+            rows.append({"group_a": a, "group_b": b, "max_abs_correlation": float(block[k]),
+                         "parameter_a": result.layout.names[ia[k[0]]],
+                         "parameter_b": result.layout.names[ib[k[1]]]})  # fmt: skip
+    rows.sort(key=lambda r: -r["max_abs_correlation"])
+    return rows
+
+
+def _toml_value(v: object) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, np.integer)):
+        return str(int(v))
+    if isinstance(v, (float, np.floating)):
+        return "nan" if not np.isfinite(v) else repr(float(v))
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    return '"' + str(v).replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
+def _table(name: str, items: dict) -> str:
+    lines = [f"[{name}]"] + [f"{k} = {_toml_value(v)}" for k, v in items.items()]
+    return "\n".join(lines) + "\n"
+
+
+def write_adjust_outputs(folder: Path, result, before, seps, corrections, segmentation) -> dict:  # noqa: ANN001
+    """Write every output; return the summary (also in ``adjustment.toml``)."""
+    from ..adjust.check import summary
+
+    lay = result.layout
+    std = result.std
+    rows = []
+    for i, (name, group) in enumerate(zip(lay.names, lay.groups, strict=True)):
+        unit, scale = UNITS[group.split()[0]]
+        rows.append({"parameter": name, "group": group, "unit": unit, "value": result.theta[i] * scale,
+                     "std": std[i] * scale, "prior_sigma": lay.sigma[i] * scale})  # fmt: skip
+    write_table(folder / "parameters.csv", rows)
+    write_table(folder / "correlations.csv", group_correlations(result))
+    times = np.concatenate(
+        [np.arange(a, b, 0.5) for a, b in segmentation.intervals] or [np.zeros(0)]
+    )
+    dp, sp, da = (
+        corrections.position_at(times),
+        corrections.position_std_at(times),
+        corrections.attitude_at(times),
+    )
+    iv = corrections.spline.interval_of(times) + 1
+    write_table(folder / "trajectory-corrections.csv", [
+        {"time": t, "interval": int(k), "de_m": p[0], "dn_m": p[1], "du_m": p[2], "std_e_m": s[0],
+         "std_n_m": s[1], "std_u_m": s[2], "droll_e_deg": np.degrees(a[0]), "dpitch_n_deg": np.degrees(a[1]),
+         "dheading_u_deg": np.degrees(a[2])}
+        for t, k, p, s, a in zip(times, iv, dp, sp, da, strict=True)])  # fmt: skip
+    write_table(folder / "separations.csv", [
+        {"id": s.id, "role": s.role, "kind": s.kind, "file": s.file, "time": s.time, "used": s.used,
+         "before_e_m": s.before[0], "before_n_m": s.before[1], "before_u_m": s.before[2],
+         "before_m": float(np.linalg.norm(s.before)), "after_e_m": s.after[0], "after_n_m": s.after[1],
+         "after_u_m": s.after[2], "after_m": float(np.linalg.norm(s.after))} for s in seps])  # fmt: skip
+    write_table(folder / "removed.csv", [{"round": r.round, "what": r.what, "reason": r.reason}
+                                         for r in result.removed], ["round", "what", "reason"])  # fmt: skip
+    corrections.save(folder / "corrections.npz")
+
+    summary_ = {
+        "converged": result.converged, "iterations": len(result.iterations),
+        "rounds": max([r.round for r in result.removed], default=0) + 1,
+        "sigma0": result.sigma0, "redundancy": result.redundancy,
+        "point_sigma_a_posteriori_m": result.sigma0 * result.problem.point_sigma,
+        "parameters": lay.size, "tie_planes": sum(g.control < 0 for g in result.problem.planes),
+        "tie_planes_removed": sum(g.control < 0 and g.removed for g in result.problem.planes),
+    }  # fmt: skip
+    text = "# mmsqa adjustment: the summary. Units: m, deg.\n\n" + _table("adjustment", summary_)
+    for s, name in enumerate(corrections.sensors):
+        v, e = corrections.sensor[s], corrections.sensor_std[s]
+        text += "\n" + _table(f"sensors.{name}", {
+            "boresight_deg": list(np.degrees(v[0:3])), "boresight_std_deg": list(np.degrees(e[0:3])),
+            "lever_arm_m": list(v[3:6]), "lever_arm_std_m": list(e[3:6]),
+            "range_offset_m": float(v[6]), "range_offset_std_m": float(e[6]),
+            "scan_scale": float(v[7]), "scan_scale_std": float(e[7])})  # fmt: skip
+    res = group_residuals(result, before)
+    for g, d in res.items():
+        text += "\n" + _table(
+            f'residuals."{g}"', {"rms_before_m": d["before"], "rms_after_m": d["after"]}
+        )
+    sums = {}
+    for role in ("control", "check"):
+        sums[role] = summary(seps, role)
+        text += "\n" + _table(f"separation.{role}", sums[role])
+    by_group = defaultdict(list)
+    for r in result.removed:
+        by_group[r.round].append(f"{r.what}: {r.reason}")
+    text += "\n" + _table("removed", {f"round_{k}": v for k, v in sorted(by_group.items())})
+    text += "\n" + _table("warnings", {"messages": result.warnings})
+    atomic_write_text(folder / "adjustment.toml", text)
+    return {**summary_, "residuals": res, "separation": sums, "warnings": result.warnings}

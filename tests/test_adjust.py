@@ -1,0 +1,214 @@
+"""The block adjustment against the simulator's truth (small preset, seed 7: two sensors, four
+passes in alternating directions, a 30 cm GNSS outage, 0.05 deg boresight and 2 cm lever-arm
+errors, 5 mm range noise, control with 1 cm survey noise).
+
+The figures these tests assert are measured and recorded in the issue notes.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from mmsqa.adjust.data import AdjustmentData
+from mmsqa.adjust.model import Layout, PointSet, point_rows
+from mmsqa.adjust.spline import TrajectorySpline
+from mmsqa.config import AdjustConfig
+from mmsqa.io.calibration import read_calibration
+from mmsqa.io.sbet import read_sbet
+from mmsqa.pipeline import adjust_stage
+from mmsqa.rotation import euler_zyx
+from mmsqa.segmentation import segment_mission
+
+
+@pytest.fixture(scope="module")
+def segmentation(mission):
+    return segment_mission(mission)
+
+
+@pytest.fixture(scope="module")
+def samples(mission, planes):
+    return AdjustmentData.from_stage(mission, planes)
+
+
+@pytest.fixture(scope="module")
+def adjusted(mission, samples, segmentation, tmp_path_factory):
+    return adjust_stage(mission, samples, segmentation, tmp_path_factory.mktemp("adjust"))
+
+
+def _calibration_errors(mission, small_mission, stage):
+    """Estimated minus true correction, per sensor: lever arm [m] (3) and boresight [deg] (3)."""
+    true = read_calibration(small_mission / "truth" / "calibration.toml")
+    out = {}
+    for name in stage.corrections.sensors:
+        c = stage.corrections.sensor_correction(name)
+        nominal = mission.calibration[name]
+        want_db = Rotation.from_matrix(true[name].matrix @ nominal.matrix.T).as_rotvec()
+        got_db = Rotation.from_matrix(euler_zyx(c.boresight)).as_rotvec()
+        out[name] = (
+            c.lever_arm - (true[name].lever_arm - nominal.lever_arm),
+            np.degrees(got_db - want_db),
+        )
+    return out
+
+
+def _true_position_correction(mission, small_mission, t):
+    truth = read_sbet(small_mission / "truth" / "trajectory.sbet").in_frame(
+        mission.frame, mission.point_crs.geodetic
+    )
+    return truth.pose_at(t).position - mission.local_trajectory.pose_at(t).position
+
+
+def test_calibration_is_recovered(mission, small_mission, adjusted):
+    err = _calibration_errors(mission, small_mission, adjusted)
+    lever = np.array([e[0] for e in err.values()])
+    bore = np.array([e[1] for e in err.values()])
+    assert np.abs(lever[:, :2]).max() < 0.005  # horizontal lever arm to 5 mm
+    # the vertical lever arm common to both sensors is what a level vehicle cannot tell from the
+    # trajectory height; the difference between the sensors is determined
+    assert abs(lever[0, 2] - lever[1, 2]) < 0.005
+    assert np.abs(lever[:, 2]).max() < 0.015
+    assert np.abs(bore[:, :2]).max() < 0.005  # roll and pitch of the mounting to 0.005 deg
+    assert np.abs(bore[:, 2]).max() < 0.008  # its heading: precision about 0.005 deg here
+
+
+def test_trajectory_corrections_follow_the_simulated_errors(
+    mission, small_mission, adjusted, segmentation
+):
+    t = np.concatenate([np.arange(a, b, 0.1) for a, b in segmentation.intervals])
+    want = _true_position_correction(mission, small_mission, t)
+    got = adjusted.corrections.position_at(t)
+    before = np.sqrt((want**2).sum(axis=1).mean())
+    after = np.sqrt(((got - want) ** 2).sum(axis=1).mean())
+    assert before > 0.05 and after < 0.015  # the outage included
+
+
+def test_points_and_check_points(mission, small_mission, adjusted, samples):
+    import laspy
+
+    layout, theta = adjusted.result.layout, adjusted.result.theta
+    sensor_of_file = np.array([layout.sensors.index(s) for s in samples.file_sensor])
+    pts = PointSet.build(samples.tie_r, samples.tie_t, sensor_of_file[samples.tie_file],
+                         mission.local_trajectory, layout.spline)  # fmt: skip
+    x, _, _ = point_rows(layout, theta, pts, adjusted.result.problem.calibration, derivatives=False)
+    truth = np.zeros_like(x)
+    for k, (_, path) in enumerate(mission.all_files()):
+        sel = samples.tie_file == k
+        tf = laspy.read(small_mission / "truth" / "lidar" / path.name)
+        i = samples.tie_index[sel]
+        truth[sel] = mission.point_crs.to_local(mission.frame, tf.x[i], tf.y[i], tf.z[i])
+    rms = lambda d: float(np.sqrt((d**2).sum(axis=1).mean()))  # noqa: E731
+    assert rms(samples.tie_xyz - truth) > 0.05 and rms(x - truth) < 0.015
+    checks = [s for s in adjusted.separations if s.role == "check" and s.kind == "plane"]
+    assert len(checks) >= 8
+    after = np.sqrt(np.mean([np.linalg.norm(s.after) ** 2 for s in checks]))
+    before = np.sqrt(np.mean([np.linalg.norm(s.before) ** 2 for s in checks]))
+    assert after < 0.02 and after < 0.5 * before
+
+
+def test_sigma0_and_precision_are_honest(mission, small_mission, adjusted):
+    """sigma0 times the a-priori point sigma is the point-to-plane noise (5 mm range noise seen at
+    an angle), and the reported standard deviations match the actual calibration errors."""
+    res = adjusted.result
+    assert 0.002 < res.sigma0 * res.problem.point_sigma < 0.005
+    err = _calibration_errors(mission, small_mission, adjusted)
+    z = []
+    for s, name in enumerate(adjusted.corrections.sensors):
+        std = adjusted.corrections.sensor_std[s]
+        lever, bore = err[name]
+        z += list(lever[:2] / std[3:5]) + list(bore / np.degrees(std[0:3]))
+    ratio = float(np.sqrt(np.mean(np.square(z))))
+    assert 0.5 < ratio < 2.0
+
+
+def test_outputs_are_written(adjusted):
+    f = adjusted.folder
+    for name in ("adjustment.toml", "parameters.csv", "correlations.csv", "trajectory-corrections.csv",
+                 "separations.csv", "removed.csv", "corrections.npz", "adjust-run.toml"):  # fmt: skip
+        assert (f / name).stat().st_size > 0, name
+    import tomllib
+
+    summary = tomllib.loads((f / "adjustment.toml").read_text())
+    assert summary["adjustment"]["converged"] is True
+    assert set(summary["sensors"]) == {"S1", "S2"}
+
+
+def test_corrections_file_round_trip(adjusted, tmp_path):
+    from mmsqa.adjust.corrections import Corrections
+
+    back = Corrections.load(adjusted.folder / "corrections.npz")
+    t = np.linspace(*adjusted.corrections.spline.intervals[1], 50)
+    np.testing.assert_array_equal(back.position_at(t), adjusted.corrections.position_at(t))
+    np.testing.assert_array_equal(back.sensor, adjusted.corrections.sensor)
+    bad = tmp_path / "bad.npz"
+    np.savez(bad, x=np.zeros(3))
+    from mmsqa.errors import InputError
+
+    with pytest.raises(InputError, match="not an mmsqa corrections file"):
+        Corrections.load(bad)
+
+
+def test_point_rows_derivatives_match_finite_differences(mission, samples, segmentation):
+    """d x / d theta of the adjustment's point model (sensor, spline position and attitude
+    coefficients) at non-zero parameters, against central differences."""
+    cfg = AdjustConfig(range_offset=True, scan_scale=True)
+    spline = TrajectorySpline.from_segmentation(segmentation)
+    sensors = tuple(sorted(set(samples.file_sensor.tolist())))
+    layout = Layout.build(sensors, spline, cfg, mission.accuracy)
+    rng = np.random.default_rng(3)
+    theta = rng.normal(0.0, 1.0, layout.size) * layout.sigma * 0.5
+    sel = rng.choice(len(samples.tie_t), 40, replace=False)
+    sof = np.array([sensors.index(s) for s in samples.file_sensor])
+    pts = PointSet.build(samples.tie_r[sel], samples.tie_t[sel], sof[samples.tie_file[sel]],
+                         mission.local_trajectory, spline)  # fmt: skip
+    cal = {s: mission.calibration[s] for s in sensors}
+    x, cols, jac = point_rows(layout, theta, pts, cal)
+    dense = np.zeros((len(sel), 3, layout.size + 1))
+    for k in range(cols.shape[1]):
+        np.add.at(dense, (np.arange(len(sel)), slice(None), cols[:, k]), jac[:, :, k])
+    for j in range(layout.size):
+        h = 1e-3 * layout.sigma[j]
+        tp, tm = theta.copy(), theta.copy()
+        tp[j] += h
+        tm[j] -= h
+        fd = (
+            point_rows(layout, tp, pts, cal, False)[0] - point_rows(layout, tm, pts, cal, False)[0]
+        ) / (2 * h)
+        np.testing.assert_allclose(
+            dense[:, :, j], fd, atol=1e-6 * max(1.0, np.abs(fd).max()), err_msg=layout.names[j]
+        )
+
+
+def test_tie_samples_file_is_checked(tmp_path):
+    from mmsqa.errors import InputError
+
+    bad = tmp_path / "tie-samples.npz"
+    np.savez(bad, tie_xyz=np.zeros((1, 3)))
+    with pytest.raises(InputError, match="not a tie-samples file"):
+        AdjustmentData.load(bad)
+    (tmp_path / "junk.npz").write_bytes(b"not a zip")
+    with pytest.raises(InputError, match="cannot read the tie samples"):
+        AdjustmentData.load(tmp_path / "junk.npz")
+
+
+def test_unknown_adjust_key_is_an_error(tmp_path):
+    from mmsqa.config import load_project
+    from mmsqa.errors import ConfigError
+
+    p = tmp_path / "project.toml"
+    p.write_text("[adjust]\nboresight_sigmaa = 0.1\n")
+    with pytest.raises(ConfigError, match="boresight_sigmaa"):
+        load_project(p)
+
+
+def test_fixed_groups_stay_fixed(mission, samples, segmentation):
+    from mmsqa.adjust.adjustment import adjust
+
+    cfg = dataclasses.replace(mission.config.adjust, lever_arm=False, attitude=False, max_rounds=1)
+    res = adjust(mission, samples, segmentation, cfg)
+    assert not any(n.startswith("lever") or n.startswith("attitude") for n in res.layout.names)
+    for s in range(len(res.layout.sensors)):
+        assert np.all(res.layout.sensor_correction(res.theta, s).lever_arm == 0.0)
