@@ -212,3 +212,77 @@ def test_fixed_groups_stay_fixed(mission, samples, segmentation):
     assert not any(n.startswith("lever") or n.startswith("attitude") for n in res.layout.names)
     for s in range(len(res.layout.sensors)):
         assert np.all(res.layout.sensor_correction(res.theta, s).lever_arm == 0.0)
+
+
+def _plant(samples: AdjustmentData, mission):
+    """Three false tie planes (two parallel surfaces 8-40 cm apart joined into one) and a control
+    point surveyed 12 cm off its surface."""
+    from mmsqa.planes.extract import fit_plane
+
+    ids = np.unique(samples.tie_plane)
+    fits = {}
+    for p in ids:
+        x = samples.tie_xyz[samples.tie_plane == p]
+        fits[p] = fit_plane(len(x), x.sum(0), x.T @ x)
+    plane = samples.tie_plane.copy()
+    merged, used = [], set()
+    for p in ids:
+        for q in ids:
+            if p >= q or p in used or q in used or len(merged) == 3:
+                continue
+            a, b = fits[p], fits[q]
+            gap = abs(a.normal @ (b.centroid - a.centroid))
+            near = np.linalg.norm((b.centroid - a.centroid)[:2]) < 15.0
+            if abs(a.normal @ b.normal) > np.cos(np.radians(1.0)) and 0.08 < gap < 0.4 and near:
+                plane[plane == q] = p
+                merged.append(int(p))
+                used |= {p, q}
+    assert len(merged) == 3
+    ctrl = samples.control_local.copy()
+    c = next(i for i in range(len(ctrl)) if samples.control_role[i] == "control"
+             and samples.control_kind[i] == "plane" and (samples.look_control == i).sum() >= 2)  # fmt: skip
+    normal = samples.look_normal[samples.look_control == c][0]
+    ctrl[c] += 0.12 * normal
+    planted = dataclasses.replace(samples, tie_plane=plane, control_local=ctrl)
+    return planted, merged, str(samples.control_ids[c])
+
+
+def test_planted_outliers_are_removed_and_the_figures_hold(mission, small_mission, samples, segmentation,
+                                                          tmp_path):  # fmt: skip
+    planted, merged, bad = _plant(samples, mission)
+    stage = adjust_stage(mission, planted, segmentation, tmp_path)
+    whats = [r.what for r in stage.result.removed]
+    assert f"control {bad}" in whats
+    assert all(f"tie plane {p}" in whats for p in merged)
+    # nothing else of that kind: the good control and the true tie planes stay
+    assert sum(w.startswith("control") for w in whats) == 1
+    assert sum(w.startswith("tie plane") for w in whats) <= len(merged) + 2
+    err = _calibration_errors(mission, small_mission, stage)
+    lever = np.array([e[0] for e in err.values()])
+    bore = np.array([e[1] for e in err.values()])
+    assert np.abs(lever[:, :2]).max() < 0.005 and np.abs(bore[:, :2]).max() < 0.005
+    t = np.concatenate([np.arange(a, b, 0.1) for a, b in segmentation.intervals])
+    want = _true_position_correction(mission, small_mission, t)
+    got = stage.corrections.position_at(t)
+    assert np.sqrt(((got - want) ** 2).sum(axis=1).mean()) < 0.015
+
+
+def test_one_direction_ambiguity_is_flagged(tmp_path_factory, adjusted):
+    """All passes one way: the lever-arm/offset ambiguity is reported, not silently solved; with
+    passes both ways (the main mission) it is not."""
+    from mmsqa.mission import load_mission
+    from mmsqa.pipeline import planes_stage
+    from mmsqa.simulate.mission import simulate
+    from mmsqa.simulate.presets import preset
+
+    out = tmp_path_factory.mktemp("oneway") / "mission"
+    simulate(
+        out, seed=7, config=preset("small").with_(one_direction=True, passes=3), show_progress=False
+    )
+    m = load_mission(out)
+    seg = segment_mission(m)
+    planes = planes_stage(m, out / "planes", seg, workers=2)
+    stage = adjust_stage(m, AdjustmentData.from_stage(m, planes), seg, out / "adjust")
+    flagged = [w for w in stage.result.warnings if "both driving directions" in w]
+    assert flagged and "lever arms" in flagged[0]
+    assert not any("both driving directions" in w for w in adjusted.result.warnings)

@@ -7,6 +7,8 @@ next solve; every removal is listed with its reason:
 * a **tie plane** whose patches (one per file) do not agree after the adjustment: the mean
   residual of some patch lies more than ``outlier_threshold`` robust sigmas (and more than three
   point sigmas) off the plane. A wrong match, or an object that moved between passes;
+* a **tie plane** whose residual RMS is more than ``THICK`` times the typical one: two surfaces
+  (a wall and its recess, the road and a curb top) taken as one;
 * single **points** further than ``outlier_threshold`` robust sigmas from their plane;
 * the **control point** (plane or target) with the largest standardized residual, if it exceeds
   ``outlier_threshold``, one per round, as in data snooping, so that one bad point does not
@@ -32,6 +34,8 @@ from .solve import Iteration, Normals, PlaneGroup, Problem, TargetLook, solve
 __all__ = ["Removal", "AdjustmentResult", "adjust", "build_problem"]
 
 log = logging.getLogger(__name__)
+
+THICK = 3.0  #: a tie plane whose residual RMS exceeds this many times the median one is removed
 
 
 @dataclass(frozen=True)
@@ -139,6 +143,15 @@ def _test(
             if abs(m) > thr * spread and abs(m) > 3 * prob.point_sigma:
                 if abs(m) > worst.get(id(g), (0.0, -1))[0]:
                     worst[id(g)] = (abs(m), int(f))
+        # a plane whose points scatter far more than the others': two surfaces taken as one
+        rms = np.array([np.sqrt(np.mean(s.residual**2)) for _, s in ties])
+        typical = float(np.median(rms))
+        for (g, _), r in zip(ties, rms, strict=True):
+            if r > THICK * typical and r > 2 * prob.point_sigma and id(g) not in worst:
+                g.removed = True
+                removed.append(Removal(g.label, f"its points scatter {r * 1000:.1f} mm about the plane, "
+                                       f"{r / typical:.1f} times the typical {typical * 1000:.1f} mm: "
+                                       "two surfaces matched as one", rnd))  # fmt: skip
         for g, _ in ties:
             if id(g) in worst:
                 m, f = worst[id(g)]

@@ -1,17 +1,23 @@
 """What the data cannot determine, said in words a surveyor can act on.
 
 The priors keep every parameter finite, so the solved system is never singular: a parameter the
-data say nothing about is simply held at zero by its prior, silently. To see that, look at the
-observations alone: the data's normal matrix, scaled by the a-priori sigmas, has an eigenvalue
-near zero for every combination of parameters that the observations cannot tell from zero (a
-*null direction*). Each such direction is described by the groups that make it up:
+data say little about is held by its prior, silently. Two questions show it:
 
-* a sensor's lever arm together with trajectory position corrections: the classic ambiguity when
-  every pass runs in one direction, since a lever arm then moves every point as a trajectory
-  offset would; and always for the vertical lever arm common to all sensors, which a level
-  vehicle cannot tell from the trajectory height;
-* a sensor's boresight with trajectory attitude: the same, for angles;
-* trajectory corrections alone: a stretch of trajectory with no tie planes and no control.
+* **Does only the trajectory prior determine a calibration parameter?** The covariance from the
+  observations and the calibration priors alone, with the trajectory prior all but switched off
+  (:func:`free_covariance`), answers it: a calibration parameter whose sigma there is close to
+  its a-priori sigma cannot be told from the trajectory corrections by the tie planes and
+  control. That is the lever arm when every pass runs in one direction (a lever arm then moves
+  every point as a trajectory offset would), and always the vertical lever arm common to all
+  sensors, which a level vehicle cannot tell from the trajectory height. The warning names the
+  trajectory group it trades with and the data that would separate them.
+* **Were the surfaces seen from both directions?** If (almost) no tie plane is, every pass ran
+  the same way, and lever arm and boresight trade with the trajectory (:func:`_one_direction`).
+* **Is a stretch of trajectory tied at all?** A segment with no tie-plane point and no control
+  look inside it has corrections that rest on the GNSS accuracy alone.
+
+:func:`null_directions` lists the combinations of parameters the data are silent about, for
+inspection.
 """
 
 from __future__ import annotations
@@ -26,7 +32,11 @@ __all__ = ["diagnose", "null_directions", "NULL"]
 
 NULL = 1e-3  #: a direction in which the data know less than this fraction of the prior is null
 SHARE = 0.05  #: groups with at least this share of a null direction are named
-PRIOR_SHARE = 0.5  #: a calibration parameter whose sigma is above this share of its prior's is weak
+PRIOR_SHARE = (
+    0.5  #: a calibration parameter whose free sigma is above this share of its prior's is flagged
+)
+BOTH_WAYS = 0.2  #: below this share of tie planes seen from both directions, the data are one-way
+FREE = 1e-6  #: how much of the trajectory prior is left when judging what the data determine
 
 
 def null_directions(result) -> list[tuple[float, dict[str, float]]]:  # noqa: ANN001
@@ -54,50 +64,79 @@ def _kind(group: str) -> str:
     return group.split()[0]
 
 
+CALIBRATION = ("lever", "boresight", "range", "scan")
+
+
+def free_covariance(result) -> np.ndarray:  # noqa: ANN001
+    """The parameters' covariance (a-priori scale) as the observations and the calibration priors
+    alone determine them: the trajectory prior is all but switched off (scaled by ``FREE``)."""
+    lay = result.layout
+    traj = np.array([_kind(g) in ("position", "attitude") for g in lay.groups])
+    scale = np.where(traj, np.sqrt(FREE), 1.0)
+    prior = lay.prior * scale[:, None] * scale[None, :]
+    return np.linalg.inv(result.normals.data + prior)
+
+
 def diagnose(result, data, segmentation: Segmentation) -> list[str]:  # noqa: ANN001
-    """Warnings: calibration the data cannot separate from the trajectory, stretches nothing ties."""
+    """Warnings: calibration that only the trajectory prior separates from the trajectory
+    corrections, calibration the data do not determine at all, stretches nothing ties."""
+    lay = result.layout
+    free = free_covariance(result)
+    sd = np.sqrt(np.diag(free))
     warnings: list[str] = []
-    ambiguous: dict[str, set[str]] = defaultdict(set)
-    for _, share in null_directions(result):
-        cal = [g for g in share if _kind(g) in ("lever", "boresight", "range", "scan")]
-        traj = {_kind(g) for g in share if _kind(g) in ("position", "attitude")}
-        for g in cal:
-            ambiguous[g] |= traj
-    for g, traj in sorted(ambiguous.items()):
-        if traj:
-            what = " and ".join(f"trajectory {t}" for t in sorted(traj))
-            if g.startswith("lever"):
-                hint = ("A lever arm along the vertical can never be told from the trajectory height "
-                        "by a level vehicle; horizontally, passes in both directions over the same "
-                        "surfaces separate them")  # fmt: skip
-            elif g.startswith("boresight"):
-                hint = "Passes in both directions and turns, with planes of several orientations, separate them"
+    for i, (name, group) in enumerate(zip(lay.names, lay.groups, strict=True)):
+        if _kind(group) not in CALIBRATION:
+            continue
+        ratio = sd[i] * np.sqrt(lay.prior[i, i])
+        if ratio <= PRIOR_SHARE:
+            continue
+        corr = np.abs(free[i] / (sd[i] * sd))
+        corr[i] = 0.0
+        partner = lay.groups[int(np.argmax(corr))]
+        if _kind(partner) in ("position", "attitude"):
+            if name.startswith("lever arm z"):
+                hint = ("A level vehicle cannot tell a vertical lever arm common to all sensors from "
+                        "the trajectory height; the difference between the sensors is determined")  # fmt: skip
+            elif group.startswith("lever"):
+                hint = "Passes in both directions over the same surfaces would separate them"
+            elif group.startswith("boresight"):
+                hint = "Passes in both directions and turns, with planes of several orientations, would separate them"
             else:
-                hint = "Planes seen at different ranges and scan angles separate them"
-            warnings.append(f"{g}: the data cannot tell it apart from the {what} corrections; the "
-                            f"split between them rests on the priors (the points are not affected). {hint}.")  # fmt: skip
+                hint = "Planes seen at different ranges and scan angles would separate them"
+            warnings.append(f"{name}: the tie planes and control cannot tell it from the trajectory {_kind(partner)} "
+                            f"corrections (correlation {corr.max():.2f}); only the GNSS accuracy prior "
+                            f"separates them, so its value rests on that prior. {hint}.")  # fmt: skip
         else:
-            warnings.append(f"{g} is not determined by the data, only by its prior: tie planes of "
-                            "several orientations seen by this sensor would determine it.")  # fmt: skip
-    warnings += _resting_on_prior(result, set(ambiguous))
+            warnings.append(f"{name} is hardly determined by the data: its precision is {ratio:.0%} of its "
+                            "a-priori sigma. Tie planes of several orientations, seen by this sensor at "
+                            "different ranges and from both directions, would determine it.")  # fmt: skip
+    warnings += _one_direction(result)
     warnings += _untied_segments(result, data, segmentation)
     return warnings
 
 
-def _resting_on_prior(result, already: set[str]) -> list[str]:  # noqa: ANN001
-    """Calibration parameters whose a-posteriori sigma is hardly below the a-priori one."""
-    lay = result.layout
-    cov = np.linalg.inv(result.normals.matrix)  # a-priori scale: compare with the prior's sigma
-    out = []
-    for i, (name, group) in enumerate(zip(lay.names, lay.groups, strict=True)):
-        if _kind(group) not in ("lever", "boresight", "range", "scan") or group in already:
-            continue
-        ratio = np.sqrt(cov[i, i]) * np.sqrt(lay.prior[i, i])
-        if ratio > PRIOR_SHARE:
-            out.append(f"{name} is hardly determined by the data: its precision is {ratio:.0%} of its "
-                       "a-priori sigma. Tie planes of several orientations seen by this sensor from "
-                       "both directions would determine it.")  # fmt: skip
-    return out
+def _one_direction(result) -> list[str]:  # noqa: ANN001
+    """A warning when (almost) no tie plane is seen while driving in opposite directions.
+
+    A lever arm or a boresight angle moves the points of every pass driven the same way as a
+    trajectory offset or attitude error would; only passes in opposite directions over the same
+    surfaces turn that into a difference the tie planes see. Turns separate them a little, but
+    through the rigidity of the trajectory model, not through the data."""
+    planes = [g for g in result.problem.planes if not g.removed and g.control < 0]
+    if not planes:
+        return []
+    both = 0
+    for g in planes:
+        h = g.points.pose.rotation[g.active][:, :2, 0]  # the body x axis: the driving direction
+        h = h / np.maximum(np.linalg.norm(h, axis=1), 1e-9)[:, None]
+        both += bool((h @ h[0] < -0.5).any())
+    share = both / len(planes)
+    if share >= BOTH_WAYS:
+        return []
+    return [f"only {share:.0%} of the tie planes are seen from both driving directions: the lever arms and "
+            "boresight angles can hardly be told from trajectory offsets and attitude errors, and their "
+            "estimates rest on the turns and the priors. Drive passes in both directions over the same "
+            "surfaces."]  # fmt: skip
 
 
 def _untied_segments(result, data, segmentation: Segmentation) -> list[str]:  # noqa: ANN001

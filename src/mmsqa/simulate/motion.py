@@ -1,4 +1,5 @@
-"""The vehicle's true motion: a path through the corridor, passes in alternating directions joined
+"""The vehicle's true motion: a path through the corridor, passes in alternating directions (or
+all in one, driving back with the lasers off) joined
 by turnarounds on the end plazas, and a 200 Hz trajectory with attitude from the road surface."""
 
 from __future__ import annotations
@@ -77,13 +78,17 @@ def drive(cfg: SimulationConfig, corridor: Corridor) -> Motion:
     bwd = _offset_polyline(c[::-1], -0.5 * LANE)  # right lane driving back
     pts: list[NDArray] = [fwd[0] - 25.0 * d_first]
     labels: list[int] = [0]
-    for k in range(1, cfg.passes + 1):
+    # legs along the corridor, alternating; label = pass number, or -1 for a leg driven back with
+    # the lasers off (all passes in one direction)
+    legs = 2 * cfg.passes - 1 if cfg.one_direction else cfg.passes
+    for k in range(1, legs + 1):
         lane = fwd if k % 2 else bwd
+        label = (k + 1) // 2 if cfg.one_direction and k % 2 else (-1 if cfg.one_direction else k)
         pts.extend(lane)
-        labels.extend([k] * (len(lane) - 1) + [0])
+        labels.extend([label] * (len(lane) - 1) + [0])
         end_dir = d_last if k % 2 else -d_first
         end = c[-1] if k % 2 else c[0]
-        if k < cfg.passes:
+        if k < legs:
             loop = _turnaround(end, end_dir)
             pts.extend(loop)
             labels.extend([0] * len(loop))
@@ -95,7 +100,7 @@ def drive(cfg: SimulationConfig, corridor: Corridor) -> Motion:
     xy = gaussian_filter1d(path, 15.0, axis=0, mode="nearest")
     ds = np.linalg.norm(np.diff(xy, axis=0), axis=1)
     s = np.concatenate([[0.0], np.cumsum(ds)])
-    speed = np.where(lab > 0, cfg.speed, TURN_SPEED).astype(float)
+    speed = np.where(lab != 0, cfg.speed, TURN_SPEED).astype(float)
     speed = np.maximum(gaussian_filter1d(speed, 60.0, mode="nearest"), TURN_SPEED)
     t_nodes = np.concatenate([[0.0], np.cumsum(ds / (0.5 * (speed[1:] + speed[:-1])))])
     dt = 1.0 / cfg.trajectory_rate
@@ -144,7 +149,7 @@ def drive(cfg: SimulationConfig, corridor: Corridor) -> Motion:
         on = np.flatnonzero(lab_t == k)
         # laser on from 2 s after entering the corridor to 2 s before leaving it
         passes.append((float(time[on[0]] + 2.0), float(time[on[-1]] - 2.0)))
-        directions.append(1 if k % 2 else -1)
+        directions.append(1 if cfg.one_direction or k % 2 else -1)
     return Motion(
         time,
         np.column_stack([x, y, z]),

@@ -32,6 +32,8 @@ class SimulationConfig:
     #: corridor legs: (length [m], turn to the next leg [deg, left positive], grade [-])
     legs: tuple[tuple[float, float, float], ...] = ((110.0, 35.0, 0.010), (90.0, 0.0, 0.005))
     passes: int = 4  #: passes along the corridor, alternating direction
+    #: all passes in one direction: the vehicle drives back with the lasers off
+    one_direction: bool = False
     speed: float = 8.0  #: driving speed in the corridor [m/s]
     #: the small preset scans 40 lines/s: 20 cm line spacing, enough points on a 60 cm target
     scanners: tuple[ScannerSpec, ...] = (
