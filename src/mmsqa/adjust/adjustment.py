@@ -5,9 +5,10 @@ Robustness. After each solve the residuals are tested, and what fails is removed
 next solve; every removal is listed with its reason:
 
 * a **tie plane** whose patches (one per file) do not agree after the adjustment: the mean
-  residual of some patch lies more than ``outlier_threshold`` robust sigmas (and more than three
-  point sigmas) off the plane. A wrong match, or an object that moved between passes;
-* a **tie plane** whose residual RMS is more than ``THICK`` times the typical one: two surfaces
+  residual of some patch lies more than ``outlier_threshold`` robust sigmas (and more than
+  ``PATCH_FLOOR`` point sigmas) off the plane. A wrong match, or an object that moved between passes;
+* a **tie plane** whose residual RMS is more than ``THICK`` times the typical one (and more than
+  ``SCATTER_FLOOR`` point sigmas): two surfaces
   (a wall and its recess, the road and a curb top) taken as one;
 * single **points** further than ``outlier_threshold`` robust sigmas from their plane;
 * the **control point** (plane or target) with the largest standardized residual, if it exceeds
@@ -35,7 +36,12 @@ __all__ = ["Removal", "AdjustmentResult", "adjust", "build_problem"]
 
 log = logging.getLogger(__name__)
 
-THICK = 3.0  #: a tie plane whose residual RMS exceeds this many times the median one is removed
+THICK = 3.0  #: a tie plane whose residual RMS exceeds this many times the median one is removed ...
+SCATTER_FLOOR = 4.0  #: ... and this many point sigmas
+#: a patch mean this many point sigmas off its tie plane (and beyond the threshold) is a wrong match.
+#: The floors keep a real plane that the corrections fit less well (at a fast-changing GNSS
+#: error) in the adjustment; two surfaces a few centimetres apart are then not told apart.
+PATCH_FLOOR = 5.0
 
 
 @dataclass(frozen=True)
@@ -140,14 +146,14 @@ def _test(
         spread = max(_robust_sigma(np.array([m for _, _, m in means])), 0.3 * prob.point_sigma)
         worst: dict[int, tuple[float, int]] = {}
         for g, f, m in means:
-            if abs(m) > thr * spread and abs(m) > 3 * prob.point_sigma:
+            if abs(m) > thr * spread and abs(m) > PATCH_FLOOR * prob.point_sigma:
                 if abs(m) > worst.get(id(g), (0.0, -1))[0]:
                     worst[id(g)] = (abs(m), int(f))
         # a plane whose points scatter far more than the others': two surfaces taken as one
         rms = np.array([np.sqrt(np.mean(s.residual**2)) for _, s in ties])
         typical = float(np.median(rms))
         for (g, _), r in zip(ties, rms, strict=True):
-            if r > THICK * typical and r > 2 * prob.point_sigma and id(g) not in worst:
+            if r > THICK * typical and r > SCATTER_FLOOR * prob.point_sigma and id(g) not in worst:
                 g.removed = True
                 removed.append(Removal(g.label, f"its points scatter {r * 1000:.1f} mm about the plane, "
                                        f"{r / typical:.1f} times the typical {typical * 1000:.1f} mm: "

@@ -56,12 +56,29 @@ class Corrections:
         return SensorCorrection(v[3:6], v[0:3], float(v[6]), float(v[7]))
 
     def position_at(self, t: ArrayLike) -> NDArray[np.float64]:
-        """(M, 3) position correction [m] east, north, up at times ``t`` [s]."""
-        return self.spline.evaluate(self.position, t)
+        """(M, 3) position correction [m] east, north, up at times ``t`` [s] (see :meth:`_at`)."""
+        return self._at(self.position, t)
 
     def attitude_at(self, t: ArrayLike) -> NDArray[np.float64]:
-        """(M, 3) attitude correction [rad] about east, north, up."""
-        return self.spline.evaluate(self.attitude, t)
+        """(M, 3) attitude correction [rad] about east, north, up (see :meth:`_at`)."""
+        return self._at(self.attitude, t)
+
+    def _at(self, coef: NDArray[np.float64], t: ArrayLike) -> NDArray[np.float64]:
+        """The spline inside the laser-on intervals. Outside them nothing was estimated: between
+        two intervals the correction goes linearly from the end value of one to the start value
+        of the next, and before the first and after the last it holds their end values, so
+        that the corrected trajectory stays continuous."""
+        t = np.asarray(t, dtype=np.float64)
+        out = np.empty((t.size, coef.shape[1]))
+        inside = self.spline.interval_of(t) >= 0
+        if inside.any():
+            out[inside] = self.spline.evaluate(coef, t[inside])
+        if (~inside).any():
+            ends = np.array([x for ab in self.spline.intervals for x in ab])
+            values = self.spline.evaluate(coef, ends)
+            for k in range(coef.shape[1]):
+                out[~inside, k] = np.interp(t[~inside], ends, values[:, k])
+        return out
 
     def position_std_at(self, t: ArrayLike) -> NDArray[np.float64]:
         """(M, 3) a-posteriori standard deviation [m] of the position correction."""

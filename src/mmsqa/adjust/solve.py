@@ -27,11 +27,14 @@ from numpy.typing import NDArray
 from scipy.linalg import cho_factor, cho_solve
 
 from ..planes.extract import fit_plane
+from ..trajectory import Pose
 from .model import Layout, PointSet, point_rows
 
 __all__ = ["Problem", "PlaneGroup", "TargetLook", "solve", "Iteration", "evaluate"]
 
 log = logging.getLogger(__name__)
+
+BLOCK = 50_000  #: points per block of planes evaluated at once
 
 
 @dataclass
@@ -102,14 +105,20 @@ class Normals:
     targets: list[NDArray[np.float64] | None] = field(default_factory=list)  #: residual (3,)
 
 
-def _basis(normal: NDArray) -> tuple[NDArray, NDArray]:
-    u = (
-        np.cross(normal, [0.0, 0.0, 1.0])
-        if abs(normal[2]) < 0.9
-        else np.cross(normal, [1.0, 0.0, 0.0])
+def _cross(a: NDArray, b: NDArray) -> NDArray:
+    """a x b of two 3-vectors (np.cross costs microseconds of argument handling per call)."""
+    return np.array(
+        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
     )
-    u /= np.linalg.norm(u)
-    return u, np.cross(normal, u)
+
+
+def _basis(normal: NDArray) -> tuple[NDArray, NDArray]:
+    """Two unit vectors spanning the plane of ``normal``: the directions its normal may tilt to."""
+    u = _cross(
+        normal, np.array([0.0, 0.0, 1.0]) if abs(normal[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
+    )
+    u /= np.sqrt(u @ u)
+    return u, _cross(normal, u)
 
 
 def _scatter(n_mat, rhs, uniq, block, vec) -> None:  # noqa: ANN001
@@ -117,11 +126,34 @@ def _scatter(n_mat, rhs, uniq, block, vec) -> None:  # noqa: ANN001
     rhs[uniq] += vec
 
 
-def _plane_normals(prob: Problem, g: PlaneGroup, theta, n_mat, d_mat, rhs):  # noqa: ANN001, ANN202
-    """Add plane ``g``'s reduced contribution; return its cost, observations and residuals."""
+def _blocks(prob: Problem) -> list[tuple[list[int], PointSet, NDArray[np.int64]]]:
+    """The planes in blocks of about ``BLOCK`` points, each block's points in one PointSet, so
+    that equation (2) and its derivatives are evaluated for many planes at once; built once."""
+    cached = getattr(prob, "_blocks", None)
+    if cached is not None:
+        return cached
+    blocks, current, size = [], [], 0
+    for i, g in enumerate(prob.planes):
+        current.append(i)
+        size += len(g.points.t)
+        if size >= BLOCK or i == len(prob.planes) - 1:
+            sets = [prob.planes[k].points for k in current]
+            pts = PointSet(*(np.concatenate([getattr(p, f) for p in sets]) for f in ("r", "t", "sensor")),
+                           Pose(np.concatenate([p.pose.position for p in sets]),
+                                np.concatenate([p.pose.rotation for p in sets])),
+                           np.concatenate([p.cols for p in sets]), np.concatenate([p.weights for p in sets]))  # fmt: skip
+            offsets = np.concatenate([[0], np.cumsum([len(p.t) for p in sets])])
+            blocks.append((current, pts, offsets))
+            current, size = [], 0
+    prob._blocks = blocks  # type: ignore[attr-defined]
+    return blocks
+
+
+def _plane_normals(prob: Problem, g: PlaneGroup, rows, n_mat, d_mat, rhs):  # noqa: ANN001, ANN202
+    """Add plane ``g``'s reduced contribution; return its cost, observations and residuals.
+    ``rows``: the points, parameter indices and derivatives of all of its points."""
     idx = np.flatnonzero(g.active)
-    pts = g.points.subset(idx)
-    x, cols, jac = point_rows(prob.layout, theta, pts, prob.calibration)
+    x, cols, jac = (a[idx] for a in rows)
     m = len(x)
     fit = fit_plane(m, x.sum(axis=0), x.T @ x)
     n0, c0 = fit.normal, fit.centroid
@@ -193,16 +225,21 @@ def normal_equations(prob: Problem, theta: NDArray[np.float64]) -> Normals:
     d_mat = np.zeros((size + 1, size + 1))
     rhs = np.zeros(size + 1)
     cost, nobs, unknown = 0.0, 0, 0
-    plane_states: list = []
-    for g in prob.planes:
-        if g.removed or g.active.sum() < 4:
-            plane_states.append(None)
+    plane_states: list = [None] * len(prob.planes)
+    for members, pts, offsets in _blocks(prob):
+        if all(prob.planes[k].removed for k in members):
             continue
-        c, o, state = _plane_normals(prob, g, theta, n_mat, d_mat, rhs)
-        cost += c
-        nobs += o
-        unknown += 3 if state is not None else 0
-        plane_states.append(state)
+        x, cols, jac = point_rows(prob.layout, theta, pts, prob.calibration)
+        for j, k in enumerate(members):
+            g = prob.planes[k]
+            if g.removed or g.active.sum() < 4:
+                continue
+            sl = slice(offsets[j], offsets[j + 1])
+            c, o, state = _plane_normals(prob, g, (x[sl], cols[sl], jac[sl]), n_mat, d_mat, rhs)
+            cost += c
+            nobs += o
+            unknown += 3 if state is not None else 0
+            plane_states[k] = state
     target_states: list = []
     for tl in prob.targets:
         if tl.removed:
