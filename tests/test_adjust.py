@@ -56,10 +56,17 @@ def _calibration_errors(mission, small_mission, stage):
 
 
 def _true_position_correction(mission, small_mission, t):
-    truth = read_sbet(small_mission / "truth" / "trajectory.sbet").in_frame(
-        mission.frame, mission.point_crs.geodetic
-    )
-    return truth.pose_at(t).position - mission.local_trajectory.pose_at(t).position
+    """The simulated trajectory errors as the data can see them: true minus recorded position,
+    with the vertical lever-arm error common to the sensors moved into the height (a level
+    vehicle cannot tell them apart; the adjustment holds the mean vertical lever-arm correction
+    at zero, lever_arm_vertical = "relative")."""
+    truth = read_sbet(small_mission / "truth" / "trajectory.sbet")
+    truth = truth.in_frame(mission.frame, mission.point_crs.geodetic)
+    out = truth.pose_at(t).position - mission.local_trajectory.pose_at(t).position
+    true = read_calibration(small_mission / "truth" / "calibration.toml")
+    common = np.mean([true[s].lever_arm[2] - mission.calibration[s].lever_arm[2] for s in true])
+    out[:, 2] -= common
+    return out
 
 
 def test_calibration_is_recovered(mission, small_mission, adjusted):
@@ -68,11 +75,11 @@ def test_calibration_is_recovered(mission, small_mission, adjusted):
     bore = np.array([e[1] for e in err.values()])
     assert np.abs(lever[:, :2]).max() < 0.005  # horizontal lever arm to 5 mm
     # the vertical lever arm common to both sensors is what a level vehicle cannot tell from the
-    # trajectory height; the difference between the sensors is determined
+    # trajectory height: only the difference between the sensors is estimated
     assert abs(lever[0, 2] - lever[1, 2]) < 0.005
-    assert np.abs(lever[:, 2]).max() < 0.015
+    assert abs(adjusted.corrections.sensor[:, 5].mean()) < 1e-4
     assert np.abs(bore[:, :2]).max() < 0.005  # roll and pitch of the mounting to 0.005 deg
-    assert np.abs(bore[:, 2]).max() < 0.008  # its heading: precision about 0.005 deg here
+    assert np.abs(bore[:, 2]).max() < 0.008  # heading: its standard deviation is 0.002 deg here
 
 
 def test_trajectory_corrections_follow_the_simulated_errors(
@@ -154,7 +161,7 @@ def test_corrections_file_round_trip(adjusted, tmp_path):
 def test_point_rows_derivatives_match_finite_differences(mission, samples, segmentation):
     """d x / d theta of the adjustment's point model (sensor, spline position and attitude
     coefficients) at non-zero parameters, against central differences."""
-    cfg = AdjustConfig(range_offset=True, scan_scale=True)
+    cfg = AdjustConfig(range_offset=True, scan_scale=True, attitude=True)
     spline = TrajectorySpline.from_segmentation(segmentation)
     sensors = tuple(sorted(set(samples.file_sensor.tolist())))
     layout = Layout.build(sensors, spline, cfg, mission.accuracy)
@@ -286,3 +293,16 @@ def test_one_direction_ambiguity_is_flagged(tmp_path_factory, adjusted):
     flagged = [w for w in stage.result.warnings if "both driving directions" in w]
     assert flagged and "lever arms" in flagged[0]
     assert not any("both driving directions" in w for w in adjusted.result.warnings)
+
+
+def test_attitude_corrections_when_switched_on(mission, small_mission, samples, segmentation):
+    """With attitude estimated too (the simulated attitude has no error) the points still come
+    out right and the attitude corrections stay within their precision of zero."""
+    from mmsqa.adjust.adjustment import adjust
+
+    cfg = dataclasses.replace(mission.config.adjust, attitude=True)
+    res = adjust(mission, samples, segmentation, cfg)
+    att = res.layout.attitude_coefficients(res.theta)
+    sd = res.layout.attitude_coefficients(res.std)
+    assert att.size and np.sqrt(np.mean((att / sd) ** 2)) < 3.0
+    assert np.degrees(np.abs(att)).max() < 0.05

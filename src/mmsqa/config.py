@@ -231,6 +231,13 @@ class AdjustConfig:
     boresight_sigma: float = _doc("a-priori sigma of a boresight correction [deg]", default=0.5)
     lever_arm: bool = _doc("estimate the lever-arm corrections per sensor", default=True)
     lever_arm_sigma: float = _doc("a-priori sigma of a lever-arm correction [m]", default=0.10)
+    lever_arm_vertical: Literal["relative", "each"] = _doc(
+        "relative: the vertical lever-arm corrections of the sensors are estimated relative to each"
+        " other (their mean held at zero), since a level vehicle cannot tell a vertical lever arm"
+        " common to all sensors from the trajectory height; each: every one estimated, the split"
+        " resting on the priors",
+        default="relative",
+    )
     range_offset: bool = _doc("estimate a range offset per sensor", default=False)
     range_offset_sigma: float = _doc("a-priori sigma of the range offset [m]", default=0.05)
     scan_scale: bool = _doc("estimate a scan-angle scale per sensor", default=False)
@@ -258,7 +265,10 @@ class AdjustConfig:
         default=0.03,
     )
     attitude: bool = _doc(
-        "estimate trajectory attitude corrections (same model as the position)", default=True
+        "estimate trajectory attitude corrections (same model as the position). Off by default: a"
+        " survey-grade INS holds its attitude far better than the data could correct it, and the"
+        " corrections trade with the boresight; switch on for a poor attitude solution",
+        default=False,
     )
     attitude_sigma_min: float = _doc(
         "smallest a-priori sigma of an attitude correction [deg]", default=0.002

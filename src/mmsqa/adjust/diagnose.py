@@ -87,7 +87,7 @@ def diagnose(result, data, segmentation: Segmentation) -> list[str]:  # noqa: AN
     for i, (name, group) in enumerate(zip(lay.names, lay.groups, strict=True)):
         if _kind(group) not in CALIBRATION:
             continue
-        ratio = sd[i] * np.sqrt(lay.prior[i, i])
+        ratio = sd[i] / lay.own_sigma[i]
         if ratio <= PRIOR_SHARE:
             continue
         corr = np.abs(free[i] / (sd[i] * sd))

@@ -43,6 +43,9 @@ SENSOR_PARAMS = (
     ("scan scale", "scan_scale", "-"),
 )
 AXES = ("east", "north", "up")
+DATUM_SIGMA = (
+    1e-5  #: [m] how tightly the mean vertical lever-arm correction is held (relative mode)
+)
 N_SENSOR = len(SENSOR_PARAMS)
 K = N_SENSOR + 2 * 3 * (DEGREE + 1)
 
@@ -61,6 +64,8 @@ class Layout:
     #: (G, G) a-priori information: diagonal for the sensor parameters, banded Gram matrices for
     #: the trajectory (:func:`trajectory_prior`)
     prior: NDArray[np.float64]
+    #: the a-priori sigma the config gives each sensor parameter (NaN for the trajectory)
+    own_sigma: NDArray[np.float64]
 
     @property
     def size(self) -> int:
@@ -113,8 +118,14 @@ class Layout:
         prior = np.diag(1.0 / np.nan_to_num(np.array(sigma), nan=np.inf) ** 2)
         for start, block in blocks:
             prior[start : start + len(block), start : start + len(block)] = block
+        if cfg.lever_arm and cfg.lever_arm_vertical == "relative":
+            # a level vehicle cannot tell a vertical lever arm common to all sensors from the
+            # trajectory height: their mean correction is held at zero (a datum, not a
+            # measurement), and the trajectory height takes the common part
+            z = index[:, 5]
+            prior[np.ix_(z, z)] += 1.0 / (len(z) ** 2 * DATUM_SIGMA**2)
         return cls(tuple(sensors), spline, index, position, attitude, tuple(names), tuple(groups),
-                   prior)  # fmt: skip
+                   prior, np.array(sigma))  # fmt: skip
 
     # --- the parameter vector as corrections ------------------------------------------------
 
