@@ -11,7 +11,7 @@ def _commands():
 def test_readme_has_the_two_set_up_commands():
     cmds = _commands()
     assert len(cmds) == 2
-    assert "mmsqa simulate" in cmds[0] and "pytest" in cmds[1]
+    assert "mmsqa demo" in cmds[0] and "pytest" in cmds[1]
 
 
 def test_ci_runs_exactly_the_readme_test_command():

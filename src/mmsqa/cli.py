@@ -18,9 +18,11 @@ __all__ = ["main", "versions"]
 
 EPILOG = """\
 Typical use:
-  mmsqa simulate mission --seed 1 --preset small   simulate a mission with known truth
+  mmsqa demo                                       simulate a mission and run it: the QA report
+  mmsqa init FOLDER                                a commented project file for your data
+  mmsqa run FOLDER/project.toml                    the whole procedure on your data
   mmsqa info mission                               check what a mission holds
-  mmsqa segment mission                            segment the trajectory by position accuracy
+  mmsqa segment | planes | adjust | apply mission  one stage at a time
 
 A mission is a folder with project.toml (or the path of a project file): it names the LAS/LAZ
 files per sensor, the trajectory (SBET or ASCII) with its accuracy file, the mounting
@@ -139,6 +141,90 @@ def _cmd_adjust(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_apply(args: argparse.Namespace) -> int:
+    from .adjust.corrections import Corrections
+    from .mission import load_mission
+    from .pipeline import apply_stage
+
+    mission = load_mission(args.mission)
+    corrections = Corrections.load(args.corrections)
+    files = None
+    if args.files:
+        files = []
+        for f in args.files:
+            sensor, _, path = f.partition("=")
+            if not path or sensor not in mission.calibration:
+                from .errors import ConfigError
+
+                raise ConfigError(args.mission, f"--file {f!r} must be SENSOR=PATH with a sensor of the "
+                                  f"calibration ({', '.join(mission.calibration)})")  # fmt: skip
+            files.append((sensor, Path(path)))
+    stage = apply_stage(mission, corrections, args.out, files)
+    n = sum(f.points for f in stage.files)
+    rms = np.sqrt(sum(f.rms_shift**2 * f.points for f in stage.files) / max(n, 1))
+    print(f"corrected {n:,} points in {len(stage.files)} files (RMS shift {rms * 100:.1f} cm) and the trajectory "
+          f"-> {stage.folder}")  # fmt: skip
+    return 0
+
+
+def _print_run(result) -> None:  # noqa: ANN001
+    s = result.summary
+    a = s["adjustment"]
+    print(f"adjustment: {'converged' if a['converged'] else 'did NOT converge'} in {a['iterations']} iterations, "
+          f"sigma0 {a['sigma0']:.3f}, {a['tie_planes']} tie planes")  # fmt: skip
+    for role in ("control", "check"):
+        st = s["separations"][role]
+        if st["looks"]:
+            print(f"  {role} points: RMS separation {st['rms_before'] * 100:.1f} cm before -> {st['rms_after'] * 100:.1f} cm after "
+                  f"({int(st['looks'])} looks)")  # fmt: skip
+    c = s["check_points"]["after"]
+    if c["points"]:
+        print(f"  check points (ASPRS): RMSE r {c['rmse_r'] * 100:.1f} cm, RMSE z {c['rmse_z'] * 100:.1f} cm; "
+              f"horizontal 95% {c['horizontal_95'] * 100:.1f} cm, vertical 95% {c['vertical_95'] * 100:.1f} cm")  # fmt: skip
+    for name, v in s["sensors"].items():
+        bs = ", ".join(f"{x:+.4f}" for x in v["boresight_deg"])
+        la = ", ".join(f"{x * 1000:+.1f}" for x in v["lever_arm_m"])
+        print(f"  {name}: boresight [{bs}] deg, lever arm [{la}] mm")
+    n = sum(f.points for f in result.applied.files)
+    print(f"  corrected {n:,} points in {len(result.applied.files)} files and the trajectory")
+    for w in s["warnings"]:
+        print(f"warning: {w}")
+    print(f"report: {result.folder / 'report' / 'report.html'}")
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from .mission import load_mission
+    from .pipeline import run
+
+    _print_run(run(load_mission(args.project), args.out))
+    return 0
+
+
+def _cmd_demo(args: argparse.Namespace) -> int:
+    from .mission import load_mission
+    from .pipeline import run
+    from .simulate.mission import simulate
+
+    sim = simulate(
+        args.folder,
+        seed=args.seed,
+        preset_name=args.preset,
+        show_progress=not args.quiet,
+        replace=True,
+    )
+    print(f"simulated {sim.point_count:,} points in {sim.files} files into {sim.folder}")
+    _print_run(run(load_mission(sim.project)))
+    return 0
+
+
+def _cmd_init(args: argparse.Namespace) -> int:
+    from .init import write_project_template
+
+    path = write_project_template(args.folder, args.force)
+    print(f"wrote {path}; check the FILL IN lines, then: mmsqa run {path}")
+    return 0
+
+
 def _cmd_versions(args: argparse.Namespace) -> int:
     for k, v in versions().items():
         print(f"{k:12} {v}")
@@ -230,6 +316,45 @@ def build_parser() -> argparse.ArgumentParser:
     )
     a.set_defaults(func=_cmd_adjust)
 
+    p_ = sub.add_parser("apply", help="apply saved corrections to the point clouds and the trajectory",
+                        description="Re-georeference every point of the mission's files (or of --file) with "
+                        "the corrections of an adjustment and write corrected LAZ files and SBET.")  # fmt: skip
+    p_.add_argument("mission", type=Path, help="project file, or folder with project.toml")
+    p_.add_argument(
+        "--corrections", type=Path, required=True, help="corrections.npz written by `mmsqa adjust`"
+    )
+    p_.add_argument("--file", dest="files", action="append", metavar="SENSOR=PATH",
+                    help="a file of the same mission to correct instead of the project's files (repeatable)")  # fmt: skip
+    p_.add_argument(
+        "--out", type=Path, help="output folder (default: the project's output folder/corrected)"
+    )
+    p_.set_defaults(func=_cmd_apply)
+
+    r = sub.add_parser("run", help="the whole procedure: segment, tie planes, adjust, apply, report",
+                       description="Read the mission, segment the trajectory, extract and match tie planes, "
+                       "locate the control, adjust, write corrected LAZ and SBET, and the QA report.")  # fmt: skip
+    r.add_argument("project", type=Path, help="project file, or folder with project.toml")
+    r.add_argument("--out", type=Path, help="output folder (default: the project's output folder)")
+    r.set_defaults(func=_cmd_run)
+
+    d = sub.add_parser("demo", help="simulate a mission and run the whole procedure on it",
+                       description="Simulate a mission with known truth into FOLDER (a mission simulated "
+                       "there before is replaced), then run it: the report is in FOLDER/qa/report.")  # fmt: skip
+    d.add_argument(
+        "folder", type=Path, nargs="?", default=Path("mmsqa-demo"), help="default: mmsqa-demo"
+    )
+    d.add_argument("--seed", type=int, default=1, help="random seed (default 1)")
+    d.add_argument("--preset", default="small", choices=["small", "city"], help="default small")
+    d.add_argument("--quiet", action="store_true", help="no progress bar while simulating")
+    d.set_defaults(func=_cmd_demo)
+
+    n = sub.add_parser("init", help="write a commented project file for a folder of survey data",
+                       description="Find the LAS/LAZ files, SBET, SMRMSG, calibration and control in FOLDER "
+                       "and write FOLDER/project.toml with every setting documented.")  # fmt: skip
+    n.add_argument("folder", type=Path)
+    n.add_argument("--force", action="store_true", help="replace an existing project.toml")
+    n.set_defaults(func=_cmd_init)
+
     v = sub.add_parser("versions", help="print the versions of mmsqa and its libraries")
     v.set_defaults(func=_cmd_versions)
     return p
@@ -242,6 +367,13 @@ def main(argv: list[str] | None = None) -> int:
     if args.command is None:
         parser.print_help()
         return 2
+    import signal
+
+    def _terminate(signum, frame):  # noqa: ANN001, ANN202
+        raise KeyboardInterrupt  # unwinds like Ctrl-C: temporary outputs are removed
+
+    if hasattr(signal, "SIGTERM"):
+        signal.signal(signal.SIGTERM, _terminate)
     try:
         return args.func(args)
     except MmsqaError as exc:

@@ -27,15 +27,35 @@ def default_workers() -> int:
         return os.cpu_count() or 1
 
 
-def map_processes(fn: Callable[[T], R], items: Iterable[T], workers: int | None = None) -> list[R]:
+def map_processes(
+    fn: Callable[[T], R],
+    items: Iterable[T],
+    workers: int | None = None,
+    progress: str | None = None,
+) -> list[R]:
     """``[fn(item) for item in items]`` on ``workers`` processes (all cores by default), in order.
 
     ``fn`` must be a module-level function; with one worker, or one item, it runs in this process.
+    ``progress``: a label for a progress bar over the items (shown on a terminal only).
     """
+    from tqdm import tqdm
+
     items = list(items)
     workers = min(workers or default_workers(), len(items)) if items else 1
+    bar = tqdm(
+        total=len(items),
+        desc=progress,
+        unit="file",
+        disable=None if progress else True,
+        leave=False,
+    )
     if workers <= 1:
-        return [fn(item) for item in items]
+        out = []
+        for item in items:
+            out.append(fn(item))
+            bar.update()
+        bar.close()
+        return out
     # fork where there is one: it needs no `if __name__ == "__main__"` guard in the caller's
     # script, and the workers start no thread pools of their own (LAZ decompression single-threaded)
     methods = multiprocessing.get_all_start_methods()
@@ -44,8 +64,19 @@ def map_processes(fn: Callable[[T], R], items: Iterable[T], workers: int | None 
     os.environ.update(_ONE_THREAD)  # one process per core: no thread pools inside them
     try:
         with ProcessPoolExecutor(workers, mp_context=ctx) as pool:
-            return list(pool.map(fn, items))
+            out = []
+            try:
+                for r in pool.map(fn, items):
+                    out.append(r)
+                    bar.update()
+            except BaseException:
+                # interrupted or failed: start nothing new; the running items finish (their
+                # outputs are atomic) before the exception goes on
+                pool.shutdown(wait=True, cancel_futures=True)
+                raise
+            return out
     finally:
+        bar.close()
         for k, v in saved.items():
             if v is None:
                 os.environ.pop(k, None)

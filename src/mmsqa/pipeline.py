@@ -26,7 +26,7 @@ from .segmentation import (
 )
 
 __all__ = ["SegmentStage", "segment_stage", "PlanesStage", "planes_stage", "AdjustStage", "adjust_stage",
-           "output_folder"]  # fmt: skip
+           "ApplyStage", "apply_stage", "RunResult", "run", "output_folder"]  # fmt: skip
 
 log = logging.getLogger(__name__)
 
@@ -104,7 +104,7 @@ def planes_stage(mission: Mission, out: str | Path | None = None, segmentation: 
     if segmentation is None:
         segmentation = segment_mission(mission)
     jobs = [(str(mission.path), k) for k in range(len(mission.all_files()))]
-    scans = map_processes(scan_file, jobs, workers)
+    scans = map_processes(scan_file, jobs, workers, progress="planes")
     patches = [p for s in scans for p in s.patches]
     ties, ambiguous = match_patches(patches, cfg)
     selected = select_tie_planes(ties, cfg, segmentation)
@@ -130,6 +130,7 @@ def planes_stage(mission: Mission, out: str | Path | None = None, segmentation: 
 
 @dataclass(frozen=True)
 class AdjustStage:
+    samples: object  #: mmsqa.adjust.data.AdjustmentData, the input
     result: object  #: mmsqa.adjust.adjustment.AdjustmentResult
     corrections: object  #: mmsqa.adjust.corrections.Corrections
     separations: list  #: mmsqa.adjust.check.Separation of every look at every control point
@@ -163,4 +164,77 @@ def adjust_stage(mission: Mission, samples, segmentation: Segmentation,
                  removed=len(result.removed), warnings=len(result.warnings))  # fmt: skip
     for w in result.warnings:
         log.warning("%s", w)
-    return AdjustStage(result, corrections, seps, summary, folder)
+    return AdjustStage(samples, result, corrections, seps, summary, folder)
+
+
+@dataclass(frozen=True)
+class ApplyStage:
+    files: list  #: mmsqa.apply.AppliedFile of every file written
+    trajectory: Path | None
+    folder: Path
+
+
+def apply_stage(mission: Mission, corrections, out: str | Path | None = None,
+                files: list[tuple[str, Path]] | None = None, workers: int | None = None) -> ApplyStage:  # noqa: ANN001 # fmt: skip
+    """Write the corrected point clouds (one per input file, same name, into ``out``/lidar) and
+    the corrected trajectory (``out``/trajectory.sbet). ``files``: (sensor, path) pairs, all of
+    the mission's by default."""
+    from .apply import apply_trajectory
+    from .parallel import map_processes
+
+    folder = output_folder(mission, "corrected", out)
+    files = files if files is not None else mission.all_files()
+    names = [Path(p).name for _, p in files]
+    if len(set(names)) != len(names):
+        from .errors import OutputError
+
+        raise OutputError(f"{folder}: two input files share a name; give them distinct names")
+    jobs = [
+        (str(mission.path), corrections, s, str(p), str(folder / "lidar" / Path(p).name))
+        for s, p in files
+    ]
+    done = map_processes(_apply_job, jobs, workers, progress="apply")
+    traj = apply_trajectory(mission, corrections, folder / "trajectory.sbet")
+    write_record(folder / "apply-run.toml", mission.config.adjust, project=str(mission.path),
+                 files=[str(d.target) for d in done], points=sum(d.points for d in done),
+                 trajectory=str(traj))  # fmt: skip
+    return ApplyStage(done, traj, folder)
+
+
+def _apply_job(job):  # noqa: ANN001, ANN202
+    from .apply import apply_file
+    from .mission import load_mission
+
+    project, corrections, sensor, path, target = job
+    return apply_file(load_mission(project), corrections, sensor, Path(path), Path(target))
+
+
+@dataclass(frozen=True)
+class RunResult:
+    segment: SegmentStage
+    planes: PlanesStage
+    adjust: AdjustStage
+    applied: ApplyStage
+    summary: dict
+    folder: Path  #: the output folder; the report is folder / "report" / "report.html"
+
+
+def run(mission: Mission, out: str | Path | None = None, workers: int | None = None) -> RunResult:
+    """The whole procedure: segment, tie planes and control, adjust, apply, report."""
+    from .adjust.data import AdjustmentData
+    from .report.qa import write_report
+
+    root = Path(out) if out is not None else mission.root / mission.config.project.output
+    log.info("segmenting the trajectory")
+    seg = segment_stage(mission, root / "segments")
+    log.info("extracting and matching tie planes, locating control")
+    planes = planes_stage(mission, root / "planes", seg.segmentation, workers)
+    samples = AdjustmentData.from_stage(mission, planes)
+    log.info("adjusting")
+    adj = adjust_stage(mission, samples, seg.segmentation, root / "adjust")
+    log.info("applying the corrections")
+    applied = apply_stage(mission, adj.corrections, root / "corrected", workers=workers)
+    log.info("writing the report")
+    summary = write_report(root / "report", mission, seg, adj, applied)
+    write_record(root / "report" / "run.toml", mission.config, project=str(mission.path))
+    return RunResult(seg, planes, adj, applied, summary, root)

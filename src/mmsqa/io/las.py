@@ -219,9 +219,18 @@ class LasSink:
     when :meth:`close` succeeds; an exception inside the ``with`` block leaves nothing behind.
     """
 
-    def __init__(self, path: str | Path, header: laspy.LasHeader, protect: tuple[Path, ...] = ()):
+    def __init__(
+        self,
+        path: str | Path,
+        header: laspy.LasHeader,
+        protect: tuple[Path, ...] = (),
+        threads: bool = True,
+    ):
         self.path = Path(path)
         self.header = header
+        #: compress on all cores; never in a forked worker process, whose parent may have started
+        #: the codec's thread pool already (its threads do not survive the fork: a deadlock)
+        self.threads = threads
         self._atomic = atomic_path(self.path, protect)
         self._writer: laspy.LasWriter | None = None
         self._protect = protect
@@ -234,7 +243,9 @@ class LasSink:
             mode="w",
             header=self.header,
             do_compress=compress,
-            laz_backend=laspy.LazBackend.LazrsParallel if compress else None,
+            laz_backend=(laspy.LazBackend.LazrsParallel if self.threads else laspy.LazBackend.Lazrs)
+            if compress
+            else None,
         )
         return self
 

@@ -1,0 +1,114 @@
+"""Apply the estimated corrections: every point of every file, and the trajectory.
+
+For each chunk of a file the points are taken back to their scanner-frame vectors with the
+nominal calibration (:func:`mmsqa.pointstream.stream_points`) and georeferenced again with the
+corrections, equation (2). The correction of a point is a small vector in the local frame; the
+projection's Jacobian at the chunk's centre maps it into the file's CRS, so no point needs two
+more pyproj transforms (over a chunk the Jacobian changes by far less than 1e-6, a micrometre on
+a decimetre correction). Only X, Y, Z change: every other dimension, the extra bytes, the VLRs
+and the CRS are copied from the input, and the output is written atomically, file by file.
+
+The corrected trajectory is the recorded one with ``p + dp(t)`` and ``dR(t) R(t)``, written as
+SBET; outside the laser-on intervals the correction is continued as
+:meth:`mmsqa.adjust.corrections.Corrections.position_at` says.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .adjust.corrections import Corrections
+from .errors import OutputError
+from .georeference import georeference
+from .io.las import LasSink, LasSource
+from .mission import Mission
+from .rotation import euler_zyx
+
+__all__ = ["apply_file", "apply_trajectory", "crs_jacobian", "AppliedFile"]
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class AppliedFile:
+    source: Path
+    target: Path
+    points: int
+    rms_shift: float  #: RMS length of the corrections applied [m]
+    max_shift: float  #: [m]
+
+
+def crs_jacobian(
+    mission: Mission, at: NDArray[np.float64], step: float = 1.0
+) -> NDArray[np.float64]:
+    """d (CRS x, y, z) / d (local x, y, z) at the local point ``at`` (3,), by central
+    differences through pyproj (the transform is smooth: the error is of order step^2 * 1e-14)."""
+    pts = at + step * np.vstack([np.eye(3), -np.eye(3)])
+    crs = mission.point_crs.from_ecef(mission.frame.to_ecef(pts))
+    return (crs[:3] - crs[3:]).T / (2 * step)
+
+
+def apply_file(
+    mission: Mission,
+    corrections: Corrections,
+    sensor: str,
+    path: Path,
+    target: Path,
+    workers: int = 1,
+) -> AppliedFile:
+    """Write ``target``: the points of ``path`` with the corrections applied."""
+    from .pointstream import stream_points
+
+    path, target = Path(path), Path(target)
+    inputs = tuple(p for _, p in mission.all_files())
+    if target.exists() and any(target.resolve() == p.resolve() for p in inputs):
+        raise OutputError(
+            f"{target}: refusing to overwrite an input file; choose another output folder"
+        )
+    calib = mission.calibration[sensor]
+    corr = corrections.sensor_correction(sensor)
+    with LasSource.open(path, threads=False) as src:
+        header = src.header
+    n, ss, mx = 0, 0.0, 0.0
+    with LasSink(target, header, protect=inputs, threads=workers > 1) as sink:
+        for batch in stream_points(mission, sensor, path, workers=workers):
+            t = batch.time
+            x = georeference(batch.scanner, batch.pose(), calib, corr, corrections.position_at(t),
+                             corrections.attitude_at(t))  # fmt: skip
+            shift = x - batch.local
+            jac = crs_jacobian(mission, batch.local.mean(axis=0))
+            d = shift @ jac.T
+            pts = batch.points
+            for k, dim in enumerate(("X", "Y", "Z")):
+                # the stored integer plus the shift on the file's grid (scale and offset kept)
+                raw = np.asarray(pts[dim], dtype=np.int64)
+                pts[dim] = np.round(raw + d[:, k] / pts.scales[k]).astype(np.int64)
+            sink.write(pts)
+            length = np.linalg.norm(shift, axis=1)
+            n += len(t)
+            ss += float((length**2).sum())
+            mx = max(mx, float(length.max())) if length.size else mx
+    return AppliedFile(path, target, n, float(np.sqrt(ss / max(n, 1))), mx)
+
+
+def apply_trajectory(mission: Mission, corrections: Corrections, target: Path) -> Path:
+    """Write the corrected trajectory as SBET (the recorded one's times and sampling)."""
+    from .io.sbet import write_sbet
+    from .trajectory import LocalTrajectory, Trajectory
+
+    local = mission.local_trajectory
+    t = local.time
+    position = local.position + corrections.position_at(t)
+    rotation = euler_zyx(corrections.attitude_at(t)) @ local.rotation
+    corrected = LocalTrajectory(t, position, rotation)
+    geodetic = mission.trajectory_datum or mission.point_crs.geodetic
+    traj = Trajectory.from_local(
+        corrected, mission.frame, geodetic, wander=mission.trajectory.wander
+    )
+    write_sbet(target, traj)
+    return Path(target)

@@ -1,0 +1,125 @@
+"""``mmsqa init``: a commented project file for a folder of survey data.
+
+It looks for what a survey delivers — LAS/LAZ files, an SBET (``*.sbet``, ``*.out``) and its
+accuracy file (``smrmsg*``, ``*.smrmsg``), a calibration TOML and a control CSV — fills in what it
+finds, and lists every setting of every stage with its meaning, unit and default, commented out,
+so that the file documents itself. LAS/LAZ files are grouped into sensors by the sensor names of
+the calibration file when their names contain them; otherwise all of them form one sensor.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+from .config import AdjustConfig, PlanesConfig, SegmentConfig, TimeSection
+from .errors import OutputError
+from .io.atomic import atomic_write_text
+
+__all__ = ["write_project_template"]
+
+
+def _rel(p: Path, root: Path) -> str:
+    return p.relative_to(root).as_posix()
+
+
+def _find(root: Path, patterns: tuple[str, ...]) -> list[Path]:
+    out: list[Path] = []
+    for pat in patterns:
+        out += [p for p in root.rglob(pat) if p.is_file() and ".part" not in p.name]
+    return sorted(set(out))
+
+
+def _value(v: object) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return f'"{v}"'
+    return repr(v)
+
+
+def _section(name: str, cls: type) -> str:
+    lines = [f"# [{name}]  {cls.__doc__.splitlines()[0] if cls.__doc__ else ''}"]
+    for f in dataclasses.fields(cls):
+        default = f.default if f.default is not dataclasses.MISSING else None
+        if default is None:
+            continue
+        lines.append(f"# {f.name} = {_value(default)}  # {f.metadata.get('doc', '')}")
+    return "\n".join(lines) + "\n"
+
+
+def write_project_template(folder: str | Path, force: bool = False) -> Path:
+    """Write ``folder``/project.toml; refuse to overwrite one unless ``force``."""
+    root = Path(folder)
+    if not root.is_dir():
+        raise OutputError(f"{root}: not a folder; give the folder that holds the survey data")
+    target = root / "project.toml"
+    if target.exists() and not force:
+        raise OutputError(
+            f"{target}: a project file is there already; edit it, or pass --force to replace it"
+        )
+    clouds = _find(root, ("*.laz", "*.las", "*.LAZ", "*.LAS"))
+    clouds = [p for p in clouds if "truth" not in p.parts]
+    sbet = _find(root, ("*.sbet", "*.out", "sbet*"))
+    sbet = [p for p in sbet if "smrmsg" not in p.name.lower() and "truth" not in p.parts]
+    smrmsg = [p for p in _find(root, ("*smrmsg*",)) if "truth" not in p.parts]
+    calib = [p for p in _find(root, ("*calib*.toml",)) if "truth" not in p.parts]
+    control = [p for p in _find(root, ("*control*.csv", "*gcp*.csv")) if "truth" not in p.parts]
+    sensors: dict[str, list[str]] = {}
+    if calib:
+        import tomllib
+
+        names = list(tomllib.loads(calib[0].read_text()).get("sensors", {}))
+        for name in names:
+            files = [_rel(p, root) for p in clouds if name in p.stem]
+            if files:
+                sensors[name] = files
+    if not sensors and clouds:
+        sensors["S1"] = [_rel(p, root) for p in clouds]
+
+    def first(found: list[Path], what: str) -> str:
+        if not found:
+            return f'""  # FILL IN: no {what} found'
+        extra = (
+            f"  # also found: {', '.join(_rel(p, root) for p in found[1:4])}"
+            if len(found) > 1
+            else ""
+        )
+        return f'"{_rel(found[0], root)}"{extra}'
+
+    text = [
+        "# mmsqa project file, written by `mmsqa init`. Paths are relative to this file.",
+        "# Run it with: mmsqa run " + str(target),
+        "# Unknown keys are errors. The commented settings are the defaults; uncomment to change.",
+        "",
+        "[project]",
+        f'name = "{root.resolve().name}"',
+        'output = "mmsqa-out"',
+        '# crs = "EPSG:25832"  # only when the LAS/LAZ files carry no CRS',
+        "",
+        "[trajectory]",
+        f"file = {first(sbet, 'SBET')}",
+        'format = "sbet"  # or "ascii", with a [trajectory.ascii] table of columns',
+        f"accuracy = {first(smrmsg, 'SMRMSG accuracy file')}",
+        "",
+        "[calibration]",
+        f"file = {first(calib, 'calibration TOML')}  # [sensors.NAME] lever_arm_m, boresight_deg",
+        "",
+        "[control]",
+        f"file = {first(control, 'control CSV')}  # id,x,y,z,kind,role[,sigma_h,sigma_v]",
+        "",
+    ]
+    if not sensors:
+        text += ["[[sensors]]", 'name = "S1"', "files = []  # FILL IN: no LAS/LAZ files found", ""]
+    for name, files in sensors.items():
+        text += [
+            "[[sensors]]",
+            f'name = "{name}"',
+            "files = [" + ", ".join(f'"{f}"' for f in files) + "]",
+            "",
+        ]
+    for name, cls in (("time", TimeSection), ("segment", SegmentConfig), ("planes", PlanesConfig),
+                      ("adjust", AdjustConfig)):  # fmt: skip
+        text.append(_section(name, cls))
+    atomic_write_text(target, "\n".join(text))
+    return target

@@ -1,0 +1,102 @@
+"""The accuracy figures a surveyor reports, from the separations between lidar data and control.
+
+Check points (never in the adjustment) give the independent statistics, in the manner of the
+ASPRS Positional Accuracy Standards for Digital Geospatial Data (2014):
+
+* ``RMSE_x``, ``RMSE_y``, ``RMSE_z`` and ``RMSE_r = sqrt(RMSE_x^2 + RMSE_y^2)``;
+* horizontal accuracy at the 95% confidence level ``1.7308 RMSE_r`` (valid when RMSE_x and RMSE_y
+  are similar), vertical accuracy at 95% ``1.96 RMSE_z`` (errors normally distributed).
+
+What each kind of control point measures: a target all three components; a point on a
+horizontal plane the vertical; a point on a vertical plane the horizontal component along the
+plane's normal only, which enters ``RMSE_r`` as ``sqrt(2)`` times its RMS (isotropic horizontal
+errors assumed).
+"""
+
+from __future__ import annotations
+
+from itertools import combinations
+
+import numpy as np
+
+__all__ = ["asprs", "pass_pair_residuals", "separation_stats"]
+
+H95 = 1.7308
+V95 = 1.96
+
+
+def _rms(v) -> float:  # noqa: ANN001
+    v = np.asarray(v, dtype=np.float64)
+    return float(np.sqrt(np.mean(v**2))) if v.size else float("nan")
+
+
+def asprs(seps, when: str = "after", role: str = "check") -> dict[str, float]:  # noqa: ANN001
+    """ASPRS-style statistics [m] of the looks of one role, ``before`` or ``after``."""
+    sel = [s for s in seps if s.role == role]
+    dx, dy, dz, dh1 = [], [], [], []
+    for s in sel:
+        d = getattr(s, when)
+        if s.kind == "target":
+            dx.append(d[0])
+            dy.append(d[1])
+            dz.append(d[2])
+        elif abs(s.normal[2]) > 0.9:  # horizontal plane: the vertical
+            dz.append(d[2])
+        elif abs(s.normal[2]) < 0.2:  # vertical plane: one horizontal component
+            dh1.append(float(np.hypot(d[0], d[1]) * np.sign(d[:2] @ s.normal[:2])))
+    rx, ry = _rms(dx), _rms(dy)
+    horizontal = np.concatenate([np.asarray(dx), np.asarray(dy)]) if dx else np.zeros(0)
+    # RMSE_r from targets (x and y) and vertical planes (one component each), per component
+    comp = np.concatenate([horizontal, np.asarray(dh1)])
+    rr = float(np.sqrt(2.0) * _rms(comp)) if comp.size else float("nan")
+    rz = _rms(dz)
+    return {"looks": len(sel), "points": len({s.control for s in sel}), "rmse_x": rx, "rmse_y": ry,
+            "rmse_z": rz, "rmse_r": rr, "horizontal_95": H95 * rr, "vertical_95": V95 * rz,
+            "n_horizontal": int(comp.size), "n_vertical": len(dz),
+            "mean_z": float(np.mean(dz)) if dz else float("nan")}  # fmt: skip
+
+
+def separation_stats(seps, role: str) -> dict[str, float]:  # noqa: ANN001
+    """RMS, mean, smallest and largest separation [m] (signed along the normal for planes, the
+    3-D length for targets), before and after."""
+    out: dict[str, float] = {}
+    for when in ("before", "after"):
+        v = np.array([_signed(s, when) for s in seps if s.role == role])
+        out[f"rms_{when}"] = _rms(v)
+        out[f"mean_{when}"] = float(v.mean()) if v.size else float("nan")
+        out[f"min_{when}"] = float(v.min()) if v.size else float("nan")
+        out[f"max_{when}"] = float(v.max()) if v.size else float("nan")
+        out["looks"] = float(v.size)
+    return out
+
+
+def _signed(s, when: str) -> float:  # noqa: ANN001
+    d = getattr(s, when)
+    if s.kind == "plane":
+        return float(d @ s.normal)
+    return float(np.linalg.norm(d))
+
+
+def pass_pair_residuals(result, before, file_pass, file_sensor) -> list[dict]:  # noqa: ANN001
+    """Disagreement between passes and between sensors on the tie planes, before and after: for
+    every tie plane and every two files that see it, the difference of their patches' mean
+    offsets from the plane; its RMS per pass pair and per sensor pair [m]."""
+    acc: dict[tuple[str, str], dict[str, list[float]]] = {}
+    for when, ne in (("before", before), ("after", result.normals)):
+        for g, s in zip(result.problem.planes, ne.planes, strict=True):
+            if s is None or g.control >= 0:
+                continue
+            files = g.file[g.active]
+            means = {int(f): float(s.residual[files == f].mean()) for f in np.unique(files)}
+            for f1, f2 in combinations(sorted(means), 2):
+                d = means[f1] - means[f2]
+                p1, p2 = sorted((int(file_pass[f1]), int(file_pass[f2])))
+                s1, s2 = sorted((str(file_sensor[f1]), str(file_sensor[f2])))
+                if p1 != p2:
+                    acc.setdefault(("pass pair", f"{p1}-{p2}"), {}).setdefault(when, []).append(d)
+                acc.setdefault(("sensor pair", f"{s1}-{s2}"), {}).setdefault(when, []).append(d)
+    rows = []
+    for (group, key), d in sorted(acc.items()):
+        rows.append({"group": group, "pair": key, "tie_planes": len(d.get("after", [])),
+                     "rms_before_m": _rms(d.get("before", [])), "rms_after_m": _rms(d.get("after", []))})  # fmt: skip
+    return rows

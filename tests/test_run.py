@@ -1,0 +1,190 @@
+"""The one-command run on the small simulated mission (seed 7): corrected LAZ and SBET against the
+simulator's truth, the QA report in a real headless browser, an interrupted run, `mmsqa init`.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import laspy
+import numpy as np
+import pytest
+
+from mmsqa.mission import load_mission
+from mmsqa.pipeline import run as run_mission
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+
+
+@pytest.fixture(scope="module")
+def run(mission, tmp_path_factory):
+    return run_mission(mission, tmp_path_factory.mktemp("run"))
+
+
+def _local(mission, las):
+    return mission.point_crs.to_local(mission.frame, las.x, las.y, las.z)
+
+
+def test_outputs_of_a_run(run):
+    f = run.folder
+    for rel in ("report/report.html", "report/summary.json", "report/check-accuracy.csv",
+                "report/pass-pairs.csv", "report/run.toml", "corrected/trajectory.sbet",
+                "corrected/apply-run.toml", "adjust/adjustment.toml", "planes/tie-planes.csv",
+                "segments/segments.csv"):  # fmt: skip
+        assert (f / rel).stat().st_size > 0, rel
+    assert len(list((f / "corrected" / "lidar").glob("*.laz"))) == 8
+    summary = json.loads((f / "report" / "summary.json").read_text())
+    assert summary["adjustment"]["converged"] is True
+    assert summary["provenance"]["versions"]["laspy"]
+    assert not list(f.rglob("*.part"))
+
+
+def test_corrected_laz_differs_only_in_coordinates_and_matches_the_truth(
+    run, mission, small_mission
+):
+    before, after = [], []
+    for _, path in mission.all_files():
+        src = laspy.read(path)
+        out = laspy.read(run.folder / "corrected" / "lidar" / path.name)
+        truth = laspy.read(small_mission / "truth" / "lidar" / path.name)
+        assert out.header.point_format.id == src.header.point_format.id
+        assert len(out.points) == len(src.points)
+        for dim in src.point_format.dimension_names:
+            if dim not in ("X", "Y", "Z"):
+                assert np.array_equal(np.asarray(src[dim]), np.asarray(out[dim])), dim
+        assert [v.record_id for v in out.header.vlrs] == [v.record_id for v in src.header.vlrs]
+        assert out.header.parse_crs() == src.header.parse_crs()
+        t = _local(mission, truth)
+        before.append(_local(mission, src) - t)
+        after.append(_local(mission, out) - t)
+    rms = lambda d: float(np.sqrt((np.concatenate(d) ** 2).sum(axis=1).mean()))  # noqa: E731
+    # every point, the 5 mm range noise included
+    assert rms(before) > 0.05 and rms(after) < 0.015
+
+
+def test_corrected_trajectory_matches_the_truth(run, mission, small_mission):
+    from mmsqa.io.calibration import read_calibration
+    from mmsqa.io.sbet import read_sbet
+
+    frame, geo = mission.frame, mission.point_crs.geodetic
+    truth = read_sbet(small_mission / "truth" / "trajectory.sbet").in_frame(frame, geo)
+    fixed = read_sbet(run.folder / "corrected" / "trajectory.sbet").in_frame(frame, geo)
+    seg = run.segment.segmentation
+    t = np.concatenate([np.arange(a, b, 0.1) for a, b in seg.intervals])
+    want = truth.pose_at(t).position
+    true_cal = read_calibration(small_mission / "truth" / "calibration.toml")
+    common = np.mean(
+        [true_cal[s].lever_arm[2] - mission.calibration[s].lever_arm[2] for s in true_cal]
+    )
+    want[:, 2] -= common  # the vertical lever arm common to the sensors: in the height
+    err = fixed.pose_at(t).position - want
+    assert np.sqrt((err**2).sum(axis=1).mean()) < 0.015
+
+
+def test_separation_to_control_goes_from_centimetres_to_about_one(run):
+    s = run.summary["separations"]["control"]
+    assert s["rms_before"] > 0.03 and s["rms_after"] < 0.015
+    c = run.summary["check_points"]["after"]
+    assert c["points"] >= 3 and c["rmse_z"] < 0.02
+
+
+@pytest.mark.skipif(CHROMIUM is None, reason="Chromium is not installed (apt-get install chromium)")
+def test_report_renders_in_a_headless_browser_with_every_figure(run, tmp_path):
+    page = run.folder / "report" / "report.html"
+    text = page.read_text()
+    assert "http://" not in text and "https://" not in text  # nothing to fetch
+    cmd = [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+           "--disable-background-networking", "--disable-component-update", "--disable-sync",
+           f"--user-data-dir={tmp_path / 'profile'}", "--virtual-time-budget=10000", "--dump-dom",
+           page.as_uri()]  # fmt: skip
+    dom = subprocess.run(cmd, capture_output=True, text=True, timeout=120).stdout
+    n = text.count("<img ")
+    assert n >= 6  # segments, corrections, separation over time and histograms, pass pairs, map
+    assert f"figures visible: {n} of {n}" in dom
+
+
+def _digest(paths) -> dict:  # noqa: ANN001
+    return {p: hashlib.sha256(Path(p).read_bytes()).hexdigest() for p in paths}
+
+
+def test_an_interrupted_run_leaves_inputs_untouched_and_no_partial_output(
+    small_mission, mission, tmp_path
+):
+    inputs = [str(p) for _, p in mission.all_files()] + [str(small_mission / "trajectory.sbet")]
+    before = _digest(inputs)
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "mmsqa", "run", str(small_mission), "--out", str(out)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)  # fmt: skip
+    deadline = time.time() + 240
+    while time.time() < deadline and proc.poll() is None:
+        if (out / "corrected").exists():  # the apply stage has begun: files are being written
+            break
+        time.sleep(0.05)
+    assert proc.poll() is None, "the run ended before it could be interrupted"
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=240)
+    assert proc.returncode == 130, err.decode()
+    assert b"interrupted" in err
+    assert _digest(inputs) == before
+    assert not list(out.rglob("*.part"))
+    for laz in (out / "corrected").rglob("*.laz"):  # whatever was finished is whole
+        src = next(p for _, p in mission.all_files() if p.name == laz.name)
+        assert len(laspy.read(laz).points) == len(laspy.read(src).points)
+    assert not (out / "report" / "report.html").exists()
+
+
+def test_apply_refuses_to_overwrite_an_input(mission, run):
+    from mmsqa.apply import apply_file
+    from mmsqa.errors import OutputError
+
+    sensor, path = mission.all_files()[0]
+    with pytest.raises(OutputError, match="refusing to overwrite an input file"):
+        apply_file(mission, run.adjust.corrections, sensor, path, path)
+
+
+def test_cli_apply_checks_its_file_arguments(small_mission, run, capsys):
+    from mmsqa.cli import main
+
+    code = main(["apply", str(small_mission), "--corrections", str(run.folder / "adjust" / "corrections.npz"),
+                 "--file", "nonsense.laz"])  # fmt: skip
+    assert code == 2
+    assert "must be SENSOR=PATH" in capsys.readouterr().err
+
+
+def test_init_writes_a_project_that_loads(small_mission, tmp_path):
+    from mmsqa.config import load_project
+    from mmsqa.errors import OutputError
+    from mmsqa.init import write_project_template
+
+    data = tmp_path / "survey"
+    shutil.copytree(
+        small_mission, data, ignore=shutil.ignore_patterns("project.toml", "truth", "qa")
+    )
+    path = write_project_template(data)
+    cfg = load_project(path)
+    assert {s.name for s in cfg.sensors} == {"S1", "S2"}
+    assert all(len(s.files) == 4 for s in cfg.sensors)
+    assert "# rms_jump = 0.005" in path.read_text()  # every setting documented
+    m = load_mission(path)
+    assert len(m.all_files()) == 8
+    with pytest.raises(OutputError, match="a project file is there already"):
+        write_project_template(data)
+
+
+def test_demo_command(tmp_path, capsys):
+    from mmsqa.cli import main
+
+    env_before = dict(os.environ)
+    assert main(["demo", str(tmp_path / "demo"), "--seed", "3", "--quiet"]) == 0
+    out = capsys.readouterr().out
+    assert "report:" in out and "check points" in out
+    assert (tmp_path / "demo" / "qa" / "report" / "report.html").exists()
+    assert dict(os.environ) == env_before
