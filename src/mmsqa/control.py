@@ -29,6 +29,7 @@ from .planes.extract import FileScan, PlaneFit, fit_plane
 __all__ = ["ControlObservation", "locate_control", "fit_plane_robust"]
 
 INLIER = 0.015  #: [m]
+NEAR = 0.3  #: [m] a control point's plane is the one with most points this close to it, along the plane
 MIN_BRIGHT = 7  #: fewer bright points place the centre no better than 5 cm
 SECTORS = 8  #: a target counts as fully scanned if its host surface shows on every side ...
 LOOK_GAP = 1.0  #: [s]
@@ -64,10 +65,13 @@ def fit_plane_robust(
 ) -> tuple[PlaneFit, NDArray[np.bool_]]:
     """The plane with the most points within ``INLIER``, refitted to them; and the inlier mask.
 
-    With ``through``, only planes passing within ``reach`` of that point count: a control point
-    lies on its plane, and the wall behind a point on the ground may have more points."""
+    With ``through``, only planes passing within ``reach`` of that point count, and a plane is
+    scored by its support right at the point (within ``NEAR`` along the plane): a control point
+    lies on its plane, and the wall behind a point on the ground, or the road beside a point on
+    the sidewalk, may have more points in all."""
     rng = np.random.default_rng(seed)
     best = np.zeros(len(xyz), bool)
+    best_score = 0
     for _ in range(tries):
         a, b, c = xyz[rng.choice(len(xyz), 3, replace=False)]
         n = np.cross(b - a, c - a)
@@ -76,9 +80,19 @@ def fit_plane_robust(
             continue
         if through is not None and abs((through - a) @ n) / norm > reach:
             continue
-        inl = np.abs((xyz - a) @ (n / norm)) < INLIER
-        if inl.sum() > best.sum():
-            best = inl
+        unit = n / norm
+        inl = np.abs((xyz - a) @ unit) < INLIER
+        if through is not None:
+            # the surface the point is on, not the larger one beside it (the road beside a point
+            # on the sidewalk, the wall behind a point on the ground): score the support right
+            # at the point, within NEAR of it along the plane
+            rel = xyz - through
+            along = rel - np.outer(rel @ unit, unit)
+            score = int((inl & (np.einsum("ij,ij->i", along, along) < NEAR**2)).sum())
+        else:
+            score = int(inl.sum())
+        if score > best_score:
+            best, best_score = inl, score
     if best.sum() < 3:
         return fit_plane(len(xyz), xyz.sum(0), xyz.T @ xyz), np.zeros(len(xyz), bool)
     for _ in range(2):  # refine on the inliers
@@ -86,7 +100,10 @@ def fit_plane_robust(
         fit = fit_plane(len(pts), pts.sum(0), pts.T @ pts)
         best = np.abs((xyz - fit.centroid) @ fit.normal) < INLIER
     pts = xyz[best]
-    return fit_plane(len(pts), pts.sum(0), pts.T @ pts), best
+    fit = fit_plane(len(pts), pts.sum(0), pts.T @ pts)
+    if through is not None and abs(fit.normal @ (through - fit.centroid)) > reach:
+        return fit, np.zeros(len(xyz), bool)  # refined onto another surface: no clear plane
+    return fit, best
 
 
 def _surrounded(dark: NDArray, normal: NDArray, radius: float) -> int:

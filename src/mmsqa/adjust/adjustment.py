@@ -180,6 +180,20 @@ def _test(
             removed.append(Removal(f"{n_points} points of {n_planes} tie planes",
                                    f"further than {thr:g} robust sigma ({thr * scale * 1000:.1f} mm) from their plane",
                                    rnd))  # fmt: skip
+    # control planes: a look (file) whose points lie off the plane of the other looks found
+    # another surface near the control point (the sidewalk beside a point on the road)
+    for g, s in zip(prob.planes, ne.planes, strict=True):
+        if g.control < 0 or s is None or g.removed:
+            continue
+        files = g.file[g.active]
+        idx = np.flatnonzero(g.active)
+        for f in np.unique(files):
+            m = float(s.residual[files == f].mean())
+            if abs(m) > PATCH_FLOOR * prob.point_sigma and (files != f).sum() >= 4:
+                g.active[idx[files == f]] = False
+                removed.append(Removal(f"{g.label}, the look of pass {data.file_pass[f]} of {data.file_sensor[f]}",
+                                       f"its points lie {m * 1000:+.1f} mm off the plane of the other looks: "
+                                       "another surface near the control point", rnd))  # fmt: skip
     # control: the worst standardized residual, one control point per round
     z: list[tuple[float, int, str]] = []
     for g, s in zip(prob.planes, ne.planes, strict=True):

@@ -36,6 +36,9 @@ class Separation:
     before: NDArray[np.float64]  #: (3,) lidar minus survey [m]
     after: NDArray[np.float64]  #: (3,)
     used: bool  #: entered the adjustment (control not removed as an outlier)
+    #: why this look is left out of the statistics ("" if it is not): removed by the
+    #: adjustment, or located on another surface than the other looks of the same point
+    excluded: str = ""
 
 
 def _plane_offset(x: NDArray, q: NDArray) -> tuple[NDArray, NDArray]:
@@ -76,17 +79,41 @@ def control_separations(
         role = str(data.control_role[c])
         out.append(Separation(c, str(data.control_ids[c]), role, kind, int(data.look_file[lk]),
                               float(data.look_time[lk]), normal, b, a,
-                              role == "control" and c not in removed))  # fmt: skip
+                              role == "control" and c not in removed,
+                              "removed by the adjustment as an outlier" if c in removed else ""))  # fmt: skip
+    return _exclude_other_surfaces(out)
+
+
+LOOK_TOLERANCE = 0.05  #: [m]
+
+
+def _exclude_other_surfaces(seps: list[Separation]) -> list[Separation]:
+    """Mark the looks at a point on a plane that disagree with the other looks of that point by
+    more than ``LOOK_TOLERANCE`` after the adjustment: they found another surface next to it."""
+    from dataclasses import replace
+
+    by: dict[int, list[int]] = {}
+    for i, s in enumerate(seps):
+        if s.kind == "plane" and not s.excluded:
+            by.setdefault(s.control, []).append(i)
+    out = list(seps)
+    for idx in by.values():
+        if len(idx) < 3:
+            continue
+        d = np.array([seps[i].after @ seps[i].normal for i in idx])
+        med = float(np.median(d))
+        for i, v in zip(idx, d, strict=True):
+            if abs(v - med) > LOOK_TOLERANCE:
+                out[i] = replace(seps[i], excluded=f"another surface: {100 * (v - med):+.1f} cm off the other "
+                                 f"looks of {seps[i].id}")  # fmt: skip
     return out
 
 
 def summary(seps: list[Separation], role: str) -> dict[str, float]:
     """RMS, mean and largest 3-D separation [m] of the looks of one role, before and after."""
-    sel = [s for s in seps if s.role == role]
-    out: dict[str, float] = {
-        "looks": float(len(sel)),
-        "points": float(len({s.control for s in sel})),
-    }
+    sel = [s for s in seps if s.role == role and not s.excluded]
+    out: dict[str, float] = {"looks": float(len(sel)), "points": float(len({s.control for s in sel})),
+                             "excluded": float(sum(s.role == role and bool(s.excluded) for s in seps))}  # fmt: skip
     for when in ("before", "after"):
         d = np.array([np.linalg.norm(getattr(s, when)) for s in sel])
         out[f"rms_{when}"] = float(np.sqrt(np.mean(d**2))) if d.size else np.nan

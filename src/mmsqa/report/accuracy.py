@@ -32,7 +32,7 @@ def _rms(v) -> float:  # noqa: ANN001
 
 def asprs(seps, when: str = "after", role: str = "check") -> dict[str, float]:  # noqa: ANN001
     """ASPRS-style statistics [m] of the looks of one role, ``before`` or ``after``."""
-    sel = [s for s in seps if s.role == role]
+    sel = [s for s in seps if s.role == role and not s.excluded]
     dx, dy, dz, dh1 = [], [], [], []
     for s in sel:
         d = getattr(s, when)
@@ -61,12 +61,13 @@ def separation_stats(seps, role: str) -> dict[str, float]:  # noqa: ANN001
     3-D length for targets), before and after."""
     out: dict[str, float] = {}
     for when in ("before", "after"):
-        v = np.array([_signed(s, when) for s in seps if s.role == role])
+        v = np.array([_signed(s, when) for s in seps if s.role == role and not s.excluded])
         out[f"rms_{when}"] = _rms(v)
         out[f"mean_{when}"] = float(v.mean()) if v.size else float("nan")
         out[f"min_{when}"] = float(v.min()) if v.size else float("nan")
         out[f"max_{when}"] = float(v.max()) if v.size else float("nan")
         out["looks"] = float(v.size)
+    out["excluded"] = float(sum(s.role == role and bool(s.excluded) for s in seps))
     return out
 
 

@@ -122,7 +122,7 @@ def write_adjust_outputs(folder: Path, result, before, seps, corrections, segmen
         {"id": s.id, "role": s.role, "kind": s.kind, "file": s.file, "time": s.time, "used": s.used,
          "before_e_m": s.before[0], "before_n_m": s.before[1], "before_u_m": s.before[2],
          "before_m": float(np.linalg.norm(s.before)), "after_e_m": s.after[0], "after_n_m": s.after[1],
-         "after_u_m": s.after[2], "after_m": float(np.linalg.norm(s.after))} for s in seps])  # fmt: skip
+         "after_u_m": s.after[2], "after_m": float(np.linalg.norm(s.after)), "excluded": s.excluded} for s in seps])  # fmt: skip
     write_table(folder / "removed.csv", [{"round": r.round, "what": r.what, "reason": r.reason}
                                          for r in result.removed], ["round", "what", "reason"])  # fmt: skip
     corrections.save(folder / "corrections.npz")

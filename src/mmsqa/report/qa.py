@@ -215,6 +215,11 @@ def _html(mission, segment, adjust, summary, pairs, before) -> str:  # noqa: ANN
                             ["round", "what", "why"]))  # fmt: skip
     else:
         parts.append("<p>None.</p>")
+    excluded = [x for x in seps if x.excluded]
+    if excluded:
+        parts.append("<p>Looks left out of the separation statistics:</p>")
+        parts.append(_table([[html.escape(x.id), x.role, x.file, html.escape(x.excluded)] for x in excluded],
+                            ["point", "role", "file", "why"]))  # fmt: skip
     # --- map
     parts.append("<h2>Map of the residuals</h2>")
     parts.append(

@@ -72,8 +72,10 @@ def _signed(s, when: str) -> float:  # noqa: ANN001
 
 def separation_over_time(seps) -> bytes:  # noqa: ANN001
     """Figure 5: the separation between lidar data and control [cm] at the time of each look,
-    before and after (planes: signed along the normal; targets: the 3-D distance)."""
+    before and after (planes: signed along the normal; targets: the 3-D distance). Looks left out
+    of the statistics (outliers, another surface) are not drawn; the report lists them."""
     plt = _plt()
+    seps = [s for s in seps if not s.excluded]
     fig, axes = plt.subplots(2, 1, figsize=(11, 6), sharex=True, sharey=True)
     t0 = min(s.time for s in seps)
     for ax, when in zip(axes, ("before", "after"), strict=True):
@@ -96,6 +98,7 @@ def separation_over_time(seps) -> bytes:  # noqa: ANN001
 def separation_histograms(seps) -> bytes:  # noqa: ANN001
     """Figure 6: histograms of the separation [cm], before and after, with RMS, mean, extremes."""
     plt = _plt()
+    seps = [s for s in seps if not s.excluded]
     fig, axes = plt.subplots(1, 2, figsize=(11, 3.8), sharey=True)
     for ax, when in zip(axes, ("before", "after"), strict=True):
         v = 100 * np.array([_signed(s, when) for s in seps])
