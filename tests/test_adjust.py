@@ -306,3 +306,13 @@ def test_attitude_corrections_when_switched_on(mission, small_mission, samples, 
     sd = res.layout.attitude_coefficients(res.std)
     assert att.size and np.sqrt(np.mean((att / sd) ** 2)) < 3.0
     assert np.degrees(np.abs(att)).max() < 0.05
+
+
+def test_without_control_the_missing_datum_is_reported(mission, samples, segmentation):
+    from mmsqa.adjust.adjustment import adjust
+
+    bare = dataclasses.replace(samples, control_role=np.full(len(samples.control_role), "check"))
+    res = adjust(
+        mission, bare, segmentation, dataclasses.replace(mission.config.adjust, max_rounds=1)
+    )
+    assert any("no control point entered the adjustment" in w for w in res.warnings)

@@ -110,6 +110,11 @@ def diagnose(result, data, segmentation: Segmentation) -> list[str]:  # noqa: AN
             warnings.append(f"{name} is hardly determined by the data: its precision is {ratio:.0%} of its "
                             "a-priori sigma. Tie planes of several orientations, seen by this sensor at "
                             "different ranges and from both directions, would determine it.")  # fmt: skip
+    prob = result.problem
+    if not any(g.control >= 0 for g in prob.planes) and not prob.targets:
+        warnings.append("no control point entered the adjustment: the passes are fitted to each other, "
+                        "but their position as a whole rests on the GNSS alone. Control points on planes, "
+                        "or targets, would tie the data to the survey.")  # fmt: skip
     warnings += _one_direction(result)
     warnings += _untied_segments(result, data, segmentation)
     return warnings
