@@ -55,7 +55,7 @@ class Removal:
 class AdjustmentResult:
     layout: Layout
     theta: NDArray[np.float64]  #: the estimated parameters
-    covariance: NDArray[np.float64]  #: a-posteriori covariance of theta
+    covariance: NDArray[np.float64]  #: covariance of theta: a-posteriori, never below a-priori
     sigma0: float  #: a-posteriori standard deviation of unit weight
     redundancy: int
     converged: bool
@@ -253,7 +253,11 @@ def adjust(
     redundancy = ne.observations - ne.plane_unknowns - prob.layout.size
     sigma0 = float(np.sqrt(ne.cost / max(redundancy, 1)))
     inv = np.linalg.inv(ne.matrix)
-    result = AdjustmentResult(prob.layout, theta, sigma0**2 * inv, sigma0, redundancy, converged,
+    # the a-posteriori covariance, but never below the a-priori one: sigma0 is set by the tie
+    # points, which far outnumber the control, and a sigma0 below 1 (points less noisy than the
+    # a-priori point sigma) says nothing about the survey sigmas that fix the datum
+    scale = max(sigma0, 1.0) ** 2
+    result = AdjustmentResult(prob.layout, theta, scale * inv, sigma0, redundancy, converged,
                               iterations, removed, ne, prob)  # fmt: skip
     result.warnings = diagnose(result, data, segmentation)
     if not converged:
