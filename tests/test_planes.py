@@ -173,3 +173,14 @@ def test_cli_planes(small_mission, tmp_path, capsys):
 
     assert main(["planes", str(small_mission), "--out", str(tmp_path / "p")]) == 0
     assert "tie planes found" in capsys.readouterr().out
+
+
+def test_plane_basis_is_orthonormal_and_right_handed():
+    from mmsqa.planes.extract import plane_basis
+
+    for n in ([0, 0, 1.0], [0, 1.0, 0], [0.6, -0.8, 0], [0.01, 0.02, 0.9997]):
+        n = np.asarray(n) / np.linalg.norm(n)
+        u, v = plane_basis(n)
+        m = np.column_stack([u, v, n])
+        np.testing.assert_allclose(m.T @ m, np.eye(3), atol=1e-12)
+        assert np.linalg.det(m) == pytest.approx(1.0)

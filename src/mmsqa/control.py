@@ -24,7 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .config import PlanesConfig
-from .planes.extract import FileScan, PlaneFit, fit_plane
+from .planes.extract import FileScan, PlaneFit, fit_plane, plane_basis
 
 __all__ = ["ControlObservation", "locate_control", "fit_plane_robust"]
 
@@ -110,13 +110,7 @@ def _surrounded(dark: NDArray, normal: NDArray, radius: float) -> int:
     """On how many of ``SECTORS`` sides around a target's centre the host surface was scanned
     just outside the disc. A target at the edge of the scanned strip, or half hidden, shows only
     part of its disc, and the centroid of its bright points is then off by up to its radius."""
-    u = (
-        np.cross(normal, [0.0, 0.0, 1.0])
-        if abs(normal[2]) < 0.9
-        else np.cross(normal, [1.0, 0.0, 0.0])
-    )
-    u /= np.linalg.norm(u)
-    v = np.cross(normal, u)
+    u, v = plane_basis(normal)
     a, b = dark @ u, dark @ v
     ring = np.hypot(a, b) < radius + RING
     sector = np.floor((np.arctan2(b[ring], a[ring]) + np.pi) / (2 * np.pi) * SECTORS).astype(int)
@@ -135,13 +129,7 @@ def _disc_centre(
     six midpoints) or wanders off, the centroid stands."""
     from scipy.spatial import cKDTree
 
-    u = (
-        np.cross(normal, [0.0, 0.0, 1.0])
-        if abs(normal[2]) < 0.9
-        else np.cross(normal, [1.0, 0.0, 0.0])
-    )
-    u /= np.linalg.norm(u)
-    basis = np.column_stack([u, np.cross(normal, u)])
+    basis = np.column_stack(plane_basis(normal))
     b2, d2 = (bright - start) @ basis, (dark - start) @ basis
     d2 = d2[np.hypot(*d2.T) < radius + RING]
     if len(d2) < 3:

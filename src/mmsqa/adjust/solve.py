@@ -26,7 +26,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.linalg import cho_factor, cho_solve
 
-from ..planes.extract import fit_plane
+from ..planes.extract import fit_plane, plane_basis
 from ..trajectory import Pose
 from .model import Layout, PointSet, point_rows
 
@@ -105,22 +105,6 @@ class Normals:
     targets: list[NDArray[np.float64] | None] = field(default_factory=list)  #: residual (3,)
 
 
-def _cross(a: NDArray, b: NDArray) -> NDArray:
-    """a x b of two 3-vectors (np.cross costs microseconds of argument handling per call)."""
-    return np.array(
-        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
-    )
-
-
-def _basis(normal: NDArray) -> tuple[NDArray, NDArray]:
-    """Two unit vectors spanning the plane of ``normal``: the directions its normal may tilt to."""
-    u = _cross(
-        normal, np.array([0.0, 0.0, 1.0]) if abs(normal[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
-    )
-    u /= np.sqrt(u @ u)
-    return u, _cross(normal, u)
-
-
 def _scatter(n_mat, rhs, uniq, block, vec) -> None:  # noqa: ANN001
     n_mat[np.ix_(uniq, uniq)] += block
     rhs[uniq] += vec
@@ -157,7 +141,7 @@ def _plane_normals(prob: Problem, g: PlaneGroup, rows, n_mat, d_mat, rhs):  # no
     m = len(x)
     fit = fit_plane(m, x.sum(axis=0), x.T @ x)
     n0, c0 = fit.normal, fit.centroid
-    u, v = _basis(n0)
+    u, v = plane_basis(n0)
     rel = x - c0
     f = rel @ n0
     h = np.column_stack([rel @ u, rel @ v, np.ones(m)])

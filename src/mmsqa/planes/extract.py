@@ -23,7 +23,7 @@ from numpy.typing import NDArray
 
 from ..config import PlanesConfig
 
-__all__ = ["Patch", "PlaneFit", "fit_plane", "extract_patches", "TileBuffer"]
+__all__ = ["Patch", "PlaneFit", "fit_plane", "plane_basis", "extract_patches", "TileBuffer"]
 
 
 @dataclass(frozen=True)
@@ -52,6 +52,24 @@ def fit_plane(n: float, s: NDArray, ss: NDArray) -> PlaneFit:
     if normal[2] < -1e-9 or (abs(normal[2]) <= 1e-9 and normal[0] < 0):
         normal = -normal  # a sign convention so that equal planes have equal normals
     return PlaneFit(c, normal, w)
+
+
+def _cross(a: NDArray, b: NDArray) -> NDArray:
+    """a x b of two 3-vectors (np.cross costs microseconds of argument handling per call)."""
+    return np.array(
+        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    )
+
+
+def plane_basis(normal: NDArray) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Two orthonormal vectors (u, v) spanning the plane of the unit ``normal``, with
+    (u, v, normal) right-handed: u is horizontal unless the plane is nearly horizontal."""
+    normal = np.asarray(normal, dtype=np.float64)
+    u = _cross(
+        normal, np.array([0.0, 0.0, 1.0]) if abs(normal[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
+    )
+    u /= np.sqrt(u @ u)
+    return u, _cross(normal, u)
 
 
 @dataclass(eq=False)  # a patch is itself: compared by identity

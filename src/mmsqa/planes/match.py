@@ -22,7 +22,7 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from ..config import PlanesConfig
-from .extract import Patch, PlaneFit, fit_plane
+from .extract import Patch, PlaneFit, fit_plane, plane_basis
 
 __all__ = ["TiePlane", "match_patches", "candidate_pairs"]
 
@@ -90,11 +90,7 @@ def candidate_pairs(patches: list[Patch], pad: float) -> NDArray[np.int64]:
 
 def _overlap(a: Patch, b: Patch, plane: PlaneFit, cell: float) -> tuple[float, float]:
     """In-plane overlap of two patches: area [m^2] and fraction of the smaller one."""
-    n = plane.normal
-    u = np.cross(n, [0.0, 0.0, 1.0]) if abs(n[2]) < 0.9 else np.cross(n, [1.0, 0.0, 0.0])
-    u /= np.linalg.norm(u)
-    v = np.cross(n, u)
-    basis = np.column_stack([u, v])
+    basis = np.column_stack(plane_basis(plane.normal))
     pa, pb = a.cells @ basis, b.cells @ basis
     small, big = (pa, pb) if len(pa) <= len(pb) else (pb, pa)
     hits = cKDTree(big).query(small, distance_upper_bound=0.75 * cell)[0]
