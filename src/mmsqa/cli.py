@@ -117,8 +117,7 @@ def _cmd_adjust(args: argparse.Namespace) -> int:
     if args.planes:
         samples = AdjustmentData.load(Path(args.planes) / "tie-samples.npz")
     else:
-        planes = planes_stage(mission, None, seg)
-        samples = AdjustmentData.from_stage(mission, planes)
+        samples = planes_stage(mission, None, seg).samples
     stage = adjust_stage(mission, samples, seg, args.out)
     s = stage.summary
     state = "converged" if s["converged"] else "did NOT converge"
@@ -369,8 +368,13 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     import signal
 
+    from .parallel import clear_stop, request_stop
+
     def _terminate(signum, frame):  # noqa: ANN001, ANN202
+        request_stop()  # remembered, in case the exception below is swallowed
         raise KeyboardInterrupt  # unwinds like Ctrl-C: temporary outputs are removed
+
+    clear_stop()
 
     if hasattr(signal, "SIGTERM"):
         signal.signal(signal.SIGTERM, _terminate)

@@ -12,11 +12,31 @@ from collections.abc import Callable, Iterable
 from concurrent.futures import ProcessPoolExecutor
 from typing import TypeVar
 
-__all__ = ["map_processes", "default_workers"]
+__all__ = ["map_processes", "default_workers", "request_stop", "check_stop", "clear_stop"]
 
 _ONE_THREAD = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 T = TypeVar("T")
 R = TypeVar("R")
+
+
+_STOP: list[bool] = []  #: a termination request (SIGTERM) that must not get lost
+
+
+def request_stop() -> None:
+    """Remember a termination request. The signal handler also raises KeyboardInterrupt, but one
+    raised inside a fork hook or a finaliser is swallowed by Python; :func:`check_stop` raises it
+    again at the next safe point."""
+    _STOP.append(True)
+
+
+def check_stop() -> None:
+    """Raise KeyboardInterrupt if a termination was requested."""
+    if _STOP:
+        raise KeyboardInterrupt
+
+
+def clear_stop() -> None:
+    _STOP.clear()
 
 
 def default_workers() -> int:
@@ -52,6 +72,7 @@ def map_processes(
     if workers <= 1:
         out = []
         for item in items:
+            check_stop()
             out.append(fn(item))
             bar.update()
         bar.close()
@@ -67,8 +88,10 @@ def map_processes(
             out = []
             try:
                 for r in pool.map(fn, items):
+                    check_stop()
                     out.append(r)
                     bar.update()
+                check_stop()
             except BaseException:
                 # interrupted or failed: start nothing new; the running items finish (their
                 # outputs are atomic) before the exception goes on

@@ -4,6 +4,7 @@ stage needs."""
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import os
 from dataclasses import dataclass
@@ -86,12 +87,14 @@ class PlanesStage:
     files: list[tuple[str, str, int]]  #: (sensor, path, pass) of every file
     folder: Path
     points: int = 0  #: points read in all files
+    samples: object = None  #: mmsqa.adjust.data.AdjustmentData, the adjustment's input
 
 
 def planes_stage(mission: Mission, out: str | Path | None = None, segmentation: Segmentation | None = None,
                  workers: int | None = None) -> PlanesStage:  # fmt: skip
     """Extract planes per sensor and pass, match them into tie planes, select, locate control
     (section 3.1); write the tie planes, counts, control table, samples and a map."""
+    from .adjust.data import AdjustmentData
     from .control import locate_control
     from .parallel import map_processes
     from .planes.extract import scan_file
@@ -121,6 +124,7 @@ def planes_stage(mission: Mission, out: str | Path | None = None, segmentation: 
         files.append((s.sensor, s.path, k))
     stage = PlanesStage(selected, len(ties), ambiguous, len(patches), observations, unseen, files,
                         folder, sum(s.points for s in scans))  # fmt: skip
+    stage = dataclasses.replace(stage, samples=AdjustmentData.from_stage(mission, stage))
     write_planes_outputs(mission, stage, segmentation)
     write_record(folder / "planes-run.toml", cfg, project=str(mission.path), patches=len(patches),
                  tie_planes_found=len(ties), tie_planes_selected=len(selected), ambiguous=ambiguous,
@@ -136,6 +140,7 @@ class AdjustStage:
     separations: list  #: mmsqa.adjust.check.Separation of every look at every control point
     summary: dict
     folder: Path
+    before: object = None  #: mmsqa.adjust.solve.Normals with no corrections: the residuals before
 
 
 def adjust_stage(mission: Mission, samples, segmentation: Segmentation,
@@ -164,7 +169,7 @@ def adjust_stage(mission: Mission, samples, segmentation: Segmentation,
                  removed=len(result.removed), warnings=len(result.warnings))  # fmt: skip
     for w in result.warnings:
         log.warning("%s", w)
-    return AdjustStage(samples, result, corrections, seps, summary, folder)
+    return AdjustStage(samples, result, corrections, seps, summary, folder, before)
 
 
 @dataclass(frozen=True)
@@ -221,7 +226,7 @@ class RunResult:
 
 def run(mission: Mission, out: str | Path | None = None, workers: int | None = None) -> RunResult:
     """The whole procedure: segment, tie planes and control, adjust, apply, report."""
-    from .adjust.data import AdjustmentData
+    from .parallel import check_stop
     from .report.qa import write_report
 
     root = Path(out) if out is not None else mission.root / mission.config.project.output
@@ -229,11 +234,13 @@ def run(mission: Mission, out: str | Path | None = None, workers: int | None = N
     seg = segment_stage(mission, root / "segments")
     log.info("extracting and matching tie planes, locating control")
     planes = planes_stage(mission, root / "planes", seg.segmentation, workers)
-    samples = AdjustmentData.from_stage(mission, planes)
+    check_stop()
     log.info("adjusting")
-    adj = adjust_stage(mission, samples, seg.segmentation, root / "adjust")
+    adj = adjust_stage(mission, planes.samples, seg.segmentation, root / "adjust")
+    check_stop()
     log.info("applying the corrections")
     applied = apply_stage(mission, adj.corrections, root / "corrected", workers=workers)
+    check_stop()
     log.info("writing the report")
     summary = write_report(root / "report", mission, seg, adj, applied)
     write_record(root / "report" / "run.toml", mission.config, project=str(mission.path))

@@ -15,49 +15,20 @@ data say little about is held by its prior, silently. Two questions show it:
   the same way, and lever arm and boresight trade with the trajectory (:func:`_one_direction`).
 * **Is a stretch of trajectory tied at all?** A segment with no tie-plane point and no control
   look inside it has corrections that rest on the GNSS accuracy alone.
-
-:func:`null_directions` lists the combinations of parameters the data are silent about, for
-inspection.
 """
 
 from __future__ import annotations
-
-from collections import defaultdict
 
 import numpy as np
 
 from ..segmentation import Segmentation
 
-__all__ = ["diagnose", "null_directions", "NULL"]
+__all__ = ["diagnose", "free_covariance"]
 
-NULL = 1e-3  #: a direction in which the data know less than this fraction of the prior is null
-SHARE = 0.05  #: groups with at least this share of a null direction are named
-PRIOR_SHARE = (
-    0.5  #: a calibration parameter whose free sigma is above this share of its prior's is flagged
-)
+#: a calibration parameter whose free sigma is above this share of its prior's is flagged
+PRIOR_SHARE = 0.5
 BOTH_WAYS = 0.2  #: below this share of tie planes seen from both directions, the data are one-way
 FREE = 1e-6  #: how much of the trajectory prior is left when judging what the data determine
-
-
-def null_directions(result) -> list[tuple[float, dict[str, float]]]:  # noqa: ANN001
-    """(information ratio, {group: share}) of every null direction of the data.
-
-    The generalized eigenproblem ``N_data v = lambda P v`` (``P`` the prior information) gives, per
-    direction, how much the observations know compared with the prior: ``lambda`` near zero means
-    the data are silent and only the prior holds that combination of parameters."""
-    from scipy.linalg import eigh
-
-    lay = result.layout
-    w, v = eigh(result.normals.data, lay.prior)
-    out = []
-    for k in np.flatnonzero(w < NULL):
-        energy = v[:, k] * (lay.prior @ v[:, k])  # each parameter's share of the direction
-        energy = np.abs(energy) / np.abs(energy).sum()
-        share: dict[str, float] = defaultdict(float)
-        for i, c in enumerate(energy):
-            share[lay.groups[i]] += float(c)
-        out.append((float(w[k]), {g: c for g, c in share.items() if c >= SHARE}))
-    return out
 
 
 def _kind(group: str) -> str:

@@ -19,13 +19,14 @@ from itertools import combinations
 
 import numpy as np
 
-__all__ = ["asprs", "pass_pair_residuals", "separation_stats"]
+__all__ = ["asprs", "pass_pair_residuals", "separation_stats", "rms", "signed_separation"]
 
 H95 = 1.7308
 V95 = 1.96
 
 
-def _rms(v) -> float:  # noqa: ANN001
+def rms(v) -> float:  # noqa: ANN001
+    """Root mean square; NaN for no values."""
     v = np.asarray(v, dtype=np.float64)
     return float(np.sqrt(np.mean(v**2))) if v.size else float("nan")
 
@@ -44,12 +45,12 @@ def asprs(seps, when: str = "after", role: str = "check") -> dict[str, float]:  
             dz.append(d[2])
         elif abs(s.normal[2]) < 0.2:  # vertical plane: one horizontal component
             dh1.append(float(np.hypot(d[0], d[1]) * np.sign(d[:2] @ s.normal[:2])))
-    rx, ry = _rms(dx), _rms(dy)
+    rx, ry = rms(dx), rms(dy)
     horizontal = np.concatenate([np.asarray(dx), np.asarray(dy)]) if dx else np.zeros(0)
     # RMSE_r from targets (x and y) and vertical planes (one component each), per component
     comp = np.concatenate([horizontal, np.asarray(dh1)])
-    rr = float(np.sqrt(2.0) * _rms(comp)) if comp.size else float("nan")
-    rz = _rms(dz)
+    rr = float(np.sqrt(2.0) * rms(comp)) if comp.size else float("nan")
+    rz = rms(dz)
     return {"looks": len(sel), "points": len({s.control for s in sel}), "rmse_x": rx, "rmse_y": ry,
             "rmse_z": rz, "rmse_r": rr, "horizontal_95": H95 * rr, "vertical_95": V95 * rz,
             "n_horizontal": int(comp.size), "n_vertical": len(dz),
@@ -61,8 +62,10 @@ def separation_stats(seps, role: str) -> dict[str, float]:  # noqa: ANN001
     3-D length for targets), before and after."""
     out: dict[str, float] = {}
     for when in ("before", "after"):
-        v = np.array([_signed(s, when) for s in seps if s.role == role and not s.excluded])
-        out[f"rms_{when}"] = _rms(v)
+        v = np.array(
+            [signed_separation(s, when) for s in seps if s.role == role and not s.excluded]
+        )
+        out[f"rms_{when}"] = rms(v)
         out[f"mean_{when}"] = float(v.mean()) if v.size else float("nan")
         out[f"min_{when}"] = float(v.min()) if v.size else float("nan")
         out[f"max_{when}"] = float(v.max()) if v.size else float("nan")
@@ -71,7 +74,9 @@ def separation_stats(seps, role: str) -> dict[str, float]:  # noqa: ANN001
     return out
 
 
-def _signed(s, when: str) -> float:  # noqa: ANN001
+def signed_separation(s, when: str) -> float:  # noqa: ANN001
+    """A look's separation [m] ``before`` or ``after``: along the normal for a point on a plane,
+    the 3-D distance for a target."""
     d = getattr(s, when)
     if s.kind == "plane":
         return float(d @ s.normal)
@@ -99,5 +104,5 @@ def pass_pair_residuals(result, before, file_pass, file_sensor) -> list[dict]:  
     rows = []
     for (group, key), d in sorted(acc.items()):
         rows.append({"group": group, "pair": key, "tie_planes": len(d.get("after", [])),
-                     "rms_before_m": _rms(d.get("before", [])), "rms_after_m": _rms(d.get("after", []))})  # fmt: skip
+                     "rms_before_m": rms(d.get("before", [])), "rms_after_m": rms(d.get("after", []))})  # fmt: skip
     return rows

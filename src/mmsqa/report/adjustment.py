@@ -20,16 +20,13 @@ from pathlib import Path
 import numpy as np
 
 from ..io.atomic import atomic_write_text
+from .accuracy import rms
 from .tables import write_table
 
 __all__ = ["write_adjust_outputs", "group_residuals", "group_correlations"]
 
 UNITS = {"boresight": ("deg", np.degrees(1.0)), "lever": ("m", 1.0), "range": ("m", 1.0),
          "scan": ("-", 1.0), "position": ("m", 1.0), "attitude": ("deg", np.degrees(1.0))}  # fmt: skip
-
-
-def _rms(v: np.ndarray) -> float:
-    return float(np.sqrt(np.mean(np.square(v)))) if np.size(v) else float("nan")
 
 
 def group_residuals(result, before) -> dict[str, dict[str, float]]:  # noqa: ANN001
@@ -46,10 +43,10 @@ def group_residuals(result, before) -> dict[str, dict[str, float]]:  # noqa: ANN
                 if s is not None and g.control >= 0]  # fmt: skip
         tgt = [np.linalg.norm(r) for r in ne.targets if r is not None]
         out.setdefault("tie plane points", {})[when] = (
-            _rms(np.concatenate(tie)) if tie else float("nan")
+            rms(np.concatenate(tie)) if tie else float("nan")
         )
-        out.setdefault("control on planes", {})[when] = _rms(np.array(ctrl))
-        out.setdefault("control targets (3-D)", {})[when] = _rms(np.array(tgt))
+        out.setdefault("control on planes", {})[when] = rms(np.array(ctrl))
+        out.setdefault("control targets (3-D)", {})[when] = rms(np.array(tgt))
     return out
 
 

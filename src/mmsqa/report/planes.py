@@ -148,7 +148,5 @@ def write_planes_outputs(mission, stage, segmentation) -> None:  # noqa: ANN001
     write_table(folder / "control-in-lidar.csv", rows,
                 ["id", "kind", "role", "sensor", "pass", "seen", "problem", "points", "separation_m", "time"])  # fmt: skip
     write_table(folder / "control-summary.csv", control_summary_rows(mission, stage))
-    from ..adjust.data import AdjustmentData
-
-    AdjustmentData.from_stage(mission, stage).save(folder / "tie-samples.npz")
+    stage.samples.save(folder / "tie-samples.npz")
     _map(mission, stage, folder / "tie-planes.png")

@@ -63,12 +63,9 @@ def _table(rows: list[list[object]], head: list[str]) -> str:
 def write_report(folder: Path, mission, segment, adjust, applied=None) -> dict:  # noqa: ANN001
     """Write ``report.html``, ``summary.json``, ``check-accuracy.csv`` and ``pass-pairs.csv``
     into ``folder``; return the summary."""
-    from ..adjust.solve import evaluate
-
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
-    res, seps, corr = adjust.result, adjust.separations, adjust.corrections
-    before = evaluate(res.problem, np.zeros(res.layout.size))
+    res, seps, corr, before = adjust.result, adjust.separations, adjust.corrections, adjust.before
     data = adjust.samples
     pairs = pass_pair_residuals(res, before, data.file_pass, data.file_sensor)
     check = {w: asprs(seps, w, "check") for w in ("before", "after")}

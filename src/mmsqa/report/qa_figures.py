@@ -7,6 +7,8 @@ import io
 
 import numpy as np
 
+from .accuracy import signed_separation
+
 __all__ = ["position_corrections", "separation_over_time", "separation_histograms", "pass_pairs",
            "residual_map"]  # fmt: skip
 
@@ -65,11 +67,6 @@ def position_corrections(corrections, segmentation) -> bytes:  # noqa: ANN001
     return _png(fig)
 
 
-def _signed(s, when: str) -> float:  # noqa: ANN001
-    d = getattr(s, when)
-    return float(d @ s.normal) if s.kind == "plane" else float(np.linalg.norm(d))
-
-
 def separation_over_time(seps) -> bytes:  # noqa: ANN001
     """Figure 5: the separation between lidar data and control [cm] at the time of each look,
     before and after (planes: signed along the normal; targets: the 3-D distance). Looks left out
@@ -82,7 +79,7 @@ def separation_over_time(seps) -> bytes:  # noqa: ANN001
         for role, marker, colour in (("control", "o", "tab:blue"), ("check", "^", "tab:orange")):
             sel = [s for s in seps if s.role == role]
             if sel:
-                ax.scatter([s.time - t0 for s in sel], [100 * _signed(s, when) for s in sel], s=14,
+                ax.scatter([s.time - t0 for s in sel], [100 * signed_separation(s, when) for s in sel], s=14,
                            marker=marker, color=colour, label=f"{role} points")  # fmt: skip
         ax.axhline(0, color="black", lw=0.6)
         ax.set_ylabel("separation [cm]")
@@ -101,9 +98,12 @@ def separation_histograms(seps) -> bytes:  # noqa: ANN001
     seps = [s for s in seps if not s.excluded]
     fig, axes = plt.subplots(1, 2, figsize=(11, 3.8), sharey=True)
     for ax, when in zip(axes, ("before", "after"), strict=True):
-        v = 100 * np.array([_signed(s, when) for s in seps])
+        v = 100 * np.array([signed_separation(s, when) for s in seps])
         lim = max(
-            2.0, float(np.nanmax(np.abs(100 * np.array([_signed(s, "before") for s in seps]))))
+            2.0,
+            float(
+                np.nanmax(np.abs(100 * np.array([signed_separation(s, "before") for s in seps])))
+            ),
         )
         ax.hist(v, bins=np.linspace(-lim, lim, 41), color="tab:blue" if when == "after" else "grey")
         ax.set_title(f"{when}: RMS {np.sqrt(np.mean(v**2)):.1f} cm, mean {v.mean():+.1f} cm, "
