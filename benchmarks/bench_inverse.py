@@ -20,24 +20,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import CITY, ensure_mission, run_phase  # noqa: E402
-
-
-def _plain(mission: Path, chunk: int) -> dict:
-    import laspy
-
-    from mmsqa.mission import load_mission
-
-    m = load_mission(mission)
-    n = 0
-    t0 = time.perf_counter()
-    for _, path in m.all_files():
-        with laspy.open(path, laz_backend=laspy.LazBackend.LazrsParallel) as reader:
-            for pts in reader.chunk_iterator(chunk):
-                # touch what the stream needs: scaled coordinates and time
-                _ = pts.x, pts.y, pts.z, pts.gps_time
-                n += len(pts)
-    return {"points": n, "seconds": time.perf_counter() - t0}
+from common import CITY, ensure_mission, plain_read, run_phase  # noqa: E402
 
 
 def _mmsqa(mission: Path, chunk: int) -> dict:
@@ -85,7 +68,7 @@ def main() -> None:
     ap.add_argument("--phase", choices=["plain", "mmsqa", "parallel"], help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.phase:
-        run = {"plain": _plain, "mmsqa": _mmsqa, "parallel": _mmsqa_parallel}[args.phase]
+        run = {"plain": plain_read, "mmsqa": _mmsqa, "parallel": _mmsqa_parallel}[args.phase]
         result = run(args.mission, args.chunk)
         result["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
         print(json.dumps(result))

@@ -20,23 +20,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import CITY, ensure_mission, run_phase  # noqa: E402
-
-
-def _plain(mission: Path) -> dict:
-    import laspy
-
-    from mmsqa.mission import load_mission
-
-    m = load_mission(mission)
-    n = 0
-    t0 = time.perf_counter()
-    for _, path in m.all_files():
-        with laspy.open(path, laz_backend=laspy.LazBackend.LazrsParallel) as reader:
-            for pts in reader.chunk_iterator(1_000_000):
-                _ = pts.x, pts.y, pts.z, pts.gps_time, pts.intensity
-                n += len(pts)
-    return {"points": n, "seconds": time.perf_counter() - t0}
+from common import CITY, ensure_mission, plain_read, run_phase  # noqa: E402
 
 
 def _planes(mission: Path) -> dict:
@@ -63,7 +47,10 @@ def main() -> None:
     ap.add_argument("--phase", choices=["plain", "planes"], help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.phase:
-        result = {"plain": _plain, "planes": _planes}[args.phase](args.mission)
+        result = {
+            "plain": lambda m: plain_read(m, dims=("x", "y", "z", "gps_time", "intensity")),
+            "planes": _planes,
+        }[args.phase](args.mission)
         result["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
         print(json.dumps(result))
         return

@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
@@ -26,3 +27,22 @@ def run_phase(script: str, name: str, mission: Path, *extra: str) -> dict:
     cmd = [sys.executable, script, "--phase", name, "--mission", str(mission), *extra]
     out = subprocess.run(cmd, check=True, capture_output=True, text=True)
     return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def plain_read(
+    mission: Path, chunk: int = 1_000_000, dims: tuple[str, ...] = ("x", "y", "z", "gps_time")
+) -> dict:
+    """The floor: read every LAZ file of ``mission`` with plain laspy (lazrs on all cores), in
+    chunks, touching the dimensions ``dims`` the measured stage needs."""
+    import laspy
+
+    from mmsqa.mission import load_mission
+
+    n = 0
+    t0 = time.perf_counter()
+    for _, path in load_mission(mission).all_files():
+        with laspy.open(path, laz_backend=laspy.LazBackend.LazrsParallel) as reader:
+            for pts in reader.chunk_iterator(chunk):
+                _ = [pts[d] for d in dims]
+                n += len(pts)
+    return {"points": n, "seconds": time.perf_counter() - t0}
