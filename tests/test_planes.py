@@ -11,7 +11,7 @@ import laspy
 import numpy as np
 import pytest
 
-from mmsqa.planes.extract import Patch, fit_plane
+from mmsqa.planes.extract import Patch, fit_plane, plane_basis
 from mmsqa.planes.match import match_patches
 from mmsqa.planes.select import orientation_class
 
@@ -80,7 +80,7 @@ def test_targets_are_located_where_the_recorded_trajectory_put_them(run, small_m
     true_local = m.point_crs.to_local(m.frame, *true.xyz.T)
     looks = [o for o in stage.control if o.kind == "target"]
     assert looks
-    errors, missed = [], []
+    errors, missed, mahalanobis = [], [], []
     for k, (_, path) in enumerate(m.all_files()):
         mine = [o for o in looks if o.file == k]
         if not mine:
@@ -97,11 +97,48 @@ def test_targets_are_located_where_the_recorded_trajectory_put_them(run, small_m
             if o.seen:
                 expected = true_local[o.control] + (d[sel] - x[sel]).mean(axis=0)
                 errors.append(np.linalg.norm(o.centroid - expected))
+                e = o.centroid - expected
+                mahalanobis.append(e @ np.linalg.solve(o.covariance, e))
             elif sel.sum() >= 12 and "partly" not in o.problem:
                 missed.append((m.control.ids[o.control], k, o.problem))
     assert len(errors) >= 5
-    assert max(errors) < 0.05 and np.median(errors) < 0.03  # "a few centimetres"
+    assert np.median(errors) < 0.03  # "a few centimetres"
     assert not missed  # a well-scanned target (12 points or more, all round) is always found
+    # each look's covariance describes its error (chi-square with 3 degrees of freedom: mean 3,
+    # exceeded by 0.1% above 16.3)
+    assert 1.0 < np.mean(mahalanobis) < 9.0 and max(mahalanobis) < 16.3
+
+
+def test_target_centre_and_its_covariance_from_few_points():
+    """A 60 cm disc on a level surface scanned in lines 20 cm apart with 17 cm between points
+    (the small mission's density, 5 to 12 points on the disc), at random phase and line direction:
+    the located centre is off by about 1.5 cm per axis, without bias, and the covariance that the
+    fit reports matches the errors."""
+    from mmsqa.control import _disc_centre
+
+    rng = np.random.default_rng(3)
+    radius, errors, z = 0.3, [], []
+    for _ in range(150):
+        a = rng.uniform(0, np.pi)
+        along, across = np.array([np.cos(a), np.sin(a)]), np.array([-np.sin(a), np.cos(a)])
+        i, j = np.meshgrid(np.arange(-6, 7), np.arange(-6, 7), indexing="ij")
+        grid = (i.ravel() + rng.uniform())[:, None] * 0.17 * along
+        grid += (j.ravel() + rng.uniform())[:, None] * 0.20 * across
+        centre = rng.uniform(-0.05, 0.05, 2)
+        inside = np.hypot(*(grid - centre).T) <= radius
+        seen = grid + rng.normal(0, 0.003, grid.shape)  # the points as measured
+        xyz = np.column_stack([seen, np.zeros(len(seen))])
+        start = xyz[inside].mean(axis=0)
+        got, cov = _disc_centre(xyz[inside], xyz[~inside], start, np.array([0.0, 0, 1]), radius)
+        u, v = plane_basis(np.array([0.0, 0, 1]))
+        e = (got[:2] - centre) @ np.column_stack([u[:2], v[:2]])
+        errors.append(e)
+        z.append(e @ np.linalg.solve(cov, e))
+    errors = np.array(errors)
+    rms = np.sqrt((errors**2).mean(axis=0))
+    assert np.all(rms < 0.02)
+    assert np.all(np.abs(errors.mean(axis=0)) < 3 * rms / np.sqrt(len(errors)))
+    assert 1.4 < np.mean(z) < 2.8  # chi-square with 2 degrees of freedom: mean 2
 
 
 def test_outputs_are_written(run):

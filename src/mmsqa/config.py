@@ -286,7 +286,9 @@ class AdjustConfig:
         default=0.005,
     )
     target_sigma: float = _doc(
-        "a-priori sigma of a target centre located in the lidar data, per axis [m]", default=0.02
+        "sigma of a target centre located in the lidar data beyond the precision of its disc fit"
+        " (which every look reports), per axis [m]",
+        default=0.003,
     )
     max_iterations: int = _doc("most Gauss-Newton iterations per solve", default=15)
     tolerance: float = _doc(

@@ -107,13 +107,16 @@ def build_problem(
                                      data.control_sigma[c]))  # fmt: skip
             continue
         sh, sv = data.control_sigma[c]
-        survey = np.array([sh, sh, sv])
-        sigma = np.sqrt(cfg.target_sigma**2 + looks_per_control[c] * survey**2)
+        # the survey error is shared by all looks: each look carries it `looks` times, so that
+        # together they count it once
+        shared = looks_per_control[c] * np.diag([sh, sh, sv]) ** 2
         for lk in looks:
             sel = np.flatnonzero(data.control_look == lk)
+            cov = data.look_covariance[lk] + cfg.target_sigma**2 * np.eye(3) + shared
+            whiten = np.linalg.inv(np.linalg.cholesky(cov))
             targets.append(TargetLook(int(c), int(data.look_file[lk]), data.look_centre[lk],
                                       data.control_xyz[sel], pts_all.subset(sel),
-                                      data.control_local[c], sigma))  # fmt: skip
+                                      data.control_local[c], whiten))  # fmt: skip
     return Problem(layout, calibration, planes, targets, cfg.point_sigma)
 
 
@@ -208,7 +211,7 @@ def _test(
         if r is not None:
             by_target.setdefault(tl.control, []).append((tl, r))
     for c, items in by_target.items():
-        zz = np.array([np.abs(r / tl.sigma).max() for tl, r in items])
+        zz = np.array([np.abs(tl.whiten @ r).max() for tl, r in items])
         sep = np.median([np.linalg.norm(r) for _, r in items])
         z.append((float(np.median(zz)), c, f"its lidar centre lies {sep * 1000:.1f} mm from the surveyed position "
                   f"(median of {len(items)} looks)"))  # fmt: skip

@@ -40,6 +40,9 @@ class AdjustmentData:
     look_centre: NDArray[np.float64]  #: (L, 3) lidar plane centroid or target centre
     look_normal: NDArray[np.float64]  #: (L, 3) lidar plane normal
     look_time: NDArray[np.float64]  #: (L,)
+    look_covariance: NDArray[
+        np.float64
+    ]  #: (L, 3, 3) of a located target centre [m^2]; NaN for planes
     # the points of every look: plane points, or the bright points of a target
     control_xyz: NDArray[np.float64]  #: (M, 3)
     control_t: NDArray[np.float64]  #: (M,)
@@ -90,6 +93,7 @@ class AdjustmentData:
             look_centre=np.array([o.centroid for o in looks]).reshape(-1, 3),
             look_normal=np.array([o.normal for o in looks]).reshape(-1, 3),
             look_time=np.array([o.time for o in looks], dtype=np.float64),
+            look_covariance=np.array([o.covariance for o in looks]).reshape(-1, 3, 3),
             control_xyz=_cat([o.sample_xyz for o in looks], (0, 3)),
             control_t=_cat([o.sample_t for o in looks], (0,)),
             control_r=_cat([o.sample_r for o in looks], (0, 3)),

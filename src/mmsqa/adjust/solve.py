@@ -6,8 +6,8 @@ Observations and their a-priori sigmas:
 * a control point q on a plane: the lidar points around it in every look form one plane, and
   ``n . (q - c) + d = 0`` with the survey sigma along the normal;
 * a target: the lidar centre of each look, moved as its bright points move, equals the surveyed
-  position (three equations), sigma ``sqrt(target_sigma^2 + looks * survey_sigma^2)`` per axis, so
-  that the survey error, common to all looks, counts once;
+  position (three equations), with the covariance of the look's disc fit plus ``target_sigma^2``
+  plus ``looks`` times the survey's, so that the survey error, common to all looks, counts once;
 * the priors: every parameter near zero, the trajectory as its accuracy file says
   (:class:`mmsqa.adjust.model.Layout`, :func:`mmsqa.adjust.model.trajectory_prior`).
 
@@ -61,7 +61,8 @@ class TargetLook:
     delivered: NDArray[np.float64]  #: (m, 3) the bright points as delivered
     points: PointSet
     survey: NDArray[np.float64]  #: (3,)
-    sigma: NDArray[np.float64]  #: (3,) per axis
+    #: (3, 3) whitening: ``whiten @ (centre - survey)`` has unit covariance
+    whiten: NDArray[np.float64]
     removed: bool = False
 
 
@@ -196,11 +197,10 @@ def _target_normals(prob: Problem, tl: TargetLook, theta, n_mat, d_mat, rhs):  #
     m = len(x)
     for k in range(cols.shape[1]):
         np.add.at(jc, (slice(None), inv.reshape(m, -1)[:, k]), jac[:, :, k].T / m)
-    w = 1.0 / tl.sigma**2
-    jw = jc * w[:, None]
-    _scatter(n_mat, rhs, uniq, jw.T @ jc, jw.T @ r)
-    d_mat[np.ix_(uniq, uniq)] += jw.T @ jc
-    return float(w @ r**2), 3, r
+    jw, rw = tl.whiten @ jc, tl.whiten @ r
+    _scatter(n_mat, rhs, uniq, jw.T @ jw, jw.T @ rw)
+    d_mat[np.ix_(uniq, uniq)] += jw.T @ jw
+    return float(rw @ rw), 3, r
 
 
 def normal_equations(prob: Problem, theta: NDArray[np.float64]) -> Normals:
