@@ -22,3 +22,95 @@ def test_stream_is_the_same_with_one_or_more_threads(small_mission):
     a = [b.scanner for b in stream_points(m, sensor, path, 50_000, workers=1)]
     b = [b.scanner for b in stream_points(m, sensor, path, 50_000, workers=3)]
     np.testing.assert_array_equal(np.concatenate(a), np.concatenate(b))
+
+
+def test_memory_budget_sets_the_number_of_workers():
+    from mmsqa.parallel import MAIN_MEMORY, WORKER_MEMORY, LocalExecutor, parse_memory
+
+    assert parse_memory("4GB") == 4 * 2**30
+    assert parse_memory("512 MB") == 512 * 2**20
+    assert parse_memory("1.5G") == int(1.5 * 2**30)
+    two = MAIN_MEMORY + 2 * WORKER_MEMORY + 1
+    assert LocalExecutor(workers=8, memory=two).workers == 2
+    assert LocalExecutor(workers=1, memory=two).workers == 1
+    assert LocalExecutor(workers=3).workers == 3
+
+
+def test_a_memory_budget_that_is_not_a_size_is_refused():
+    import pytest
+
+    from mmsqa.errors import ConfigError
+    from mmsqa.parallel import parse_memory
+
+    with pytest.raises(ConfigError, match="'four gigs' is not a size.*like 4GB"):
+        parse_memory("four gigs")
+
+
+def test_a_memory_budget_too_small_for_one_worker_is_refused():
+    import pytest
+
+    from mmsqa.errors import ConfigError
+    from mmsqa.parallel import LocalExecutor
+
+    with pytest.raises(ConfigError, match="holds no worker.*need 1.7 GB"):
+        LocalExecutor(memory=2**30)
+
+
+def test_the_project_file_sets_the_execution(small_mission, tmp_path):
+    import shutil
+
+    from mmsqa.mission import load_mission
+    from mmsqa.pipeline import executor_for
+
+    project = tmp_path / "project.toml"
+    text = (
+        (small_mission / "project.toml").read_text().replace('"lidar/', f'"{small_mission}/lidar/')
+    )
+    for name in ("trajectory.sbet", "trajectory.smrmsg", "calibration.toml", "control.csv"):
+        shutil.copy(small_mission / name, tmp_path / name)
+    project.write_text(text + '\n[execution]\nworkers = 1\nmemory = "8GB"\n')
+    m = load_mission(project)
+    ex = executor_for(m)
+    assert ex.workers == 1 and ex.memory == 8 * 2**30
+    assert executor_for(m, workers=2).workers == 2  # the command line wins
+
+
+def test_results_are_the_same_on_one_process_and_on_a_dask_cluster(mission, planes, tmp_path):
+    """The planes stage (reading, inverse georeferencing, extraction, control location) on a real
+    local Dask cluster of two worker processes gives the same tie samples, bit for bit, as the two
+    local processes of the `planes` fixture and one local process; so does applying corrections
+    to the points."""
+    from dataclasses import fields
+
+    import laspy
+    import numpy as np
+    import pytest
+
+    distributed = pytest.importorskip("distributed")
+    from mmsqa.parallel import DaskExecutor, LocalExecutor
+    from mmsqa.pipeline import adjust_stage, apply_stage, planes_stage
+    from mmsqa.segmentation import segment_mission
+
+    corr = adjust_stage(
+        mission, planes.samples, segment_mission(mission), tmp_path / "adj"
+    ).corrections
+    one = planes_stage(mission, tmp_path / "one", executor=LocalExecutor(1))
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster:  # fmt: skip
+        with distributed.Client(cluster) as client:
+            ex = DaskExecutor(client)
+            assert "2 worker(s)" in ex.describe()
+            dask = planes_stage(mission, tmp_path / "dask", executor=ex)
+            files = mission.all_files()[:2]
+            a = apply_stage(mission, corr, tmp_path / "a", files, executor=ex)
+    b = apply_stage(mission, corr, tmp_path / "b", files, executor=LocalExecutor(1))
+    for f in fields(one.samples):
+        ref = getattr(planes.samples, f.name)
+        for other in (one, dask):
+            np.testing.assert_array_equal(getattr(other.samples, f.name), ref, err_msg=f.name)
+    assert len(one.ties) == len(dask.ties) == len(planes.ties) > 50
+    for fa, fb in zip(a.files, b.files, strict=True):
+        pa, pb = laspy.read(fa.target), laspy.read(fb.target)
+        assert fa.points == fb.points > 0
+        for d in ("X", "Y", "Z", "gps_time"):
+            np.testing.assert_array_equal(pa[d], pb[d])

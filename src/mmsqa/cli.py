@@ -91,13 +91,28 @@ def _segmentation(mission, segments: Path | None):  # noqa: ANN001, ANN202
     return segment_mission(mission)
 
 
+def _executor(mission, args: argparse.Namespace):  # noqa: ANN001, ANN202
+    from .pipeline import executor_for
+
+    return executor_for(mission, args.workers, args.scheduler, args.memory)
+
+
+def _add_execution(p: argparse.ArgumentParser) -> None:
+    e = p.add_argument_group("execution (over the project's [execution])")
+    e.add_argument("--workers", type=int, help="local worker processes (default: one per core)")
+    e.add_argument("--memory", metavar="SIZE",
+                   help="memory budget of a local run, e.g. 4GB: fewer workers if it holds fewer")  # fmt: skip
+    e.add_argument("--scheduler", metavar="ADDRESS",
+                   help="run the per-file stages on the Dask cluster of this scheduler (tcp://host:8786)")  # fmt: skip
+
+
 def _cmd_planes(args: argparse.Namespace) -> int:
     from .mission import load_mission
     from .pipeline import planes_stage
 
     mission = load_mission(args.mission)
     seg = _segmentation(mission, args.segments) if args.segments else None
-    stage = planes_stage(mission, args.out, seg)
+    stage = planes_stage(mission, args.out, seg, executor=_executor(mission, args))
     seen = sum(o.seen for o in stage.control)
     print(f"{stage.patches} planar patches, {stage.candidates} tie planes found, {len(stage.ties)} selected, "
           f"{stage.ambiguous} ambiguous groups dropped -> {stage.folder}")  # fmt: skip
@@ -117,7 +132,7 @@ def _cmd_adjust(args: argparse.Namespace) -> int:
     if args.planes:
         samples = AdjustmentData.load(Path(args.planes) / "tie-samples.npz")
     else:
-        samples = planes_stage(mission, None, seg).samples
+        samples = planes_stage(mission, None, seg, executor=_executor(mission, args)).samples
     stage = adjust_stage(mission, samples, seg, args.out)
     s = stage.summary
     state = "converged" if s["converged"] else "did NOT converge"
@@ -158,7 +173,7 @@ def _cmd_apply(args: argparse.Namespace) -> int:
                 raise ConfigError(args.mission, f"--file {f!r} must be SENSOR=PATH with a sensor of the "
                                   f"calibration ({', '.join(mission.calibration)})")  # fmt: skip
             files.append((sensor, Path(path)))
-    stage = apply_stage(mission, corrections, args.out, files)
+    stage = apply_stage(mission, corrections, args.out, files, executor=_executor(mission, args))
     n = sum(f.points for f in stage.files)
     rms = np.sqrt(sum(f.rms_shift**2 * f.points for f in stage.files) / max(n, 1))
     print(f"corrected {n:,} points in {len(stage.files)} files (RMS shift {rms * 100:.1f} cm) and the trajectory "
@@ -195,7 +210,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from .mission import load_mission
     from .pipeline import run
 
-    _print_run(run(load_mission(args.project), args.out))
+    mission = load_mission(args.project)
+    _print_run(run(mission, args.out, executor=_executor(mission, args)))
     return 0
 
 
@@ -212,7 +228,8 @@ def _cmd_demo(args: argparse.Namespace) -> int:
         replace=True,
     )
     print(f"simulated {sim.point_count:,} points in {sim.files} files into {sim.folder}")
-    _print_run(run(load_mission(sim.project)))
+    mission = load_mission(sim.project)
+    _print_run(run(mission, executor=_executor(mission, args)))
     return 0
 
 
@@ -257,8 +274,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument(
         "--preset",
         default="small",
-        choices=["small", "city"],
-        help="small: under a million points, for tests; city: tens of millions (default small)",
+        choices=["small", "city", "day"],
+        help="small: 1.5 million points, for tests; city: 55 million; day: the city driven 8 "
+        "times, 110 million (default small)",
     )
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     s.add_argument("--replace", action="store_true",
@@ -298,6 +316,7 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument(
         "--out", type=Path, help="output folder (default: the project's output folder/planes)"
     )
+    _add_execution(q)
     q.set_defaults(func=_cmd_planes)
 
     a = sub.add_parser("adjust", help="the self-calibration block adjustment",
@@ -313,6 +332,7 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument(
         "--out", type=Path, help="output folder (default: the project's output folder/adjust)"
     )
+    _add_execution(a)
     a.set_defaults(func=_cmd_adjust)
 
     p_ = sub.add_parser("apply", help="apply saved corrections to the point clouds and the trajectory",
@@ -327,6 +347,7 @@ def build_parser() -> argparse.ArgumentParser:
     p_.add_argument(
         "--out", type=Path, help="output folder (default: the project's output folder/corrected)"
     )
+    _add_execution(p_)
     p_.set_defaults(func=_cmd_apply)
 
     r = sub.add_parser("run", help="the whole procedure: segment, tie planes, adjust, apply, report",
@@ -334,6 +355,7 @@ def build_parser() -> argparse.ArgumentParser:
                        "locate the control, adjust, write corrected LAZ and SBET, and the QA report.")  # fmt: skip
     r.add_argument("project", type=Path, help="project file, or folder with project.toml")
     r.add_argument("--out", type=Path, help="output folder (default: the project's output folder)")
+    _add_execution(r)
     r.set_defaults(func=_cmd_run)
 
     d = sub.add_parser("demo", help="simulate a mission and run the whole procedure on it",
@@ -343,8 +365,11 @@ def build_parser() -> argparse.ArgumentParser:
         "folder", type=Path, nargs="?", default=Path("mmsqa-demo"), help="default: mmsqa-demo"
     )
     d.add_argument("--seed", type=int, default=1, help="random seed (default 1)")
-    d.add_argument("--preset", default="small", choices=["small", "city"], help="default small")
+    d.add_argument(
+        "--preset", default="small", choices=["small", "city", "day"], help="default small"
+    )
     d.add_argument("--quiet", action="store_true", help="no progress bar while simulating")
+    _add_execution(d)
     d.set_defaults(func=_cmd_demo)
 
     n = sub.add_parser("init", help="write a commented project file for a folder of survey data",

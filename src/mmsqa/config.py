@@ -302,6 +302,20 @@ class AdjustConfig:
 
 
 @dataclass(frozen=True)
+class ExecutionSection:
+    """Where and how wide the per-file stages run."""
+
+    workers: int = _doc("local worker processes; 0: one per core", default=0)
+    scheduler: str = _doc(
+        "address of a Dask scheduler (tcp://host:8786) to run on its cluster; empty: this machine",
+        default="",
+    )
+    memory: str = _doc(
+        "memory budget of a local run (4GB, 512MB); empty: as many workers as cores", default=""
+    )
+
+
+@dataclass(frozen=True)
 class FileRef:
     """A file reference."""
 
@@ -323,6 +337,9 @@ class ProjectConfig:
         "tie planes and control in the lidar data", default_factory=PlanesConfig
     )
     adjust: AdjustConfig = _doc("the block adjustment", default_factory=AdjustConfig)
+    execution: ExecutionSection = _doc(
+        "local workers, memory budget or a Dask cluster", default_factory=ExecutionSection
+    )
 
 
 # --- strict loading ---------------------------------------------------------------------------

@@ -1,7 +1,17 @@
-"""Local parallel execution over independent pieces (files, tiles): the embedded default executor.
+"""Parallel execution over independent pieces (files, tiles).
 
-Work is spread over processes, not threads: the LAZ codec holds the GIL while it decompresses, so
-only processes use all cores for a stream of LAZ files.
+Two executors run the same module-level task functions:
+
+* :class:`LocalExecutor`, the default: processes on this machine, all cores unless told
+  otherwise, as many as a memory budget allows. Processes, not threads: the LAZ codec holds the
+  GIL while it decompresses, so only processes use all cores for a stream of LAZ files.
+* :class:`DaskExecutor`: the workers of a Dask cluster (``--scheduler ADDRESS``), for missions
+  that outgrow one machine. The tasks carry file paths, so every worker reads its data where it
+  is (a shared file system); the package ``distributed`` is needed only here
+  (``pip install 'mmsqa[dask]'``).
+
+Results come back in the order of the items whatever the executor, and every task is
+deterministic, so results do not depend on the number of workers.
 """
 
 from __future__ import annotations
@@ -10,9 +20,24 @@ import multiprocessing
 import os
 from collections.abc import Callable, Iterable
 from concurrent.futures import ProcessPoolExecutor
-from typing import TypeVar
+from typing import Protocol, TypeVar
 
-__all__ = ["map_processes", "default_workers", "request_stop", "check_stop", "clear_stop"]
+from .errors import ConfigError
+
+__all__ = [
+    "map_processes",
+    "default_workers",
+    "request_stop",
+    "check_stop",
+    "clear_stop",
+    "Executor",
+    "LocalExecutor",
+    "DaskExecutor",
+    "make_executor",
+    "parse_memory",
+    "WORKER_MEMORY",
+    "MAIN_MEMORY",
+]
 
 _ONE_THREAD = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 T = TypeVar("T")
@@ -37,6 +62,16 @@ def check_stop() -> None:
 
 def clear_stop() -> None:
     _STOP.clear()
+
+
+def _single_threaded(fn: Callable[[T], R], item: T) -> R:
+    """``fn(item)`` with BLAS on one thread. A thread pool inside a task would compete with the
+    other workers, and BLAS sums in an order that depends on its thread count: with one thread
+    everywhere (main process, forked, spawned or Dask workers) every task gives the same bits."""
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1, user_api="blas"):
+        return fn(item)
 
 
 def default_workers() -> int:
@@ -73,7 +108,7 @@ def map_processes(
         out = []
         for item in items:
             check_stop()
-            out.append(fn(item))
+            out.append(_single_threaded(fn, item))
             bar.update()
         bar.close()
         return out
@@ -87,7 +122,7 @@ def map_processes(
         with ProcessPoolExecutor(workers, mp_context=ctx) as pool:
             out = []
             try:
-                for r in pool.map(fn, items):
+                for r in pool.map(_single_threaded, [fn] * len(items), items):
                     check_stop()
                     out.append(r)
                     bar.update()
@@ -105,3 +140,116 @@ def map_processes(
                 os.environ.pop(k, None)
             else:
                 os.environ[k] = v
+
+
+#: peak memory of one worker process on the per-file stages (plane extraction: 563 MB measured on
+#: the city mission, whatever the file size, since files are read in chunks and split into tiles)
+WORKER_MEMORY = 700 * 2**20
+#: what the main process needs besides (mission, tie samples, the adjustment's normal equations)
+MAIN_MEMORY = 1024 * 2**20
+
+_UNITS = {"": 1, "B": 1, "K": 2**10, "KB": 2**10, "M": 2**20, "MB": 2**20, "G": 2**30, "GB": 2**30,
+          "T": 2**40, "TB": 2**40, "KIB": 2**10, "MIB": 2**20, "GIB": 2**30, "TIB": 2**40}  # fmt: skip
+
+
+def parse_memory(text: str, where: str = "--memory") -> int:
+    """``"4GB"``, ``"512MB"``, ``"1.5G"`` (binary units) -> bytes."""
+    import re
+
+    m = re.fullmatch(r"\s*([0-9]*\.?[0-9]+)\s*([A-Za-z]*)\s*", text)
+    unit = m.group(2).upper() if m else None
+    if m is None or unit not in _UNITS:
+        raise ConfigError(where, f"memory budget {text!r} is not a size",
+                          "Write it like 4GB, 512MB or 1.5G")  # fmt: skip
+    return int(float(m.group(1)) * _UNITS[unit])
+
+
+class Executor(Protocol):
+    """Runs ``fn`` over ``items`` and returns the results in the order of the items."""
+
+    def map(
+        self, fn: Callable[[T], R], items: Iterable[T], progress: str | None = None
+    ) -> list[R]: ...
+
+    def describe(self) -> str: ...
+
+
+class LocalExecutor:
+    """Processes on this machine: ``workers`` (all cores by default), fewer if ``memory`` (bytes)
+    does not hold that many workers besides the main process."""
+
+    def __init__(self, workers: int | None = None, memory: int | None = None) -> None:
+        self.workers = workers or default_workers()
+        self.memory = memory
+        if memory is not None:
+            fit = (memory - MAIN_MEMORY) // WORKER_MEMORY
+            if fit < 1:
+                need = (MAIN_MEMORY + WORKER_MEMORY) / 2**30
+                raise ConfigError("--memory", f"a memory budget of {memory / 2**30:.2f} GB holds no worker: the "
+                                  f"main process and one worker need {need:.1f} GB", "Give at least that")  # fmt: skip
+            self.workers = min(self.workers, int(fit))
+
+    def map(self, fn: Callable[[T], R], items: Iterable[T], progress: str | None = None) -> list[R]:
+        return map_processes(fn, items, self.workers, progress)
+
+    def describe(self) -> str:
+        budget = "" if self.memory is None else f", memory budget {self.memory / 2**30:.2f} GB"
+        return f"local, {self.workers} worker process(es){budget}"
+
+
+class DaskExecutor:
+    """The workers of the Dask cluster whose scheduler is at ``address`` (``tcp://host:8786``), or a
+    ``distributed.Client`` already connected."""
+
+    def __init__(self, address: str | object) -> None:
+        try:
+            from distributed import Client
+        except ImportError as exc:
+            raise ConfigError("--scheduler", "running on a Dask cluster needs the package 'distributed'",
+                              "Install it with: pip install 'mmsqa[dask]'") from exc  # fmt: skip
+        if isinstance(address, Client):
+            self.client, self._own = address, False
+        else:
+            try:
+                self.client, self._own = Client(str(address), timeout="20s"), True
+            except OSError as exc:
+                raise ConfigError("--scheduler", f"no Dask scheduler answers at {address} ({exc})",
+                                  "Start one (dask scheduler; dask worker ADDRESS) or give its address") from exc  # fmt: skip
+        self.address = self.client.scheduler.address
+
+    def map(self, fn: Callable[[T], R], items: Iterable[T], progress: str | None = None) -> list[R]:
+        from distributed import as_completed
+        from tqdm import tqdm
+
+        items = list(items)
+        # pure=False: every item runs, even if two are equal; the key keeps the order
+        futures = self.client.map(_single_threaded, [fn] * len(items), items, pure=False)
+        bar = tqdm(total=len(items), desc=progress, unit="file", disable=None if progress else True,
+                   leave=False)  # fmt: skip
+        try:
+            for _ in as_completed(futures):
+                check_stop()
+                bar.update()
+            return self.client.gather(futures)
+        except BaseException:
+            self.client.cancel(futures)
+            raise
+        finally:
+            bar.close()
+
+    def describe(self) -> str:
+        workers = len(self.client.scheduler_info().get("workers", {}))
+        return f"Dask cluster at {self.address}, {workers} worker(s)"
+
+    def close(self) -> None:
+        if self._own:
+            self.client.close()
+
+
+def make_executor(workers: int | None = None, scheduler: str = "", memory: str = "",
+                  where: str = "--memory") -> Executor:  # fmt: skip
+    """The executor that the command line and the project file ask for: a Dask cluster if a
+    scheduler is named, local processes otherwise. ``where`` names the setting in messages."""
+    if scheduler:
+        return DaskExecutor(scheduler)
+    return LocalExecutor(workers or None, parse_memory(memory, where) if memory else None)

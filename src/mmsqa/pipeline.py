@@ -7,6 +7,8 @@ from __future__ import annotations
 import dataclasses
 import logging
 import os
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -14,6 +16,7 @@ import numpy as np
 
 from .io.segments import read_segments, write_segments
 from .mission import Mission
+from .parallel import Executor, make_executor
 from .provenance import write_record
 from .report.figures import plot_segmentation
 from .report.tables import write_table
@@ -90,13 +93,39 @@ class PlanesStage:
     samples: object = None  #: mmsqa.adjust.data.AdjustmentData, the adjustment's input
 
 
+def executor_for(mission: Mission, workers: int | None = None, scheduler: str | None = None,
+                 memory: str | None = None) -> Executor:  # fmt: skip
+    """The executor of a run: the command line's choices over the project file's [execution]."""
+    ex = mission.config.execution
+    budget = memory or ex.memory
+    where = "--memory" if memory else f"{mission.path}: [execution] memory"
+    return make_executor(workers or ex.workers, ex.scheduler if scheduler is None else scheduler,
+                         budget, where)  # fmt: skip
+
+
+@contextmanager
+def _executing(
+    mission: Mission, workers: int | None, executor: Executor | None
+) -> Iterator[Executor]:
+    """``executor``, or one made for this call (and closed after it)."""
+    if executor is not None:
+        yield executor
+        return
+    made = executor_for(mission, workers)
+    try:
+        yield made
+    finally:
+        close = getattr(made, "close", None)
+        if close is not None:
+            close()
+
+
 def planes_stage(mission: Mission, out: str | Path | None = None, segmentation: Segmentation | None = None,
-                 workers: int | None = None) -> PlanesStage:  # fmt: skip
+                 workers: int | None = None, executor: Executor | None = None) -> PlanesStage:  # fmt: skip
     """Extract planes per sensor and pass, match them into tie planes, select, locate control
     (section 3.1); write the tie planes, counts, control table, samples and a map."""
     from .adjust.data import AdjustmentData
     from .control import locate_control
-    from .parallel import map_processes
     from .planes.extract import scan_file
     from .planes.match import match_patches
     from .planes.select import select_tie_planes
@@ -107,7 +136,8 @@ def planes_stage(mission: Mission, out: str | Path | None = None, segmentation: 
     if segmentation is None:
         segmentation = segment_mission(mission)
     jobs = [(str(mission.path), k) for k in range(len(mission.all_files()))]
-    scans = map_processes(scan_file, jobs, workers, progress="planes")
+    with _executing(mission, workers, executor) as ex:
+        scans = ex.map(scan_file, jobs, progress="planes")
     patches = [p for s in scans for p in s.patches]
     ties, ambiguous = match_patches(patches, cfg)
     selected = select_tie_planes(ties, cfg, segmentation)
@@ -180,12 +210,12 @@ class ApplyStage:
 
 
 def apply_stage(mission: Mission, corrections, out: str | Path | None = None,
-                files: list[tuple[str, Path]] | None = None, workers: int | None = None) -> ApplyStage:  # noqa: ANN001 # fmt: skip
+                files: list[tuple[str, Path]] | None = None, workers: int | None = None,
+                executor: Executor | None = None) -> ApplyStage:  # noqa: ANN001 # fmt: skip
     """Write the corrected point clouds (one per input file, same name, into ``out``/lidar) and
     the corrected trajectory (``out``/trajectory.sbet). ``files``: (sensor, path) pairs, all of
     the mission's by default."""
     from .apply import apply_trajectory
-    from .parallel import map_processes
 
     folder = output_folder(mission, "corrected", out)
     files = files if files is not None else mission.all_files()
@@ -198,7 +228,8 @@ def apply_stage(mission: Mission, corrections, out: str | Path | None = None,
         (str(mission.path), corrections, s, str(p), str(folder / "lidar" / Path(p).name))
         for s, p in files
     ]
-    done = map_processes(_apply_job, jobs, workers, progress="apply")
+    with _executing(mission, workers, executor) as ex:
+        done = ex.map(_apply_job, jobs, progress="apply")
     traj = apply_trajectory(mission, corrections, folder / "trajectory.sbet")
     write_record(folder / "apply-run.toml", mission.config.adjust, project=str(mission.path),
                  files=[str(d.target) for d in done], points=sum(d.points for d in done),
@@ -224,23 +255,28 @@ class RunResult:
     folder: Path  #: the output folder; the report is folder / "report" / "report.html"
 
 
-def run(mission: Mission, out: str | Path | None = None, workers: int | None = None) -> RunResult:
-    """The whole procedure: segment, tie planes and control, adjust, apply, report."""
+def run(mission: Mission, out: str | Path | None = None, workers: int | None = None,
+        executor: Executor | None = None) -> RunResult:  # fmt: skip
+    """The whole procedure: segment, tie planes and control, adjust, apply, report. The per-file
+    stages run on ``executor`` (by default as the project's [execution] says, ``workers``
+    overriding its number of local workers)."""
     from .parallel import check_stop
     from .report.qa import write_report
 
     root = Path(out) if out is not None else mission.root / mission.config.project.output
-    log.info("segmenting the trajectory")
-    seg = segment_stage(mission, root / "segments")
-    log.info("extracting and matching tie planes, locating control")
-    planes = planes_stage(mission, root / "planes", seg.segmentation, workers)
-    check_stop()
-    log.info("adjusting")
-    adj = adjust_stage(mission, planes.samples, seg.segmentation, root / "adjust")
-    check_stop()
-    log.info("applying the corrections")
-    applied = apply_stage(mission, adj.corrections, root / "corrected", workers=workers)
-    check_stop()
+    with _executing(mission, workers, executor) as ex:
+        log.info("running on %s", ex.describe())
+        log.info("segmenting the trajectory")
+        seg = segment_stage(mission, root / "segments")
+        log.info("extracting and matching tie planes, locating control")
+        planes = planes_stage(mission, root / "planes", seg.segmentation, executor=ex)
+        check_stop()
+        log.info("adjusting")
+        adj = adjust_stage(mission, planes.samples, seg.segmentation, root / "adjust")
+        check_stop()
+        log.info("applying the corrections")
+        applied = apply_stage(mission, adj.corrections, root / "corrected", executor=ex)
+        check_stop()
     log.info("writing the report")
     summary = write_report(root / "report", mission, seg, adj, applied)
     write_record(root / "report" / "run.toml", mission.config, project=str(mission.path))

@@ -91,7 +91,12 @@ def _city() -> SimulationConfig:
     )
 
 
-PRESETS = {"small": SimulationConfig(), "city": _city()}
+PRESETS = {
+    "small": SimulationConfig(),
+    "city": _city(),
+    # the city driven eight times: over 100 million points, for the scale benchmark
+    "day": _city().with_(preset="day", passes=8),
+}
 
 
 def preset(name: str) -> SimulationConfig:
