@@ -163,6 +163,7 @@ def main() -> None:
     ap.add_argument("--pass-seconds", type=float, default=180.0)
     ap.add_argument("--segment", type=float, default=2.5, help="segment length [s]")
     ap.add_argument("--samples", type=int, default=24, help="points per patch")
+    ap.add_argument("--threads", type=int, default=0, help="threads (default: one per core)")
     args = ap.parse_args()
     from mmsqa.adjust import solve as solve_module
     from mmsqa.adjust.adjustment import adjust
@@ -185,7 +186,7 @@ def main() -> None:
 
     solve_module.normal_equations = timed
     t0 = time.perf_counter()
-    res = adjust(mission, data, seg, cfg)
+    res = adjust(mission, data, seg, cfg, threads=args.threads or None)
     total = time.perf_counter() - t0
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     lay = res.layout

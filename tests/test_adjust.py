@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from mmsqa.adjust.adjustment import adjust
 from mmsqa.adjust.data import AdjustmentData
 from mmsqa.adjust.model import Layout, PointSet, point_rows
 from mmsqa.adjust.spline import TrajectorySpline
@@ -212,7 +213,6 @@ def test_unknown_adjust_key_is_an_error(tmp_path):
 
 
 def test_fixed_groups_stay_fixed(mission, samples, segmentation):
-    from mmsqa.adjust.adjustment import adjust
 
     cfg = dataclasses.replace(mission.config.adjust, lever_arm=False, attitude=False, max_rounds=1)
     res = adjust(mission, samples, segmentation, cfg)
@@ -298,7 +298,6 @@ def test_one_direction_ambiguity_is_flagged(tmp_path_factory, adjusted):
 def test_attitude_corrections_when_switched_on(mission, small_mission, samples, segmentation):
     """With attitude estimated too (the simulated attitude has no error) the points still come
     out right and the attitude corrections stay within their precision of zero."""
-    from mmsqa.adjust.adjustment import adjust
 
     cfg = dataclasses.replace(mission.config.adjust, attitude=True)
     res = adjust(mission, samples, segmentation, cfg)
@@ -309,10 +308,19 @@ def test_attitude_corrections_when_switched_on(mission, small_mission, samples, 
 
 
 def test_without_control_the_missing_datum_is_reported(mission, samples, segmentation):
-    from mmsqa.adjust.adjustment import adjust
 
     bare = dataclasses.replace(samples, control_role=np.full(len(samples.control_role), "check"))
     res = adjust(
         mission, bare, segmentation, dataclasses.replace(mission.config.adjust, max_rounds=1)
     )
     assert any("no control point entered the adjustment" in w for w in res.warnings)
+
+
+def test_the_adjustment_does_not_depend_on_the_number_of_threads(mission, samples, segmentation):
+    """The normal equations are formed block by block on several threads and added up in block
+    order: one thread and two give the same parameters and covariance, bit for bit."""
+    one = adjust(mission, samples, segmentation, threads=1)
+    two = adjust(mission, samples, segmentation, threads=2)
+    np.testing.assert_array_equal(one.theta, two.theta)
+    np.testing.assert_array_equal(one.covariance, two.covariance)
+    assert [r.what for r in one.removed] == [r.what for r in two.removed]

@@ -27,6 +27,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..config import AdjustConfig
+from ..parallel import default_workers
 from ..segmentation import Segmentation
 from .data import AdjustmentData
 from .model import Layout, PointSet
@@ -71,7 +72,11 @@ class AdjustmentResult:
 
 
 def build_problem(
-    mission, data: AdjustmentData, segmentation: Segmentation, cfg: AdjustConfig
+    mission,
+    data: AdjustmentData,
+    segmentation: Segmentation,
+    cfg: AdjustConfig,
+    threads: int | None = None,
 ) -> Problem:  # noqa: ANN001
     from .spline import TrajectorySpline
 
@@ -117,7 +122,9 @@ def build_problem(
             targets.append(TargetLook(int(c), int(data.look_file[lk]), data.look_centre[lk],
                                       data.control_xyz[sel], pts_all.subset(sel),
                                       data.control_local[c], whiten))  # fmt: skip
-    return Problem(layout, calibration, planes, targets, cfg.point_sigma)
+    return Problem(
+        layout, calibration, planes, targets, cfg.point_sigma, threads or default_workers()
+    )
 
 
 def _robust_sigma(v: NDArray[np.float64]) -> float:
@@ -231,13 +238,19 @@ def _test(
 
 
 def adjust(
-    mission, data: AdjustmentData, segmentation: Segmentation, cfg: AdjustConfig | None = None
+    mission,
+    data: AdjustmentData,
+    segmentation: Segmentation,
+    cfg: AdjustConfig | None = None,
+    threads: int | None = None,
 ) -> AdjustmentResult:  # noqa: ANN001
-    """Estimate the corrections from the tie planes and control of ``data``."""
+    """Estimate the corrections from the tie planes and control of ``data``. The normal
+    equations are formed on ``threads`` threads (all cores by default); the result does not
+    depend on their number."""
     from .diagnose import diagnose
 
     cfg = cfg if cfg is not None else mission.config.adjust
-    prob = build_problem(mission, data, segmentation, cfg)
+    prob = build_problem(mission, data, segmentation, cfg, threads)
     theta = np.zeros(prob.layout.size)
     removed: list[Removal] = []
     iterations: list[Iteration] = []

@@ -20,11 +20,14 @@ and is a sum over planes.
 from __future__ import annotations
 
 import logging
+from collections import deque
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
 from scipy.linalg import cho_factor, cho_solve
+from threadpoolctl import threadpool_limits
 
 from ..planes.extract import fit_plane, plane_basis
 from ..trajectory import Pose
@@ -73,6 +76,7 @@ class Problem:
     planes: list[PlaneGroup]
     targets: list[TargetLook]
     point_sigma: float
+    threads: int = 1  #: threads that form the normal equations
 
 
 @dataclass
@@ -134,8 +138,9 @@ def _blocks(prob: Problem) -> list[tuple[list[int], PointSet, NDArray[np.int64]]
     return blocks
 
 
-def _plane_normals(prob: Problem, g: PlaneGroup, rows, n_mat, d_mat, rhs):  # noqa: ANN001, ANN202
-    """Add plane ``g``'s reduced contribution; return its cost, observations and residuals.
+def _plane_normals(prob: Problem, g: PlaneGroup, rows):  # noqa: ANN001, ANN202
+    """Plane ``g``'s cost, observations, residuals and reduced contribution to the normal
+    equations (its parameter indices, reduced matrix and vector, and unreduced matrix).
     ``rows``: the points, parameter indices and derivatives of all of its points."""
     idx = np.flatnonzero(g.active)
     x, cols, jac = (a[idx] for a in rows)
@@ -171,11 +176,8 @@ def _plane_normals(prob: Problem, g: PlaneGroup, rows, n_mat, d_mat, rhs):  # no
     try:
         s = np.linalg.solve(npp, np.column_stack([npg, bp]))
     except np.linalg.LinAlgError:
-        return 0.0, 0, None
-    ngg_red = ngg - npg.T @ s[:, :-1]
-    bg_red = bg - npg.T @ s[:, -1]
-    _scatter(n_mat, rhs, uniq, ngg_red, bg_red)
-    d_mat[np.ix_(uniq, uniq)] += ngg
+        return 0.0, 0, None, None
+    contribution = (uniq, ngg - npg.T @ s[:, :-1], bg - npg.T @ s[:, -1], ngg)
     # the plane at its optimum for these parameters, and the residuals about it
     dp = -s[:, -1]
     cost -= float(bp @ s[:, -1])
@@ -185,7 +187,39 @@ def _plane_normals(prob: Problem, g: PlaneGroup, rows, n_mat, d_mat, rhs):  # no
     state = PlaneResidual(normal / scale, c0 - n0 * dp[2], res / scale)
     if g.survey is not None:
         state.survey_residual = float(state.normal @ (g.survey - state.centroid))
-    return cost, nobs, state
+    return cost, nobs, state, contribution
+
+
+def _block_normals(prob: Problem, theta: NDArray[np.float64], block) -> list:  # noqa: ANN001
+    """The planes of one block: [(plane index, cost, observations, state, contribution)]."""
+    members, pts, offsets = block
+    if all(prob.planes[k].removed for k in members):
+        return []
+    x, cols, jac = point_rows(prob.layout, theta, pts, prob.calibration)
+    out = []
+    for j, k in enumerate(members):
+        g = prob.planes[k]
+        if g.removed or g.active.sum() < 4:
+            continue
+        sl = slice(offsets[j], offsets[j + 1])
+        out.append((k, *_plane_normals(prob, g, (x[sl], cols[sl], jac[sl]))))
+    return out
+
+
+def _in_order(fn, items: list, threads: int):  # noqa: ANN001, ANN202
+    """``fn(item)`` for every item, yielded in the order of the items, computed on ``threads``
+    threads at most ``2 * threads`` ahead (NumPy releases the GIL in the heavy parts)."""
+    if threads <= 1 or len(items) <= 1:
+        yield from map(fn, items)
+        return
+    with ThreadPoolExecutor(threads) as pool:
+        pending = deque()
+        for item in items:
+            pending.append(pool.submit(fn, item))
+            if len(pending) >= 2 * threads:
+                yield pending.popleft().result()
+        while pending:
+            yield pending.popleft().result()
 
 
 def _target_normals(prob: Problem, tl: TargetLook, theta, n_mat, d_mat, rhs):  # noqa: ANN001, ANN202
@@ -210,20 +244,20 @@ def normal_equations(prob: Problem, theta: NDArray[np.float64]) -> Normals:
     rhs = np.zeros(size + 1)
     cost, nobs, unknown = 0.0, 0, 0
     plane_states: list = [None] * len(prob.planes)
-    for members, pts, offsets in _blocks(prob):
-        if all(prob.planes[k].removed for k in members):
-            continue
-        x, cols, jac = point_rows(prob.layout, theta, pts, prob.calibration)
-        for j, k in enumerate(members):
-            g = prob.planes[k]
-            if g.removed or g.active.sum() < 4:
-                continue
-            sl = slice(offsets[j], offsets[j + 1])
-            c, o, state = _plane_normals(prob, g, (x[sl], cols[sl], jac[sl]), n_mat, d_mat, rhs)
-            cost += c
-            nobs += o
-            unknown += 3 if state is not None else 0
-            plane_states[k] = state
+    # the blocks are independent: computed in parallel, added up in their order, so that the sum
+    # does not depend on the number of threads
+    with threadpool_limits(limits=1, user_api="blas"):
+        work = _in_order(lambda b: _block_normals(prob, theta, b), _blocks(prob), prob.threads)
+        for planes in work:
+            for k, c, o, state, contribution in planes:
+                cost += c
+                nobs += o
+                unknown += 3 if state is not None else 0
+                plane_states[k] = state
+                if contribution is not None:
+                    uniq, red, vec, full = contribution
+                    _scatter(n_mat, rhs, uniq, red, vec)
+                    d_mat[np.ix_(uniq, uniq)] += full
     target_states: list = []
     for tl in prob.targets:
         if tl.removed:
