@@ -1,13 +1,16 @@
 """Benchmark: `mmsqa run` on a whole mission against the floor of reading and writing its LAZ.
 
-Prints the total time of the run (segment, planes, adjust, apply, report), its points per
-second, the time of plain laspy LAZ read plus write of the same files (lazrs on all cores, in
-chunks, to a temporary folder), the ratio of the two (the issue's aim: under four times the
-floor) and the peak memory of each, measured in separate processes.
+For each of two set-ups, single-process (one worker, the LAZ codec on one thread) and all cores
+(one worker per core, or as many as ``--memory`` allows; the codec on all cores), it prints the
+total time of the run (segment, planes, adjust, apply, report), its points per second, the time
+of plain laspy LAZ read plus write of the same files in the same set-up (in chunks, to a
+temporary folder), the ratio of the two, and the peak memory of the run with its workers
+together (summed proportional set size, sampled; see common.PeakMemory), each phase in a fresh
+process.
 
-    python benchmarks/bench_run.py [--mission FOLDER]
+    python benchmarks/bench_run.py [--preset city|day] [--memory 4GB] [--only single|all]
 
-Without --mission, the city preset is simulated once into benchmarks/data/city.
+The mission is simulated once into benchmarks/data/PRESET: city 55 M points, day 110 M.
 """
 
 from __future__ import annotations
@@ -20,41 +23,44 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import CITY, ensure_mission, run_phase  # noqa: E402
+from common import HERE, PeakMemory, ensure_mission, run_phase  # noqa: E402
 
 
-def _floor(mission: Path) -> dict:
+def _floor(mission: Path, workers: int, memory: str) -> dict:
     import laspy
 
     from mmsqa.mission import load_mission
 
+    backend = laspy.LazBackend.LazrsParallel if workers != 1 else laspy.LazBackend.Lazrs
     m = load_mission(mission)
     n = 0
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory() as out:
         for _, path in m.all_files():
-            with laspy.open(path, laz_backend=laspy.LazBackend.LazrsParallel) as reader:
+            with laspy.open(path, laz_backend=backend) as reader:
                 with laspy.open(Path(out) / path.name, mode="w", header=reader.header, do_compress=True,
-                                laz_backend=laspy.LazBackend.LazrsParallel) as writer:  # fmt: skip
+                                laz_backend=backend) as writer:  # fmt: skip
                     for pts in reader.chunk_iterator(1_000_000):
                         writer.write_points(pts)
                         n += len(pts)
-    return {"points": n, "seconds": time.perf_counter() - t0}
+    return {"points": n, "seconds": time.perf_counter() - t0, "workers": 0}
 
 
-def _run(mission: Path) -> dict:
+def _run(mission: Path, workers: int, memory: str) -> dict:
     from mmsqa.mission import load_mission
-    from mmsqa.pipeline import run
+    from mmsqa.pipeline import executor_for, run
 
     m = load_mission(mission)
+    ex = executor_for(m, workers or None, None, memory or None)
     t0 = time.perf_counter()
-    with tempfile.TemporaryDirectory() as out:
-        result = run(m, out)
+    with tempfile.TemporaryDirectory() as out, PeakMemory() as mem:
+        result = run(m, out, executor=ex)
         seconds = time.perf_counter() - t0
         points = sum(f.points for f in result.applied.files)
         s = result.summary
     child = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
-    return {"points": points, "seconds": seconds, "peak_worker_mb": child,
+    return {"points": points, "seconds": seconds, "peak_worker_mb": child, "workers": ex.workers,
+            "peak_total_mb": mem.peak_mb,
             "control_before": s["separations"]["control"]["rms_before"],
             "control_after": s["separations"]["control"]["rms_after"]}  # fmt: skip
 
@@ -63,31 +69,41 @@ def main() -> None:
     ap = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    ap.add_argument("--mission", type=Path, default=CITY)
+    ap.add_argument("--preset", choices=["city", "day"], default="city")
+    ap.add_argument("--mission", type=Path, help="default: benchmarks/data/PRESET")
+    ap.add_argument("--memory", default="", help="memory budget of the all-cores run, e.g. 4GB")
+    ap.add_argument("--only", choices=["single", "all"], help="one set-up only")
     ap.add_argument("--phase", choices=["floor", "run"], help=argparse.SUPPRESS)
+    ap.add_argument("--workers", type=int, default=0, help=argparse.SUPPRESS)
     args = ap.parse_args()
+    mission = args.mission or HERE / "data" / args.preset
     if args.phase:
         import json
 
-        result = {"floor": _floor, "run": _run}[args.phase](args.mission)
+        result = {"floor": _floor, "run": _run}[args.phase](mission, args.workers, args.memory)
         result["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
         print(json.dumps(result))
         return
-    ensure_mission(args.mission)
-    floor = run_phase(__file__, "floor", args.mission)
-    ours = run_phase(__file__, "run", args.mission)
-    print(f"mission              {args.mission}")
-    print(f"points               {ours['points']:,}")
-    print(f"plain read + write   {floor['seconds']:7.1f} s   {floor['points'] / floor['seconds'] / 1e6:6.2f} M points/s   "
-          f"peak {floor['peak_rss_mb']:6.0f} MB")  # fmt: skip
-    print(f"mmsqa run            {ours['seconds']:7.1f} s   {ours['points'] / ours['seconds'] / 1e6:6.2f} M points/s   "
-          f"peak {ours['peak_rss_mb']:6.0f} MB main, {ours['peak_worker_mb']:6.0f} MB per worker")  # fmt: skip
-    print(
-        f"ratio                {ours['seconds'] / floor['seconds']:7.2f} times the floor (aim: under 4)"
-    )
-    print(
-        f"control separation   {ours['control_before'] * 100:.1f} cm RMS before, {ours['control_after'] * 100:.1f} cm after"
-    )
+    ensure_mission(mission, args.preset)
+    print(f"mission              {mission}")
+    setups = [("single process", 1, ""), ("all cores", 0, args.memory)]
+    if args.only:
+        setups = setups[:1] if args.only == "single" else setups[1:]
+    for label, workers, memory in setups:
+        extra = ["--workers", str(workers), "--memory", memory]
+        floor = run_phase(__file__, "floor", mission, *extra)
+        ours = run_phase(__file__, "run", mission, *extra)
+        budget = f" (budget {memory})" if memory else ""
+        print(f"--- {label}: {ours['workers']} worker(s){budget}")
+        print(f"points               {ours['points']:,}")
+        print(f"plain read + write   {floor['seconds']:7.1f} s   {floor['points'] / floor['seconds'] / 1e6:6.2f} M points/s   "
+              f"peak {floor['peak_rss_mb']:6.0f} MB")  # fmt: skip
+        print(f"mmsqa run            {ours['seconds']:7.1f} s   {ours['points'] / ours['seconds'] / 1e6:6.2f} M points/s   "
+              f"peak {ours['peak_total_mb']:6.0f} MB in all (PSS of main + workers; RSS {ours['peak_rss_mb']:.0f} MB "
+              f"main, {ours['peak_worker_mb']:.0f} MB largest child, shared pages counted in each)")  # fmt: skip
+        print(f"ratio                {ours['seconds'] / floor['seconds']:7.2f} times the floor")
+        print(f"control separation   {ours['control_before'] * 100:.1f} cm RMS before, "
+              f"{ours['control_after'] * 100:.1f} cm after")  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -80,7 +80,9 @@ def test_calibration_is_recovered(mission, small_mission, adjusted):
     assert abs(lever[0, 2] - lever[1, 2]) < 0.005
     assert abs(adjusted.corrections.sensor[:, 5].mean()) < 1e-4
     assert np.abs(bore[:, :2]).max() < 0.005  # roll and pitch of the mounting to 0.005 deg
-    assert np.abs(bore[:, 2]).max() < 0.008  # heading: its standard deviation is 0.002 deg here
+    # heading: on this 200 m corridor its standard deviation is 0.0045 deg (0.005 deg moves a
+    # point by 0.9 mm at 10 m); the city mission, with longer ranges, gets 0.0012 deg
+    assert np.abs(bore[:, 2]).max() < 0.008
 
 
 def test_trajectory_corrections_follow_the_simulated_errors(
