@@ -114,3 +114,32 @@ def test_results_are_the_same_on_one_process_and_on_a_dask_cluster(mission, plan
         assert fa.points == fb.points > 0
         for d in ("X", "Y", "Z", "gps_time"):
             np.testing.assert_array_equal(pa[d], pb[d])
+
+
+def test_a_scheduler_that_does_not_answer_is_named(monkeypatch):
+    import socket
+
+    import pytest
+
+    from mmsqa.errors import ConfigError
+    from mmsqa.parallel import DaskExecutor
+
+    pytest.importorskip("distributed")
+    with socket.socket() as s:  # a port that nothing listens on
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    with pytest.raises(ConfigError, match=f"no Dask scheduler answers at tcp://127.0.0.1:{port}"):
+        DaskExecutor(f"tcp://127.0.0.1:{port}", timeout=2)
+
+
+def test_a_scheduler_without_the_dask_package_says_what_to_install(monkeypatch):
+    import sys
+
+    import pytest
+
+    from mmsqa.errors import ConfigError
+    from mmsqa.parallel import DaskExecutor
+
+    monkeypatch.setitem(sys.modules, "distributed", None)  # as if not installed
+    with pytest.raises(ConfigError, match=r"needs the package 'distributed'.*mmsqa\[dask\]"):
+        DaskExecutor("tcp://127.0.0.1:8786")

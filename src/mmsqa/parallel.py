@@ -201,7 +201,7 @@ class DaskExecutor:
     """The workers of the Dask cluster whose scheduler is at ``address`` (``tcp://host:8786``), or a
     ``distributed.Client`` already connected."""
 
-    def __init__(self, address: str | object) -> None:
+    def __init__(self, address: str | object, timeout: float = 20.0) -> None:
         try:
             from distributed import Client
         except ImportError as exc:
@@ -211,7 +211,7 @@ class DaskExecutor:
             self.client, self._own = address, False
         else:
             try:
-                self.client, self._own = Client(str(address), timeout="20s"), True
+                self.client, self._own = Client(str(address), timeout=f"{timeout}s"), True
             except OSError as exc:
                 raise ConfigError("--scheduler", f"no Dask scheduler answers at {address} ({exc})",
                                   "Start one (dask scheduler; dask worker ADDRESS) or give its address") from exc  # fmt: skip
