@@ -143,3 +143,37 @@ def test_a_scheduler_without_the_dask_package_says_what_to_install(monkeypatch):
     monkeypatch.setitem(sys.modules, "distributed", None)  # as if not installed
     with pytest.raises(ConfigError, match=r"needs the package 'distributed'.*mmsqa\[dask\]"):
         DaskExecutor("tcp://127.0.0.1:8786")
+
+
+_STARTS_POOLS = """
+import math, signal, sys
+from mmsqa.parallel import map_processes, request_stop
+def term(signum, frame):
+    request_stop()
+    raise KeyboardInterrupt
+signal.signal(signal.SIGTERM, term)
+try:
+    while True:
+        map_processes(math.sqrt, [1.0, 2.0, 3.0, 4.0], workers=2)
+except KeyboardInterrupt:
+    sys.exit(130)
+"""
+
+
+def test_sigterm_while_process_pools_start_always_unwinds():
+    """A process that starts pool after pool gets SIGTERM at random moments: it always unwinds
+    cleanly. A signal that came while a pool started its manager thread used to leave a pool that
+    could neither run nor shut down (a RuntimeError, or a hang)."""
+    import random
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    rng = random.Random(5)
+    for _ in range(8):
+        proc = subprocess.Popen([sys.executable, "-c", _STARTS_POOLS], stderr=subprocess.PIPE)
+        time.sleep(0.8 + 0.6 * rng.random())
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=60)
+        assert proc.returncode == 130, err.decode()[-2000:]

@@ -18,8 +18,10 @@ from __future__ import annotations
 
 import multiprocessing
 import os
-from collections.abc import Callable, Iterable
+import signal
+from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import ProcessPoolExecutor
+from contextlib import contextmanager
 from typing import Protocol, TypeVar
 
 from .errors import ConfigError
@@ -62,6 +64,30 @@ def check_stop() -> None:
 
 def clear_stop() -> None:
     _STOP.clear()
+
+
+_HELD = {signal.SIGINT, signal.SIGTERM}
+
+
+@contextmanager
+def _signals_held() -> Iterator[None]:
+    """Hold Ctrl-C and SIGTERM while a process pool starts: one that arrives while the pool
+    starts its manager thread leaves a pool that can neither run nor shut down. The signal is
+    delivered when this block ends, and unwinds from there as usual."""
+    if not hasattr(signal, "pthread_sigmask"):
+        yield
+        return
+    signal.pthread_sigmask(signal.SIG_BLOCK, _HELD)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, _HELD)
+
+
+def _release_signals() -> None:
+    """In a new worker: forked while the parent held the signals, it must not keep them held."""
+    if hasattr(signal, "pthread_sigmask"):
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, _HELD)
 
 
 def _single_threaded(fn: Callable[[T], R], item: T) -> R:
@@ -119,10 +145,12 @@ def map_processes(
     saved = {k: os.environ.get(k) for k in _ONE_THREAD}
     os.environ.update(_ONE_THREAD)  # one process per core: no thread pools inside them
     try:
-        with ProcessPoolExecutor(workers, mp_context=ctx) as pool:
+        with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_release_signals) as pool:
             out = []
             try:
-                for r in pool.map(_single_threaded, [fn] * len(items), items):
+                with _signals_held():  # the pool starts its processes and manager thread
+                    results = pool.map(_single_threaded, [fn] * len(items), items)
+                for r in results:
                     check_stop()
                     out.append(r)
                     bar.update()
