@@ -146,12 +146,9 @@ def test_a_scheduler_without_the_dask_package_says_what_to_install(monkeypatch):
 
 
 _STARTS_POOLS = """
-import math, signal, sys
-from mmsqa.parallel import map_processes, request_stop
-def term(signum, frame):
-    request_stop()
-    raise KeyboardInterrupt
-signal.signal(signal.SIGTERM, term)
+import math, sys
+from mmsqa.parallel import install_stop_handlers, map_processes
+install_stop_handlers()  # as the command line does
 try:
     while True:
         map_processes(math.sqrt, [1.0, 2.0, 3.0, 4.0], workers=2)
@@ -162,8 +159,10 @@ except KeyboardInterrupt:
 
 def test_sigterm_while_process_pools_start_always_unwinds():
     """A process that starts pool after pool gets SIGTERM at random moments: it always unwinds
-    cleanly. A signal that came while a pool started its manager thread used to leave a pool that
-    could neither run nor shut down (a RuntimeError, or a hang)."""
+    cleanly. A KeyboardInterrupt raised inside the pool's machinery (while it started or joined
+    its manager thread) used to leave a pool that could neither run nor shut down (a
+    RuntimeError in CI, a hang in a stress test); inside a pool the signal is now only
+    remembered, and the pool's loop stops at its next poll."""
     import random
     import signal
     import subprocess

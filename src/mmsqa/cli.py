@@ -391,18 +391,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.command is None:
         parser.print_help()
         return 2
-    import signal
+    from .parallel import install_stop_handlers
 
-    from .parallel import clear_stop, request_stop
-
-    def _terminate(signum, frame):  # noqa: ANN001, ANN202
-        request_stop()  # remembered, in case the exception below is swallowed
-        raise KeyboardInterrupt  # unwinds like Ctrl-C: temporary outputs are removed
-
-    clear_stop()
-
-    if hasattr(signal, "SIGTERM"):
-        signal.signal(signal.SIGTERM, _terminate)
+    install_stop_handlers()  # Ctrl-C and SIGTERM unwind: temporary outputs are removed
     try:
         return args.func(args)
     except MmsqaError as exc:

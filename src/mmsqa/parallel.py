@@ -20,7 +20,7 @@ import multiprocessing
 import os
 import signal
 from collections.abc import Callable, Iterable, Iterator
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from contextlib import contextmanager
 from typing import Protocol, TypeVar
 
@@ -32,6 +32,7 @@ __all__ = [
     "request_stop",
     "check_stop",
     "clear_stop",
+    "install_stop_handlers",
     "Executor",
     "LocalExecutor",
     "DaskExecutor",
@@ -41,6 +42,7 @@ __all__ = [
     "MAIN_MEMORY",
 ]
 
+POLL = 0.2  #: [s] how often a pool's loop looks for a stop request
 _ONE_THREAD = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 T = TypeVar("T")
 R = TypeVar("R")
@@ -66,28 +68,34 @@ def clear_stop() -> None:
     _STOP.clear()
 
 
-_HELD = {signal.SIGINT, signal.SIGTERM}
+_DEFER: list[bool] = []  #: inside a pool: a signal is remembered, not raised
+
+
+def _on_signal(signum: int, frame: object) -> None:
+    """Ctrl-C or SIGTERM: unwind like Ctrl-C, so that temporary outputs are removed. While a pool
+    runs, a KeyboardInterrupt raised at any point inside its machinery (starting its manager
+    thread, joining it) can leave a pool that neither runs nor shuts down: there the request is
+    only remembered, and the pool's loop stops at its next poll."""
+    request_stop()
+    if not _DEFER:
+        raise KeyboardInterrupt
+
+
+def install_stop_handlers() -> None:
+    """Ctrl-C and SIGTERM both stop a run cleanly (the command line installs them)."""
+    clear_stop()
+    signal.signal(signal.SIGINT, _on_signal)
+    if hasattr(signal, "SIGTERM"):
+        signal.signal(signal.SIGTERM, _on_signal)
 
 
 @contextmanager
-def _signals_held() -> Iterator[None]:
-    """Hold Ctrl-C and SIGTERM while a process pool starts: one that arrives while the pool
-    starts its manager thread leaves a pool that can neither run nor shut down. The signal is
-    delivered when this block ends, and unwinds from there as usual."""
-    if not hasattr(signal, "pthread_sigmask"):
-        yield
-        return
-    signal.pthread_sigmask(signal.SIG_BLOCK, _HELD)
+def _deferred() -> Iterator[None]:
+    _DEFER.append(True)
     try:
         yield
     finally:
-        signal.pthread_sigmask(signal.SIG_UNBLOCK, _HELD)
-
-
-def _release_signals() -> None:
-    """In a new worker: forked while the parent held the signals, it must not keep them held."""
-    if hasattr(signal, "pthread_sigmask"):
-        signal.pthread_sigmask(signal.SIG_UNBLOCK, _HELD)
+        _DEFER.pop()
 
 
 def _single_threaded(fn: Callable[[T], R], item: T) -> R:
@@ -145,22 +153,22 @@ def map_processes(
     saved = {k: os.environ.get(k) for k in _ONE_THREAD}
     os.environ.update(_ONE_THREAD)  # one process per core: no thread pools inside them
     try:
-        with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_release_signals) as pool:
-            out = []
+        with _deferred():
+            pool = ProcessPoolExecutor(workers, mp_context=ctx)
             try:
-                with _signals_held():  # the pool starts its processes and manager thread
-                    results = pool.map(_single_threaded, [fn] * len(items), items)
-                for r in results:
-                    check_stop()
-                    out.append(r)
-                    bar.update()
-                check_stop()
-            except BaseException:
-                # interrupted or failed: start nothing new; the running items finish (their
-                # outputs are atomic) before the exception goes on
+                futures = [pool.submit(_single_threaded, fn, item) for item in items]
+                pending = set(futures)
+                while pending and not _STOP:
+                    done, pending = wait(pending, timeout=POLL, return_when=FIRST_COMPLETED)
+                    for f in done:
+                        f.result()  # a task's exception goes on from here
+                    bar.update(len(done))
+            finally:
+                # done, failed or interrupted: start nothing new; the running items finish
+                # (their outputs are atomic)
                 pool.shutdown(wait=True, cancel_futures=True)
-                raise
-            return out
+        check_stop()
+        return [f.result() for f in futures]
     finally:
         bar.close()
         for k, v in saved.items():
@@ -246,18 +254,27 @@ class DaskExecutor:
         self.address = self.client.scheduler.address
 
     def map(self, fn: Callable[[T], R], items: Iterable[T], progress: str | None = None) -> list[R]:
-        from distributed import as_completed
+        from distributed import wait as wait_dask
         from tqdm import tqdm
 
         items = list(items)
-        # pure=False: every item runs, even if two are equal; the key keeps the order
-        futures = self.client.map(_single_threaded, [fn] * len(items), items, pure=False)
         bar = tqdm(total=len(items), desc=progress, unit="file", disable=None if progress else True,
                    leave=False)  # fmt: skip
+        futures: list = []
         try:
-            for _ in as_completed(futures):
-                check_stop()
-                bar.update()
+            with _deferred():
+                # pure=False: every item runs, even if two are equal
+                futures = self.client.map(_single_threaded, [fn] * len(items), items, pure=False)
+                pending = set(futures)
+                while pending and not _STOP:
+                    try:
+                        done, pending = wait_dask(
+                            list(pending), timeout=POLL, return_when="FIRST_COMPLETED"
+                        )
+                    except TimeoutError:
+                        continue
+                    bar.update(len(done))
+            check_stop()
             return self.client.gather(futures)
         except BaseException:
             self.client.cancel(futures)
