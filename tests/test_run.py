@@ -12,6 +12,7 @@ import signal
 import subprocess
 import sys
 import time
+import tomllib
 from pathlib import Path
 
 import laspy
@@ -44,6 +45,9 @@ def test_outputs_of_a_run(run):
     summary = json.loads((f / "report" / "summary.json").read_text())
     assert summary["adjustment"]["converged"] is True
     assert summary["provenance"]["versions"]["laspy"]
+    record = tomllib.loads((f / "report" / "run.toml").read_text())
+    assert "worker process" in record["executor"]  # where it ran, next to the effective config
+    assert "execution" in record["config"]
     assert not list(f.rglob("*.part"))
 
 

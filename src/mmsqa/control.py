@@ -137,9 +137,9 @@ def _disc_centre(
     Every bright point says the centre lies within ``radius`` of it, every dark point near the
     disc that it lies further away; each to within ``EDGE_SIGMA``. The centre is the mean of that
     likelihood over a grid of candidate centres, its covariance the spread. With the few points a
-    mobile scanner puts on a disc (7 to 30), this halves the error of a circle fitted to the edge
-    and gives every look its own precision (on simulated missions the errors divided by it have
-    an RMS of 1.0). A coarse grid over the whole disc finds the likely region, a fine one resolves
+    mobile scanner puts on a disc (7 to 30), this cuts the error of a circle fitted to the edge
+    by a third (24/12/21 to 16/10/15 mm RMS E/N/U over 98 simulated looks) and gives every look
+    its own precision (the errors divided by it have an RMS of 0.9 to 1.06). A coarse grid over the whole disc finds the likely region, a fine one resolves
     it."""
     u, v = plane_basis(normal)
     basis = np.column_stack([u, v])

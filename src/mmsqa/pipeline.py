@@ -265,7 +265,8 @@ def run(mission: Mission, out: str | Path | None = None, workers: int | None = N
 
     root = Path(out) if out is not None else mission.root / mission.config.project.output
     with _executing(mission, workers, executor) as ex:
-        log.info("running on %s", ex.describe())
+        where = ex.describe()
+        log.info("running on %s", where)
         log.info("segmenting the trajectory")
         seg = segment_stage(mission, root / "segments")
         log.info("extracting and matching tie planes, locating control")
@@ -279,5 +280,6 @@ def run(mission: Mission, out: str | Path | None = None, workers: int | None = N
         check_stop()
     log.info("writing the report")
     summary = write_report(root / "report", mission, seg, adj, applied)
-    write_record(root / "report" / "run.toml", mission.config, project=str(mission.path))
+    write_record(root / "report" / "run.toml", mission.config, project=str(mission.path),
+                 executor=where)  # fmt: skip
     return RunResult(seg, planes, adj, applied, summary, root)
