@@ -326,3 +326,15 @@ def test_the_adjustment_does_not_depend_on_the_number_of_threads(mission, sample
     np.testing.assert_array_equal(one.theta, two.theta)
     np.testing.assert_array_equal(one.covariance, two.covariance)
     assert [r.what for r in one.removed] == [r.what for r in two.removed]
+
+
+def test_corrections_for_a_chunk_of_points_match_the_exact_spline(adjusted):
+    """Many times at once (a chunk of points) are served from the spline's values every 5 ms,
+    interpolated: within a micrometre of the exact spline, inside the laser-on intervals, across
+    the gaps between them and beyond the ends."""
+    corr = adjusted.corrections
+    (a, _), (_, b) = corr.spline.intervals[0], corr.spline.intervals[-1]
+    t = np.random.default_rng(2).uniform(a - 5.0, b + 5.0, 100_000)
+    exact = corr._exact(corr.position, t)
+    np.testing.assert_allclose(corr.position_at(t), exact, rtol=0, atol=1e-6)
+    assert np.abs(exact).max() > 0.01  # a real correction, not zeros

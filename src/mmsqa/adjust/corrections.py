@@ -23,6 +23,8 @@ from .spline import TrajectorySpline
 __all__ = ["Corrections"]
 
 FORMAT = "mmsqa-corrections-1"
+GRID = 0.005  #: [s] spacing of the spline's values interpolated for a chunk of points
+GRID_FROM = 20_000  #: from this many times on
 
 
 @dataclass(frozen=True)
@@ -67,8 +69,30 @@ class Corrections:
         """The spline inside the laser-on intervals. Outside them nothing was estimated: between
         two intervals the correction goes linearly from the end value of one to the start value
         of the next, and before the first and after the last it holds their end values, so
-        that the corrected trajectory stays continuous."""
+        that the corrected trajectory stays continuous.
+
+        For many times (a chunk of points) the spline is evaluated every ``GRID`` seconds and
+        interpolated linearly: the error is at most GRID^2/8 times the correction's second
+        derivative, under a micrometre, at a tenth of the cost."""
         t = np.asarray(t, dtype=np.float64)
+        if not coef.any():
+            return np.zeros((t.size, coef.shape[1]))
+        if t.size > GRID_FROM:
+            return self._on_grid(coef, t)
+        return self._exact(coef, t)
+
+    def _on_grid(self, coef: NDArray[np.float64], t: NDArray[np.float64]) -> NDArray[np.float64]:
+        lo, hi = float(t.min()), float(t.max())
+        nodes = [np.array([lo, hi])]
+        for a, b in self.spline.intervals:
+            a, b = max(a, lo), min(b, hi)
+            if a < b:  # the interval's ends are nodes: the continuation between them is linear
+                nodes += [np.arange(a, b, GRID), np.array([a, b])]
+        grid = np.unique(np.concatenate(nodes))
+        values = self._exact(coef, grid)
+        return np.column_stack([np.interp(t, grid, values[:, k]) for k in range(coef.shape[1])])
+
+    def _exact(self, coef: NDArray[np.float64], t: NDArray[np.float64]) -> NDArray[np.float64]:
         out = np.empty((t.size, coef.shape[1]))
         inside = self.spline.interval_of(t) >= 0
         if inside.any():
