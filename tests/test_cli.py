@@ -55,3 +55,18 @@ def test_console_script_runs():
         [sys.executable, "-m", "mmsqa.cli", "--version"], capture_output=True, text=True
     )
     assert r.returncode == 0 and __version__ in r.stdout
+
+
+def test_a_memory_budget_that_holds_no_worker_is_an_error_before_any_work(
+    small_mission, tmp_path, capsys
+):
+    from mmsqa.cli import main
+
+    code = main(["planes", str(small_mission), "--out", str(tmp_path / "p"), "--memory", "1GB"])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert (
+        "--memory: a memory budget of 1.00 GB holds no worker" in err
+        and "Give at least that" in err
+    )
+    assert not (tmp_path / "p").exists()  # nothing was written
