@@ -16,6 +16,7 @@ deterministic, so results do not depend on the number of workers.
 
 from __future__ import annotations
 
+import logging
 import multiprocessing
 import os
 import signal
@@ -25,6 +26,8 @@ from contextlib import contextmanager
 from typing import Protocol, TypeVar
 
 from .errors import ConfigError
+
+log = logging.getLogger(__name__)
 
 __all__ = [
     "map_processes",
@@ -200,6 +203,18 @@ def parse_memory(text: str, where: str = "--memory") -> int:
     return int(float(m.group(1)) * _UNITS[unit])
 
 
+def resident_memory() -> int | None:
+    """This process's resident memory now [bytes], where the system tells it (Linux)."""
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("VmRSS:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return None
+
+
 class Executor(Protocol):
     """Runs ``fn`` over ``items`` and returns the results in the order of the items."""
 
@@ -226,7 +241,20 @@ class LocalExecutor:
             self.workers = min(self.workers, int(fit))
 
     def map(self, fn: Callable[[T], R], items: Iterable[T], progress: str | None = None) -> list[R]:
-        return map_processes(fn, items, self.workers, progress)
+        return map_processes(fn, items, self._fitting_workers(), progress)
+
+    def _fitting_workers(self) -> int:
+        """The workers that fit beside what the main process holds now: it grows with the
+        mission (patches, samples, the adjustment), so the budget is checked again before every
+        pool rather than only against the ``MAIN_MEMORY`` estimate."""
+        if self.memory is None:
+            return self.workers
+        held = resident_memory() or MAIN_MEMORY
+        fit = int((self.memory - held) // WORKER_MEMORY)
+        if fit < 1:
+            log.warning("the main process holds %.2f GB of the %.2f GB memory budget: one worker "
+                        "runs in it, and the budget may be exceeded", held / 2**30, self.memory / 2**30)  # fmt: skip
+        return max(1, min(self.workers, fit))
 
     def describe(self) -> str:
         budget = "" if self.memory is None else f", memory budget {self.memory / 2**30:.2f} GB"
