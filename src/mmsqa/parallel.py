@@ -233,12 +233,12 @@ class LocalExecutor:
         self.workers = workers or default_workers()
         self.memory = memory
         if memory is not None:
-            fit = (memory - MAIN_MEMORY) // WORKER_MEMORY
+            fit = self._beside(MAIN_MEMORY)
             if fit < 1:
                 need = (MAIN_MEMORY + WORKER_MEMORY) / 2**30
                 raise ConfigError("--memory", f"a memory budget of {memory / 2**30:.2f} GB holds no worker: the "
                                   f"main process and one worker need {need:.1f} GB", "Give at least that")  # fmt: skip
-            self.workers = min(self.workers, int(fit))
+            self.workers = min(self.workers, fit)
 
     def map(self, fn: Callable[[T], R], items: Iterable[T], progress: str | None = None) -> list[R]:
         return map_processes(fn, items, self._fitting_workers(), progress)
@@ -250,11 +250,15 @@ class LocalExecutor:
         if self.memory is None:
             return self.workers
         held = resident_memory() or MAIN_MEMORY
-        fit = int((self.memory - held) // WORKER_MEMORY)
+        fit = self._beside(held)
         if fit < 1:
             log.warning("the main process holds %.2f GB of the %.2f GB memory budget: one worker "
                         "runs in it, and the budget may be exceeded", held / 2**30, self.memory / 2**30)  # fmt: skip
         return max(1, min(self.workers, fit))
+
+    def _beside(self, held: int) -> int:
+        """How many workers the budget holds beside ``held`` bytes of the main process."""
+        return int((self.memory - held) // WORKER_MEMORY)
 
     def describe(self) -> str:
         budget = "" if self.memory is None else f", memory budget {self.memory / 2**30:.2f} GB"

@@ -110,8 +110,12 @@ class Normals:
     targets: list[NDArray[np.float64] | None] = field(default_factory=list)  #: residual (3,)
 
 
-def _scatter(n_mat, rhs, uniq, block, vec) -> None:  # noqa: ANN001
-    n_mat[np.ix_(uniq, uniq)] += block
+def _scatter(n_mat, d_mat, rhs, uniq, reduced, vec, full) -> None:  # noqa: ANN001
+    """Add one observation group's part: ``reduced`` (plane parameters eliminated) and ``vec`` to
+    the normal equations, ``full`` (before elimination) to the observations-only matrix."""
+    ix = np.ix_(uniq, uniq)
+    n_mat[ix] += reduced
+    d_mat[ix] += full
     rhs[uniq] += vec
 
 
@@ -232,8 +236,8 @@ def _target_normals(prob: Problem, tl: TargetLook, theta, n_mat, d_mat, rhs):  #
     for k in range(cols.shape[1]):
         np.add.at(jc, (slice(None), inv.reshape(m, -1)[:, k]), jac[:, :, k].T / m)
     jw, rw = tl.whiten @ jc, tl.whiten @ r
-    _scatter(n_mat, rhs, uniq, jw.T @ jw, jw.T @ rw)
-    d_mat[np.ix_(uniq, uniq)] += jw.T @ jw
+    block = jw.T @ jw
+    _scatter(n_mat, d_mat, rhs, uniq, block, jw.T @ rw, block)
     return float(rw @ rw), 3, r
 
 
@@ -256,8 +260,7 @@ def normal_equations(prob: Problem, theta: NDArray[np.float64]) -> Normals:
                 plane_states[k] = state
                 if contribution is not None:
                     uniq, red, vec, full = contribution
-                    _scatter(n_mat, rhs, uniq, red, vec)
-                    d_mat[np.ix_(uniq, uniq)] += full
+                    _scatter(n_mat, d_mat, rhs, uniq, red, vec, full)
     target_states: list = []
     for tl in prob.targets:
         if tl.removed:
