@@ -159,6 +159,74 @@ def test_corrections_file_round_trip(adjusted, tmp_path):
 
     with pytest.raises(InputError, match="not an mmsqa corrections file"):
         Corrections.load(bad)
+    old = tmp_path / "old.npz"
+    np.savez(old, format=np.array("mmsqa-corrections-1"))
+    with pytest.raises(InputError, match="another version of mmsqa.*Run `mmsqa adjust` again"):
+        Corrections.load(old)
+
+
+def test_sparse_covariance_equals_the_dense_inverse(mission, samples, segmentation):
+    """The normal equations are factored sparse and the covariance is the selected inverse: on
+    its pattern, and in the calibration's whole columns, it equals the dense inverse; so do the
+    position's standard deviations at any time."""
+    from mmsqa.adjust.adjustment import build_problem
+    from mmsqa.adjust.corrections import Corrections
+    from mmsqa.adjust.solve import normal_equations
+    from mmsqa.adjust.sparse import Factor
+
+    prob = build_problem(mission, samples, segmentation, mission.config.adjust, 1)
+    lay = prob.layout
+    ne = normal_equations(prob, np.zeros(lay.size))
+    dense = np.linalg.inv(ne.matrix.toarray())
+    cov = Factor(ne.matrix).covariance(lay.calibration_index)
+    sd = np.sqrt(np.diag(dense))
+    np.testing.assert_allclose(cov.diagonal, np.diag(dense), rtol=1e-9)
+    rows, cols, values = cov.pairs()
+    assert len(values) > 5 * lay.size  # the pattern holds far more than the diagonal
+    np.testing.assert_allclose(values / (sd[rows] * sd[cols]), dense[rows, cols] / (sd[rows] * sd[cols]),
+                               atol=1e-9)  # fmt: skip
+    for k in lay.calibration_index:
+        np.testing.assert_allclose(
+            cov.columns[int(k)], dense[:, k], rtol=1e-9, atol=1e-9 * sd[k] * sd.max()
+        )
+    # every pair of parameters that one tie plane links is on the pattern
+    g = next(g for g in prob.planes if g.control < 0)
+    linked = np.unique(g.points.cols[g.points.cols < lay.size])
+    assert not np.isnan(cov.block(linked)).any()
+    t = np.linspace(*lay.spline.intervals[0], 200)
+    sparse = Corrections.from_result(lay, np.zeros(lay.size), cov).position_std_at(t)
+    cols_t, vals = lay.spline.basis(t)
+    for ax in range(3):
+        idx = lay.position + 3 * cols_t + ax
+        want = np.sqrt(
+            np.einsum("mi,mij,mj->m", vals, dense[idx[:, :, None], idx[:, None, :]], vals)
+        )
+        np.testing.assert_allclose(sparse[:, ax], want, rtol=1e-9)
+
+
+def test_trajectory_prior_is_the_bias_plus_the_process(mission, segmentation):
+    """The sparse prior with its explicit bias parameters gives the coefficients, once the bias
+    is eliminated, the covariance ``sb^2 1 1^T + D R D`` of a mission-wide bias plus a unit
+    Ornstein-Uhlenbeck process scaled by the accuracy file's RMS at each coefficient's time."""
+    from mmsqa.adjust.model import _rms_at, trajectory_prior
+
+    cfg = mission.config.adjust
+    spline = TrajectorySpline.from_segmentation(segmentation)
+    info = trajectory_prior(spline, mission.accuracy, "position", cfg).toarray()
+    n = spline.size
+    assert info.shape == (3 * n + 3, 3 * n + 3)
+    coefficients = np.linalg.inv(info)[: 3 * n, : 3 * n]
+    g = np.array([np.mean(spline.support_knots(j)) for j in range(n)])
+    sig = _rms_at(mission.accuracy, "position", g, cfg)
+    corr = np.exp(-np.abs(g[:, None] - g[None, :]) / cfg.prior_correlation)
+    for ax in range(3):
+        want = cfg.prior_bias**2 + sig[:, ax, None] * corr * sig[None, :, ax]
+        got = coefficients[ax::3, ax::3]
+        np.testing.assert_allclose(got, want, rtol=1e-8, atol=1e-12)
+    assert np.abs(coefficients[0::3, 1::3]).max() < 1e-12  # the axes are independent
+    no_bias = trajectory_prior(spline, mission.accuracy, "position",
+                               dataclasses.replace(cfg, prior_bias=0.0))  # fmt: skip
+    assert no_bias.shape == (3 * n, 3 * n)
 
 
 def test_point_rows_derivatives_match_finite_differences(mission, samples, segmentation):
@@ -324,7 +392,8 @@ def test_the_adjustment_does_not_depend_on_the_number_of_threads(mission, sample
     one = adjust(mission, samples, segmentation, threads=1)
     two = adjust(mission, samples, segmentation, threads=2)
     np.testing.assert_array_equal(one.theta, two.theta)
-    np.testing.assert_array_equal(one.covariance, two.covariance)
+    for part in ("diagonal", "keys", "values"):
+        np.testing.assert_array_equal(getattr(one.covariance, part), getattr(two.covariance, part))
     assert [r.what for r in one.removed] == [r.what for r in two.removed]
 
 

@@ -32,6 +32,7 @@ from ..segmentation import Segmentation
 from .data import AdjustmentData
 from .model import Layout, PointSet
 from .solve import Iteration, Normals, PlaneGroup, Problem, TargetLook, solve
+from .sparse import Covariance, Factor
 
 __all__ = ["Removal", "AdjustmentResult", "adjust", "build_problem"]
 
@@ -56,7 +57,9 @@ class Removal:
 class AdjustmentResult:
     layout: Layout
     theta: NDArray[np.float64]  #: the estimated parameters
-    covariance: NDArray[np.float64]  #: covariance of theta: a-posteriori, never below a-priori
+    #: covariance of theta, a-posteriori but never below a-priori: every entry that links two
+    #: parameters through an observation or the prior, and whole columns for the calibration
+    covariance: Covariance
     sigma0: float  #: a-posteriori standard deviation of unit weight
     redundancy: int
     converged: bool
@@ -68,7 +71,7 @@ class AdjustmentResult:
 
     @property
     def std(self) -> NDArray[np.float64]:
-        return np.sqrt(np.diag(self.covariance))
+        return self.covariance.std
 
 
 def build_problem(
@@ -90,11 +93,14 @@ def build_problem(
     order = np.argsort(data.tie_plane, kind="stable")
     ids, start = np.unique(data.tie_plane[order], return_index=True)
     bounds = [*start, len(order)]
-    all_tie = PointSet.build(data.tie_r, data.tie_t, sensor_of_file[data.tie_file], traj, spline)
+    # plane after plane, so that each plane's points (and a block of planes) are views of them
+    shared = PointSet.build(data.tie_r[order], data.tie_t[order],
+                            sensor_of_file[data.tie_file[order]], traj, spline)  # fmt: skip
     for k, pid in enumerate(ids):
-        sel = order[bounds[k] : bounds[k + 1]]
-        planes.append(PlaneGroup(f"tie plane {pid}", all_tie.subset(sel), data.tie_file[sel],
-                                 np.ones(sel.size, bool)))  # fmt: skip
+        span = slice(bounds[k], bounds[k + 1])
+        planes.append(PlaneGroup(f"tie plane {pid}", shared.subset(span), data.tie_file[order[span]],
+                                 np.ones(span.stop - span.start, bool),
+                                 span=(int(span.start), int(span.stop))))  # fmt: skip
     targets: list[TargetLook] = []
     used = data.control_role == "control"
     pts_all = PointSet.build(data.control_r, data.control_t,
@@ -122,9 +128,8 @@ def build_problem(
             targets.append(TargetLook(int(c), int(data.look_file[lk]), data.look_centre[lk],
                                       data.control_xyz[sel], pts_all.subset(sel),
                                       data.control_local[c], whiten))  # fmt: skip
-    return Problem(
-        layout, calibration, planes, targets, cfg.point_sigma, threads or default_workers()
-    )
+    return Problem(layout, calibration, planes, targets, cfg.point_sigma,
+                   threads or default_workers(), shared)  # fmt: skip
 
 
 def _robust_sigma(v: NDArray[np.float64]) -> float:
@@ -268,12 +273,12 @@ def adjust(
         iterations += its
     redundancy = ne.observations - ne.plane_unknowns - prob.layout.size
     sigma0 = float(np.sqrt(ne.cost / max(redundancy, 1)))
-    inv = np.linalg.inv(ne.matrix)
+    inv = Factor(ne.matrix).covariance(prob.layout.calibration_index)
     # the a-posteriori covariance, but never below the a-priori one: sigma0 is set by the tie
     # points, which far outnumber the control, and a sigma0 below 1 (points less noisy than the
     # a-priori point sigma) says nothing about the survey sigmas that fix the datum
     scale = max(sigma0, 1.0) ** 2
-    result = AdjustmentResult(prob.layout, theta, scale * inv, sigma0, redundancy, converged,
+    result = AdjustmentResult(prob.layout, theta, inv.scaled(scale), sigma0, redundancy, converged,
                               iterations, removed, ne, prob)  # fmt: skip
     result.warnings = diagnose(result, data, segmentation)
     if not converged:

@@ -18,11 +18,12 @@ from ..errors import InputError
 from ..georeference import SensorCorrection
 from ..io.atomic import atomic_path
 from .model import Layout
-from .spline import TrajectorySpline
+from .sparse import Covariance
+from .spline import DEGREE, TrajectorySpline
 
 __all__ = ["Corrections"]
 
-FORMAT = "mmsqa-corrections-1"
+FORMAT = "mmsqa-corrections-2"  #: 2: the position covariance as a band (1: dense)
 GRID = 0.005  #: [s] spacing of the spline's values interpolated for a chunk of points
 GRID_FROM = 20_000  #: from this many times on
 
@@ -37,21 +38,31 @@ class Corrections:
     spline: TrajectorySpline
     position: NDArray[np.float64]  #: (coefficients, 3) east, north, up [m]
     attitude: NDArray[np.float64]  #: (coefficients, 3) about east, north, up [rad]
-    position_cov: NDArray[np.float64]  #: (3 * coefficients, 3 * coefficients)
+    #: (coefficients, 3, 3) covariance [m^2] of the position coefficients, per axis, with the
+    #: next ``lag`` ones: ``[j, lag, axis]`` = cov(c_j, c_j+lag) along ``axis``; what the
+    #: standard deviation at any time needs (three coefficients are non-zero there), 0 past the
+    #: end of an interval
+    position_band: NDArray[np.float64]
 
     @classmethod
-    def from_result(cls, layout: Layout, theta: NDArray, covariance: NDArray) -> Corrections:
+    def from_result(cls, layout: Layout, theta: NDArray, covariance: Covariance) -> Corrections:
         pad = np.append(theta, 0.0)
-        std = np.append(np.sqrt(np.diag(covariance)), 0.0)
+        std = np.append(covariance.std, 0.0)
         n = layout.spline.size
+        band = np.zeros((n, DEGREE + 1, 3))
         if layout.position >= 0:
-            sl = slice(layout.position, layout.position + 3 * n)
-            pos_cov = covariance[sl, sl]
-        else:
-            pos_cov = np.zeros((3 * n, 3 * n))
+            j = np.arange(n)
+            interval = np.searchsorted(layout.spline.first, j, side="right") - 1
+            for lag in range(DEGREE + 1):
+                k = np.minimum(j + lag, n - 1)
+                same = (j + lag < n) & (interval[k] == interval)
+                for ax in range(3):
+                    a = layout.position + 3 * j + ax
+                    v = covariance.entries(a, layout.position + 3 * k + ax)
+                    band[:, lag, ax] = np.where(same, v, 0.0)
         return cls(layout.sensors, pad[layout.sensor_index], std[layout.sensor_index], layout.spline,
                    layout.position_coefficients(theta).copy(), layout.attitude_coefficients(theta).copy(),
-                   pos_cov)  # fmt: skip
+                   band)  # fmt: skip
 
     def sensor_correction(self, name: str) -> SensorCorrection:
         v = self.sensor[self.sensors.index(name)]
@@ -106,13 +117,17 @@ class Corrections:
 
     def position_std_at(self, t: ArrayLike) -> NDArray[np.float64]:
         """(M, 3) a-posteriori standard deviation [m] of the position correction."""
-        cols, vals = self.spline.basis(t)
-        out = np.zeros((len(cols), 3))
-        for ax in range(3):
-            idx = 3 * cols + ax
-            sub = self.position_cov[idx[:, :, None], idx[:, None, :]]  # (M, 3, 3)
-            out[:, ax] = np.sqrt(np.maximum(np.einsum("mi,mij,mj->m", vals, sub, vals), 0.0))
-        return out
+        cols, vals = self.spline.basis(t)  # three consecutive coefficients at every time
+        var = np.zeros((len(cols), 3))
+        for a in range(DEGREE + 1):
+            for b in range(a, DEGREE + 1):
+                twice = 1.0 if a == b else 2.0
+                var += (
+                    twice
+                    * (vals[:, a] * vals[:, b])[:, None]
+                    * self.position_band[cols[:, a], b - a]
+                )
+        return np.sqrt(np.maximum(var, 0.0))
 
     def save(self, path: str | Path) -> None:
         with atomic_path(path) as tmp, open(tmp, "wb") as fh:
@@ -121,7 +136,7 @@ class Corrections:
                 sensor_std=self.sensor_std, intervals=np.array(self.spline.intervals),
                 knots=np.concatenate(self.spline.knots), first=self.spline.first,
                 knot_counts=np.array([len(k) for k in self.spline.knots]),
-                position=self.position, attitude=self.attitude, position_cov=self.position_cov,
+                position=self.position, attitude=self.attitude, position_band=self.position_band,
             )  # fmt: skip
 
     @classmethod
@@ -133,9 +148,12 @@ class Corrections:
         except (OSError, ValueError) as exc:
             raise InputError(path, f"cannot read the corrections ({exc})", fix) from exc
         with z:
-            if "format" not in z.files or str(z["format"]) != FORMAT:
+            if "format" not in z.files or not str(z["format"]).startswith("mmsqa-corrections-"):
                 raise InputError(path, "not an mmsqa corrections file", fix)
+            if str(z["format"]) != FORMAT:
+                raise InputError(path, f"written by another version of mmsqa ({z['format']}, this one "
+                                 f"reads {FORMAT})", "Run `mmsqa adjust` again to write it.")  # fmt: skip
             knots = np.split(z["knots"], np.cumsum(z["knot_counts"])[:-1])
             spline = TrajectorySpline(tuple(map(tuple, z["intervals"])), tuple(knots), z["first"])
             return cls(tuple(str(s) for s in z["sensors"]), z["sensor"], z["sensor_std"], spline,
-                       z["position"], z["attitude"], z["position_cov"])  # fmt: skip
+                       z["position"], z["attitude"], z["position_band"])  # fmt: skip

@@ -20,8 +20,10 @@ data say little about is held by its prior, silently. Two questions show it:
 from __future__ import annotations
 
 import numpy as np
+import scipy.sparse as sp
 
 from ..segmentation import Segmentation
+from .sparse import Covariance, Factor
 
 __all__ = ["diagnose", "free_covariance"]
 
@@ -38,14 +40,15 @@ def _kind(group: str) -> str:
 CALIBRATION = ("lever", "boresight", "range", "scan")
 
 
-def free_covariance(result) -> np.ndarray:  # noqa: ANN001
+def free_covariance(result) -> Covariance:  # noqa: ANN001
     """The parameters' covariance (a-priori scale) as the observations and the calibration priors
-    alone determine them: the trajectory prior is all but switched off (scaled by ``FREE``)."""
+    alone determine them: the trajectory prior is all but switched off (scaled by ``FREE``).
+    Whole columns are computed for the calibration parameters."""
     lay = result.layout
     traj = np.array([_kind(g) in ("position", "attitude") for g in lay.groups])
-    scale = np.where(traj, np.sqrt(FREE), 1.0)
-    prior = lay.prior * scale[:, None] * scale[None, :]
-    return np.linalg.inv(result.normals.data + prior)
+    scale = sp.diags(np.where(traj, np.sqrt(FREE), 1.0))
+    prior = scale @ lay.prior @ scale
+    return Factor(result.normals.data + prior).covariance(lay.calibration_index)
 
 
 def diagnose(result, data, segmentation: Segmentation) -> list[str]:  # noqa: ANN001
@@ -53,7 +56,7 @@ def diagnose(result, data, segmentation: Segmentation) -> list[str]:  # noqa: AN
     corrections, calibration the data do not determine at all, stretches nothing ties."""
     lay = result.layout
     free = free_covariance(result)
-    sd = np.sqrt(np.diag(free))
+    sd = free.std
     warnings: list[str] = []
     for i, (name, group) in enumerate(zip(lay.names, lay.groups, strict=True)):
         if _kind(group) not in CALIBRATION:
@@ -61,7 +64,7 @@ def diagnose(result, data, segmentation: Segmentation) -> list[str]:  # noqa: AN
         ratio = sd[i] / lay.own_sigma[i]
         if ratio <= PRIOR_SHARE:
             continue
-        corr = np.abs(free[i] / (sd[i] * sd))
+        corr = np.abs(free.columns[i] / (sd[i] * sd))
         corr[i] = 0.0
         partner = lay.groups[int(np.argmax(corr))]
         if _kind(partner) in ("position", "attitude"):

@@ -7,7 +7,10 @@ Parameter vector (only the groups the config estimates, in this order):
 * trajectory position corrections: one (east, north, up) triple [m] per spline coefficient
   (:mod:`mmsqa.adjust.spline`);
 * trajectory attitude corrections: one triple of small rotations about east, north, up [rad] per
-  spline coefficient.
+  spline coefficient;
+* after each trajectory group's coefficients, its bias common to the whole mission (east, north,
+  up), which only the prior holds (:func:`trajectory_prior`), unless ``prior_bias`` or
+  ``attitude_bias`` is zero.
 
 The tie-plane parameters are not in the vector: the solver eliminates them plane by plane.
 
@@ -22,6 +25,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.sparse as sp
 from numpy.typing import NDArray
 
 from ..config import AdjustConfig
@@ -61,9 +65,10 @@ class Layout:
     attitude: int  #: index of the first attitude coefficient, -1 if not estimated
     names: tuple[str, ...]
     groups: tuple[str, ...]  #: e.g. "boresight S1", "position 2" (interval), "attitude 2"
-    #: (G, G) a-priori information: diagonal for the sensor parameters, banded Gram matrices for
-    #: the trajectory (:func:`trajectory_prior`)
-    prior: NDArray[np.float64]
+    #: (G, G) a-priori information, sparse: diagonal for the sensor parameters, tridiagonal per
+    #: axis for the trajectory coefficients, linked to their group's bias
+    #: (:func:`trajectory_prior`)
+    prior: sp.csr_matrix
     #: the a-priori sigma the config gives each sensor parameter (NaN for the trajectory)
     own_sigma: NDArray[np.float64]
 
@@ -74,7 +79,7 @@ class Layout:
     @property
     def sigma(self) -> NDArray[np.float64]:
         """A-priori sigma of every parameter alone (radians, metres): 1 / sqrt(diag(prior))."""
-        return 1.0 / np.sqrt(np.diag(self.prior))
+        return 1.0 / np.sqrt(self.prior.diagonal())
 
     @classmethod
     def build(
@@ -89,43 +94,61 @@ class Layout:
         sigma: list[float] = []
         on = {"boresight": cfg.boresight, "lever_arm": cfg.lever_arm,
               "range_offset": cfg.range_offset, "scan_scale": cfg.scan_scale}  # fmt: skip
-        prior = {"boresight": np.radians(cfg.boresight_sigma), "lever_arm": cfg.lever_arm_sigma,
+        given = {"boresight": np.radians(cfg.boresight_sigma), "lever_arm": cfg.lever_arm_sigma,
                  "range_offset": cfg.range_offset_sigma, "scan_scale": cfg.scan_scale_sigma}  # fmt: skip
         index = np.full((len(sensors), N_SENSOR), -1, np.int64)
-        blocks: list[tuple[int, NDArray[np.float64]]] = []
+        blocks: list[tuple[int, sp.csr_matrix]] = []
         for s, name in enumerate(sensors):
             for k, (pname, group, _) in enumerate(SENSOR_PARAMS):
                 if on[group]:
                     index[s, k] = len(names)
                     names.append(f"{pname} {name}")
                     groups.append(f"{group.replace('_', ' ')} {name}")
-                    sigma.append(prior[group])
+                    sigma.append(given[group])
         start = {}
         for which in ("position", "attitude"):  # the trajectory groups, same model for both
             start[which] = -1
             if not getattr(cfg, which):
                 continue
             start[which] = len(names)
-            blocks.append((len(names), trajectory_prior(spline, accuracy, which, cfg)))
+            block = trajectory_prior(spline, accuracy, which, cfg)
+            blocks.append((len(names), block))
             for j in range(spline.size):
                 iv = spline.interval_of_coefficient(j) + 1
                 for ax in AXES:
                     names.append(f"{which} {ax} c{j}")
                     groups.append(f"{which} {iv}")
                     sigma.append(np.nan)
+            for ax in AXES[: block.shape[0] - 3 * spline.size]:
+                names.append(f"{which} bias {ax}")
+                groups.append(f"{which} bias")
+                sigma.append(np.nan)
         position, attitude = start["position"], start["attitude"]
         index[index < 0] = len(names)
-        prior = np.diag(1.0 / np.nan_to_num(np.array(sigma), nan=np.inf) ** 2)
-        for start, block in blocks:
-            prior[start : start + len(block), start : start + len(block)] = block
+        own = np.array(sigma)
+        size = len(names)
+        prior = sp.diags(np.where(np.isnan(own), 0.0, 1.0 / np.nan_to_num(own, nan=1.0) ** 2),
+                         format="csr")  # fmt: skip
+        for first, block in blocks:
+            prior = prior + _placed(block, first, size)
         if cfg.lever_arm and cfg.lever_arm_vertical == "relative":
             # a level vehicle cannot tell a vertical lever arm common to all sensors from the
             # trajectory height: their mean correction is held at zero (a datum, not a
             # measurement), and the trajectory height takes the common part
             z = index[:, 5]
-            prior[np.ix_(z, z)] += 1.0 / (len(z) ** 2 * DATUM_SIGMA**2)
+            ones = np.full(z.size**2, 1.0 / (len(z) ** 2 * DATUM_SIGMA**2))
+            zz = sp.csr_matrix(
+                (ones, (np.repeat(z, z.size), np.tile(z, z.size))), shape=(size, size)
+            )
+            prior = prior + zz
+        prior = sp.csr_matrix(prior)
         return cls(tuple(sensors), spline, index, position, attitude, tuple(names), tuple(groups),
-                   prior, np.array(sigma))  # fmt: skip
+                   prior, own)  # fmt: skip
+
+    @property
+    def calibration_index(self) -> NDArray[np.int64]:
+        """Indices of the estimated sensor parameters."""
+        return np.unique(self.sensor_index[self.sensor_index < self.size])
 
     # --- the parameter vector as corrections ------------------------------------------------
 
@@ -144,6 +167,12 @@ class Layout:
         if self.attitude < 0:
             return np.zeros((self.spline.size, 3))
         return theta[self.attitude : self.attitude + 3 * self.spline.size].reshape(-1, 3)
+
+
+def _placed(block: sp.spmatrix, first: int, size: int) -> sp.csr_matrix:
+    """``block`` as a (size, size) matrix with its first row and column at ``first``."""
+    coo = block.tocoo()
+    return sp.csr_matrix((coo.data, (coo.row + first, coo.col + first)), shape=(size, size))
 
 
 def _rms_at(acc: TrajectoryAccuracy | None, which: str, t: NDArray, cfg: AdjustConfig) -> NDArray:
@@ -165,17 +194,20 @@ def _rms_at(acc: TrajectoryAccuracy | None, which: str, t: NDArray, cfg: AdjustC
 
 def trajectory_prior(
     spline: TrajectorySpline, acc: TrajectoryAccuracy | None, which: str, cfg: AdjustConfig
-) -> NDArray[np.float64]:
-    """The prior information (3 * coefficients, 3 * coefficients) of one trajectory group.
+) -> sp.csr_matrix:
+    """The prior information of one trajectory group: (3 * coefficients + 3) square, sparse; the
+    last three parameters are the group's bias (east, north, up), present when its sigma is not
+    zero (else the matrix is 3 * coefficients square).
 
     Per axis, the trajectory error is modelled as a bias common to the whole mission plus a part
     that follows the accuracy file: ``e(t) = b + sigma(t) z(t)``, with ``b`` of sigma
     ``prior_bias`` and ``z`` a unit Ornstein-Uhlenbeck process of correlation time
     ``prior_correlation``. A quadratic B-spline coefficient stands for the correction near its
-    Greville abscissa (the mean of its inner knots), so the coefficients get the covariance
-    ``C = sb^2 1 1^T + D R D`` (``D`` the RMS at those times, ``R`` the process's correlation),
-    and the prior information is ``C^-1``: the tridiagonal inverse of ``D R D`` (the process is
-    Markov) corrected for the bias by Sherman-Morrison.
+    Greville abscissa (the mean of its inner knots), so with ``D`` the RMS at those times and
+    ``R`` the process's correlation, ``c - 1 b`` has the covariance ``D R D``, whose inverse ``A``
+    is tridiagonal (the process is Markov). The prior is then the cost
+    ``(c - 1 b)^T A (c - 1 b) + b^2 / sb^2``, which keeps the information sparse; eliminating
+    ``b`` gives the coefficients the covariance ``sb^2 1 1^T + D R D``.
 
     What that means: every correction is held near the accuracy file's RMS at its time, tight
     where the GNSS is good and free where it is poor; a bias common to the mission (a base
@@ -192,20 +224,25 @@ def trajectory_prior(
     diag[:-1] += q - 1.0
     diag[1:] += q - 1.0
     off = -rho * q
-    info = np.zeros((3 * n, 3 * n))
+    size = 3 * n + (3 if bias > 0 else 0)
+    rows, cols, vals = [], [], []
     k = np.arange(n)
     for ax in range(3):
         d = 1.0 / sig[:, ax]
-        a = (
-            np.diag(diag * d * d)
-            + np.diag(off * d[:-1] * d[1:], 1)
-            + np.diag(off * d[:-1] * d[1:], -1)
-        )
+        a = sp.diags([diag * d * d, off * d[:-1] * d[1:], off * d[:-1] * d[1:]], [0, 1, -1],
+                     shape=(n, n), format="coo")  # fmt: skip
+        rows.append(3 * a.row + ax)
+        cols.append(3 * a.col + ax)
+        vals.append(a.data)
         if bias > 0:
-            a1 = a.sum(axis=1)
-            a = a - np.outer(a1, a1) / (1.0 / bias**2 + a1.sum())
-        info[np.ix_(3 * k + ax, 3 * k + ax)] = a
-    return info
+            b = 3 * n + ax
+            a1 = np.asarray(a.tocsr().sum(axis=1)).ravel()
+            rows += [3 * k + ax, np.full(n, b), [b]]
+            cols += [np.full(n, b), 3 * k + ax, [b]]
+            vals += [-a1, -a1, [a1.sum() + 1.0 / bias**2]]
+    return sp.csr_matrix(
+        (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(size, size)
+    )
 
 
 @dataclass(frozen=True)
@@ -225,7 +262,8 @@ class PointSet:
         return cls(np.asarray(r, float), np.asarray(t, float), np.asarray(sensor, np.int64),
                    trajectory.pose_at(t), cols, w)  # fmt: skip
 
-    def subset(self, idx: NDArray[np.int64]) -> PointSet:
+    def subset(self, idx: NDArray[np.int64] | slice) -> PointSet:
+        """The points ``idx``: copies for an index array, views for a slice."""
         return PointSet(self.r[idx], self.t[idx], self.sensor[idx],
                         Pose(self.pose.position[idx], self.pose.rotation[idx]),
                         self.cols[idx], self.weights[idx])  # fmt: skip

@@ -14,7 +14,8 @@ Observations and their a-priori sigmas:
 Each plane is re-fitted to its corrected points at every iteration; its three parameters (two
 tilts of the normal and the offset, about that fit) are solved with the global ones and
 eliminated by their 3x3 Schur complement, so the reduced system holds only the global parameters
-and is a sum over planes.
+and is a sum over planes. It is stored sparse and factored sparse (:mod:`mmsqa.adjust.sparse`):
+its size grows with the length of the mission, not with its square.
 """
 
 from __future__ import annotations
@@ -25,13 +26,14 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
+import scipy.sparse as sp
 from numpy.typing import NDArray
-from scipy.linalg import cho_factor, cho_solve
 from threadpoolctl import threadpool_limits
 
 from ..planes.extract import fit_plane, plane_basis
 from ..trajectory import Pose
 from .model import Layout, PointSet, point_rows
+from .sparse import Factor
 
 __all__ = ["Problem", "PlaneGroup", "TargetLook", "solve", "Iteration", "evaluate"]
 
@@ -52,6 +54,8 @@ class PlaneGroup:
     survey: NDArray[np.float64] | None = None  #: surveyed point (3,) of a control plane
     survey_sigma: NDArray[np.float64] | None = None  #: (2,) horizontal, vertical [m]
     removed: bool = False
+    #: where ``points`` lie in the problem's ``shared`` points (they are a view of them)
+    span: tuple[int, int] | None = None
 
 
 @dataclass
@@ -77,6 +81,8 @@ class Problem:
     targets: list[TargetLook]
     point_sigma: float
     threads: int = 1  #: threads that form the normal equations
+    #: the points of all tie planes, plane after plane; each plane's points are a view of them
+    shared: PointSet | None = None
 
 
 @dataclass
@@ -100,8 +106,8 @@ class PlaneResidual:
 class Normals:
     """The reduced normal equations and what comes with them."""
 
-    matrix: NDArray[np.float64]  #: (G, G), priors included
-    data: NDArray[np.float64]  #: (G, G), the observations alone
+    matrix: sp.csr_matrix  #: (G, G) sparse, priors included
+    data: sp.csr_matrix | None  #: (G, G) sparse, the observations alone (when asked for)
     rhs: NDArray[np.float64]  #: (G,) J^T W f
     cost: float
     observations: int
@@ -110,13 +116,30 @@ class Normals:
     targets: list[NDArray[np.float64] | None] = field(default_factory=list)  #: residual (3,)
 
 
-def _scatter(n_mat, d_mat, rhs, uniq, reduced, vec, full) -> None:  # noqa: ANN001
-    """Add one observation group's part: ``reduced`` (plane parameters eliminated) and ``vec`` to
-    the normal equations, ``full`` (before elimination) to the observations-only matrix."""
-    ix = np.ix_(uniq, uniq)
-    n_mat[ix] += reduced
-    d_mat[ix] += full
-    rhs[uniq] += vec
+def _assemble(parts: list, size: int, data: bool) -> tuple:
+    """The sum of observation groups' parts as sparse matrices: ``parts`` holds, per group, its
+    parameter indices, its reduced matrix (plane parameters eliminated) and vector, and its
+    matrix before elimination; returns the normal-equation part, the observations-only part
+    (None unless ``data``) and the right-hand side. Index ``size`` (a fixed parameter) is
+    dropped. Duplicates are summed in the order of ``parts``, so the result does not depend on
+    who computed them."""
+    rhs = np.zeros(size + 1)
+    if not parts:
+        empty = sp.csr_matrix((size, size))
+        return empty, empty.copy() if data else None, rhs[:size]
+    rows = np.concatenate([np.repeat(p[0], p[0].size) for p in parts])
+    cols = np.concatenate([np.tile(p[0], p[0].size) for p in parts])
+    keep = (rows < size) & (cols < size)
+    rows, cols = rows[keep], cols[keep]
+    reduced = np.concatenate([p[1].ravel() for p in parts])[keep]
+    for uniq, _, vec, _ in parts:
+        rhs[uniq] += vec
+    shape = (size, size)
+    full = None
+    if data:
+        full = np.concatenate([p[3].ravel() for p in parts])[keep]
+        full = sp.csr_matrix((full, (rows, cols)), shape=shape)
+    return sp.csr_matrix((reduced, (rows, cols)), shape=shape), full, rhs[:size]
 
 
 def _blocks(prob: Problem) -> list[tuple[list[int], PointSet, NDArray[np.int64]]]:
@@ -130,11 +153,20 @@ def _blocks(prob: Problem) -> list[tuple[list[int], PointSet, NDArray[np.int64]]
         current.append(i)
         size += len(g.points.t)
         if size >= BLOCK or i == len(prob.planes) - 1:
+            spans = [prob.planes[k].span for k in current]
+            if (
+                prob.shared is not None
+                and None not in spans
+                and all(a[1] == b[0] for a, b in zip(spans[:-1], spans[1:], strict=True))
+            ):  # consecutive views of the shared points: a view of them, not a copy
+                pts = prob.shared.subset(slice(spans[0][0], spans[-1][1]))
+            else:
+                sets = [prob.planes[k].points for k in current]
+                pts = PointSet(*(np.concatenate([getattr(p, f) for p in sets]) for f in ("r", "t", "sensor")),
+                               Pose(np.concatenate([p.pose.position for p in sets]),
+                                    np.concatenate([p.pose.rotation for p in sets])),
+                               np.concatenate([p.cols for p in sets]), np.concatenate([p.weights for p in sets]))  # fmt: skip
             sets = [prob.planes[k].points for k in current]
-            pts = PointSet(*(np.concatenate([getattr(p, f) for p in sets]) for f in ("r", "t", "sensor")),
-                           Pose(np.concatenate([p.pose.position for p in sets]),
-                                np.concatenate([p.pose.rotation for p in sets])),
-                           np.concatenate([p.cols for p in sets]), np.concatenate([p.weights for p in sets]))  # fmt: skip
             offsets = np.concatenate([[0], np.cumsum([len(p.t) for p in sets])])
             blocks.append((current, pts, offsets))
             current, size = [], 0
@@ -194,20 +226,24 @@ def _plane_normals(prob: Problem, g: PlaneGroup, rows):  # noqa: ANN001, ANN202
     return cost, nobs, state, contribution
 
 
-def _block_normals(prob: Problem, theta: NDArray[np.float64], block) -> list:  # noqa: ANN001
-    """The planes of one block: [(plane index, cost, observations, state, contribution)]."""
+def _block_normals(prob: Problem, theta: NDArray[np.float64], block, data: bool):  # noqa: ANN001, ANN201
+    """The planes of one block: [(plane index, cost, observations, state)] and the block's part
+    of the normal equations (:func:`_assemble`)."""
     members, pts, offsets = block
     if all(prob.planes[k].removed for k in members):
-        return []
+        return [], None
     x, cols, jac = point_rows(prob.layout, theta, pts, prob.calibration)
-    out = []
+    out, parts = [], []
     for j, k in enumerate(members):
         g = prob.planes[k]
         if g.removed or g.active.sum() < 4:
             continue
         sl = slice(offsets[j], offsets[j + 1])
-        out.append((k, *_plane_normals(prob, g, (x[sl], cols[sl], jac[sl]))))
-    return out
+        cost, nobs, state, contribution = _plane_normals(prob, g, (x[sl], cols[sl], jac[sl]))
+        out.append((k, cost, nobs, state))
+        if contribution is not None:
+            parts.append(contribution)
+    return out, _assemble(parts, prob.layout.size, data)
 
 
 def _in_order(fn, items: list, threads: int):  # noqa: ANN001, ANN202
@@ -226,7 +262,8 @@ def _in_order(fn, items: list, threads: int):  # noqa: ANN001, ANN202
             yield pending.popleft().result()
 
 
-def _target_normals(prob: Problem, tl: TargetLook, theta, n_mat, d_mat, rhs):  # noqa: ANN001, ANN202
+def _target_normals(prob: Problem, tl: TargetLook, theta):  # noqa: ANN001, ANN202
+    """One look's cost, observations, residual (3,) and part of the normal equations."""
     x, cols, jac = point_rows(prob.layout, theta, tl.points, prob.calibration)
     centre = tl.centre + (x - tl.delivered).mean(axis=0)
     r = centre - tl.survey
@@ -237,47 +274,65 @@ def _target_normals(prob: Problem, tl: TargetLook, theta, n_mat, d_mat, rhs):  #
         np.add.at(jc, (slice(None), inv.reshape(m, -1)[:, k]), jac[:, :, k].T / m)
     jw, rw = tl.whiten @ jc, tl.whiten @ r
     block = jw.T @ jw
-    _scatter(n_mat, d_mat, rhs, uniq, block, jw.T @ rw, block)
-    return float(rw @ rw), 3, r
+    return float(rw @ rw), 3, r, (uniq, block, jw.T @ rw, block)
 
 
-def normal_equations(prob: Problem, theta: NDArray[np.float64]) -> Normals:
+def _add(n_mat, d_mat, rhs, part):  # noqa: ANN001, ANN202
+    return n_mat + part[0], None if d_mat is None else d_mat + part[1], rhs + part[2]
+
+
+def normal_equations(prob: Problem, theta: NDArray[np.float64], data: bool = False) -> Normals:
+    """The reduced normal equations at ``theta``; with ``data``, also the observations-only
+    matrix (for the diagnostics), else ``Normals.data`` is None."""
     size = prob.layout.size
-    n_mat = np.zeros((size + 1, size + 1))
-    d_mat = np.zeros((size + 1, size + 1))
-    rhs = np.zeros(size + 1)
+    n_mat = sp.csr_matrix((size, size))
+    d_mat = sp.csr_matrix((size, size)) if data else None
+    rhs = np.zeros(size)
     cost, nobs, unknown = 0.0, 0, 0
     plane_states: list = [None] * len(prob.planes)
     # the blocks are independent: computed in parallel, added up in their order, so that the sum
     # does not depend on the number of threads
     with threadpool_limits(limits=1, user_api="blas"):
-        work = _in_order(lambda b: _block_normals(prob, theta, b), _blocks(prob), prob.threads)
-        for planes in work:
-            for k, c, o, state, contribution in planes:
+        work = _in_order(
+            lambda b: _block_normals(prob, theta, b, data), _blocks(prob), prob.threads
+        )
+        for planes, part in work:
+            for k, c, o, state in planes:
                 cost += c
                 nobs += o
                 unknown += 3 if state is not None else 0
                 plane_states[k] = state
-                if contribution is not None:
-                    uniq, red, vec, full = contribution
-                    _scatter(n_mat, d_mat, rhs, uniq, red, vec, full)
+            if part is not None:
+                n_mat, d_mat, rhs = _add(n_mat, d_mat, rhs, part)
     target_states: list = []
+    parts = []
     for tl in prob.targets:
         if tl.removed:
             target_states.append(None)
             continue
-        c, o, r = _target_normals(prob, tl, theta, n_mat, d_mat, rhs)
+        c, o, r, part = _target_normals(prob, tl, theta)
         cost += c
         nobs += o
         target_states.append(r)
-    data = d_mat[:size, :size].copy()
-    n_mat = n_mat[:size, :size]
+        parts.append(part)
+    if parts:
+        n_mat, d_mat, rhs = _add(n_mat, d_mat, rhs, _assemble(parts, size, data))
     prior = prob.layout.prior
-    n_mat += prior
-    rhs = rhs[:size] + prior @ theta
-    cost += float(theta @ prior @ theta)
+    n_mat = sp.csr_matrix(n_mat + prior)
+    held = prior @ theta
+    rhs = rhs + held
+    cost += float(theta @ held)
     nobs += size
-    return Normals(n_mat, data, rhs, cost, nobs, unknown, plane_states, target_states)
+    return Normals(
+        n_mat,
+        None if d_mat is None else sp.csr_matrix(d_mat),
+        rhs,
+        cost,
+        nobs,
+        unknown,
+        plane_states,
+        target_states,
+    )
 
 
 def solve(
@@ -294,8 +349,7 @@ def solve(
     theta = theta.copy()
     for it in range(1, max_iterations + 1):
         ne = normal_equations(prob, theta)
-        factor = cho_factor(ne.matrix)
-        step = -cho_solve(factor, ne.rhs)
+        step = -Factor(ne.matrix).solve(ne.rhs)
         theta += step
         size = float(np.max(np.abs(step) / prob.layout.sigma)) if step.size else 0.0
         history.append(Iteration(it, ne.cost, size))
@@ -303,7 +357,7 @@ def solve(
         if size < tolerance:
             converged = True
             break
-    return theta, normal_equations(prob, theta), history, converged
+    return theta, normal_equations(prob, theta, data=True), history, converged
 
 
 def evaluate(prob: Problem, theta: NDArray[np.float64]) -> Normals:

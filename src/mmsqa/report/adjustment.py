@@ -4,7 +4,8 @@
   corrections with their standard deviations, residuals per observation group before and after,
   control and check points, removed observations, warnings;
 * ``parameters.csv``: every estimated parameter with its value, standard deviation and prior;
-* ``correlations.csv``: the largest correlation between every two parameter groups;
+* ``correlations.csv``: the largest correlation between every two parameter groups that an
+  observation or a prior term links;
 * ``trajectory-corrections.csv``: the position and attitude corrections every 0.5 s of laser-on
   time, with the position's standard deviation (the paper's Figure 4);
 * ``separations.csv``: every look at every control and check point, before and after;
@@ -51,24 +52,30 @@ def group_residuals(result, before) -> dict[str, dict[str, float]]:  # noqa: ANN
 
 
 def group_correlations(result) -> list[dict]:  # noqa: ANN001
-    """The largest absolute correlation between the parameters of every two groups."""
+    """The largest absolute correlation between the parameters of every two groups that an
+    observation or a prior term links (the covariance holds no other entries, see
+    :mod:`mmsqa.adjust.sparse`; the calibration is linked to every group)."""
     cov = result.covariance
-    sd = np.sqrt(np.diag(cov))
-    corr = cov / np.outer(sd, sd)
-    groups = np.array(result.layout.groups)
-    names = list(dict.fromkeys(groups))
-    rows = []
-    for i, a in enumerate(names):
-        ia = np.flatnonzero(groups == a)
-        for b in names[i + 1 :]:
-            ib = np.flatnonzero(groups == b)
-            block = np.abs(corr[np.ix_(ia, ib)])
-            k = np.unravel_index(np.argmax(block), block.shape)
-            rows.append({"group_a": a, "group_b": b, "max_abs_correlation": float(block[k]),
-                         "parameter_a": result.layout.names[ia[k[0]]],
-                         "parameter_b": result.layout.names[ib[k[1]]]})  # fmt: skip
-    rows.sort(key=lambda r: -r["max_abs_correlation"])
-    return rows
+    rows_i, cols_i, values = cov.pairs()
+    sd = cov.std
+    corr = np.abs(values / (sd[rows_i] * sd[cols_i]))
+    names = list(dict.fromkeys(result.layout.groups))
+    code = np.array([names.index(g) for g in result.layout.groups])
+    ga, gb = code[rows_i], code[cols_i]
+    first = np.where(ga <= gb, rows_i, cols_i)  # the parameter of the group listed first
+    second = np.where(ga <= gb, cols_i, rows_i)
+    lo, hi = np.minimum(ga, gb), np.maximum(ga, gb)
+    keep = lo != hi
+    pair = lo[keep] * len(names) + hi[keep]
+    order = np.lexsort((-corr[keep], pair))  # by pair of groups, the largest first
+    pair, at = np.unique(pair[order], return_index=True)
+    pick = np.flatnonzero(keep)[order[at]]
+    out = [{"group_a": names[p // len(names)], "group_b": names[p % len(names)],
+            "max_abs_correlation": float(corr[k]), "parameter_a": result.layout.names[first[k]],
+            "parameter_b": result.layout.names[second[k]]}
+           for p, k in zip(pair, pick, strict=True)]  # fmt: skip
+    out.sort(key=lambda r: -r["max_abs_correlation"])
+    return out
 
 
 def _toml_value(v: object) -> str:
