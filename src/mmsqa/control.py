@@ -27,7 +27,7 @@ from numpy.typing import NDArray
 from scipy.special import log_ndtr
 
 from .config import PlanesConfig
-from .planes.extract import FileScan, PlaneFit, fit_plane, plane_basis
+from .planes.extract import NearControl, PlaneFit, fit_plane, plane_basis
 
 __all__ = ["ControlObservation", "locate_control", "fit_plane_robust"]
 
@@ -229,17 +229,18 @@ def _observe(
 
 
 def locate_control(
-    control_local: NDArray[np.float64], kinds: list[str], scans: list[FileScan], cfg: PlanesConfig
+    control_local: NDArray[np.float64],
+    kinds: list[str],
+    near: dict[int, NearControl],
+    file: int,
+    cfg: PlanesConfig,
 ) -> list[ControlObservation]:
-    """Every control point in every file that has lidar points around it."""
+    """Every control point that file ``file`` has lidar points around (``near``: control index ->
+    those points), in every look, ordered by control point; run where the file is read."""
     out = []
-    for c, (surveyed, kind) in enumerate(zip(control_local, kinds, strict=True)):
-        for scan in scans:
-            nc = scan.near_control.get(c)
-            if nc is None:
-                continue
-            xyz, t, r, intensity, _ = nc.arrays()
-            for look in _looks(t):
-                points = (xyz[look], t[look], r[look], intensity[look])
-                out.append(_observe(c, kind, surveyed, scan.file, points, cfg))
+    for c in sorted(near):
+        xyz, t, r, intensity, _ = near[c].arrays()
+        for look in _looks(t):
+            points = (xyz[look], t[look], r[look], intensity[look])
+            out.append(_observe(c, kinds[c], control_local[c], file, points, cfg))
     return out

@@ -125,7 +125,6 @@ def planes_stage(mission: Mission, out: str | Path | None = None, segmentation: 
     """Extract planes per sensor and pass, match them into tie planes, select, locate control
     (section 3.1); write the tie planes, counts, control table, samples and a map."""
     from .adjust.data import AdjustmentData
-    from .control import locate_control
     from .planes.extract import scan_file
     from .planes.match import match_patches
     from .planes.select import select_tie_planes
@@ -141,8 +140,8 @@ def planes_stage(mission: Mission, out: str | Path | None = None, segmentation: 
     patches = [p for s in scans for p in s.patches]
     ties, ambiguous = match_patches(patches, cfg)
     selected = select_tie_planes(ties, cfg, segmentation)
-    kinds = [] if mission.control is None else list(mission.control.kind)
-    observations = locate_control(mission.control_local(), kinds, scans, cfg)
+    # by control point, then file, each file's looks in their order
+    observations = sorted((o for s in scans for o in s.control), key=lambda o: (o.control, o.file))
     seen = {o.control for o in observations if o.seen}
     ids = [] if mission.control is None else list(mission.control.ids)
     unseen = [ids[c] for c in range(len(ids)) if c not in seen]

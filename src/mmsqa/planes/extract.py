@@ -314,20 +314,22 @@ class NearControl:
 
 @dataclass
 class FileScan:
-    """What one file contributes: its patches and the points around each control point."""
+    """What one file contributes: its patches and its looks at the control points (located where
+    the file was read, so that the points around them never leave the worker)."""
 
     file: int
     sensor: str
     path: str
     points: int
     patches: list[Patch]
-    near_control: dict[int, NearControl]
+    control: list  #: mmsqa.control.ControlObservation of every look in this file
 
 
 def scan_file(job: tuple[str, int]) -> FileScan:
     """Extract the patches of file ``job[1]`` of the mission ``job[0]`` (a worker-process task)."""
     from scipy.spatial import cKDTree
 
+    from ..control import locate_control
     from ..mission import load_mission
     from ..pointstream import stream_points
 
@@ -362,4 +364,6 @@ def scan_file(job: tuple[str, int]) -> FileScan:
                 nc.index.append(index[sel])
     for tile in tiles.flush():
         patches += extract_patches(k, *tile, cfg)
-    return FileScan(k, sensor, str(path), offset, patches, near)
+    kinds = [] if mission.control is None else list(mission.control.kind)
+    looks = locate_control(ctrl_local, kinds, near, k, cfg)
+    return FileScan(k, sensor, str(path), offset, patches, looks)
