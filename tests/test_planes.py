@@ -221,3 +221,29 @@ def test_plane_basis_is_orthonormal_and_right_handed():
         m = np.column_stack([u, v, n])
         np.testing.assert_allclose(m.T @ m, np.eye(3), atol=1e-12)
         assert np.linalg.det(m) == pytest.approx(1.0)
+
+
+def test_patch_samples_wait_in_a_store_and_only_the_selected_come_back(mission, planes, tmp_path):
+    """A worker writes its patches' samples to a store and returns the patches without them
+    (their times excepted); the planes stage reads back those of the selected tie planes only
+    and removes the store."""
+    import pickle
+
+    from mmsqa.planes.extract import load_samples, sample_store, scan_file
+
+    kept = scan_file((str(mission.path), 0))
+    light = scan_file((str(mission.path), 0, str(tmp_path)))
+    assert len(light.patches) == len(kept.patches) > 50
+    assert all(p.sample_xyz.size == 0 and p.sample_t.size > 0 for p in light.patches)
+    # what is left: the cells, the sample times, the control looks (56% here, 25% on a city file)
+    assert len(pickle.dumps(light)) < 0.7 * len(pickle.dumps(kept))
+    assert sample_store(tmp_path, 0).exists()
+    load_samples(light.patches[::7], tmp_path)
+    for a, b in zip(light.patches[::7], kept.patches[::7], strict=True):
+        np.testing.assert_array_equal(a.sample_xyz, b.sample_xyz)
+        np.testing.assert_array_equal(a.sample_r, b.sample_r)
+        np.testing.assert_array_equal(a.sample_index, b.sample_index)
+    assert all(p.sample_xyz.size == 0 for p in light.patches[1::7])
+    assert not (planes.folder / ".patch-samples").exists()
+    for t in planes.ties:
+        assert all(len(p.sample_xyz) == len(p.sample_t) > 0 for p in t.patches)

@@ -7,6 +7,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 import os
+import shutil
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -125,7 +126,7 @@ def planes_stage(mission: Mission, out: str | Path | None = None, segmentation: 
     """Extract planes per sensor and pass, match them into tie planes, select, locate control
     (section 3.1); write the tie planes, counts, control table, samples and a map."""
     from .adjust.data import AdjustmentData
-    from .planes.extract import scan_file
+    from .planes.extract import load_samples, scan_file
     from .planes.match import match_patches
     from .planes.select import select_tie_planes
     from .report.planes import write_planes_outputs
@@ -134,12 +135,19 @@ def planes_stage(mission: Mission, out: str | Path | None = None, segmentation: 
     folder = output_folder(mission, "planes", out)
     if segmentation is None:
         segmentation = segment_mission(mission)
-    jobs = [(str(mission.path), k) for k in range(len(mission.all_files()))]
-    with _executing(mission, workers, executor) as ex:
-        scans = ex.map(scan_file, jobs, progress="planes")
-    patches = [p for s in scans for p in s.patches]
-    ties, ambiguous = match_patches(patches, cfg)
-    selected = select_tie_planes(ties, cfg, segmentation)
+    # the workers leave the patches' samples in a store beside the outputs; the selected tie
+    # planes' samples are read back, the others never enter the main process
+    store = folder / ".patch-samples"
+    jobs = [(str(mission.path), k, str(store)) for k in range(len(mission.all_files()))]
+    try:
+        with _executing(mission, workers, executor) as ex:
+            scans = ex.map(scan_file, jobs, progress="planes")
+        patches = [p for s in scans for p in s.patches]
+        ties, ambiguous = match_patches(patches, cfg)
+        selected = select_tie_planes(ties, cfg, segmentation)
+        load_samples([p for t in selected for p in t.patches], store)
+    finally:
+        shutil.rmtree(store, ignore_errors=True)
     # by control point, then file, each file's looks in their order
     observations = sorted((o for s in scans for o in s.control), key=lambda o: (o.control, o.file))
     seen = {o.control for o in observations if o.seen}

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 from collections import deque
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 from numpy.typing import NDArray
@@ -95,6 +96,9 @@ class Patch:
         return fit_plane(self.n, self.s, self.ss)
 
     cell_area: float = 1.0  #: area of one cell face [m^2]
+    #: where the samples (all but their times) are in its file's sample store while they are not
+    #: held here (:func:`store_samples`)
+    stored: tuple[int, int] | None = None
 
     @property
     def area(self) -> float:
@@ -294,6 +298,46 @@ class TileBuffer:
         return tuple(np.concatenate([p[i] for p in parts]) for i in range(4))
 
 
+def store_samples(patches: list[Patch], path: Path) -> None:
+    """Write the samples of ``patches`` (one file's) to ``path`` and drop them from the patches,
+    all but their times: only the few selected as tie planes are needed again
+    (:func:`load_samples`), and a mission's patches would otherwise fill the main process."""
+    from ..io.atomic import atomic_path
+
+    start = 0
+    for p in patches:
+        p.stored = (start, start + len(p.sample_t))
+        start = p.stored[1]
+    arrays = {name: np.concatenate([getattr(p, name) for p in patches]) if patches else empty
+              for name, empty in (("sample_xyz", np.zeros((0, 3))), ("sample_r", np.zeros((0, 3))),
+                                  ("sample_index", np.zeros(0, np.int64)))}  # fmt: skip
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+        np.savez(fh, **arrays)
+    for p in patches:  # fresh empty arrays: a view would keep the whole store alive
+        p.sample_xyz, p.sample_r, p.sample_index = (np.zeros_like(arrays[n][:0]) for n in arrays)
+
+
+def load_samples(patches: list[Patch], folder: Path) -> None:
+    """Put back the samples of ``patches`` that :func:`store_samples` wrote into ``folder``, one
+    file's store read at a time."""
+    by_file: dict[int, list[Patch]] = {}
+    for p in patches:
+        if p.stored is not None:
+            by_file.setdefault(p.file, []).append(p)
+    for k, members in sorted(by_file.items()):
+        with np.load(sample_store(folder, k)) as z:
+            arrays = {n: z[n] for n in ("sample_xyz", "sample_r", "sample_index")}
+        for p in members:
+            a, b = p.stored
+            p.sample_xyz, p.sample_r, p.sample_index = (arrays[n][a:b].copy() for n in arrays)
+            p.stored = None
+
+
+def sample_store(folder: Path, file: int) -> Path:
+    return Path(folder) / f"file-{file:05d}.npz"
+
+
 @dataclass
 class NearControl:
     """Lidar points of one file around one control point (for :mod:`mmsqa.control`)."""
@@ -325,8 +369,10 @@ class FileScan:
     control: list  #: mmsqa.control.ControlObservation of every look in this file
 
 
-def scan_file(job: tuple[str, int]) -> FileScan:
-    """Extract the patches of file ``job[1]`` of the mission ``job[0]`` (a worker-process task)."""
+def scan_file(job: tuple) -> FileScan:
+    """Extract the patches of file ``job[1]`` of the mission ``job[0]`` and locate the control
+    in it (a worker-process task). With a folder ``job[2]``, the patches' samples go to a store
+    there (:func:`store_samples`)."""
     from scipy.spatial import cKDTree
 
     from ..control import locate_control
@@ -366,4 +412,6 @@ def scan_file(job: tuple[str, int]) -> FileScan:
         patches += extract_patches(k, *tile, cfg)
     kinds = [] if mission.control is None else list(mission.control.kind)
     looks = locate_control(ctrl_local, kinds, near, k, cfg)
+    if len(job) > 2 and job[2]:
+        store_samples(patches, sample_store(job[2], k))
     return FileScan(k, sensor, str(path), offset, patches, looks)
