@@ -386,11 +386,24 @@ def test_without_control_the_missing_datum_is_reported(mission, samples, segment
     assert any("no control point entered the adjustment" in w for w in res.warnings)
 
 
-def test_the_adjustment_does_not_depend_on_the_number_of_threads(mission, samples, segmentation):
+def test_the_adjustment_does_not_depend_on_the_number_of_threads(
+    mission, samples, segmentation, monkeypatch
+):
     """The normal equations are formed block by block on several threads and added up in block
-    order: one thread and two give the same parameters and covariance, bit for bit."""
+    order: one thread and two give the same parameters and covariance, bit for bit. The blocks
+    of tie planes are views of the problem's points, not copies."""
+    from mmsqa.adjust import solve as solve_module
+
+    monkeypatch.setattr(solve_module, "BLOCK", 3000)  # many blocks on the small mission
     one = adjust(mission, samples, segmentation, threads=1)
     two = adjust(mission, samples, segmentation, threads=2)
+    blocks = solve_module._blocks(two.problem)
+    ties = [all(two.problem.planes[k].control < 0 for k in members) for members, _, _ in blocks]
+    views = [
+        np.shares_memory(pts.pose.rotation, two.problem.shared.pose.rotation)
+        for _, pts, _ in blocks
+    ]
+    assert sum(ties) > 5 and views == ties  # the control planes' points are gathered per block
     np.testing.assert_array_equal(one.theta, two.theta)
     for part in ("diagonal", "keys", "values"):
         np.testing.assert_array_equal(getattr(one.covariance, part), getattr(two.covariance, part))

@@ -120,10 +120,10 @@ def build_problem(
         sh, sv = data.control_sigma[c]
         # the survey error is shared by all looks: each look carries it `looks` times, so that
         # together they count it once
-        shared = looks_per_control[c] * np.diag([sh, sh, sv]) ** 2
+        survey = looks_per_control[c] * np.diag([sh, sh, sv]) ** 2
         for lk in looks:
             sel = np.flatnonzero(data.control_look == lk)
-            cov = data.look_covariance[lk] + cfg.target_sigma**2 * np.eye(3) + shared
+            cov = data.look_covariance[lk] + cfg.target_sigma**2 * np.eye(3) + survey
             whiten = np.linalg.inv(np.linalg.cholesky(cov))
             targets.append(TargetLook(int(c), int(data.look_file[lk]), data.look_centre[lk],
                                       data.control_xyz[sel], pts_all.subset(sel),
