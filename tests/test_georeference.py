@@ -109,3 +109,35 @@ def test_partials_match_finite_differences(setup):
 def test_bad_calibration_values_are_refused():
     with pytest.raises(ValueError, match="S lever arm must be three finite numbers"):
         SensorCalibration("S", [0.0, np.nan, 0.0], [0.0, 0.0, 0.0])
+
+
+def test_correction_shift_is_equation_2_minus_equation_1():
+    """The shift applied to a delivered point equals georeferencing its recovered scanner vector
+    with the corrections minus without, to a nanometre with the exact pose; with the rotation
+    interpolated element by element (a vehicle turning at 30 deg/s, 200 Hz trajectory) to well
+    under a micrometre."""
+    from mmsqa.georeference import correction_shift
+    from mmsqa.trajectory import LocalTrajectory
+
+    rng = np.random.default_rng(5)
+    t = 100.0 + np.arange(400) / 200.0
+    ang = np.column_stack([0.02 * np.sin(t), 0.03 * np.cos(2 * t), np.radians(30.0) * (t - t[0])])
+    traj = LocalTrajectory(t, np.column_stack([8.0 * (t - t[0]), np.sin(t), np.full(t.size, 2.0)]),
+                           euler_zyx(ang))  # fmt: skip
+    n = 2000
+    tt = rng.uniform(t[0], t[-1], n)
+    pose = traj.pose_at(tt)
+    sensor = SensorCalibration("S", [0.9, -0.55, -0.45], np.radians([0.5, -10.0, 45.0]))
+    theta = rng.uniform(-np.pi, np.pi, n)
+    r = (rot_x(theta) @ [0.0, 0.0, 1.0]) * rng.uniform(2, 60, n)[:, None]
+    x = georeference(r, pose, sensor)  # the delivered points
+    corr = SensorCorrection([0.02, -0.01, 0.015], np.radians([0.05, -0.03, 0.04]), 0.004, 2e-4)
+    dp = rng.normal(0, 0.1, (n, 3))
+    for dth in (None, rng.normal(0, 1e-3, (n, 3))):
+        want = georeference(r, pose, sensor, corr, dp, dth) - x
+        exact = correction_shift(r, x, pose, sensor, corr, dp, dth)
+        np.testing.assert_allclose(exact, want, atol=1e-9)
+        near = correction_shift(r, x, traj.pose_near(tt), sensor, corr, dp, dth)
+        np.testing.assert_allclose(near, want, atol=2e-7)
+        assert np.abs(near - want).max() > 0  # the approximation is a real one
+    np.testing.assert_allclose(traj.pose_near(tt).position, pose.position, atol=1e-12)

@@ -1,8 +1,11 @@
 """Apply the estimated corrections: every point of every file, and the trajectory.
 
 For each chunk of a file the points are taken back to their scanner-frame vectors with the
-nominal calibration (:func:`mmsqa.pointstream.stream_points`) and georeferenced again with the
-corrections, equation (2). The correction of a point is a small vector in the local frame; the
+nominal calibration (:func:`mmsqa.pointstream.stream_points`), and the difference between
+equations (2) and (1) is added (:func:`mmsqa.georeference.correction_shift`: the vehicle's
+rotation enters only through a vector of centimetres, so it is interpolated between epochs
+element by element rather than by slerp). The correction of a point is a small vector in the
+local frame; the
 projection's Jacobian at the chunk's centre maps it into the file's CRS, so no point needs two
 more pyproj transforms (over a chunk the Jacobian changes by far less than 1e-6, a micrometre on
 a decimetre correction). Only X, Y, Z change: every other dimension, the extra bytes, the VLRs
@@ -24,7 +27,7 @@ from numpy.typing import NDArray
 
 from .adjust.corrections import Corrections
 from .errors import OutputError
-from .georeference import georeference
+from .georeference import correction_shift
 from .io.las import LasSink, LasSource
 from .mission import Mission
 from .rotation import euler_zyx
@@ -72,15 +75,15 @@ def apply_file(
         )
     calib = mission.calibration[sensor]
     corr = corrections.sensor_correction(sensor)
+    traj = mission.local_trajectory
     with LasSource.open(path, threads=False) as src:
         header = src.header
     n, ss, mx = 0, 0.0, 0.0
     with LasSink(target, header, protect=inputs, threads=workers > 1) as sink:
         for batch in stream_points(mission, sensor, path, workers=workers):
             t = batch.time
-            x = georeference(batch.scanner, batch.pose(), calib, corr, corrections.position_at(t),
-                             corrections.attitude_at(t))  # fmt: skip
-            shift = x - batch.local
+            shift = correction_shift(batch.scanner, batch.local, traj.pose_near(t), calib, corr,
+                                     corrections.position_at(t), corrections.attitude_at(t))  # fmt: skip
             jac = crs_jacobian(mission, batch.local.mean(axis=0))
             d = shift @ jac.T
             pts = batch.points

@@ -40,6 +40,7 @@ __all__ = [
     "SensorCorrection",
     "Partials",
     "georeference",
+    "correction_shift",
     "inverse_georeference",
     "georeference_partials",
     "scan_angle",
@@ -160,6 +161,37 @@ def georeference(
     v_s, _, _, _ = _scanner_corrected(r, m.corr)
     v_b = m.lever + v_s @ m.mount.T
     return pose.position + m.dp + np.einsum("nij,nj->ni", m.rotation, v_b)
+
+
+def correction_shift(
+    r: ArrayLike,
+    x: ArrayLike,
+    pose: Pose,
+    sensor: SensorCalibration,
+    correction: SensorCorrection | None = None,
+    dp: ArrayLike | None = None,
+    dtheta: ArrayLike | None = None,
+) -> NDArray[np.float64]:
+    """How far the corrections move the points ``x`` (N, 3) [m] (local frame), whose scanner
+    vectors ``r`` were recovered from them with equation (1) (no correction): equation (2)
+    minus equation (1), without forming either.
+
+    With ``v = a + B r`` the body-frame vector of equation (1), ``u = x - p = R v`` and the
+    change ``delta = da + dB B S(r) - B r``: ``shift = dp + (dR - I) u + dR R delta``. The
+    rotation ``R`` enters only through ``R delta``, millimetres to centimetres long, so it may
+    come from :meth:`mmsqa.trajectory.LocalTrajectory.pose_near`; ``pose.position`` must be
+    the trajectory's position at the points' times."""
+    r = np.asarray(r, dtype=np.float64)
+    m = _model(len(r), Pose(pose.position, np.broadcast_to(np.eye(3), (len(r), 3, 3))), sensor,
+               correction, dp, dtheta)  # fmt: skip
+    v_s, _, _, _ = _scanner_corrected(r, m.corr)
+    delta = m.corr.lever_arm + v_s @ m.mount.T - r @ sensor.matrix.T
+    rd = np.einsum("nij,nj->ni", pose.rotation, delta)
+    if not m.dtheta.any():
+        return m.dp + rd
+    d_rot = m.rotation  # dR, the model was given R = I
+    u = np.asarray(x, dtype=np.float64) - pose.position
+    return m.dp + np.einsum("nij,nj->ni", d_rot, u + rd) - u
 
 
 def inverse_georeference(

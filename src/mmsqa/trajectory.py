@@ -237,6 +237,18 @@ class LocalTrajectory:
         p = self.position[i] + f[:, None] * self._dpos[i]  # type: ignore[attr-defined]
         return Pose(p, self._slerp(i, f))
 
+    def pose_near(self, t: ArrayLike) -> Pose:
+        """Poses at times ``t`` with the position as :meth:`pose_at` gives it and the rotation
+        matrices interpolated element by element: off the slerp by the square of the rotation
+        between two epochs (at 200 Hz and 30 deg/s, 7e-6 rad), and not quite orthonormal, at a
+        fraction of the cost. For rotating small vectors only (a correction of centimetres:
+        sub-micrometre); ``t`` must lie inside the trajectory (not checked)."""
+        t = np.asarray(t, dtype=np.float64)
+        i, f = self._locate(t)
+        p = self.position[i] + f[:, None] * self._dpos[i]  # type: ignore[attr-defined]
+        r0 = self.rotation[i]
+        return Pose(p, r0 + f[:, None, None] * (self.rotation[i + 1] - r0))
+
     def to_body(
         self, t: ArrayLike, x: ArrayLike, what: str | Path = "points", check: bool = True
     ) -> NDArray[np.float64]:
