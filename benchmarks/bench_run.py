@@ -8,9 +8,10 @@ temporary folder), the ratio of the two, and the peak memory of the run with its
 together (summed proportional set size, sampled; see common.PeakMemory), each phase in a fresh
 process.
 
-    python benchmarks/bench_run.py [--preset city|day] [--memory 4GB] [--only single|all]
+    python benchmarks/bench_run.py [--preset city|day|dense] [--memory 4GB] [--only single|all]
 
-The mission is simulated once into benchmarks/data/PRESET: city 55 M points, day 110 M.
+The mission is simulated once into benchmarks/data/PRESET: city 55 M points; day, the city driven
+8 times, 111 M; dense, the city at twice the line rate, 111 M on the city's trajectory.
 """
 
 from __future__ import annotations
@@ -54,13 +55,14 @@ def _run(mission: Path, workers: int, memory: str) -> dict:
     ex = executor_for(m, workers or None, None, memory or None)
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory() as out, PeakMemory() as mem:
+        mem.follow()
         result = run(m, out, executor=ex)
         seconds = time.perf_counter() - t0
         points = sum(f.points for f in result.applied.files)
         s = result.summary
     child = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
     return {"points": points, "seconds": seconds, "peak_worker_mb": child, "workers": ex.workers,
-            "peak_total_mb": mem.peak_mb,
+            "peak_total_mb": mem.peak_mb, "main_mb": {k: v for k, v in mem.main_mb.items() if k},
             "control_before": s["separations"]["control"]["rms_before"],
             "control_after": s["separations"]["control"]["rms_after"]}  # fmt: skip
 
@@ -69,7 +71,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    ap.add_argument("--preset", choices=["city", "day"], default="city")
+    ap.add_argument("--preset", choices=["city", "day", "dense"], default="city")
     ap.add_argument("--mission", type=Path, help="default: benchmarks/data/PRESET")
     ap.add_argument("--memory", default="", help="memory budget of the all-cores run, e.g. 4GB")
     ap.add_argument("--only", choices=["single", "all"], help="one set-up only")
@@ -102,6 +104,10 @@ def main() -> None:
               f"peak {ours['peak_total_mb']:6.0f} MB in all (PSS of main + workers; RSS {ours['peak_rss_mb']:.0f} MB "
               f"main, {ours['peak_worker_mb']:.0f} MB largest child, shared pages counted in each)")  # fmt: skip
         print(f"ratio                {ours['seconds'] / floor['seconds']:7.2f} times the floor")
+        print(
+            "main process, peak PSS per stage: "
+            + ", ".join(f"{k} {v:.0f} MB" for k, v in ours["main_mb"].items())
+        )
         print(f"control separation   {ours['control_before'] * 100:.1f} cm RMS before, "
               f"{ours['control_after'] * 100:.1f} cm after")  # fmt: skip
 

@@ -81,18 +81,37 @@ class PeakMemory:
     """The peak of the memory this process and all its worker processes really use together:
     the sum of their proportional set sizes (Linux /proc), sampled every ``every`` seconds.
     A forked worker's RSS counts the parent's pages it shares; PSS splits shared pages among
-    the processes that share them, so the sum is the machine's memory in use."""
+    the processes that share them, so the sum is the machine's memory in use. Also the peak of
+    this process alone, per ``stage`` (set it as the work moves on)."""
 
     def __init__(self, every: float = 0.2) -> None:
         self.every, self.peak_mb = every, 0.0
+        self.stage = ""
+        self.main_mb: dict[str, float] = {}  #: stage -> peak PSS of this process alone [MB]
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._sample, daemon=True)
 
     def _sample(self) -> None:
         while not self._stop.is_set():
-            total = sum(_pss_kb(p) for p in _descendants(os.getpid())) / 1024
-            self.peak_mb = max(self.peak_mb, total)
+            me = os.getpid()
+            sizes = {p: _pss_kb(p) / 1024 for p in _descendants(me)}
+            self.peak_mb = max(self.peak_mb, sum(sizes.values()))
+            self.main_mb[self.stage] = max(self.main_mb.get(self.stage, 0.0), sizes.get(me, 0.0))
             self._stop.wait(self.every)
+
+    def follow(self, logger: str = "mmsqa.pipeline") -> None:
+        """Take the stage from the INFO messages of ``logger`` (the pipeline's)."""
+        import logging
+
+        meter = self
+
+        class _Stage(logging.Handler):
+            def emit(self, record: logging.LogRecord) -> None:
+                meter.stage = record.getMessage().split(",")[0]
+
+        log = logging.getLogger(logger)
+        log.setLevel(logging.INFO)
+        log.addHandler(_Stage(logging.INFO))
 
     def __enter__(self) -> PeakMemory:
         self._thread.start()

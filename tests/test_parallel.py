@@ -103,6 +103,15 @@ def test_results_are_the_same_on_one_process_and_on_a_dask_cluster(mission, plan
             dask = planes_stage(mission, tmp_path / "dask", executor=ex)
             files = mission.all_files()[:2]
             a = apply_stage(mission, corr, tmp_path / "a", files, executor=ex)
+        # the command line connects its own client to a named scheduler and closes it after
+        import argparse
+
+        from mmsqa.cli import _executor
+
+        args = argparse.Namespace(workers=None, scheduler=cluster.scheduler_address, memory=None)
+        with _executor(mission, args) as own:
+            assert own.client.status == "running"
+        assert own.client.status == "closed"
     b = apply_stage(mission, corr, tmp_path / "b", files, executor=LocalExecutor(1))
     for f in fields(one.samples):
         ref = getattr(planes.samples, f.name)

@@ -6,6 +6,7 @@ import argparse
 import json
 import logging
 import sys
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -91,10 +92,18 @@ def _segmentation(mission, segments: Path | None):  # noqa: ANN001, ANN202
     return segment_mission(mission)
 
 
+@contextmanager
 def _executor(mission, args: argparse.Namespace):  # noqa: ANN001, ANN202
+    """The executor the options ask for, closed after the command (a Dask client it connected)."""
     from .pipeline import executor_for
 
-    return executor_for(mission, args.workers, args.scheduler, args.memory)
+    ex = executor_for(mission, args.workers, args.scheduler, args.memory)
+    try:
+        yield ex
+    finally:
+        close = getattr(ex, "close", None)
+        if close is not None:
+            close()
 
 
 def _add_execution(p: argparse.ArgumentParser) -> None:
@@ -112,7 +121,8 @@ def _cmd_planes(args: argparse.Namespace) -> int:
 
     mission = load_mission(args.mission)
     seg = _segmentation(mission, args.segments) if args.segments else None
-    stage = planes_stage(mission, args.out, seg, executor=_executor(mission, args))
+    with _executor(mission, args) as ex:
+        stage = planes_stage(mission, args.out, seg, executor=ex)
     seen = sum(o.seen for o in stage.control)
     print(f"{stage.patches} planar patches, {stage.candidates} tie planes found, {len(stage.ties)} selected, "
           f"{stage.ambiguous} ambiguous groups dropped -> {stage.folder}")  # fmt: skip
@@ -132,7 +142,8 @@ def _cmd_adjust(args: argparse.Namespace) -> int:
     if args.planes:
         samples = AdjustmentData.load(Path(args.planes) / "tie-samples.npz")
     else:
-        samples = planes_stage(mission, None, seg, executor=_executor(mission, args)).samples
+        with _executor(mission, args) as ex:
+            samples = planes_stage(mission, None, seg, executor=ex).samples
     stage = adjust_stage(mission, samples, seg, args.out)
     s = stage.summary
     state = "converged" if s["converged"] else "did NOT converge"
@@ -173,7 +184,8 @@ def _cmd_apply(args: argparse.Namespace) -> int:
                 raise ConfigError(args.mission, f"--file {f!r} must be SENSOR=PATH with a sensor of the "
                                   f"calibration ({', '.join(mission.calibration)})")  # fmt: skip
             files.append((sensor, Path(path)))
-    stage = apply_stage(mission, corrections, args.out, files, executor=_executor(mission, args))
+    with _executor(mission, args) as ex:
+        stage = apply_stage(mission, corrections, args.out, files, executor=ex)
     n = sum(f.points for f in stage.files)
     rms = np.sqrt(sum(f.rms_shift**2 * f.points for f in stage.files) / max(n, 1))
     print(f"corrected {n:,} points in {len(stage.files)} files (RMS shift {rms * 100:.1f} cm) and the trajectory "
@@ -211,7 +223,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from .pipeline import run
 
     mission = load_mission(args.project)
-    _print_run(run(mission, args.out, executor=_executor(mission, args)))
+    with _executor(mission, args) as ex:
+        result = run(mission, args.out, executor=ex)
+    _print_run(result)
     return 0
 
 
@@ -229,7 +243,9 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     )
     print(f"simulated {sim.point_count:,} points in {sim.files} files into {sim.folder}")
     mission = load_mission(sim.project)
-    _print_run(run(mission, executor=_executor(mission, args)))
+    with _executor(mission, args) as ex:
+        result = run(mission, executor=ex)
+    _print_run(result)
     return 0
 
 
@@ -274,9 +290,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument(
         "--preset",
         default="small",
-        choices=["small", "city", "day"],
+        choices=["small", "city", "day", "dense"],
         help="small: 1.5 million points, for tests; city: 55 million; day: the city driven 8 "
-        "times, 110 million (default small)",
+        "times, 110 million; dense: the city at twice the line rate, 110 million (default small)",
     )
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     s.add_argument("--replace", action="store_true",
@@ -366,7 +382,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     d.add_argument("--seed", type=int, default=1, help="random seed (default 1)")
     d.add_argument(
-        "--preset", default="small", choices=["small", "city", "day"], help="default small"
+        "--preset", default="small", choices=["small", "city", "day", "dense"], help="default small"
     )
     d.add_argument("--quiet", action="store_true", help="no progress bar while simulating")
     _add_execution(d)

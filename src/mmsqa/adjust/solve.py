@@ -39,7 +39,9 @@ __all__ = ["Problem", "PlaneGroup", "TargetLook", "solve", "Iteration", "evaluat
 
 log = logging.getLogger(__name__)
 
-BLOCK = 50_000  #: points per block of planes evaluated at once
+BLOCK = (
+    20_000  #: points per block of planes evaluated at once (as fast as 50k, less memory in flight)
+)
 
 
 @dataclass

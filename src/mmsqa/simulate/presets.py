@@ -96,6 +96,12 @@ PRESETS = {
     "city": _city(),
     # the city driven eight times: over 100 million points, for the scale benchmark
     "day": _city().with_(preset="day", passes=8),
+    # the city scanned at twice the line rate: twice the points (111 M) on the same trajectory,
+    # tie planes and segments; what memory does with the number of points alone
+    "dense": _city().with_(
+        preset="dense",
+        scanners=tuple(dataclasses.replace(s, line_rate=2 * s.line_rate) for s in _city().scanners),
+    ),
 }
 
 
