@@ -6,7 +6,6 @@ import argparse
 import json
 import logging
 import sys
-from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -92,18 +91,12 @@ def _segmentation(mission, segments: Path | None):  # noqa: ANN001, ANN202
     return segment_mission(mission)
 
 
-@contextmanager
 def _executor(mission, args: argparse.Namespace):  # noqa: ANN001, ANN202
-    """The executor the options ask for, closed after the command (a Dask client it connected)."""
+    """The executor the options ask for, as a context that closes it (a Dask client it connected)."""
+    from .parallel import closing
     from .pipeline import executor_for
 
-    ex = executor_for(mission, args.workers, args.scheduler, args.memory)
-    try:
-        yield ex
-    finally:
-        close = getattr(ex, "close", None)
-        if close is not None:
-            close()
+    return closing(executor_for(mission, args.workers, args.scheduler, args.memory))
 
 
 def _add_execution(p: argparse.ArgumentParser) -> None:

@@ -323,6 +323,17 @@ class DaskExecutor:
             self.client.close()
 
 
+@contextmanager
+def closing(executor: Executor) -> Iterator[Executor]:
+    """``executor``, closed after the block if it can be (a Dask client it connected)."""
+    try:
+        yield executor
+    finally:
+        close = getattr(executor, "close", None)
+        if close is not None:
+            close()
+
+
 def make_executor(workers: int | None = None, scheduler: str = "", memory: str = "",
                   where: str = "--memory") -> Executor:  # fmt: skip
     """The executor that the command line and the project file ask for: a Dask cluster if a

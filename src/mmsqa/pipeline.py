@@ -17,7 +17,7 @@ import numpy as np
 
 from .io.segments import read_segments, write_segments
 from .mission import Mission
-from .parallel import Executor, make_executor
+from .parallel import Executor, closing, make_executor
 from .provenance import write_record
 from .report.figures import plot_segmentation
 from .report.tables import write_table
@@ -112,13 +112,8 @@ def _executing(
     if executor is not None:
         yield executor
         return
-    made = executor_for(mission, workers)
-    try:
+    with closing(executor_for(mission, workers)) as made:
         yield made
-    finally:
-        close = getattr(made, "close", None)
-        if close is not None:
-            close()
 
 
 def planes_stage(mission: Mission, out: str | Path | None = None, segmentation: Segmentation | None = None,
