@@ -200,3 +200,29 @@ def test_the_budget_is_checked_again_against_what_the_main_process_holds(monkeyp
     assert ex._fitting_workers() == 1
     assert "the budget may be exceeded" in caplog.text
     assert par.resident_memory() is None or par.resident_memory() > 10 * 2**20
+
+
+def test_workers_share_the_stage_mission(mission, tmp_path):
+    """A stage shares its mission with the tasks (forked workers inherit it, trajectory and all,
+    instead of loading it for every file); another project is loaded anew."""
+    import shutil
+
+    from mmsqa.mission import share_mission, task_mission
+    from mmsqa.parallel import LocalExecutor
+
+    share_mission(mission)
+    assert task_mission(str(mission.path)) is mission
+    other = tmp_path / "other"
+    shutil.copytree(mission.root, other, ignore=shutil.ignore_patterns("mmsqa-out", "truth"))
+    assert task_mission(other / "project.toml") is not mission
+    # in a forked worker the shared mission's trajectory is there without being computed again
+    ids = LocalExecutor(2).map(_trajectory_id, [str(mission.path)] * 2)
+    assert ids == [id(mission.local_trajectory)] * 2
+
+
+def _trajectory_id(project: str) -> int:
+    from mmsqa.mission import task_mission
+
+    m = task_mission(project)
+    assert "local_trajectory" in vars(m)  # computed before the fork, not in the worker
+    return id(m.local_trajectory)

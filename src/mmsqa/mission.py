@@ -25,7 +25,7 @@ from .io.sbet import read_sbet
 from .io.smrmsg import read_smrmsg
 from .trajectory import LocalTrajectory, Trajectory, TrajectoryAccuracy
 
-__all__ = ["Mission", "load_mission", "PROJECT_FILE"]
+__all__ = ["Mission", "load_mission", "PROJECT_FILE", "share_mission", "task_mission"]
 
 log = logging.getLogger(__name__)
 PROJECT_FILE = "project.toml"
@@ -193,3 +193,27 @@ def load_mission(path: str | Path) -> Mission:
         trajectory_datum=datum,
         gps_week=cfg.time.gps_week or None,
     )
+
+
+#: the mission a stage runs on, for its tasks (:func:`share_mission`)
+_SHARED: Mission | None = None
+
+
+def share_mission(mission: Mission) -> None:
+    """Make ``mission`` (its trajectory in the local frame computed now) the one that tasks of
+    this process and of the worker processes it forks next take for its project file
+    (:func:`task_mission`): forked workers then share its pages, the trajectory above all,
+    instead of reading and transforming it again for every file (an hour at 200 Hz is some
+    200 MB)."""
+    global _SHARED
+    mission.local_trajectory  # noqa: B018 -- computed before the workers fork
+    _SHARED = mission
+
+
+def task_mission(project: str | Path) -> Mission:
+    """The mission of a task: the shared one if it is this project's, else loaded anew (a Dask
+    worker, a process started another way)."""
+    shared = _SHARED
+    if shared is not None and Path(project) == shared.path:
+        return shared
+    return load_mission(project)

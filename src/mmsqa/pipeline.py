@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from .io.segments import read_segments, write_segments
-from .mission import Mission
+from .mission import Mission, share_mission
 from .parallel import Executor, closing, make_executor
 from .provenance import write_record
 from .report.figures import plot_segmentation
@@ -134,6 +134,7 @@ def planes_stage(mission: Mission, out: str | Path | None = None, segmentation: 
     # planes' samples are read back, the others never enter the main process
     store = folder / ".patch-samples"
     jobs = [(str(mission.path), k, str(store)) for k in range(len(mission.all_files()))]
+    share_mission(mission)
     try:
         with _executing(mission, workers, executor) as ex:
             scans = ex.map(scan_file, jobs, progress="planes")
@@ -230,6 +231,7 @@ def apply_stage(mission: Mission, corrections, out: str | Path | None = None,
         (str(mission.path), corrections, s, str(p), str(folder / "lidar" / Path(p).name))
         for s, p in files
     ]
+    share_mission(mission)
     with _executing(mission, workers, executor) as ex:
         done = ex.map(_apply_job, jobs, progress="apply")
     traj = apply_trajectory(mission, corrections, folder / "trajectory.sbet")
@@ -241,10 +243,10 @@ def apply_stage(mission: Mission, corrections, out: str | Path | None = None,
 
 def _apply_job(job):  # noqa: ANN001, ANN202
     from .apply import apply_file
-    from .mission import load_mission
+    from .mission import task_mission
 
     project, corrections, sensor, path, target = job
-    return apply_file(load_mission(project), corrections, sensor, Path(path), Path(target))
+    return apply_file(task_mission(project), corrections, sensor, Path(path), Path(target))
 
 
 @dataclass(frozen=True)

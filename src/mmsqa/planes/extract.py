@@ -376,10 +376,10 @@ def scan_file(job: tuple) -> FileScan:
     from scipy.spatial import cKDTree
 
     from ..control import locate_control
-    from ..mission import load_mission
+    from ..mission import task_mission
     from ..pointstream import stream_points
 
-    mission = load_mission(job[0])
+    mission = task_mission(job[0])
     k = job[1]
     sensor, path = mission.all_files()[k]
     cfg = mission.config.planes
