@@ -179,13 +179,24 @@ def main() -> None:
     calls = []
     inner = solve_module.normal_equations
 
-    def timed(prob, theta):  # noqa: ANN001, ANN202
+    def timed(prob, theta, **kw):  # noqa: ANN001, ANN202, ANN003
         t = time.perf_counter()
-        out = inner(prob, theta)
+        out = inner(prob, theta, **kw)
         calls.append(time.perf_counter() - t)
         return out
 
+    from mmsqa.adjust import sparse
+
+    inverse, inner_inverse = [], sparse.Factor.covariance
+
+    def timed_inverse(self, columns=None):  # noqa: ANN001, ANN202
+        t = time.perf_counter()
+        out = inner_inverse(self, columns)
+        inverse.append((time.perf_counter() - t, self.size, self.fill))
+        return out
+
     solve_module.normal_equations = timed
+    sparse.Factor.covariance = timed_inverse
     t0 = time.perf_counter()
     res = adjust(mission, data, seg, cfg, threads=args.threads or None)
     total = time.perf_counter() - t0
@@ -219,6 +230,9 @@ def main() -> None:
     print(
         f"per iteration      {np.median(calls):7.2f} s (forming the reduced normal equations; median)"
     )
+    sec, size, fill = inverse[0]
+    print(f"covariance         {sec:7.2f} s (selected inverse of {size:,} parameters; factor "
+          f"{fill:,} entries, {fill / (size * (size - 1) / 2):.1%} of a dense triangle)")  # fmt: skip
     print(f"peak memory        {peak:7.0f} MB")
     print(f"sigma0             {res.sigma0:7.3f}")
     err = np.array(err)

@@ -225,7 +225,7 @@ class Partials:
     """
 
     point: NDArray[np.float64]  #: (N, 3) x at the given corrections [m]
-    attitude: NDArray[np.float64]  #: (N, 3, 3) d x / d dtheta [m/rad]
+    attitude: NDArray[np.float64]  #: (N, 3, 3) d x / d dtheta [m/rad] (or (0, 3, 3), not asked for)
     lever_arm: NDArray[np.float64]  #: (N, 3, 3) d x / d da [m/m]
     boresight: NDArray[np.float64]  #: (N, 3, 3) d x / d db [m/rad]
     range_offset: NDArray[np.float64]  #: (N, 3) d x / d drho [m/m]
@@ -239,8 +239,11 @@ def georeference_partials(
     correction: SensorCorrection | None = None,
     dp: ArrayLike | None = None,
     dtheta: ArrayLike | None = None,
+    attitude: bool = True,
 ) -> Partials:
-    """The point and its partial derivatives at the given corrections (see :class:`Partials`)."""
+    """The point and its partial derivatives at the given corrections (see :class:`Partials`);
+    with ``attitude=False`` the attitude derivatives are not computed (an empty array): the
+    adjustment does not estimate them unless asked to, and they are a third of the work."""
     r = np.asarray(r, dtype=np.float64)
     m = _model(len(r), pose, sensor, correction, dp, dtheta)
     corr, rot = m.corr, m.rotation
@@ -248,8 +251,11 @@ def georeference_partials(
     v_b = m.lever + v_s @ m.mount.T
     point = pose.position + m.dp + np.einsum("nij,nj->ni", rot, v_b)
 
-    d_att = euler_zyx_derivatives(m.dtheta)  # (N, 3, 3, 3)
-    attitude = np.einsum("nkij,njl,nl->nik", d_att, pose.rotation, v_b)
+    if attitude:
+        d_att = euler_zyx_derivatives(m.dtheta)  # (N, 3, 3, 3)
+        d_x_att = np.einsum("nkij,njl,nl->nik", d_att, pose.rotation, v_b)
+    else:
+        d_x_att = np.zeros((0, 3, 3))
     bs = v_s @ sensor.matrix.T  # B S(r), body frame before dB
     boresight = np.einsum("nij,kjl,nl->nik", rot, euler_zyx_derivatives(corr.boresight), bs)
     full = rot @ m.mount  # (N, 3, 3): scanner -> local
@@ -257,7 +263,7 @@ def georeference_partials(
     d_k = (1.0 + corr.range_offset / rho)[:, None] * theta[:, None] * (turned @ _GX.T)
     return Partials(
         point=point,
-        attitude=attitude,
+        attitude=d_x_att,
         lever_arm=rot,
         boresight=boresight,
         range_offset=np.einsum("nij,nj->ni", full, d_rho),

@@ -292,7 +292,8 @@ def point_rows(
             continue
         pose = Pose(pts.pose.position[sel], pts.pose.rotation[sel])
         corr = layout.sensor_correction(theta, s)
-        part = georeference_partials(pts.r[sel], pose, calibration[name], corr, dp[sel], dth[sel])
+        part = georeference_partials(pts.r[sel], pose, calibration[name], corr, dp[sel], dth[sel],
+                                     attitude=derivatives and layout.attitude >= 0)  # fmt: skip
         x[sel] = part.point
         if not derivatives:
             continue

@@ -190,7 +190,7 @@ def _plane_normals(prob: Problem, g: PlaneGroup, rows):  # noqa: ANN001, ANN202
     f = rel @ n0
     h = np.column_stack([rel @ u, rel @ v, np.ones(m)])
     w = np.full(m, 1.0 / prob.point_sigma**2)
-    grow = np.einsum("a,mak->mk", n0, jac)
+    grow = n0[0] * jac[:, 0] + n0[1] * jac[:, 1] + n0[2] * jac[:, 2]  # d f / d theta
     uniq, inv = np.unique(cols, return_inverse=True)
     a = np.zeros((m, uniq.size))
     a[np.arange(m)[:, None], inv.reshape(m, -1)] = grow
@@ -235,6 +235,9 @@ def _block_normals(prob: Problem, theta: NDArray[np.float64], block, data: bool)
     if all(prob.planes[k].removed for k in members):
         return [], None
     x, cols, jac = point_rows(prob.layout, theta, pts, prob.calibration)
+    # only the columns some point uses: the groups held fixed (attitude by default) drop out
+    used = np.flatnonzero((cols < prob.layout.size).any(axis=0))
+    cols, jac = cols[:, used], jac[:, :, used]
     out, parts = [], []
     for j, k in enumerate(members):
         g = prob.planes[k]
