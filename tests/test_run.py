@@ -192,3 +192,26 @@ def test_demo_command(tmp_path, capsys):
     assert "report:" in out and "check points" in out
     assert (tmp_path / "demo" / "qa" / "report" / "report.html").exists()
     assert dict(os.environ) == env_before
+
+
+def test_corrected_trajectory_keeps_the_imu_fields(run, mission, tmp_path):
+    """The corrected SBET keeps the recorded body accelerations and angular rates (the
+    simulator writes zeros there, so the test gives the recorded trajectory some)."""
+    import dataclasses
+    import shutil
+
+    from mmsqa.apply import apply_trajectory
+    from mmsqa.io.sbet import read_sbet, write_sbet
+    from mmsqa.mission import load_mission
+
+    copy = tmp_path / "m"
+    shutil.copytree(mission.root, copy, ignore=shutil.ignore_patterns("mmsqa-out", "truth"))
+    traj = read_sbet(copy / "trajectory.sbet")
+    rng = np.random.default_rng(2)
+    traj = dataclasses.replace(traj, acceleration=rng.normal(0, 1, (len(traj), 3)),
+                               angular_rate=rng.normal(0, 0.1, (len(traj), 3)))  # fmt: skip
+    write_sbet(copy / "trajectory.sbet", traj)
+    out = apply_trajectory(load_mission(copy), run.adjust.corrections, tmp_path / "fixed.sbet")
+    back = read_sbet(out)
+    np.testing.assert_array_equal(back.acceleration, traj.acceleration)
+    np.testing.assert_array_equal(back.angular_rate, traj.angular_rate)

@@ -12,12 +12,14 @@ a decimetre correction). Only X, Y, Z change: every other dimension, the extra b
 and the CRS are copied from the input, and the output is written atomically, file by file.
 
 The corrected trajectory is the recorded one with ``p + dp(t)`` and ``dR(t) R(t)``, written as
-SBET; outside the laser-on intervals the correction is continued as
+SBET with the velocities of the corrected positions and the recorded body accelerations and
+angular rates; outside the laser-on intervals the correction is continued as
 :meth:`mmsqa.adjust.corrections.Corrections.position_at` says.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 from dataclasses import dataclass
 from pathlib import Path
@@ -112,6 +114,12 @@ def apply_trajectory(mission: Mission, corrections: Corrections, target: Path) -
     geodetic = mission.trajectory_datum or mission.point_crs.geodetic
     traj = Trajectory.from_local(
         corrected, mission.frame, geodetic, wander=mission.trajectory.wander
+    )
+    # the body-frame accelerations and angular rates are the IMU's: the corrections move the
+    # trajectory, not what the vehicle felt
+    original = mission.trajectory
+    traj = dataclasses.replace(
+        traj, acceleration=original.acceleration, angular_rate=original.angular_rate
     )
     write_sbet(target, traj)
     return Path(target)
