@@ -247,3 +247,23 @@ def test_patch_samples_wait_in_a_store_and_only_the_selected_come_back(mission, 
     assert not (planes.folder / ".patch-samples").exists()
     for t in planes.ties:
         assert all(len(p.sample_xyz) == len(p.sample_t) > 0 for p in t.patches)
+
+
+def test_a_full_tile_is_handed_over_before_the_vehicle_leaves_it():
+    """``tile_points`` bounds what a tile holds: a tile that fills up is handed over at once and
+    the rest of the visit makes a tile of its own; every point comes out exactly once."""
+    import dataclasses
+
+    from mmsqa.config import PlanesConfig
+    from mmsqa.planes.extract import TileBuffer
+
+    cfg = dataclasses.replace(PlanesConfig(), tile_points=2500)
+    buf = TileBuffer(cfg)
+    out, n = [], 1000
+    for k in range(10):  # ten chunks in one tile, one second apart: the vehicle stays in it
+        xyz = np.column_stack([np.full(n, 5.0), np.full(n, 5.0), np.arange(n) * 1e-3])
+        t = np.full(n, float(k))
+        out += list(buf.add(xyz, t, xyz, np.arange(k * n, (k + 1) * n)))
+    assert [len(o[3]) for o in out] == [3000, 3000, 3000]
+    out += list(buf.flush())
+    np.testing.assert_array_equal(np.sort(np.concatenate([o[3] for o in out])), np.arange(10 * n))

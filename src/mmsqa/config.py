@@ -171,6 +171,12 @@ class PlanesConfig:
     tile_idle: float = _doc(
         "a tile is processed once no point fell in it for this long [s]", default=8.0
     )
+    tile_points: int = _doc(
+        "a tile that a chunk of points (1 M) brings to this many points is processed at once, as "
+        "if the vehicle had left it: bounds a worker's memory at any point density (64 bytes "
+        "a point)",
+        default=1_000_000,
+    )
     cell_size: float = _doc("cells in which local planarity is tested [m]", default=0.8)
     min_cell_points: int = _doc("fewest points in a cell that is tested", default=6)
     cell_thickness: float = _doc(

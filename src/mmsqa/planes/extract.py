@@ -264,12 +264,15 @@ def _trim(members, cells, cnt, s, ss, normals, centroid, cfg: PlanesConfig):  # 
 
 
 class TileBuffer:
-    """Collects a file's points per tile and hands a tile over once the vehicle has left it."""
+    """Collects a file's points per tile and hands a tile over once the vehicle has left it, or
+    once it holds ``tile_points`` points (then the rest of the visit makes a tile of its own, as
+    a second visit would)."""
 
     def __init__(self, cfg: PlanesConfig):
         self.cfg = cfg
         self.parts: dict[tuple[int, int], list[tuple]] = {}
         self.last: dict[tuple[int, int], float] = {}
+        self.count: dict[tuple[int, int], int] = {}
 
     def add(self, xyz, t, r, index):  # noqa: ANN001, ANN201
         """Add a chunk; yield (xyz, t, r, index) of every tile that is complete now."""
@@ -283,8 +286,10 @@ class TileBuffer:
             k = (int(tile[sel[0], 0]), int(tile[sel[0], 1]))
             self.parts.setdefault(k, []).append((xyz[sel], t[sel], r[sel], index[sel]))
             self.last[k] = float(t[sel].max())
+            self.count[k] = self.count.get(k, 0) + sel.size
         now = float(t.max()) if t.size else 0.0
-        done = [k for k, last in self.last.items() if now - last > self.cfg.tile_idle]
+        done = [k for k, last in self.last.items()
+                if now - last > self.cfg.tile_idle or self.count[k] >= self.cfg.tile_points]  # fmt: skip
         for k in done:
             yield self._pop(k)
 
@@ -295,6 +300,7 @@ class TileBuffer:
     def _pop(self, k):  # noqa: ANN001, ANN202
         parts = self.parts.pop(k)
         self.last.pop(k)
+        self.count.pop(k)
         return tuple(np.concatenate([p[i] for p in parts]) for i in range(4))
 
 
