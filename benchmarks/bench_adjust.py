@@ -9,10 +9,11 @@ The points are made with the georeferencing model itself (true scanner vectors f
 trajectory and calibration, delivered points from the recorded ones), so the benchmark also
 prints how well the truth is recovered.
 
-Prints the time to build the problem, the time per Gauss-Newton iteration, the number of
-iterations and the peak memory.
+Prints the time to build the problem, the time per Gauss-Newton iteration (the normal equations
+on ``--workers`` processes, one per core by default), the number of iterations, the time of the
+covariance and the peak memory.
 
-    python benchmarks/bench_adjust.py [--planes 10000] [--passes 8] [--segment 2.5]
+    python benchmarks/bench_adjust.py [--planes 10000] [--passes 8] [--segment 2.5] [--workers N]
 """
 
 from __future__ import annotations
@@ -164,7 +165,7 @@ def main() -> None:
     ap.add_argument("--pass-seconds", type=float, default=180.0)
     ap.add_argument("--segment", type=float, default=2.5, help="segment length [s]")
     ap.add_argument("--samples", type=int, default=24, help="points per patch")
-    ap.add_argument("--threads", type=int, default=0, help="threads (default: one per core)")
+    ap.add_argument("--workers", type=int, default=0, help="processes (default: one per core)")
     args = ap.parse_args()
     from mmsqa.adjust import solve as solve_module
     from mmsqa.adjust.adjustment import adjust
@@ -198,7 +199,7 @@ def main() -> None:
     solve_module.normal_equations = timed
     sparse.Factor.covariance = timed_inverse
     t0 = time.perf_counter()
-    res = adjust(mission, data, seg, cfg, threads=args.threads or None)
+    res = adjust(mission, data, seg, cfg, workers=args.workers or None)
     total = time.perf_counter() - t0
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     lay = res.layout
@@ -233,7 +234,10 @@ def main() -> None:
     sec, size, fill = inverse[0]
     print(f"covariance         {sec:7.2f} s (selected inverse of {size:,} parameters; factor "
           f"{fill:,} entries, {fill / (size * (size - 1) / 2):.1%} of a dense triangle)")  # fmt: skip
-    print(f"peak memory        {peak:7.0f} MB")
+    child = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+    print(
+        f"peak memory        {peak:7.0f} MB main, {child:.0f} MB largest worker (RSS, shared pages counted)"
+    )
     print(f"sigma0             {res.sigma0:7.3f}")
     err = np.array(err)
     print(f"lever-arm error    {np.abs(err[:, :2]).max() * 1000:7.2f} mm horizontal (largest, both sensors), "

@@ -386,17 +386,23 @@ def test_without_control_the_missing_datum_is_reported(mission, samples, segment
     assert any("no control point entered the adjustment" in w for w in res.warnings)
 
 
-def test_the_adjustment_does_not_depend_on_the_number_of_threads(
+def test_the_adjustment_does_not_depend_on_the_number_of_workers(
     mission, samples, segmentation, monkeypatch
 ):
-    """The normal equations are formed block by block on several threads and added up in block
-    order: one thread and two give the same parameters and covariance, bit for bit. The blocks
-    of tie planes are views of the problem's points, not copies."""
+    """The normal equations are formed block by block on several forked processes and added up
+    in block order: one process and two give the same parameters and covariance, bit for bit.
+    The blocks of tie planes are views of the problem's points, not copies."""
     from mmsqa.adjust import solve as solve_module
 
     monkeypatch.setattr(solve_module, "BLOCK", 3000)  # many blocks on the small mission
-    one = adjust(mission, samples, segmentation, threads=1)
-    two = adjust(mission, samples, segmentation, threads=2)
+    monkeypatch.setattr(solve_module, "PARALLEL_FROM", 0)  # and processes for them
+    forked = []
+    real = solve_module.map_processes
+    monkeypatch.setattr(solve_module, "map_processes", lambda *a: forked.append(1) or real(*a))
+    one = adjust(mission, samples, segmentation, workers=1)
+    assert not forked
+    two = adjust(mission, samples, segmentation, workers=2)
+    assert forked
     blocks = solve_module._blocks(two.problem)
     ties = [all(two.problem.planes[k].control < 0 for k in members) for members, _, _ in blocks]
     views = [

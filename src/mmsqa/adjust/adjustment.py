@@ -79,7 +79,7 @@ def build_problem(
     data: AdjustmentData,
     segmentation: Segmentation,
     cfg: AdjustConfig,
-    threads: int | None = None,
+    workers: int | None = None,
 ) -> Problem:  # noqa: ANN001
     from .spline import TrajectorySpline
 
@@ -129,7 +129,7 @@ def build_problem(
                                       data.control_xyz[sel], pts_all.subset(sel),
                                       data.control_local[c], whiten))  # fmt: skip
     return Problem(layout, calibration, planes, targets, cfg.point_sigma,
-                   threads or default_workers(), shared)  # fmt: skip
+                   workers or default_workers(), shared)  # fmt: skip
 
 
 def _robust_sigma(v: NDArray[np.float64]) -> float:
@@ -247,15 +247,15 @@ def adjust(
     data: AdjustmentData,
     segmentation: Segmentation,
     cfg: AdjustConfig | None = None,
-    threads: int | None = None,
+    workers: int | None = None,
 ) -> AdjustmentResult:  # noqa: ANN001
     """Estimate the corrections from the tie planes and control of ``data``. The normal
-    equations are formed on ``threads`` threads (all cores by default); the result does not
-    depend on their number."""
+    equations are formed on ``workers`` processes (all cores by default) when the problem is
+    large; the result does not depend on their number."""
     from .diagnose import diagnose
 
     cfg = cfg if cfg is not None else mission.config.adjust
-    prob = build_problem(mission, data, segmentation, cfg, threads)
+    prob = build_problem(mission, data, segmentation, cfg, workers)
     theta = np.zeros(prob.layout.size)
     removed: list[Removal] = []
     iterations: list[Iteration] = []

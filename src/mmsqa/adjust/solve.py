@@ -21,8 +21,7 @@ its size grows with the length of the mission, not with its square.
 from __future__ import annotations
 
 import logging
-from collections import deque
-from concurrent.futures import ThreadPoolExecutor
+import multiprocessing
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -30,6 +29,7 @@ import scipy.sparse as sp
 from numpy.typing import NDArray
 from threadpoolctl import threadpool_limits
 
+from ..parallel import map_processes
 from ..planes.extract import fit_plane, plane_basis
 from ..trajectory import Pose
 from .model import Layout, PointSet, point_rows
@@ -39,9 +39,10 @@ __all__ = ["Problem", "PlaneGroup", "TargetLook", "solve", "Iteration", "evaluat
 
 log = logging.getLogger(__name__)
 
-BLOCK = (
-    20_000  #: points per block of planes evaluated at once (as fast as 50k, less memory in flight)
-)
+#: points per block of planes evaluated at once (as fast as 50,000, less memory in flight)
+BLOCK = 20_000
+#: points from which the blocks are formed on several processes
+PARALLEL_FROM = 200_000
 
 
 @dataclass
@@ -82,7 +83,7 @@ class Problem:
     planes: list[PlaneGroup]
     targets: list[TargetLook]
     point_sigma: float
-    threads: int = 1  #: threads that form the normal equations
+    workers: int = 1  #: processes that form the normal equations (:func:`_block_results`)
     #: the points of all tie planes, plane after plane; each plane's points are a view of them
     shared: PointSet | None = None
 
@@ -251,20 +252,31 @@ def _block_normals(prob: Problem, theta: NDArray[np.float64], block, data: bool)
     return out, _assemble(parts, prob.layout.size, data)
 
 
-def _in_order(fn, items: list, threads: int):  # noqa: ANN001, ANN202
-    """``fn(item)`` for every item, yielded in the order of the items, computed on ``threads``
-    threads at most ``2 * threads`` ahead (NumPy releases the GIL in the heavy parts)."""
-    if threads <= 1 or len(items) <= 1:
-        yield from map(fn, items)
-        return
-    with ThreadPoolExecutor(threads) as pool:
-        pending = deque()
-        for item in items:
-            pending.append(pool.submit(fn, item))
-            if len(pending) >= 2 * threads:
-                yield pending.popleft().result()
-        while pending:
-            yield pending.popleft().result()
+#: the problem, parameters and ``data`` flag of the call whose forked workers form the blocks
+_FORKED: tuple | None = None
+
+
+def _forked_block(i: int):  # noqa: ANN202
+    prob, theta, data = _FORKED  # type: ignore[misc]
+    return _block_normals(prob, theta, _blocks(prob)[i], data)
+
+
+def _block_results(prob: Problem, theta: NDArray[np.float64], data: bool) -> list:
+    """:func:`_block_normals` of every block, in block order: on ``prob.workers`` forked processes
+    for a large problem (they inherit the problem as it is now, so only the block's index goes
+    out and its results come back; threads would hold the GIL through the many small NumPy
+    calls per plane), in this process otherwise or where there is no fork."""
+    global _FORKED
+    blocks = _blocks(prob)
+    points = sum(len(pts.t) for _, pts, _ in blocks)
+    forked = prob.workers > 1 and len(blocks) > 1 and points >= PARALLEL_FROM
+    if not forked or "fork" not in multiprocessing.get_all_start_methods():
+        return [_block_normals(prob, theta, b, data) for b in blocks]
+    _FORKED = (prob, theta, data)
+    try:
+        return map_processes(_forked_block, range(len(blocks)), prob.workers)
+    finally:
+        _FORKED = None
 
 
 def _target_normals(prob: Problem, tl: TargetLook, theta):  # noqa: ANN001, ANN202
@@ -296,12 +308,9 @@ def normal_equations(prob: Problem, theta: NDArray[np.float64], data: bool = Fal
     cost, nobs, unknown = 0.0, 0, 0
     plane_states: list = [None] * len(prob.planes)
     # the blocks are independent: computed in parallel, added up in their order, so that the sum
-    # does not depend on the number of threads
+    # does not depend on the number of workers
     with threadpool_limits(limits=1, user_api="blas"):
-        work = _in_order(
-            lambda b: _block_normals(prob, theta, b, data), _blocks(prob), prob.threads
-        )
-        for planes, part in work:
+        for planes, part in _block_results(prob, theta, data):
             for k, c, o, state in planes:
                 cost += c
                 nobs += o
