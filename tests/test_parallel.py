@@ -193,11 +193,11 @@ def test_the_budget_is_checked_again_against_what_the_main_process_holds(monkeyp
     ex = par.LocalExecutor(workers=4, memory=par.MAIN_MEMORY + 3 * par.WORKER_MEMORY + 1)
     assert ex.workers == 3
     monkeypatch.setattr(par, "resident_memory", lambda: par.MAIN_MEMORY)
-    assert ex._fitting_workers() == 3
+    assert ex.fitting_workers() == 3
     monkeypatch.setattr(par, "resident_memory", lambda: par.MAIN_MEMORY + 2 * par.WORKER_MEMORY)
-    assert ex._fitting_workers() == 1  # the main process grew: fewer workers for the next pool
+    assert ex.fitting_workers() == 1  # the main process grew: fewer workers for the next pool
     monkeypatch.setattr(par, "resident_memory", lambda: par.MAIN_MEMORY + 4 * par.WORKER_MEMORY)
-    assert ex._fitting_workers() == 1
+    assert ex.fitting_workers() == 1
     assert "the budget may be exceeded" in caplog.text
     assert par.resident_memory() is None or par.resident_memory() > 10 * 2**20
 

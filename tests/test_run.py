@@ -27,7 +27,11 @@ CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 
 @pytest.fixture(scope="module")
 def run(mission, tmp_path_factory):
-    return run_mission(mission, tmp_path_factory.mktemp("run"))
+    # one local worker, the tasks in this process: the whole run on the single-process path,
+    # and the adjustment must follow it rather than take every core
+    from mmsqa.parallel import LocalExecutor
+
+    return run_mission(mission, tmp_path_factory.mktemp("run"), executor=LocalExecutor(1))
 
 
 def _local(mission, las):
@@ -48,6 +52,9 @@ def test_outputs_of_a_run(run):
     record = tomllib.loads((f / "report" / "run.toml").read_text())
     assert "worker process" in record["executor"]  # where it ran, next to the effective config
     assert "execution" in record["config"]
+    # the adjustment forms its normal equations on as many processes as the executor fits
+    assert record["executor"].startswith("local, 1 worker")
+    assert tomllib.loads((f / "adjust" / "adjust-run.toml").read_text())["workers"] == 1
     assert not list(f.rglob("*.part"))
 
 

@@ -137,7 +137,7 @@ def _cmd_adjust(args: argparse.Namespace) -> int:
     else:
         with _executor(mission, args) as ex:
             samples = planes_stage(mission, None, seg, executor=ex).samples
-    stage = adjust_stage(mission, samples, seg, args.out)
+    stage = adjust_stage(mission, samples, seg, args.out, args.workers)
     s = stage.summary
     state = "converged" if s["converged"] else "did NOT converge"
     print(f"adjustment {state} in {s['iterations']} iterations ({s['rounds']} rounds): sigma0 {s['sigma0']:.3f}, "

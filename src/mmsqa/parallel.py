@@ -241,9 +241,9 @@ class LocalExecutor:
             self.workers = min(self.workers, fit)
 
     def map(self, fn: Callable[[T], R], items: Iterable[T], progress: str | None = None) -> list[R]:
-        return map_processes(fn, items, self._fitting_workers(), progress)
+        return map_processes(fn, items, self.fitting_workers(), progress)
 
-    def _fitting_workers(self) -> int:
+    def fitting_workers(self) -> int:
         """The workers that fit beside what the main process holds now: it grows with the
         mission (patches, samples, the adjustment), so the budget is checked again before every
         pool rather than only against the ``MAIN_MEMORY`` estimate."""

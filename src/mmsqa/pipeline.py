@@ -177,10 +177,11 @@ class AdjustStage:
 
 
 def adjust_stage(mission: Mission, samples, segmentation: Segmentation,
-                 out: str | Path | None = None) -> AdjustStage:  # noqa: ANN001 # fmt: skip
+                 out: str | Path | None = None, workers: int | None = None) -> AdjustStage:  # noqa: ANN001 # fmt: skip
     """The self-calibration block adjustment (sections 2-3): estimate the corrections from the
     tie planes and the control of ``samples`` (a :class:`mmsqa.adjust.data.AdjustmentData`),
-    measure control and check points before and after, and write the results."""
+    measure control and check points before and after, and write the results. ``workers``:
+    local processes that form the normal equations (all cores by default)."""
     from .adjust.adjustment import adjust
     from .adjust.check import control_separations
     from .adjust.corrections import Corrections
@@ -189,7 +190,7 @@ def adjust_stage(mission: Mission, samples, segmentation: Segmentation,
 
     cfg = mission.config.adjust
     folder = output_folder(mission, "adjust", out)
-    result = adjust(mission, samples, segmentation, cfg)
+    result = adjust(mission, samples, segmentation, cfg, workers)
     before = evaluate(result.problem, np.zeros(result.layout.size))
     removed = {g.control for g in result.problem.planes if g.removed and g.control >= 0}
     removed |= {t.control for t in result.problem.targets if t.removed}
@@ -198,7 +199,8 @@ def adjust_stage(mission: Mission, samples, segmentation: Segmentation,
     corrections = Corrections.from_result(result.layout, result.theta, result.covariance)
     summary = write_adjust_outputs(folder, result, before, seps, corrections, segmentation)
     write_record(folder / "adjust-run.toml", cfg, project=str(mission.path),
-                 sigma0=result.sigma0, iterations=len(result.iterations), converged=result.converged,
+                 workers=result.problem.workers, sigma0=result.sigma0, iterations=len(result.iterations),
+                 converged=result.converged,
                  removed=len(result.removed), warnings=len(result.warnings))  # fmt: skip
     for w in result.warnings:
         log.warning("%s", w)
@@ -277,7 +279,10 @@ def run(mission: Mission, out: str | Path | None = None, workers: int | None = N
         planes = planes_stage(mission, root / "planes", seg.segmentation, executor=ex)
         check_stop()
         log.info("adjusting")
-        adj = adjust_stage(mission, planes.samples, seg.segmentation, root / "adjust")
+        # as many local processes as the budget holds now (all cores beside a cluster)
+        fitting = getattr(ex, "fitting_workers", None)
+        adj = adjust_stage(mission, planes.samples, seg.segmentation, root / "adjust",
+                           fitting() if fitting else None)  # fmt: skip
         check_stop()
         log.info("applying the corrections")
         applied = apply_stage(mission, adj.corrections, root / "corrected", executor=ex)
