@@ -210,14 +210,15 @@ def test_workers_share_the_stage_mission(mission, tmp_path):
     from mmsqa.mission import share_mission, task_mission
     from mmsqa.parallel import LocalExecutor
 
-    share_mission(mission)
-    assert task_mission(str(mission.path)) is mission
-    other = tmp_path / "other"
-    shutil.copytree(mission.root, other, ignore=shutil.ignore_patterns("mmsqa-out", "truth"))
-    assert task_mission(other / "project.toml") is not mission
-    # in a forked worker the shared mission's trajectory is there without being computed again
-    ids = LocalExecutor(2).map(_trajectory_id, [str(mission.path)] * 2)
-    assert ids == [id(mission.local_trajectory)] * 2
+    with share_mission(mission):
+        assert task_mission(str(mission.path)) is mission
+        other = tmp_path / "other"
+        shutil.copytree(mission.root, other, ignore=shutil.ignore_patterns("mmsqa-out", "truth"))
+        assert task_mission(other / "project.toml") is not mission
+        # in a forked worker the shared mission's trajectory is there without being computed again
+        ids = LocalExecutor(2).map(_trajectory_id, [str(mission.path)] * 2)
+        assert ids == [id(mission.local_trajectory)] * 2
+    assert task_mission(str(mission.path)) is not mission  # and the stage holds it no longer
 
 
 def _trajectory_id(project: str) -> int:

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import glob
 import logging
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -199,15 +201,20 @@ def load_mission(path: str | Path) -> Mission:
 _SHARED: Mission | None = None
 
 
-def share_mission(mission: Mission) -> None:
-    """Make ``mission`` (its trajectory in the local frame computed now) the one that tasks of
-    this process and of the worker processes it forks next take for its project file
-    (:func:`task_mission`): forked workers then share its pages, the trajectory above all,
+@contextmanager
+def share_mission(mission: Mission) -> Iterator[None]:
+    """While the block runs, ``mission`` (its trajectory in the local frame computed first) is
+    the one that tasks of this process and of the worker processes it forks take for its project
+    file (:func:`task_mission`): forked workers then share its pages, the trajectory above all,
     instead of reading and transforming it again for every file (an hour at 200 Hz is some
     200 MB)."""
     global _SHARED
     mission.local_trajectory  # noqa: B018 -- computed before the workers fork
-    _SHARED = mission
+    before, _SHARED = _SHARED, mission
+    try:
+        yield
+    finally:
+        _SHARED = before
 
 
 def task_mission(project: str | Path) -> Mission:

@@ -134,9 +134,8 @@ def planes_stage(mission: Mission, out: str | Path | None = None, segmentation: 
     # planes' samples are read back, the others never enter the main process
     store = folder / ".patch-samples"
     jobs = [(str(mission.path), k, str(store)) for k in range(len(mission.all_files()))]
-    share_mission(mission)
     try:
-        with _executing(mission, workers, executor) as ex:
+        with share_mission(mission), _executing(mission, workers, executor) as ex:
             scans = ex.map(scan_file, jobs, progress="planes")
         patches = [p for s in scans for p in s.patches]
         ties, ambiguous = match_patches(patches, cfg)
@@ -233,8 +232,7 @@ def apply_stage(mission: Mission, corrections, out: str | Path | None = None,
         (str(mission.path), corrections, s, str(p), str(folder / "lidar" / Path(p).name))
         for s, p in files
     ]
-    share_mission(mission)
-    with _executing(mission, workers, executor) as ex:
+    with share_mission(mission), _executing(mission, workers, executor) as ex:
         done = ex.map(_apply_job, jobs, progress="apply")
     traj = apply_trajectory(mission, corrections, folder / "trajectory.sbet")
     write_record(folder / "apply-run.toml", mission.config.adjust, project=str(mission.path),
