@@ -79,13 +79,16 @@ def candidate_pairs(patches: list[Patch], pad: float) -> NDArray[np.int64]:
         if m.size < 2:
             continue
         a, b = np.triu_indices(m.size, 1)
-        pairs.append(np.column_stack([m[a], m[b]]))
+        i, j = m[a], m[b]
+        # filtered per grid cell: many passes over one place make many pairs, most of them not
+        # kept, and the unfiltered ones of all cells at once were the stage's peak of memory
+        keep = (
+            (files[i] != files[j]) & np.all(lo[i] <= hi[j], axis=1) & np.all(lo[j] <= hi[i], axis=1)
+        )
+        pairs.append(np.column_stack([i[keep], j[keep]]))
     if not pairs:
         return np.zeros((0, 2), np.int64)
-    pairs = np.unique(np.sort(np.vstack(pairs), axis=1), axis=0)
-    i, j = pairs[:, 0], pairs[:, 1]
-    keep = (files[i] != files[j]) & np.all(lo[i] <= hi[j], axis=1) & np.all(lo[j] <= hi[i], axis=1)
-    return pairs[keep]
+    return np.unique(np.sort(np.vstack(pairs), axis=1), axis=0)
 
 
 def _overlap(a: Patch, b: Patch, plane: PlaneFit, cell: float) -> tuple[float, float]:
