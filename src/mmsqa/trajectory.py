@@ -234,8 +234,7 @@ class LocalTrajectory:
         t = np.asarray(t, dtype=np.float64)
         self.check_times(t, what)
         i, f = self._locate(t)
-        p = self.position[i] + f[:, None] * self._dpos[i]  # type: ignore[attr-defined]
-        return Pose(p, self._slerp(i, f))
+        return Pose(self._position(i, f), self._slerp(i, f))
 
     def pose_near(self, t: ArrayLike) -> Pose:
         """Poses at times ``t`` with the position as :meth:`pose_at` gives it and the rotation
@@ -245,9 +244,12 @@ class LocalTrajectory:
         sub-micrometre); ``t`` must lie inside the trajectory (not checked)."""
         t = np.asarray(t, dtype=np.float64)
         i, f = self._locate(t)
-        p = self.position[i] + f[:, None] * self._dpos[i]  # type: ignore[attr-defined]
         r0 = self.rotation[i]
-        return Pose(p, r0 + f[:, None, None] * (self.rotation[i + 1] - r0))
+        return Pose(self._position(i, f), r0 + f[:, None, None] * (self.rotation[i + 1] - r0))
+
+    def _position(self, i: NDArray[np.int64], f: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Positions interpolated linearly in interval ``i`` at fraction ``f``."""
+        return self.position[i] + f[:, None] * self._dpos[i]  # type: ignore[attr-defined]
 
     def to_body(
         self, t: ArrayLike, x: ArrayLike, what: str | Path = "points", check: bool = True

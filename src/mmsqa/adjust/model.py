@@ -127,8 +127,7 @@ class Layout:
         index[index < 0] = len(names)
         own = np.array(sigma)
         size = len(names)
-        prior = sp.diags(np.where(np.isnan(own), 0.0, 1.0 / np.nan_to_num(own, nan=1.0) ** 2),
-                         format="csr")  # fmt: skip
+        prior = sp.diags(1.0 / np.nan_to_num(own, nan=np.inf) ** 2, format="csr")
         for first, block in blocks:
             prior = prior + _placed(block, first, size)
         if cfg.lever_arm and cfg.lever_arm_vertical == "relative":
@@ -141,7 +140,6 @@ class Layout:
                 (ones, (np.repeat(z, z.size), np.tile(z, z.size))), shape=(size, size)
             )
             prior = prior + zz
-        prior = sp.csr_matrix(prior)
         return cls(tuple(sensors), spline, index, position, attitude, tuple(names), tuple(groups),
                    prior, own)  # fmt: skip
 

@@ -157,6 +157,7 @@ def _blocks(prob: Problem) -> list[tuple[list[int], PointSet, NDArray[np.int64]]
         size += len(g.points.t)
         if size >= BLOCK or i == len(prob.planes) - 1:
             spans = [prob.planes[k].span for k in current]
+            sets = [prob.planes[k].points for k in current]
             if (
                 prob.shared is not None
                 and None not in spans
@@ -164,12 +165,10 @@ def _blocks(prob: Problem) -> list[tuple[list[int], PointSet, NDArray[np.int64]]
             ):  # consecutive views of the shared points: a view of them, not a copy
                 pts = prob.shared.subset(slice(spans[0][0], spans[-1][1]))
             else:
-                sets = [prob.planes[k].points for k in current]
                 pts = PointSet(*(np.concatenate([getattr(p, f) for p in sets]) for f in ("r", "t", "sensor")),
                                Pose(np.concatenate([p.pose.position for p in sets]),
                                     np.concatenate([p.pose.rotation for p in sets])),
                                np.concatenate([p.cols for p in sets]), np.concatenate([p.weights for p in sets]))  # fmt: skip
-            sets = [prob.planes[k].points for k in current]
             offsets = np.concatenate([[0], np.cumsum([len(p.t) for p in sets])])
             blocks.append((current, pts, offsets))
             current, size = [], 0
@@ -332,21 +331,12 @@ def normal_equations(prob: Problem, theta: NDArray[np.float64], data: bool = Fal
     if parts:
         n_mat, d_mat, rhs = _add(n_mat, d_mat, rhs, _assemble(parts, size, data))
     prior = prob.layout.prior
-    n_mat = sp.csr_matrix(n_mat + prior)
+    n_mat = n_mat + prior
     held = prior @ theta
     rhs = rhs + held
     cost += float(theta @ held)
     nobs += size
-    return Normals(
-        n_mat,
-        None if d_mat is None else sp.csr_matrix(d_mat),
-        rhs,
-        cost,
-        nobs,
-        unknown,
-        plane_states,
-        target_states,
-    )
+    return Normals(n_mat, d_mat, rhs, cost, nobs, unknown, plane_states, target_states)
 
 
 def solve(

@@ -60,7 +60,8 @@ def group_correlations(result) -> list[dict]:  # noqa: ANN001
     sd = cov.std
     corr = np.abs(values / (sd[rows_i] * sd[cols_i]))
     names = list(dict.fromkeys(result.layout.groups))
-    code = np.array([names.index(g) for g in result.layout.groups])
+    index = {g: i for i, g in enumerate(names)}
+    code = np.array([index[g] for g in result.layout.groups])
     ga, gb = code[rows_i], code[cols_i]
     first = np.where(ga <= gb, rows_i, cols_i)  # the parameter of the group listed first
     second = np.where(ga <= gb, cols_i, rows_i)
