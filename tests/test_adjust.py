@@ -240,7 +240,7 @@ def test_trajectory_prior_is_the_bias_plus_the_process(mission, segmentation):
 def test_point_rows_derivatives_match_finite_differences(mission, samples, segmentation):
     """d x / d theta of the adjustment's point model (sensor, spline position and attitude
     coefficients) at non-zero parameters, against central differences."""
-    cfg = AdjustConfig(range_offset=True, scan_scale=True, attitude=True)
+    cfg = AdjustConfig(range_offset=True, scan_scale=True, attitude=True, latency=True)
     spline = TrajectorySpline.from_segmentation(segmentation)
     sensors = tuple(sorted(set(samples.file_sensor.tolist())))
     layout = Layout.build(sensors, spline, cfg, mission.accuracy)
@@ -266,6 +266,51 @@ def test_point_rows_derivatives_match_finite_differences(mission, samples, segme
         np.testing.assert_allclose(
             dense[:, :, j], fd, atol=1e-6 * max(1.0, np.abs(fd).max()), err_msg=layout.names[j]
         )
+
+
+def test_attitude_auto_estimates_where_the_accuracy_file_says_the_ins_drifts(mission, segmentation):
+    """``attitude = "auto"``: with the small mission's accuracy file (a survey-grade INS) the
+    attitude is held everywhere; with its heading RMS raised fourfold over 6 s, the coefficients
+    whose support reaches those 6 s are estimated, with the prior of the full model restricted to
+    them (the held ones conditioned to zero) and no mission-wide attitude bias; true estimates
+    all with the bias, false none."""
+    from mmsqa.adjustment.attitude import plan_attitude
+    from mmsqa.adjustment.model import trajectory_prior
+
+    spline = TrajectorySpline.from_segmentation(segmentation)
+    cfg = AdjustConfig()
+    acc = mission.accuracy
+    held = plan_attitude(spline, acc, cfg)
+    assert not held.any and held.reason.startswith("held everywhere: the attitude RMS stays below")
+    a, b = segmentation.intervals[1]
+    t0 = 0.5 * (a + b) - 3.0
+    raised = acc.attitude_rms.copy()
+    inside = (acc.time >= t0) & (acc.time <= t0 + 6.0)
+    raised[inside, 2] *= 4.0
+    drifting = dataclasses.replace(acc, attitude_rms=raised)
+    plan = plan_attitude(spline, drifting, cfg)
+    (stretch,) = plan.stretches
+    assert abs(stretch.start - t0) <= 1.0 and abs(stretch.end - t0 - 6.0) <= 1.0
+    assert plan.reason.startswith("estimated over 1 stretch(es)")
+    for j in range(spline.size):
+        k = spline.interval_of_coefficient(j)
+        knots = spline.knots[k][j - spline.first[k] : j - spline.first[k] + 4]
+        assert plan.estimated[j] == (knots[0] < stretch.end and knots[-1] > stretch.start)
+    layout = Layout.build(("S1", "S2"), spline, cfg, drifting)
+    keep = np.flatnonzero(plan.estimated)
+    assert sum(n.startswith("attitude") for n in layout.names) == 3 * keep.size
+    full = trajectory_prior(spline, drifting, "attitude", cfg, bias_on=False).toarray()
+    sel = (3 * keep[:, None] + np.arange(3)).ravel()
+    block = layout.prior.toarray()[layout.attitude :, layout.attitude :]
+    np.testing.assert_array_equal(block, full[np.ix_(sel, sel)])
+    every = Layout.build(("S1", "S2"), spline, AdjustConfig(attitude=True), drifting)
+    assert sum(n.startswith("attitude") for n in every.names) == 3 * spline.size + 3
+    none = Layout.build(("S1", "S2"), spline, AdjustConfig(attitude=False), drifting)
+    assert none.attitude < 0 and not any(n.startswith("attitude") for n in none.names)
+    theta = np.zeros(layout.size)
+    theta[layout.attitude :] = 1e-4
+    coef = layout.attitude_coefficients(theta)
+    assert (coef[plan.estimated] == 1e-4).all() and (coef[~plan.estimated] == 0).all()
 
 
 def test_tie_samples_file_is_checked(tmp_path):

@@ -64,11 +64,22 @@ def test_minimal_project_with_defaults(tmp_path):
         (MINIMAL + '[[sensors]]\nname = "S1"\nfiles = ["b.laz"]\n', "sensor names repeat"),
         (MINIMAL + "[project\n", "is not valid TOML"),
         (MINIMAL + "[project.vertical_unit]\n", "project.vertical_unit must be a number"),
+        (
+            MINIMAL + '[adjust]\nattitude = "sometimes"\n',
+            r"adjust.attitude = 'sometimes' is not allowed.*Use bool \| 'auto'",
+        ),
     ],
 )
 def test_project_errors(tmp_path, text, message):
     with pytest.raises(ConfigError, match=message):
         _load(tmp_path, text)
+
+
+@pytest.mark.parametrize(("value", "want"), [('"auto"', "auto"), ("true", True), ("false", False)])
+def test_attitude_is_auto_or_a_switch(tmp_path, value, want):
+    assert _load(tmp_path, MINIMAL).adjust.attitude == "auto"  # the default
+    got = _load(tmp_path, MINIMAL + f"[adjust]\nattitude = {value}\n").adjust.attitude
+    assert got == want and type(got) is type(want)
 
 
 def test_nan_is_refused():

@@ -169,13 +169,71 @@ def test_the_production_inverse_is_the_model_inverse():
 
 
 def test_the_sensor_vector_names_its_parts():
-    from mmsqa.georeference import BORESIGHT, LEVER_ARM, RANGE_OFFSET, SCAN_SCALE
+    from mmsqa.georeference import BORESIGHT, LATENCY, LEVER_ARM, RANGE_OFFSET, SCAN_SCALE
 
-    c = SensorCorrection([0.01, 0.02, 0.03], [1e-4, 2e-4, 3e-4], 0.004, 5e-5)
+    c = SensorCorrection([0.01, 0.02, 0.03], [1e-4, 2e-4, 3e-4], 0.004, 5e-5, 0.003)
     v = c.vector()
-    assert v.shape == (8,)
+    assert v.shape == (9,)
     np.testing.assert_array_equal(v[BORESIGHT], c.boresight)
     np.testing.assert_array_equal(v[LEVER_ARM], c.lever_arm)
-    assert (v[RANGE_OFFSET], v[SCAN_SCALE]) == (0.004, 5e-5)
+    assert (v[RANGE_OFFSET], v[SCAN_SCALE], v[LATENCY]) == (0.004, 5e-5, 0.003)
     back = SensorCorrection.from_vector(v)
     np.testing.assert_array_equal(back.vector(), v)
+    # a corrections file of before the latency: eight numbers, no latency
+    assert SensorCorrection.from_vector(v[:8]).latency == 0.0
+
+
+def _turning_trajectory():
+    """A vehicle at 8 m/s turning at 30 deg/s and rocking, 200 Hz."""
+    from mmsqa.trajectory import LocalTrajectory
+
+    t = 100.0 + np.arange(400) / 200.0
+    ang = np.column_stack([0.02 * np.sin(t), 0.03 * np.cos(2 * t), np.radians(30.0) * (t - t[0])])
+    return LocalTrajectory(t, np.column_stack([8.0 * (t - t[0]), np.sin(t), np.full(t.size, 2.0)]),
+                           euler_zyx(ang))  # fmt: skip
+
+
+def test_a_latency_moves_a_point_as_the_pose_a_moment_later_would():
+    """First order in the latency: the point georeferenced at the pose ``dt`` later, against the
+    point now plus ``dt`` times the velocity of a point fixed to the vehicle, for 5 ms on a
+    turning vehicle at 60 m range: within 0.3 mm, the second order of the turn
+    (``w^2 r dt^2 / 2`` = 0.2 mm; the shift itself is centimetres)."""
+    rng = np.random.default_rng(11)
+    traj = _turning_trajectory()
+    n = 500
+    tt = rng.uniform(100.2, 101.7, n)
+    sensor = SensorCalibration("S", [0.9, -0.55, -0.45], np.radians([0.5, -10.0, 45.0]))
+    theta = rng.uniform(-np.pi, np.pi, n)
+    r = (rot_x(theta) @ [0.0, 0.0, 1.0]) * 60.0
+    dt = 0.005
+    now = georeference(r, traj.pose_at(tt), sensor)
+    later = georeference(r, traj.pose_at(tt + dt), sensor)
+    model = georeference(r, traj.pose_at(tt), sensor, SensorCorrection(latency=dt),
+                         point_velocity=traj.point_velocity(tt, now))  # fmt: skip
+    assert np.median(np.linalg.norm(later - now, axis=1)) > 0.04
+    np.testing.assert_allclose(model, later, atol=3e-4)
+    with pytest.raises(ValueError, match="point_velocity"):
+        georeference(r, traj.pose_at(tt), sensor, SensorCorrection(latency=dt))
+
+
+def test_the_latency_derivative_and_shift(setup):
+    """d x / d latency is the point velocity (the model is linear in it), against finite
+    differences; the correction shift with a latency is equation (2) minus equation (1)."""
+    from mmsqa.georeference import correction_shift
+
+    r, pose, sensor, corr, dp, dth = setup
+    u = np.random.default_rng(2).normal(0, 8.0, (len(r), 3))
+    late = SensorCorrection(
+        corr.lever_arm, corr.boresight, corr.range_offset, corr.scan_scale, 0.004
+    )
+    p = georeference_partials(r, pose, sensor, late, dp, dth, point_velocity=u)
+    np.testing.assert_allclose(p.point, georeference(r, pose, sensor, late, dp, dth, u), atol=1e-12)
+
+    def at(dt):
+        c = SensorCorrection(corr.lever_arm, corr.boresight, corr.range_offset, corr.scan_scale, dt)
+        return georeference(r, pose, sensor, c, dp, dth, u)
+
+    np.testing.assert_allclose(p.latency, (at(0.005) - at(0.003)) / 0.002, atol=1e-8)
+    x = georeference(r, pose, sensor)
+    shift = correction_shift(r, x, pose, sensor, late, dp, dth, u)
+    np.testing.assert_allclose(shift, p.point - x, atol=1e-9)

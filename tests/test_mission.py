@@ -120,8 +120,8 @@ def test_a_mission_is_frozen_and_settings_change_by_a_copy(mission):
         mission.gps_week = 1  # type: ignore[misc]
     assert mission.gps_week is not None  # found at load, from the adjusted standard times
     other = mission.with_settings(adjust={"attitude": True}, planes={"cell_size": 1.0})
-    assert other.config.adjust.attitude and other.config.planes.cell_size == 1.0
-    assert not mission.config.adjust.attitude and mission.config.planes.cell_size == 0.8
+    assert other.config.adjust.attitude is True and other.config.planes.cell_size == 1.0
+    assert mission.config.adjust.attitude == "auto" and mission.config.planes.cell_size == 0.8
     assert other.config.segment == mission.config.segment and other.files == mission.files
 
 

@@ -1,8 +1,9 @@
 """Whole missions outside the defaults' class, with the defaults (issue 16): a 16-beam spinning
 sensor (1.5 cm range noise) on a car and on a UAV, both on a fresh installation (mounting off by
-1.5 degrees and 10 cm), and profile scanners whose calibration carries a 5 degree heading error.
-Each is simulated with its truth, run with `mmsqa run`'s procedure, and its corrected points
-compared with the truth."""
+1.5 degrees and 10 cm), and profile scanners whose calibration carries a 5 degree heading error;
+and (issue 17) an INS whose attitude drifts in the GNSS outage, and scanners whose time stamps
+are milliseconds off the INS's. Each is simulated with its truth, run with `mmsqa run`'s
+procedure, and its corrected points or calibration compared with the truth."""
 
 from __future__ import annotations
 
@@ -79,3 +80,45 @@ def test_a_five_degree_heading_error_in_the_calibration_is_found(tmp_path_factor
     for name, e in s.sensors.items():
         assert abs(abs(e.boresight_deg[2]) - 5.0) < 0.05, (name, e.boresight_deg)
     assert err.before > 0.3 and err.after < 0.008, err.text()
+
+
+def test_an_attitude_drift_in_the_outage_is_corrected_with_the_defaults(tmp_path_factory):
+    """The small mission with an INS whose heading drifts 0.03 degrees in the outage (roll and
+    pitch 0.01), as its SMRMSG shows: the default ``attitude = "auto"`` estimates attitude
+    corrections over that stretch alone, the report says so, and every point ends within 8 mm
+    RMS 3-D of the truth (7.7 mm at seed 7; 7.8 held everywhere, 7.8 estimated everywhere)."""
+    import tomllib
+
+    mission, result, err = _run(tmp_path_factory, "attitude", 7)
+    s = result.summary
+    outage = next(e for e in tomllib.loads((mission.root / "truth" / "truth.toml").read_text())["episodes"]
+                  if e["kind"] == "outage")  # fmt: skip
+    (stretch,) = s.adjustment.attitude_stretches
+    assert outage["start"] <= stretch[0] < stretch[1] <= outage["end"]
+    assert s.adjustment.attitude.startswith("estimated over 1 stretch(es)")
+    report = (result.folder / "report" / "report.html").read_text()
+    assert "attitude estimated from [s]" in report and s.adjustment.attitude in report
+    assert s.verdict.status == "green", [r.text for r in s.verdict.reasons]
+    assert err.before > 0.05 and err.after < 0.008, err.text()
+
+
+def test_a_latency_is_recovered_where_the_street_turns(tmp_path_factory):
+    """A zigzag street, its scanners stamping their points 3 and -2 ms off the INS's time; with
+    ``[adjust] latency = true`` each latency is recovered within 2.5 of its standard deviation,
+    which is under 0.5 ms (at seed 7: -2.88 and 2.02 ms for -3 and 2, std 0.08 ms)."""
+    import tomllib
+
+    from mmsqa.parallel import closing
+    from mmsqa.rounds import tie_and_adjust
+    from mmsqa.stages import segment
+
+    folder = tmp_path_factory.mktemp("latency") / "mission"
+    sim = simulate(folder, seed=7, preset_name="latency", show_progress=False)
+    mission = load_mission(sim.project).with_settings(adjust={"latency": True})
+    errors = tomllib.loads((folder / "truth" / "truth.toml").read_text())["calibration_errors"]
+    with closing(LocalExecutor(2)) as ex:
+        adj = tie_and_adjust(mission, segment(mission).segmentation, executor=ex).adjustment
+    for name, e in adj.sensor_estimates().items():
+        want = -errors[name]["time_stamp_error_s"]
+        assert 0 < e.latency_std_s < 0.0005, (name, e.latency_std_s)
+        assert abs(e.latency_s - want) < 2.5 * e.latency_std_s, (name, e.latency_s, want)

@@ -185,7 +185,8 @@ def _print_sensors(estimates: dict[str, SensorEstimate]) -> None:
     for name, e in estimates.items():
         bs = ", ".join(f"{x:+.4f}" for x in e.boresight_deg)
         la = ", ".join(f"{x * 1000:+.1f}" for x in e.lever_arm_m)
-        print(f"  {name}: boresight [{bs}] deg, lever arm [{la}] mm")
+        late = f", latency {1000 * e.latency_s:+.2f} ms" if e.latency_std_s else ""
+        print(f"  {name}: boresight [{bs}] deg, lever arm [{la}] mm{late}")
 
 
 def _cmd_apply(args: argparse.Namespace) -> int:
@@ -238,6 +239,8 @@ def _print_run(result: RunResult) -> None:
     if a.point_sigma_estimated_m == a.point_sigma_estimated_m:  # estimated (not NaN)
         print(f"  variance components: tie point {1000 * a.point_sigma_estimated_m:.2f} mm, shared by a patch "
               f"{1000 * a.patch_sigma_estimated_m:.2f} mm")  # fmt: skip
+    if a.attitude:
+        print(f"  trajectory attitude: {a.attitude}")
     for r in s.rounds:
         if len(s.rounds) > 1:
             print(f"  round {r['number']} ({r['kind']}, {r['tie_planes']} tie planes): {r['why']}")

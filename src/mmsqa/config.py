@@ -279,6 +279,13 @@ class AdjustConfig:
     range_offset_sigma: float = _doc("a-priori sigma of the range offset [m]", default=0.05)
     scan_scale: bool = _doc("estimate a scan-angle scale per sensor", default=False)
     scan_scale_sigma: float = _doc("a-priori sigma of the scan-angle scale [-]", default=0.001)
+    latency: bool = _doc(
+        "estimate a time latency per sensor: the time its points are stamped with, against the"
+        " INS's; separates from an along-track position error only where the vehicle turns and"
+        " changes speed, and from the trajectory corrections only over passes in both directions",
+        default=False,
+    )
+    latency_sigma: float = _doc("a-priori sigma of the latency [s]", default=0.01)
     position: bool = _doc(
         "estimate trajectory position corrections (quadratic per segment, continuous in value and"
         " slope)",
@@ -301,11 +308,19 @@ class AdjustConfig:
         " file's RMS (a base station or datum error) [m]",
         default=0.03,
     )
-    attitude: bool = _doc(
-        "estimate trajectory attitude corrections (same model as the position). Off by default: a"
-        " survey-grade INS holds its attitude far better than the data could correct it, and the"
-        " corrections trade with the boresight; switch on for a poor attitude solution",
-        default=False,
+    attitude: bool | Literal["auto"] = _doc(
+        "estimate trajectory attitude corrections (same model as the position). auto: where the"
+        " accuracy file's attitude RMS rises above attitude_auto_ratio times what the INS holds"
+        " in good GNSS (its median over the laser-on time), with that RMS as prior, and held"
+        " elsewhere (a survey-grade INS holds its attitude far better than the data could"
+        " correct it, and the corrections trade with the boresight); true: everywhere; false:"
+        " nowhere",
+        default="auto",
+    )
+    attitude_auto_ratio: float = _doc(
+        "auto: attitude corrections are estimated where the attitude RMS exceeds this many times"
+        " its median over the laser-on time [-]",
+        default=2.0,
     )
     attitude_sigma_min: float = _doc(
         "smallest a-priori sigma of an attitude correction [deg]", default=0.002
@@ -547,6 +562,8 @@ class ProjectConfig:
 
 def _type_name(tp: Any) -> str:
     origin = typing.get_origin(tp)
+    if origin in (typing.Union, types.UnionType):
+        return " | ".join(_type_name(a) for a in typing.get_args(tp) if a is not type(None))
     if origin is Literal:
         return " | ".join(repr(a) for a in typing.get_args(tp))
     if origin is tuple:
@@ -560,7 +577,14 @@ def _convert(value: Any, tp: Any, where: str, source: Path | str) -> Any:
     origin = typing.get_origin(tp)
     if origin in (typing.Union, types.UnionType):
         args = [a for a in typing.get_args(tp) if a is not type(None)]
-        return _convert(value, args[0], where, source)
+        if len(args) == 1:
+            return _convert(value, args[0], where, source)
+        for arg in args:  # the first that takes the value (e.g. bool | Literal["auto"])
+            try:
+                return _convert(value, arg, where, source)
+            except ConfigError:
+                continue
+        raise ConfigError(source, f"{where} = {value!r} is not allowed", f"Use {_type_name(tp)}")
     if isinstance(tp, type) and dataclasses.is_dataclass(tp):
         if not isinstance(value, dict):
             raise ConfigError(source, f"{where} must be a table, not {type(value).__name__}")

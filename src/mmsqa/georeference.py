@@ -19,6 +19,13 @@ Frames and conventions
 * ``S`` applies the scanner corrections: the range offset ``drho`` [m] lengthens the beam, the
   scan-angle scale ``k`` [-] turns it to ``theta (1 + k)``:
   ``S(r) = (1 + drho / |r|) rot_x(k theta) r``.
+* Latency ``dt_s`` [s]: the point stamped ``t`` was measured at ``t + dt_s`` (a scanner clock
+  late by ``-dt_s`` against the INS). To first order the point moves by ``dt_s u``, with
+  ``u = v + w x (x - p)`` the velocity of a point fixed to the vehicle
+  (:meth:`mmsqa.trajectory.LocalTrajectory.point_velocity`); at a few milliseconds the second
+  order stays below a millimetre (0.005 s: 25 um at 2 m/s^2, 0.2 mm at 60 m range in a turn of
+  30 deg/s). Every function here takes ``u`` as
+  ``point_velocity`` and needs it only when the latency correction is not zero.
 
 :func:`inverse_georeference` recovers ``r`` from a georeferenced point; :func:`georeference_partials`
 gives the derivatives the adjustment needs, exact at any value of the corrections (tested against
@@ -42,6 +49,7 @@ __all__ = [
     "LEVER_ARM",
     "RANGE_OFFSET",
     "SCAN_SCALE",
+    "LATENCY",
     "Partials",
     "georeference",
     "correction_shift",
@@ -81,11 +89,11 @@ class SensorCalibration:
         return euler_zyx(self.boresight)
 
 
-#: A sensor's corrections as one 8-vector (the adjustment's parameters, the corrections file):
+#: A sensor's corrections as one 9-vector (the adjustment's parameters, the corrections file):
 #: boresight about the body x, y, z [rad], lever arm x, y, z [m], range offset [m], scan-angle
-#: scale [-]; these name its parts.
-BORESIGHT, LEVER_ARM, RANGE_OFFSET, SCAN_SCALE = slice(0, 3), slice(3, 6), 6, 7
-SENSOR_VECTOR_SIZE = 8
+#: scale [-], latency [s]; these name its parts.
+BORESIGHT, LEVER_ARM, RANGE_OFFSET, SCAN_SCALE, LATENCY = slice(0, 3), slice(3, 6), 6, 7, 8
+SENSOR_VECTOR_SIZE = 9
 
 
 @dataclass(frozen=True)
@@ -100,6 +108,8 @@ class SensorCorrection:
     range_offset: float = 0.0
     #: scan-angle scale [-]
     scan_scale: float = 0.0
+    #: latency [s]: the point stamped t was measured at t + latency
+    latency: float = 0.0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "lever_arm", _vec3(self.lever_arm, "lever-arm correction"))
@@ -107,16 +117,31 @@ class SensorCorrection:
 
     @classmethod
     def from_vector(cls, v: ArrayLike) -> SensorCorrection:
-        """From the 8-vector (:data:`BORESIGHT`, :data:`LEVER_ARM`, ...)."""
+        """From the 9-vector (:data:`BORESIGHT`, :data:`LEVER_ARM`, ...); an 8-vector (a
+        corrections file of before the latency) has none."""
         v = np.asarray(v, dtype=np.float64)
-        return cls(v[LEVER_ARM], v[BORESIGHT], float(v[RANGE_OFFSET]), float(v[SCAN_SCALE]))
+        latency = float(v[LATENCY]) if v.size > LATENCY else 0.0
+        return cls(v[LEVER_ARM], v[BORESIGHT], float(v[RANGE_OFFSET]), float(v[SCAN_SCALE]),
+                   latency)  # fmt: skip
 
     def vector(self) -> NDArray[np.float64]:
-        """The 8-vector (:data:`BORESIGHT`, :data:`LEVER_ARM`, ...)."""
+        """The 9-vector (:data:`BORESIGHT`, :data:`LEVER_ARM`, ...)."""
         v = np.zeros(SENSOR_VECTOR_SIZE)
         v[BORESIGHT], v[LEVER_ARM] = self.boresight, self.lever_arm
         v[RANGE_OFFSET], v[SCAN_SCALE] = self.range_offset, self.scan_scale
+        v[LATENCY] = self.latency
         return v
+
+
+def _latency_shift(
+    corr: SensorCorrection, point_velocity: ArrayLike | None, n: int
+) -> NDArray[np.float64] | float:
+    """``dt_s u``: what the latency correction moves the points by (module docstring)."""
+    if corr.latency == 0.0:
+        return 0.0
+    if point_velocity is None:
+        raise ValueError("a latency correction needs the points' velocity (point_velocity)")
+    return corr.latency * np.broadcast_to(np.asarray(point_velocity, float), (n, 3))
 
 
 def scan_angle(r: ArrayLike) -> NDArray[np.float64]:
@@ -175,17 +200,20 @@ def georeference(
     correction: SensorCorrection | None = None,
     dp: ArrayLike | None = None,
     dtheta: ArrayLike | None = None,
+    point_velocity: ArrayLike | None = None,
 ) -> NDArray[np.float64]:
     """Equation (2): scanner vectors ``r`` (N, 3) [m] at poses ``pose`` -> local points (N, 3) [m].
 
     ``dp`` (N, 3) [m] and ``dtheta`` (N, 3) [rad] are trajectory corrections at the points' times;
-    with every correction zero this is equation (1).
+    with every correction zero this is equation (1). ``point_velocity`` (N, 3) [m/s]: for a
+    latency correction (module docstring).
     """
     r = np.asarray(r, dtype=np.float64)
     m = _model(len(r), pose, sensor, correction, dp, dtheta)
     v_s, _, _, _ = _scanner_corrected(r, m.corr)
     v_b = m.lever + v_s @ m.mount.T
-    return pose.position + m.dp + np.einsum("nij,nj->ni", m.rotation, v_b)
+    x = pose.position + m.dp + np.einsum("nij,nj->ni", m.rotation, v_b)
+    return x + _latency_shift(m.corr, point_velocity, len(r))
 
 
 def correction_shift(
@@ -196,6 +224,7 @@ def correction_shift(
     correction: SensorCorrection | None = None,
     dp: ArrayLike | None = None,
     dtheta: ArrayLike | None = None,
+    point_velocity: ArrayLike | None = None,
 ) -> NDArray[np.float64]:
     """How far the corrections move the points ``x`` (N, 3) [m] (local frame), whose scanner
     vectors ``r`` were recovered from them with equation (1) (no correction): equation (2)
@@ -205,18 +234,20 @@ def correction_shift(
     change ``delta = da + dB B S(r) - B r``: ``shift = dp + (dR - I) u + dR R delta``. The
     rotation ``R`` enters only through ``R delta``, millimetres to centimetres long, so it may
     come from :meth:`mmsqa.trajectory.LocalTrajectory.pose_near`; ``pose.position`` must be
-    the trajectory's position at the points' times."""
+    the trajectory's position at the points' times. A latency correction adds ``dt_s u``
+    (``point_velocity``, module docstring)."""
     r = np.asarray(r, dtype=np.float64)
     m = _model(len(r), Pose(pose.position, np.broadcast_to(np.eye(3), (len(r), 3, 3))), sensor,
                correction, dp, dtheta)  # fmt: skip
     v_s, _, _, _ = _scanner_corrected(r, m.corr)
     delta = m.corr.lever_arm + v_s @ m.mount.T - r @ sensor.matrix.T
     rd = np.einsum("nij,nj->ni", pose.rotation, delta)
+    late = _latency_shift(m.corr, point_velocity, len(r))
     if not m.dtheta.any():
-        return m.dp + rd
+        return m.dp + rd + late
     d_rot = m.rotation  # dR, the model was given R = I
     u = np.asarray(x, dtype=np.float64) - pose.position
-    return m.dp + np.einsum("nij,nj->ni", d_rot, u + rd) - u
+    return m.dp + np.einsum("nij,nj->ni", d_rot, u + rd) - u + late
 
 
 def scanner_vectors(
@@ -277,6 +308,7 @@ class Partials:
     boresight: NDArray[np.float64]  #: (N, 3, 3) d x / d db [m/rad]
     range_offset: NDArray[np.float64]  #: (N, 3) d x / d drho [m/m]
     scan_scale: NDArray[np.float64]  #: (N, 3) d x / d k [m]
+    latency: NDArray[np.float64]  #: (N, 3) d x / d dt_s [m/s] (zero without point_velocity)
 
 
 def georeference_partials(
@@ -287,16 +319,19 @@ def georeference_partials(
     dp: ArrayLike | None = None,
     dtheta: ArrayLike | None = None,
     attitude: bool = True,
+    point_velocity: ArrayLike | None = None,
 ) -> Partials:
     """The point and its partial derivatives at the given corrections (see :class:`Partials`);
     with ``attitude=False`` the attitude derivatives are not computed (an empty array): the
-    adjustment does not estimate them unless asked to, and they are a third of the work."""
+    adjustment does not estimate them unless asked to, and they are a third of the work. The
+    latency's derivative is ``point_velocity`` (held constant: module docstring)."""
     r = np.asarray(r, dtype=np.float64)
     m = _model(len(r), pose, sensor, correction, dp, dtheta)
     corr, rot = m.corr, m.rotation
     v_s, turned, rho, theta = _scanner_corrected(r, corr)
     v_b = m.lever + v_s @ m.mount.T
     point = pose.position + m.dp + np.einsum("nij,nj->ni", rot, v_b)
+    point = point + _latency_shift(corr, point_velocity, len(r))
 
     if attitude:
         d_att = euler_zyx_derivatives(m.dtheta)  # (N, 3, 3, 3)
@@ -315,4 +350,7 @@ def georeference_partials(
         boresight=boresight,
         range_offset=np.einsum("nij,nj->ni", full, d_rho),
         scan_scale=np.einsum("nij,nj->ni", full, d_k),
+        latency=np.zeros((len(r), 3))
+        if point_velocity is None
+        else np.broadcast_to(np.asarray(point_velocity, float), (len(r), 3)),  # fmt: skip
     )

@@ -93,9 +93,10 @@ def correction_shift_of(mission: Mission, sensor: str, t: NDArray[np.float64], l
     if scanner is None:
         scanner = np.empty_like(local)
         scanner_vectors(traj, calib, t, local, out=scanner)
-    return correction_shift(scanner, local, traj.pose_near(t), calib,
-                            corrections.sensor_correction(sensor), corrections.position_at(t),
-                            corrections.attitude_at(t))  # fmt: skip
+    corr = corrections.sensor_correction(sensor)
+    moving = traj.point_velocity(t, local) if corr.latency != 0.0 else None
+    return correction_shift(scanner, local, traj.pose_near(t), calib, corr,
+                            corrections.position_at(t), corrections.attitude_at(t), moving)  # fmt: skip
 
 
 def corrected_local(mission: Mission, sensor: str, t: NDArray[np.float64], local: NDArray[np.float64],

@@ -3,18 +3,19 @@
 Parameter vector (only the groups the config estimates, in this order):
 
 * per sensor: boresight corrections (3) [rad] about the body x, y, z axes; lever-arm corrections
-  (3) [m] in the body frame; range offset [m]; scan-angle scale [-];
+  (3) [m] in the body frame; range offset [m]; scan-angle scale [-]; latency [s];
 * trajectory position corrections: one (east, north, up) triple [m] per spline coefficient
   (:mod:`mmsqa.adjustment.spline`);
 * trajectory attitude corrections: one triple of small rotations about east, north, up [rad] per
-  spline coefficient;
+  spline coefficient that :func:`mmsqa.adjustment.attitude.plan_attitude` estimates (all with
+  ``attitude = true``, those of the degraded stretches with ``auto``);
 * after each trajectory group's coefficients, its bias common to the whole mission (east, north,
   up), which only the prior holds (:func:`trajectory_prior`), unless ``prior_bias`` or
   ``attitude_bias`` is zero.
 
 The tie-plane parameters are not in the vector: the solver eliminates them plane by plane.
 
-Every sampled point depends on at most ``K = 8 + 9 + 9`` parameters (its sensor's eight, three
+Every sampled point depends on at most ``K = 9 + 9 + 9`` parameters (its sensor's nine, three
 spline coefficients of position and three of attitude). :func:`point_rows` gives, per point, the
 point at the current parameters, the indices of those parameters and the derivatives (N, 3, K); a
 parameter that is held fixed has the index ``layout.size`` (a dummy column the solver drops).
@@ -31,6 +32,7 @@ from numpy.typing import ArrayLike, NDArray
 from ..config import AdjustConfig
 from ..georeference import (
     BORESIGHT,
+    LATENCY,
     LEVER_ARM,
     RANGE_OFFSET,
     SCAN_SCALE,
@@ -40,6 +42,7 @@ from ..georeference import (
     georeference_partials,
 )
 from ..trajectory import LocalTrajectory, Pose, TrajectoryAccuracy
+from .attitude import AttitudePlan, plan_attitude
 from .spline import DEGREE, TrajectorySpline
 
 __all__ = ["Layout", "point_rows", "SENSOR_PARAMS"]
@@ -55,6 +58,7 @@ SENSOR_PARAMS = (
     ("lever arm z", "lever_arm", "m"),
     ("range offset", "range_offset", "m"),
     ("scan scale", "scan_scale", "-"),
+    ("latency", "latency", "s"),
 )
 AXES = ("east", "north", "up")
 DATUM_SIGMA = (
@@ -82,6 +86,10 @@ class Layout:
     prior: sp.csr_matrix
     #: the a-priori sigma the config gives each sensor parameter (NaN for the trajectory)
     own_sigma: NDArray[np.float64]
+    #: which attitude coefficients are estimated, and why
+    attitude_plan: AttitudePlan
+    #: (spline coefficients,) index of each attitude coefficient's east parameter, -1 if held
+    attitude_index: NDArray[np.int64]
 
     @property
     def size(self) -> int:
@@ -104,9 +112,10 @@ class Layout:
         groups: list[str] = []
         sigma: list[float] = []
         on = {"boresight": cfg.boresight, "lever_arm": cfg.lever_arm,
-              "range_offset": cfg.range_offset, "scan_scale": cfg.scan_scale}  # fmt: skip
+              "range_offset": cfg.range_offset, "scan_scale": cfg.scan_scale, "latency": cfg.latency}  # fmt: skip
         given = {"boresight": np.radians(cfg.boresight_sigma), "lever_arm": cfg.lever_arm_sigma,
-                 "range_offset": cfg.range_offset_sigma, "scan_scale": cfg.scan_scale_sigma}  # fmt: skip
+                 "range_offset": cfg.range_offset_sigma, "scan_scale": cfg.scan_scale_sigma,
+                 "latency": cfg.latency_sigma}  # fmt: skip
         index = np.full((len(sensors), N_SENSOR), -1, np.int64)
         blocks: list[tuple[int, sp.csr_matrix]] = []
         for s, name in enumerate(sensors):
@@ -117,20 +126,27 @@ class Layout:
                     groups.append(f"{group.replace('_', ' ')} {name}")
                     sigma.append(given[group])
         start = {}
+        plan = plan_attitude(spline, accuracy, cfg)
+        estimated = {"position": np.full(spline.size, cfg.position), "attitude": plan.estimated}
+        attitude_index = np.full(spline.size, -1, np.int64)
         for which in ("position", "attitude"):  # the trajectory groups, same model for both
             start[which] = -1
-            if not getattr(cfg, which):
+            keep = np.flatnonzero(estimated[which])
+            if keep.size == 0:
                 continue
             start[which] = len(names)
-            block = trajectory_prior(spline, accuracy, which, cfg)
+            block = trajectory_prior(spline, accuracy, which, cfg, keep,
+                                     which == "position" or plan.bias)  # fmt: skip
             blocks.append((len(names), block))
-            for j in range(spline.size):
-                iv = spline.interval_of_coefficient(j) + 1
+            if which == "attitude":
+                attitude_index[keep] = len(names) + 3 * np.arange(keep.size)
+            for j in keep:
+                iv = spline.interval_of_coefficient(int(j)) + 1
                 for ax in AXES:
                     names.append(f"{which} {ax} c{j}")
                     groups.append(f"{which} {iv}")
                     sigma.append(np.nan)
-            for ax in AXES[: block.shape[0] - 3 * spline.size]:
+            for ax in AXES[: block.shape[0] - 3 * keep.size]:
                 names.append(f"{which} bias {ax}")
                 groups.append(f"{which} bias")
                 sigma.append(np.nan)
@@ -152,7 +168,7 @@ class Layout:
             )
             prior = prior + zz
         return cls(tuple(sensors), spline, index, position, attitude, tuple(names), tuple(groups),
-                   prior, own)  # fmt: skip
+                   prior, own, plan, attitude_index)  # fmt: skip
 
     @property
     def calibration_index(self) -> NDArray[np.int64]:
@@ -172,10 +188,12 @@ class Layout:
         return theta[self.position : self.position + 3 * self.spline.size].reshape(-1, 3)
 
     def attitude_coefficients(self, theta: NDArray[np.float64]) -> NDArray[np.float64]:
-        """(coefficients, 3) rotations about east, north, up [rad]."""
-        if self.attitude < 0:
-            return np.zeros((self.spline.size, 3))
-        return theta[self.attitude : self.attitude + 3 * self.spline.size].reshape(-1, 3)
+        """(coefficients, 3) rotations about east, north, up [rad]; zero where held."""
+        out = np.zeros((self.spline.size, 3))
+        on = self.attitude_index >= 0
+        if on.any():
+            out[on] = theta[self.attitude_index[on, None] + np.arange(3)]
+        return out
 
 
 def _placed(block: sp.spmatrix, first: int, size: int) -> sp.csr_matrix:
@@ -202,11 +220,18 @@ def _rms_at(acc: TrajectoryAccuracy | None, which: str, t: NDArray, cfg: AdjustC
 
 
 def trajectory_prior(
-    spline: TrajectorySpline, acc: TrajectoryAccuracy | None, which: str, cfg: AdjustConfig
+    spline: TrajectorySpline,
+    acc: TrajectoryAccuracy | None,
+    which: str,
+    cfg: AdjustConfig,
+    keep: NDArray[np.int64] | None = None,
+    bias_on: bool = True,
 ) -> sp.csr_matrix:
     """The prior information of one trajectory group: (3 * coefficients + 3) square, sparse; the
     last three parameters are the group's bias (east, north, up), present when its sigma is not
-    zero (else the matrix is 3 * coefficients square).
+    zero and ``bias_on`` (else the matrix is 3 * coefficients square). With ``keep`` (the
+    estimated coefficients, ascending), only their rows and columns: the information of the
+    estimated ones with the others held at zero.
 
     Per axis, the trajectory error is modelled as a bias common to the whole mission plus a part
     that follows the accuracy file: ``e(t) = b + sigma(t) z(t)``, with ``b`` of sigma
@@ -227,6 +252,7 @@ def trajectory_prior(
     g = np.array([np.mean(spline.support_knots(j)) for j in range(n)])
     sig = _rms_at(acc, which, g, cfg)
     bias = cfg.prior_bias if which == "position" else np.radians(cfg.attitude_bias)
+    bias = bias if bias_on else 0.0
     rho = np.exp(-np.diff(g) / cfg.prior_correlation)
     q = 1.0 / (1.0 - rho**2)  # per gap between neighbouring coefficients
     diag = np.ones(n)
@@ -249,9 +275,13 @@ def trajectory_prior(
             rows += [3 * k + ax, np.full(n, b), [b]]
             cols += [np.full(n, b), 3 * k + ax, [b]]
             vals += [-a1, -a1, [a1.sum() + 1.0 / bias**2]]
-    return sp.csr_matrix(
+    full = sp.csr_matrix(
         (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(size, size)
     )
+    if keep is None or keep.size == n:
+        return full
+    sel = np.concatenate([(3 * keep[:, None] + np.arange(3)).ravel(), np.arange(3 * n, size)])
+    return full[sel][:, sel].tocsr()
 
 
 @dataclass(frozen=True)
@@ -264,19 +294,32 @@ class PointSet:
     pose: Pose
     cols: NDArray[np.int64]  #: (N, 3) spline coefficients
     weights: NDArray[np.float64]  #: (N, 3) their basis values
+    velocity: NDArray[np.float64]  #: (N, 3) the trajectory's velocity [m/s], local frame
+    rate: NDArray[np.float64]  #: (N, 3) its angular rate [rad/s], local frame
 
     @classmethod
     def build(cls, r: ArrayLike, t: ArrayLike, sensor: ArrayLike, trajectory: LocalTrajectory,
               spline: TrajectorySpline) -> PointSet:  # fmt: skip
         cols, w = spline.basis(t)
+        v, rate = trajectory.motion_at(t)
         return cls(np.asarray(r, float), np.asarray(t, float), np.asarray(sensor, np.int64),
-                   trajectory.pose_at(t), cols, w)  # fmt: skip
+                   trajectory.pose_at(t), cols, w, v, rate)  # fmt: skip
 
     def subset(self, idx: NDArray[np.int64] | slice) -> PointSet:
         """The points ``idx``: copies for an index array, views for a slice."""
         return PointSet(self.r[idx], self.t[idx], self.sensor[idx],
                         Pose(self.pose.position[idx], self.pose.rotation[idx]),
-                        self.cols[idx], self.weights[idx])  # fmt: skip
+                        self.cols[idx], self.weights[idx], self.velocity[idx], self.rate[idx])  # fmt: skip
+
+    def point_velocity(
+        self, sel: NDArray[np.int64], calibration: SensorCalibration
+    ) -> NDArray[np.float64]:
+        """``v + w x (x - p)`` of the points ``sel`` [m/s] (:mod:`mmsqa.georeference`), with
+        ``x - p`` from the nominal calibration: the corrections change it by millimetres in
+        metres, far below what a latency of milliseconds needs."""
+        arm = np.einsum("nij,nj->ni", self.pose.rotation[sel],
+                        calibration.lever_arm + self.r[sel] @ calibration.matrix.T)  # fmt: skip
+        return self.velocity[sel] + np.cross(self.rate[sel], arm)
 
 
 def point_rows(
@@ -302,8 +345,10 @@ def point_rows(
             continue
         pose = Pose(pts.pose.position[sel], pts.pose.rotation[sel])
         corr = layout.sensor_correction(theta, s)
+        late = layout.sensor_index[s, LATENCY] < layout.size
         part = georeference_partials(pts.r[sel], pose, calibration[name], corr, dp[sel], dth[sel],
-                                     attitude=derivatives and layout.attitude >= 0)  # fmt: skip
+                                     attitude=derivatives and layout.attitude >= 0,
+                                     point_velocity=pts.point_velocity(sel, calibration[name]) if late else None)  # fmt: skip
         x[sel] = part.point
         if not derivatives:
             continue
@@ -312,12 +357,14 @@ def point_rows(
         jac[sel, :, LEVER_ARM] = part.lever_arm
         jac[sel, :, RANGE_OFFSET] = part.range_offset
         jac[sel, :, SCAN_SCALE] = part.scan_scale
+        jac[sel, :, LATENCY] = part.latency
         if layout.attitude >= 0:
             base = N_SENSOR + 3 * (DEGREE + 1)
             for j in range(DEGREE + 1):
-                c = layout.attitude + 3 * pts.cols[sel, j]
+                c = layout.attitude_index[pts.cols[sel, j]]
+                held = c < 0
                 for a in range(3):
-                    cols[sel, base + 3 * j + a] = c + a
+                    cols[sel, base + 3 * j + a] = np.where(held, layout.size, c + a)
                     jac[sel, :, base + 3 * j + a] = (
                         pts.weights[sel, j, None] * part.attitude[:, :, a]
                     )

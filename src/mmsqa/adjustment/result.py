@@ -19,7 +19,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..config import AdjustConfig
-from ..georeference import BORESIGHT, LEVER_ARM, RANGE_OFFSET, SCAN_SCALE, SensorCalibration
+from ..georeference import (
+    BORESIGHT,
+    LATENCY,
+    LEVER_ARM,
+    RANGE_OFFSET,
+    SCAN_SCALE,
+    SensorCalibration,
+)
 from .check import Separation, separation_stats
 from .corrections import Corrections
 from .data import AdjustmentData
@@ -106,6 +113,8 @@ class SensorEstimate:
     range_offset_std_m: float
     scan_scale: float
     scan_scale_std: float
+    latency_s: float = 0.0  #: the points stamped t were measured at t + latency [s]
+    latency_std_s: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -128,6 +137,11 @@ class AdjustSummary:
     #: of one patch share (:mod:`mmsqa.adjustment.variance`); NaN when not estimated
     point_sigma_estimated_m: float = float("nan")
     patch_sigma_estimated_m: float = float("nan")
+    #: where the trajectory attitude was corrected and why (:mod:`mmsqa.adjustment.attitude`)
+    attitude: str = ""
+    #: the stretches it was estimated over: start, end [s], largest roll/pitch and heading RMS
+    #: [deg] (NaN with ``attitude = true``)
+    attitude_stretches: tuple[tuple[float, float, float, float], ...] = ()
 
 
 @dataclass(frozen=True)
@@ -195,7 +209,7 @@ class AdjustmentResult:
             out[name] = SensorEstimate(
                 name, _triple(np.degrees(v[BORESIGHT])), _triple(np.degrees(e[BORESIGHT])),
                 _triple(v[LEVER_ARM]), _triple(e[LEVER_ARM]), float(v[RANGE_OFFSET]), float(e[RANGE_OFFSET]),
-                float(v[SCAN_SCALE]), float(e[SCAN_SCALE]),
+                float(v[SCAN_SCALE]), float(e[SCAN_SCALE]), float(v[LATENCY]), float(e[LATENCY]),
             )  # fmt: skip
         return out
 
@@ -231,4 +245,14 @@ class AdjustmentResult:
             warnings=self.warnings,
             point_sigma_estimated_m=self.variance.point if self.variance else float("nan"),
             patch_sigma_estimated_m=self.variance.patch if self.variance else float("nan"),
+            attitude=self.layout.attitude_plan.reason,
+            attitude_stretches=tuple(
+                (
+                    st.start,
+                    st.end,
+                    float(np.degrees(st.level_rms)),
+                    float(np.degrees(st.heading_rms)),
+                )
+                for st in self.layout.attitude_plan.stretches
+            ),  # fmt: skip
         )

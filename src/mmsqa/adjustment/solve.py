@@ -204,7 +204,8 @@ def _blocks(prob: Problem) -> list[Block]:
                                np.concatenate([p.sensor for p in sets]),
                                Pose(np.concatenate([p.pose.position for p in sets]),
                                     np.concatenate([p.pose.rotation for p in sets])),
-                               np.concatenate([p.cols for p in sets]), np.concatenate([p.weights for p in sets]))  # fmt: skip
+                               np.concatenate([p.cols for p in sets]), np.concatenate([p.weights for p in sets]),
+                               np.concatenate([p.velocity for p in sets]), np.concatenate([p.rate for p in sets]))  # fmt: skip
             offsets = np.concatenate([[0], np.cumsum([len(p.t) for p in sets])])
             blocks.append((current, pts, offsets))
             current, size = [], 0

@@ -29,7 +29,8 @@ from ..segmentation import Segmentation
 __all__ = ["write_adjust_outputs", "group_correlations"]
 
 UNITS = {"boresight": ("deg", np.degrees(1.0)), "lever": ("m", 1.0), "range": ("m", 1.0),
-         "scan": ("-", 1.0), "position": ("m", 1.0), "attitude": ("deg", np.degrees(1.0))}  # fmt: skip
+         "scan": ("-", 1.0), "latency": ("s", 1.0), "position": ("m", 1.0),
+         "attitude": ("deg", np.degrees(1.0))}  # fmt: skip
 
 
 def group_correlations(result: AdjustmentResult) -> list[dict[str, Any]]:

@@ -226,6 +226,13 @@ def _html(
         parts.append(_img(png, "segmentation"))
     # --- corrections over time
     parts.append("<h2>Estimated trajectory corrections (Figure 4)</h2>")
+    if a.get("attitude"):
+        parts.append(f"<p>Trajectory attitude: {html.escape(a['attitude'])}.</p>")
+    if a.get("attitude_stretches") and _finite(a["attitude_stretches"][0][2]):
+        parts.append(_table([[f"{s0:.1f}", f"{s1:.1f}", f"{s1 - s0:.1f}", f"{lv:.4f}", f"{hd:.4f}"]
+                             for s0, s1, lv, hd in a["attitude_stretches"]],
+                            ["attitude estimated from [s]", "to [s]", "length [s]",
+                             "largest roll/pitch RMS [deg]", "largest heading RMS [deg]"]))  # fmt: skip
     parts.append(
         _img(qa_figures.position_corrections(corr, segment.segmentation), "position corrections")
     )
@@ -275,11 +282,25 @@ def _html(
     parts.append("<h2>Calibration corrections and their precision</h2>")
     rows = []
     for name, s in summary["sensors"].items():
-        for what, key, scale, digits, unit in (("boresight", "boresight_deg", 1, 4, "deg"),
-                                               ("lever arm", "lever_arm_m", 1000, 1, "mm")):  # fmt: skip
+        for what, key, scale, digits, unit in (("boresight", "boresight_deg", 1.0, 4, "deg"),
+                                               ("lever arm", "lever_arm_m", 1000.0, 1, "mm")):  # fmt: skip
             for k, ax in enumerate("xyz"):
                 rows.append([f"{name} {what} {ax}", _fmt(s[key][k], scale, digits),
                              _fmt(s[key.replace("_deg", "_std_deg").replace("_m", "_std_m")][k], scale, digits), unit])  # fmt: skip
+        for what, key, std_key, scale, digits, unit in (
+            ("range offset", "range_offset_m", "range_offset_std_m", 1000.0, 1, "mm"),
+            ("scan scale", "scan_scale", "scan_scale_std", 1e6, 0, "ppm"),
+            ("latency", "latency_s", "latency_std_s", 1000.0, 2, "ms"),
+        ):
+            if s.get(std_key):  # estimated
+                rows.append(
+                    [
+                        f"{name} {what}",
+                        _fmt(s[key], scale, digits),
+                        _fmt(s[std_key], scale, digits),
+                        unit,
+                    ]
+                )
     parts.append(_table(rows, ["parameter", "correction", "std", "unit"]))
     from .adjustment import group_correlations
 

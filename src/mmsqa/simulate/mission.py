@@ -49,10 +49,11 @@ from ..io.serialize import write_toml
 from ..io.smrmsg import write_smrmsg
 from ..progress import progress
 from ..provenance import provenance
-from ..trajectory import ARCMIN, LocalTrajectory, Pose, Trajectory, TrajectoryAccuracy
+from ..rotation import euler_zyx
+from ..trajectory import LocalTrajectory, Pose, Trajectory, TrajectoryAccuracy
 from .corridor import TARGET_RADIUS, Corridor, build_corridor
 from .motion import drive
-from .perturb import trajectory_errors
+from .perturb import TrajectoryErrors, trajectory_errors
 from .presets import ScannerSpec, SimulationConfig, preset
 from .scanner import Pulses, beam_directions, fire, unit_beams
 from .scene import Scene
@@ -119,21 +120,21 @@ def _calibrations(
         errors[spec.name] = {
             "lever_arm_m": d_lever.tolist(),
             "boresight_deg": np.degrees(d_bore).tolist(),
+            # stamped - measured: the adjustment's latency correction is its negative
+            "time_stamp_error_s": spec.time_stamp_error,
         }
     return true, nominal, errors
 
 
 def _accuracy(
-    cfg: SimulationConfig, time: np.ndarray, rms: np.ndarray, t_sow: np.ndarray
+    cfg: SimulationConfig, errs: TrajectoryErrors, t_sow: np.ndarray
 ) -> TrajectoryAccuracy:
     step = 1.0 / cfg.accuracy_rate
     t_acc = np.arange(np.ceil(t_sow[0]), t_sow[-1], step)
-    pos = np.column_stack([np.interp(t_acc, t_sow, rms[:, k]) for k in range(3)])
+    pos = np.column_stack([np.interp(t_acc, t_sow, errs.rms[:, k]) for k in range(3)])
     grow = (pos.sum(1) / np.sum(cfg.base_rms))[:, None]
     vel = np.array([0.004, 0.004, 0.006]) * grow
-    att = (
-        np.array([0.005, 0.005, 0.015]) * 60.0 * ARCMIN * grow
-    )  # 0.005 deg roll/pitch, 0.015 heading
+    att = np.column_stack([np.interp(t_acc, t_sow, errs.attitude_rms[:, k]) for k in range(3)])
     return TrajectoryAccuracy(t_acc, pos, vel, att)
 
 
@@ -264,13 +265,19 @@ def _simulate_into(
     true_local = true_sbet.in_frame(frame, crs.geodetic)
     errs = trajectory_errors(cfg, motion.time, motion.passes, rng)
     rec_sbet = Trajectory.from_local(
-        LocalTrajectory(sow, true_local.position + errs.position, true_local.rotation),
+        LocalTrajectory(
+            sow,
+            true_local.position + errs.position,
+            euler_zyx(errs.attitude) @ true_local.rotation
+            if errs.attitude.any()
+            else true_local.rotation,
+        ),  # fmt: skip
         frame,
         crs.geodetic,
         wander,
     )
     rec_local = rec_sbet.in_frame(frame, crs.geodetic)
-    accuracy = _accuracy(cfg, motion.time, errs.rms, sow)
+    accuracy = _accuracy(cfg, errs, sow)
     calib_true, calib_nominal, calib_errors = _calibrations(cfg, rng)
 
     # files a survey delivers
@@ -361,6 +368,7 @@ def _simulate_into(
                 "end": float(sow[0] + e.end),
                 "peak_m": e.peak,
                 "direction_enu": list(e.direction),
+                "attitude_peak_deg": list(e.attitude_deg),
             }
             for e in errs.episodes
         ],
@@ -404,14 +412,16 @@ def _scan_chunk(
     noise = rng.normal(0.0, spec.range_noise, n)
     r = unit_beams(theta, pulses.elevation[keep]) * (rng_true + noise)[:, None]
     x_true = georeference(r, Pose(pose.position[keep], pose.rotation[keep]), calib_true)
-    x_rec = georeference(r, rec_local.pose_at(t), calib_nominal)
+    # the system georeferences at the time the point was stamped with
+    stamped = t + spec.time_stamp_error
+    x_rec = georeference(r, rec_local.pose_at(stamped), calib_nominal)
     intensity = hits.reflectivity[keep] * np.sqrt(10.0 / np.maximum(rng_true, 10.0))
     intensity = np.clip(intensity * (1 + 0.05 * rng.standard_normal(n)), 0, 1) * 65535
     for target, xyz, is_truth in ((sink, x_rec, False), (truth_sink, x_true, True)):
         rec = laspy.ScaleAwarePointRecord.zeros(n, header=target.header)
         c = to_crs(xyz)
         rec.x, rec.y, rec.z = c[:, 0], c[:, 1], c[:, 2]
-        rec.gps_time = t + week_start_adjusted
+        rec.gps_time = stamped + week_start_adjusted
         rec.intensity = intensity.astype(np.uint16)
         rec.return_number = np.ones(n, np.uint8)
         rec.number_of_returns = np.ones(n, np.uint8)

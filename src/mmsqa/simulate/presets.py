@@ -28,6 +28,8 @@ class ScannerSpec:
     #: elevation angles of a multi-beam sensor's beams out of the plane x = 0 [deg]; all fire at
     #: every step. Empty: a profile scanner
     beams_deg: tuple[float, ...] = ()
+    #: the scanner's time stamps are late by this against the INS: stamped - measured [s]
+    time_stamp_error: float = 0.0
 
 
 #: a 16-beam spinning sensor of the Velodyne VLP-16 class: beams 2 degrees apart from -15 to +15
@@ -65,6 +67,10 @@ class SimulationConfig:
     multipath_peak: float = 0.06
     multipath_duration: float = 6.0
     base_rms: tuple[float, float, float] = (0.012, 0.012, 0.020)  #: N, E, D position RMS [m]
+    #: reported roll, pitch, heading RMS in good GNSS [deg] (a survey-grade INS)
+    base_attitude_rms_deg: tuple[float, float, float] = (0.005, 0.005, 0.015)
+    #: peak attitude error in the outage: roll, pitch, heading [deg] (a lesser INS's drift)
+    outage_attitude_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)
     #: the vehicle flies this high above the road, level (a UAV); 0: a car on the road [m]
     altitude: float = 0.0
     #: control: at most this many of the corridor's candidates (the small one has 40 and 14),
@@ -153,6 +159,19 @@ PRESETS = {
     "uav": _uav(),
     # the small mission whose scanners' nominal heading is 5 degrees off (a mounting entered wrong)
     "heading": SimulationConfig(preset="heading", boresight_error_deg=(0.05, 0.05, 5.0)),
+    # the small mission with an INS whose heading drifts 0.03 degrees in the outage (roll and
+    # pitch 0.01), as its SMRMSG shows
+    "attitude": SimulationConfig(preset="attitude", outage_attitude_deg=(0.01, 0.01, 0.03)),
+    # a zigzag street (three turns of 50-60 degrees) whose scanners stamp their points 3 and
+    # -2 ms off the INS's time
+    "latency": SimulationConfig(
+        preset="latency",
+        legs=((60.0, 50.0, 0.010), (50.0, -60.0, 0.005), (60.0, 50.0, 0.0), (50.0, 0.0, 0.004)),
+        scanners=tuple(
+            dataclasses.replace(s, time_stamp_error=e)
+            for s, e in zip(SimulationConfig().scanners, (0.003, -0.002), strict=True)
+        ),
+    ),
 }
 
 
