@@ -251,21 +251,23 @@ class LocalTrajectory:
         """The trajectory's velocity (M, 3) [m/s] and angular rate in the local frame (M, 3)
         [rad/s] at times ``t``: those of the interpolation, constant over each interval between
         records; ``t`` must lie inside the trajectory (not checked)."""
-        t = np.asarray(t, dtype=np.float64)
-        i, _ = self._locate(t)
-        step = (self.time[i + 1] - self.time[i])[:, None]
-        v = self._dpos[i] / step  # type: ignore[attr-defined]
-        body: NDArray[np.float64] = self._increments[i]  # type: ignore[attr-defined]
-        return v, np.einsum("nij,nj->ni", self.rotation[i], body) / step
+        i, _ = self._locate(np.asarray(t, dtype=np.float64))
+        return self._motion(i)
 
     def point_velocity(self, t: ArrayLike, x: ArrayLike) -> NDArray[np.float64]:
         """How fast the points ``x`` (M, 3) [m], fixed to the vehicle, move in the local frame at
         times ``t`` [s]: ``v + w x (x - p)`` [m/s] (:meth:`motion_at`). What a time error of the
         points does to them, to first order (a latency: :mod:`mmsqa.georeference`)."""
-        t = np.asarray(t, dtype=np.float64)
-        v, w = self.motion_at(t)
-        i, f = self._locate(t)
+        i, f = self._locate(np.asarray(t, dtype=np.float64))
+        v, w = self._motion(i)
         return v + np.cross(w, np.asarray(x, dtype=np.float64) - self._position(i, f))
+
+    def _motion(self, i: NDArray[np.int64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Velocity and local angular rate over the record intervals ``i``."""
+        step = (self.time[i + 1] - self.time[i])[:, None]
+        v = self._dpos[i] / step  # type: ignore[attr-defined]
+        body: NDArray[np.float64] = self._increments[i]  # type: ignore[attr-defined]
+        return v, np.einsum("nij,nj->ni", self.rotation[i], body) / step
 
     def _position(self, i: NDArray[np.int64], f: NDArray[np.float64]) -> NDArray[np.float64]:
         """Positions interpolated linearly in interval ``i`` at fraction ``f``."""

@@ -29,7 +29,7 @@ from numpy.typing import NDArray
 
 from ..config import AdjustConfig
 from ..trajectory import TrajectoryAccuracy
-from .spline import DEGREE, TrajectorySpline
+from .spline import TrajectorySpline
 
 __all__ = ["AttitudePlan", "Stretch", "plan_attitude"]
 
@@ -61,14 +61,6 @@ class AttitudePlan:
     @property
     def any(self) -> bool:
         return bool(self.estimated.any())
-
-
-def _support(spline: TrajectorySpline, j: int) -> tuple[float, float]:
-    """The time span over which coefficient ``j``'s basis function is not zero."""
-    k = spline.interval_of_coefficient(j)
-    local = j - int(spline.first[k])
-    knots = spline.knots[k]
-    return float(knots[local]), float(knots[local + DEGREE + 1])
 
 
 def _runs(flag: NDArray[np.bool_]) -> list[tuple[int, int]]:
@@ -112,7 +104,7 @@ def plan_attitude(
                                  float(rms[i : j + 1, 2].max())))  # fmt: skip
     estimated = np.zeros(n, bool)
     for j in range(n):
-        lo, hi = _support(spline, j)
+        lo, hi = spline.support(j)
         estimated[j] = any(s.start < hi and s.end > lo for s in stretches)
     deg = np.degrees
     if stretches:

@@ -97,5 +97,11 @@ class TrajectorySpline:
         local = j - self.first[k]
         return self.knots[k][local + 1 : local + DEGREE + 1]
 
+    def support(self, j: int) -> tuple[float, float]:
+        """The time span [s] over which coefficient ``j``'s basis function is not zero."""
+        k = self.interval_of_coefficient(j)
+        local = j - int(self.first[k])
+        return float(self.knots[k][local]), float(self.knots[k][local + DEGREE + 1])
+
     def interval_of_coefficient(self, j: int) -> int:
         return int(np.searchsorted(self.first, j, side="right") - 1)
