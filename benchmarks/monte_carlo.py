@@ -16,6 +16,7 @@ describe the errors) and the share beyond 2.5 (1.2 % for a normal distribution),
 table; ``--json`` writes every normalised error. Not a timed test: a benchmark of honesty.
 
     python benchmarks/monte_carlo.py --preset small --seeds 20
+    python benchmarks/monte_carlo.py --sim wander=0 --set segment.max_duration=10
 """
 
 from __future__ import annotations
@@ -34,7 +35,7 @@ GROUPS = ("boresight", "lever arm", "trajectory")
 
 
 def normalised_errors(
-    project: Path, truth: Path, components: bool = False
+    project: Path, truth: Path, settings: dict[str, dict[str, object]] | None = None
 ) -> dict[str, list[float]]:
     from scipy.spatial.transform import Rotation
 
@@ -46,8 +47,8 @@ def normalised_errors(
     from mmsqa.stages import segment
 
     mission = load_mission(project)
-    if components:  # the variance components estimated (off by default)
-        mission = mission.with_settings(adjust={"variance_components": True})
+    if settings:
+        mission = mission.with_settings(**settings)
     seg = segment(mission).segmentation
     with closing(LocalExecutor(2)) as ex:
         adj = tie_and_adjust(mission, seg, executor=ex).adjustment
@@ -61,13 +62,21 @@ def normalised_errors(
         from mmsqa.rotation import euler_zyx
 
         got = Rotation.from_matrix(euler_zyx(corr.sensor[s, 0:3])).as_rotvec()
-        out["boresight"] += list((got - want) / corr.sensor_std[s, 0:3])
+        bore = (got - want) / corr.sensor_std[s, 0:3]
+        out["boresight"] += list(bore)
         lever = true.lever_arm - nominal.lever_arm
-        out["lever arm"] += list((corr.sensor[s, 3:5] - lever[:2]) / corr.sensor_std[s, 3:5])
+        arm = (corr.sensor[s, 3:5] - lever[:2]) / corr.sensor_std[s, 3:5]
+        out["lever arm"] += list(arm)
+        for axis, v in zip(("roll", "pitch", "heading", "x", "y"), [*bore, *arm], strict=True):
+            out.setdefault(f"{name} {axis}", []).append(float(v))
         if name != first:
             ref = true_cal[first].lever_arm[2] - mission.calibration[first].lever_arm[2]
             dz = corr.sensor[s, 5] - corr.sensor[0, 5] - (lever[2] - ref)
-            out["lever arm"].append(dz / corr.sensor_std[s, 5])
+            # the standard deviation of the difference, from the covariance
+            a, b = adj.layout.sensor_index[s, 5], adj.layout.sensor_index[0, 5]
+            var = adj.covariance.entries(np.array([a, b, a]), np.array([a, b, b]))
+            out["lever arm"].append(dz / np.sqrt(var[0] + var[1] - 2 * var[2]))
+            out.setdefault(f"{name} z - {first} z", []).append(float(out["lever arm"][-1]))
     frame, geo = mission.frame, mission.point_crs.geodetic
     true_traj = read_sbet(truth / "trajectory.sbet").in_frame(frame, geo)
     t = np.concatenate([np.arange(a + 1.0, b - 1.0, 2.0) for a, b in seg.intervals])
@@ -84,19 +93,36 @@ def normalised_errors(
 
 
 def table(errors: dict[str, list[float]]) -> str:
-    rows = ["| group | normalised errors | RMS | share beyond 2.5 |", "|---|---|---|---|"]
+    rows = [
+        "| group | normalised errors | RMS | share beyond 2.5 | mean |",
+        "|---|---|---|---|---|",
+    ]
     everything: list[float] = []
-    for g in GROUPS:
+    for g in [*GROUPS, *(k for k in errors if k not in GROUPS)]:
         e = np.asarray(errors[g])
-        everything += list(e)
+        if g in GROUPS:
+            everything += list(e)
         rows.append(
-            f"| {g} | {e.size} | {np.sqrt(np.mean(e**2)):.2f} | {np.mean(np.abs(e) > 2.5):.1%} |"
+            f"| {g} | {e.size} | {np.sqrt(np.mean(e**2)):.2f} | {np.mean(np.abs(e) > 2.5):.1%} "
+            f"| {np.mean(e):+.2f} |"
         )
     e = np.asarray(everything)
     rows.append(
-        f"| all | {e.size} | {np.sqrt(np.mean(e**2)):.2f} | {np.mean(np.abs(e) > 2.5):.1%} |"
+        f"| all | {e.size} | {np.sqrt(np.mean(e**2)):.2f} | {np.mean(np.abs(e) > 2.5):.1%} "
+        f"| {np.mean(e):+.2f} |"
     )
     return "\n".join(rows)
+
+
+def _pairs(items: list[str]) -> dict[str, object]:
+    """``["a=1", "b=[0, 0]"]`` -> ``{"a": 1, "b": [0, 0]}`` (values are JSON; lists become
+    tuples, as the simulation settings hold them)."""
+    out: dict[str, object] = {}
+    for item in items:
+        key, _, value = item.partition("=")
+        v = json.loads(value)
+        out[key.strip()] = tuple(v) if isinstance(v, list) else v
+    return out
 
 
 def main() -> None:
@@ -106,20 +132,36 @@ def main() -> None:
     p.add_argument("--first-seed", type=int, default=1000, help="seeds no test is tuned to")
     p.add_argument("--json", type=Path)
     p.add_argument(
-        "--independent",
-        action="store_true",
-        help="every tie point independent, point_sigma alone (no variance components)",
+        "--sim",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="change the preset's simulation setting KEY (a JSON value), e.g. --sim drift=0",
+    )
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="SECTION.KEY=VALUE",
+        help="a project setting (a JSON value), e.g. --set adjust.variance_components=false",
     )
     args = p.parse_args()
     from mmsqa.simulate.mission import simulate
+    from mmsqa.simulate.presets import preset
+
+    config = preset(args.preset).with_(**_pairs(args.sim))
+    settings: dict[str, dict[str, object]] = {}
+    for key, value in _pairs(args.set).items():
+        section, _, name = key.partition(".")
+        settings.setdefault(section, {})[name] = value
 
     errors: dict[str, list[float]] = {g: [] for g in GROUPS}
     for seed in range(args.first_seed, args.first_seed + args.seeds):
         with tempfile.TemporaryDirectory(prefix="mmsqa-mc-") as tmp:
-            sim = simulate(Path(tmp) / "m", seed=seed, preset_name=args.preset, show_progress=False)
-            one = normalised_errors(sim.project, sim.folder / "truth", args.variance_components)
-        for g in GROUPS:
-            errors[g] += one[g]
+            sim = simulate(Path(tmp) / "m", seed=seed, config=config, show_progress=False)
+            one = normalised_errors(sim.project, sim.folder / "truth", settings)
+        for g, v in one.items():
+            errors.setdefault(g, []).extend(v)
         rms = {g: float(np.sqrt(np.mean(np.square(one[g])))) for g in GROUPS}
         print(f"seed {seed}: " + ", ".join(f"{g} {v:.2f}" for g, v in rms.items()), flush=True)
     print(table(errors))

@@ -83,17 +83,13 @@ def small_disk(tmp_path):
     subprocess.run(["umount", str(mount)], check=True)
 
 
-def test_a_disk_too_small_for_the_corrected_files_refuses_with_the_numbers(small_mission, tmp_path, small_disk,
-                                                                            capsys):  # fmt: skip
+def test_a_disk_too_small_for_the_corrected_files_refuses_with_the_numbers(small_mission, mission, planes,
+                                                                            tmp_path, small_disk, capsys):  # fmt: skip
     """`mmsqa apply` onto a 4 MB disk for 15 MB of corrected files: refused before writing."""
-    from mmsqa.mission import load_mission
-    from mmsqa.parallel import LocalExecutor
     from mmsqa.segmentation import segment_mission
-    from mmsqa.stages import adjust, extract_tie_planes
+    from mmsqa.stages import adjust
 
-    m = load_mission(small_mission)
-    seg = segment_mission(m)
-    corrections = adjust(m, extract_tie_planes(m, seg, executor=LocalExecutor(1)), seg).corrections
+    corrections = adjust(mission, planes.samples, segment_mission(mission)).corrections
     saved = tmp_path / "corrections.npz"
     corrections.save(saved)
     before = _digest(_inputs(small_mission))

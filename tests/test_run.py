@@ -59,6 +59,12 @@ def test_outputs_of_a_run(run):
     assert record["executor"].startswith("local, 1 worker")
     assert tomllib.loads((f / "adjust" / "adjust-run.toml").read_text())["workers"] == 1
     assert not list(f.rglob("*.part"))
+    # the calibration's precision says what it assumes, and where that is written down
+    from mmsqa.report.qa import PRECISION_CAVEAT
+
+    assert PRECISION_CAVEAT in (f / "report" / "report.html").read_text()
+    docs = Path(__file__).resolve().parents[1] / "docs"
+    assert (docs / "precision.md").is_file() and "docs/precision.md" in PRECISION_CAVEAT
 
 
 def test_the_run_states_its_verdict_inputs_and_corrected_calibration(run, mission, small_mission):
@@ -123,9 +129,16 @@ def test_a_run_that_finds_no_tie_plane_is_red_and_corrects_nothing(mission, tmp_
     given, not raised to the measured noise): no tie plane, a red verdict that says what was
     measured against which threshold, and no corrected files unless forced."""
     from mmsqa.parallel import LocalExecutor
+    from mmsqa.stages import corrected_paths
 
     strict = mission.with_settings(planes={"cell_thickness": 0.0005, "from_data": False})
+    # an earlier (forced) run's corrected files in the folder: they do not stay beside a red verdict
+    earlier = corrected_paths(strict, tmp_path / "out" / "corrected")
+    for p in earlier:
+        p.parent.mkdir(parents=True, exist_ok=True)
+        p.write_bytes(b"an earlier run's corrected points")
     result = run_mission(strict, tmp_path / "out", executor=LocalExecutor(1))
+    assert len(earlier) == 11 and not any(p.exists() for p in earlier)
     v = result.summary.verdict
     assert v.status == "red" and v.untrustworthy
     why = " ".join(r.text for r in v.reasons)
@@ -135,14 +148,12 @@ def test_a_run_that_finds_no_tie_plane_is_red_and_corrects_nothing(mission, tmp_
         and "thinnest tenth" in why
         and "from_data is off" in why
     )
-    assert result.applied is None and not (tmp_path / "out" / "corrected").exists()
+    assert result.applied is None and not list((tmp_path / "out" / "corrected").rglob("*.*"))
     page = (tmp_path / "out" / "report" / "report.html").read_text()
     assert "verdict red" in page and "untrustworthy" in page
     forced = run_mission(strict, tmp_path / "forced", executor=LocalExecutor(1), force=True)
     assert forced.applied is not None and len(forced.applied.files) == 8
-    # run again into the forced run's folder, unforced: its corrected files do not stay
-    again = run_mission(strict, tmp_path / "forced", executor=LocalExecutor(1))
-    assert again.applied is None and not list((tmp_path / "forced" / "corrected").rglob("*.*"))
+    assert all(p.is_file() for p in corrected_paths(strict, tmp_path / "forced" / "corrected"))
 
 
 def test_outputs_are_those_recorded(run):

@@ -92,6 +92,30 @@ def test_poor_gnss_is_cut_into_short_segments():
     assert np.diff(edges).min() >= CFG.shortest
 
 
+def test_multipath_that_doubles_the_rms_is_poor_gnss_against_the_missions_good_level():
+    """A 6 s episode from 2.6 to 4.8 cm total RMS, below poor_rms: poor against the mission's
+    good level (poor_ratio times its median), so cut into pieces of at most poor_max_duration;
+    without the good level (or against a level it does not exceed poor_ratio times) it is not."""
+    from mmsqa.segmentation import good_level
+
+    t = np.arange(0.0, 61.0)
+    rms = np.where((t >= 27.0) & (t < 33.0), 0.048, 0.026)
+    assert rms.max() < CFG.poor_rms
+    acc = TrajectoryAccuracy(t, np.column_stack([rms, rms, rms]) / np.sqrt(3))
+    good = good_level(acc, [(0.0, 60.0)])
+    assert good == pytest.approx(0.026)
+
+    def pieces(level: float) -> np.ndarray:
+        edges = np.array(split_interval(0.0, 60.0, acc, CFG, good=level))
+        return np.diff(edges)[(edges[:-1] >= 26.0) & (edges[1:] <= 34.0)]
+
+    inside = pieces(good)
+    assert inside.size >= 4 and inside.max() <= CFG.poor_max_duration + 1e-9
+    # the shoulders beside the jumps, and a longer piece between them
+    assert pieces(np.inf).max() > 2 * CFG.poor_max_duration
+    assert pieces(0.04).max() > 2 * CFG.poor_max_duration  # 0.048 < 1.5 x 0.04
+
+
 def test_segment_table_and_flags(stage):
     rows = stage.rows
     assert [r["segment"] for r in rows] == list(range(1, len(rows) + 1))
@@ -273,7 +297,7 @@ def test_bad_edits_inside_an_interval(stage, tmp_path):
         return lines
 
     with pytest.raises(
-        InputError, match=r"line \d+: the segment lasts 0.500 s, less than the minimum 1.0 s"
+        InputError, match=r"line \d+: the segment lasts 0.500 s, less than the minimum 0.75 s"
     ):
         read_segments(_interval2(stage, tmp_path, short), intervals, CFG.shortest)
 

@@ -146,17 +146,25 @@ class SegmentConfig:
         "pieces between RMS jumps shorter than this are merged into a neighbour [s]", default=3.0
     )
     shortest: float = _doc(
-        "no segment, found or in an edited segments file, may be shorter than this [s]", default=1.0
+        "no segment, found or in an edited segments file, may be shorter than this [s]",
+        default=0.75,
     )
     max_duration: float = _doc("longest segment; longer ones are split evenly [s]", default=60.0)
     poor_rms: float = _doc(
         "a segment whose mean total position RMS exceeds this is poor GNSS ... [m]", default=0.05
     )
+    poor_ratio: float = _doc(
+        "... as is one whose mean RMS exceeds this many times the mission's good level (the"
+        " median total position RMS over the laser-on time): a few seconds of multipath that"
+        " double the RMS move the trajectory in a way a long quadratic piece cannot follow, and"
+        " the calibration would take the rest [-]",
+        default=1.5,
+    )
     poor_max_duration: float = _doc(
         "... and is split evenly into segments no longer than this; segments next to a jump are"
         " cut this far from it. The quadratic pieces can then follow an error that changes"
         " quickly (these short segments may be shorter than min_duration) [s]",
-        default=2.5,
+        default=1.5,
     )
     control_radius: float = _doc(
         "control counts as available while the vehicle is within this distance of it [m]",

@@ -12,9 +12,12 @@
    the jump, not on the first threshold crossing of a slope next to it.
 5. Next to every jump, a long segment is cut ``poor_max_duration`` from it (a *shoulder*): the
    trajectory error starts to change at the jump, and a short quadratic piece can bend with it.
-6. Segments of poor GNSS (mean RMS above ``poor_rms``) are split evenly into parts no longer than
-   ``poor_max_duration``, so that the corrections can follow an error that changes quickly (a 30 cm
-   outage over 12 s needs knots every few seconds); other segments longer than ``max_duration``
+6. Segments of poor GNSS (mean RMS above ``poor_rms``, or above ``poor_ratio`` times the
+   mission's good level: the median RMS over the laser-on time) are split evenly into parts no
+   longer than ``poor_max_duration``, so that the corrections can follow an error that changes
+   quickly (a 30 cm outage over 12 s, a 6 cm multipath bump over 6 s: where a long piece cannot
+   follow it, what it leaves goes into the calibration, and the covariance, which takes the model
+   for exact, does not see it: docs/precision.md); other segments longer than ``max_duration``
    are split evenly, at the split points that leave the most control in every part. No segment
    is shorter than ``shortest``.
 7. Segments with no control and fewer than ``min_ties`` tie planes are flagged: the adjustment can
@@ -274,14 +277,27 @@ def _mean_rms(accuracy: TrajectoryAccuracy, a: float, b: float) -> float:
     return float(np.trapezoid(rms, t) / (b - a))
 
 
+def good_level(accuracy: TrajectoryAccuracy, intervals: list[tuple[float, float]]) -> float:
+    """The mission's good-GNSS level: the median total position RMS [m] of the accuracy records
+    within the laser-on ``intervals`` (of all records when none falls inside)."""
+    t, rms = accuracy.time, accuracy.total_position_rms
+    inside = np.zeros(t.size, bool)
+    for a, b in intervals:
+        inside |= (t >= a) & (t <= b)
+    return float(np.median(rms[inside] if inside.any() else rms))
+
+
 def split_interval(
     start: float,
     end: float,
     accuracy: TrajectoryAccuracy | None,
     cfg: SegmentConfig,
     ctrl: list[NDArray] | None = None,
+    good: float = np.inf,
 ) -> list[float]:
-    """Boundaries (knots) [s] of the segments of one laser-on interval, ends included."""
+    """Boundaries (knots) [s] of the segments of one laser-on interval, ends included. ``good``:
+    the mission's good-GNSS level [m] (:func:`good_level`; inf: only ``poor_rms`` makes a
+    segment poor)."""
     ctrl = ctrl or []
     edges = [start, end]
     if accuracy is not None:
@@ -293,7 +309,8 @@ def split_interval(
         edges = _refine(edges, accuracy, cfg.min_duration)
         edges = _shoulders(edges, cfg)
         # poor GNSS: the error changes quickly, so the quadratic pieces must be short to follow it
-        longest = [cfg.poor_max_duration if _mean_rms(accuracy, a, b) > cfg.poor_rms else cfg.max_duration
+        poor = min(cfg.poor_rms, cfg.poor_ratio * good)
+        longest = [cfg.poor_max_duration if _mean_rms(accuracy, a, b) > poor else cfg.max_duration
                    for a, b in zip(edges[:-1], edges[1:], strict=True)]  # fmt: skip
         return _split_long(edges, cfg, ctrl, longest)
     return _split_long(edges, cfg, ctrl)
@@ -327,8 +344,9 @@ def segment_mission(
     if mission.accuracy is None:
         log.warning("no accuracy file: segments follow the maximum duration only")
     segments = []
+    good = np.inf if mission.accuracy is None else good_level(mission.accuracy, intervals)
     for k, (a, b) in enumerate(intervals, start=1):
-        edges = split_interval(a, b, mission.accuracy, cfg, ctrl)
+        edges = split_interval(a, b, mission.accuracy, cfg, ctrl, good)
         # inner boundaries to the millisecond, as the segments file holds them
         edges = [edges[0], *(round(e, 3) for e in edges[1:-1]), edges[-1]]
         segments += [Segment(k, x, y) for x, y in zip(edges[:-1], edges[1:], strict=True)]

@@ -75,7 +75,9 @@ class Layout:
 
     sensors: tuple[str, ...]
     spline: TrajectorySpline
-    sensor_index: NDArray[np.int64]  #: (S, 8) index of each sensor parameter, ``size`` if fixed
+    sensor_index: NDArray[
+        np.int64
+    ]  #: (S, SENSOR_VECTOR_SIZE) index of each sensor parameter, ``size`` if fixed
     position: int  #: index of the first position coefficient, -1 if not estimated
     attitude: int  #: index of the first attitude coefficient, -1 if not estimated
     names: tuple[str, ...]

@@ -38,6 +38,18 @@ __all__ = ["write_report", "verdict_html", "VERDICT_START", "VERDICT_END"]
 #: the verdict's block in report.html, replaced when a run is judged again (``mmsqa report``)
 VERDICT_START, VERDICT_END = "<!-- verdict -->", "<!-- /verdict -->"
 
+#: what the calibration's standard deviations assume, and how far they held on simulated
+#: missions with known truth (docs/precision.md: benchmarks/monte_carlo.py, 20 seeds)
+PRECISION_CAVEAT = (
+    "What these standard deviations assume (docs/precision.md): tie points independent (or as "
+    "the variance components say), the control's survey sigmas, the accuracy file's RMS as the "
+    "trajectory's prior, and a trajectory error that the quadratic pieces between segment "
+    "boundaries can follow (short pieces wherever the RMS is poor for the mission). On 20 "
+    "simulated missions with known truth the errors divided by them had an RMS of 0.95 for the "
+    "boresight and 0.73 for the lever arms. Where the accuracy file understates the trajectory's "
+    "errors they are too small: the pass-to-pass residuals and the check points show it."
+)
+
 CSS = """
 body { font-family: sans-serif; margin: 2em auto; max-width: 1150px; color: #222; }
 h1 { font-size: 1.6em; } h2 { font-size: 1.25em; margin-top: 2em; border-bottom: 1px solid #ccc; }
@@ -152,7 +164,9 @@ def _noise_and_rounds(summary: dict[str, Any]) -> list[str]:
                              "region distance [mm]", "control inlier [mm]", "max angle [deg]",
                              "match consistency [deg]"]))  # fmt: skip
     if summary["rounds"]:
-        parts.append("<h2>Rounds: coarse to fine</h2>")
+        # a few tall rows: kept on one page with their heading (Chromium leaves a heading
+        # stranded above a row that does not fit, break-after notwithstanding)
+        parts.append("<div class='keep'><h2>Rounds: coarse to fine</h2>")
         rows = []
         for r in summary["rounds"]:
             est = "; ".join(f"{html.escape(s)}: boresight [{', '.join(f'{v:+.3f}' for v in e['boresight_deg'])}] deg, "
@@ -163,7 +177,7 @@ def _noise_and_rounds(summary: dict[str, Any]) -> list[str]:
                          f"{r['priors']['boresight_sigma']:.3g} deg, {1000 * r['priors']['lever_arm_sigma']:.0f} mm",
                          est])  # fmt: skip
         parts.append(_table(rows, ["round", "kind", "why", "tie planes", "noise", "boresight, lever-arm prior",
-                                   "calibration corrections"]))  # fmt: skip
+                                   "calibration corrections"]) + "</div>")  # fmt: skip
     return parts
 
 
@@ -302,6 +316,7 @@ def _html(
                     ]
                 )
     parts.append(_table(rows, ["parameter", "correction", "std", "unit"]))
+    parts.append(f"<p>{PRECISION_CAVEAT}</p>")
     from .adjustment import group_correlations
 
     corr_rows = [r for r in group_correlations(res) if not (r["group_a"].split()[0] in ("position", "attitude")

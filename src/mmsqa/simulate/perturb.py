@@ -74,7 +74,7 @@ def trajectory_errors(
     # a gentle wander of the solution (periods of minutes)
     for _ in range(2):
         period = rng.uniform(60.0, 180.0)
-        amp = rng.normal(0.0, 0.004, 3)
+        amp = rng.normal(0.0, cfg.wander, 3)
         err = err + np.outer(np.sin(2 * np.pi * time / period + rng.uniform(0, 2 * np.pi)), amp)
     base = np.asarray(cfg.base_rms)
     attitude = np.zeros((time.size, 3))

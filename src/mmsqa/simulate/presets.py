@@ -60,6 +60,7 @@ class SimulationConfig:
     #: recorded-trajectory errors (recorded = true + error), local ENU [m]
     offset_sigma: float = 0.02  #: constant offset per axis
     drift: float = 0.01  #: slow drift amplitude over the mission
+    wander: float = 0.004  #: sigma of the amplitude of two slow oscillations (periods of minutes)
     outage_pass: int = 2  #: the pass with the GNSS outage
     outage_duration: float = 12.0  #: [s]
     outage_peak: float = 0.30  #: peak position error and RMS in the outage [m]
