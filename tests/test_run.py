@@ -242,9 +242,9 @@ def test_report_renders_in_a_headless_browser_with_every_figure(run, tmp_path):
 
 @pytest.mark.skipif(CHROMIUM is None, reason="Chromium is not installed (apt-get install chromium)")
 def test_the_printed_report_ends_no_page_with_a_heading(run, tmp_path):
-    """Printed to PDF by headless Chromium, read back page by page (pypdf): no heading sits in
-    the bottom band of its page with nothing of its own below it; each stays with what it heads
-    (the report before its print styling stranded three)."""
+    """Printed to PDF by headless Chromium, read back page by page (pypdf): no page ends with a
+    heading (one in the bottom band of its page with no text below it there); each stays with
+    what it heads (without its print styling the report strands two)."""
     import html
     import re
 
@@ -262,19 +262,25 @@ def test_the_printed_report_ends_no_page_with_a_heading(run, tmp_path):
     }
     pages = PdfReader(pdf).pages
     assert len(pages) >= 4
-    # where every heading sits on its page, from the bottom (0) to the top (1)
+    # where every heading and every other text sits on its page, from the bottom (0) to the top (1)
     placed: list[tuple[int, str, float]] = []
+    lowest_text: dict[int, float] = {}  # per page, the lowest text that is not a heading
     for k, p in enumerate(pages):
         height = float(p.mediabox.height)
 
         def visit(text, cm, tm, font, size, k=k, height=height):
+            y = (tm[5] * cm[3] + cm[5]) / height
             if text.strip() in headings:
-                placed.append((k, text.strip(), (tm[5] * cm[3] + cm[5]) / height))
+                placed.append((k, text.strip(), y))
+            elif text.strip():
+                lowest_text[k] = min(lowest_text.get(k, 1.0), y)
 
         p.extract_text(visitor_text=visit)
     assert len({t for _, t, _ in placed}) == len(headings) >= 10
-    # the page's bottom 15 %: a heading there has nothing of its own below it
-    stranded = [(k, t, round(y, 2)) for k, t, y in placed if y < 0.15]
+    # a heading in the page's bottom band with no text below it ends the page (higher up, what
+    # follows it may be a figure, which has no text)
+    stranded = [(k, t, round(y, 2)) for k, t, y in placed
+                if y < 0.15 and lowest_text.get(k, 1.0) > y - 0.005]  # fmt: skip
     assert not stranded, stranded
 
 
