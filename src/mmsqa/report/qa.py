@@ -46,8 +46,10 @@ PRECISION_CAVEAT = (
     "trajectory's prior, and a trajectory error that the quadratic pieces between segment "
     "boundaries can follow (short pieces wherever the RMS is poor for the mission). On 20 "
     "simulated missions with known truth the errors divided by them had an RMS of 0.95 for the "
-    "boresight and 0.73 for the lever arms. Where the accuracy file understates the trajectory's "
-    "errors they are too small: the pass-to-pass residuals and the check points show it."
+    "boresight and 0.73 for the lever arms; on a city mission with 60 s segments in good GNSS "
+    "the lever arms common to all sensors were 6-8 times too small ([segment] max_duration = 20 "
+    "mends it). Where the accuracy file understates the trajectory's errors they are too small: "
+    "the pass-to-pass residuals and the check points show it."
 )
 
 CSS = """
