@@ -92,25 +92,22 @@ def normalised_errors(
     return out
 
 
+def _row(name: str, e: np.ndarray) -> str:
+    return (f"| {name} | {e.size} | {np.sqrt(np.mean(e**2)):.2f} | {np.mean(np.abs(e) > 2.5):.1%} "
+            f"| {np.mean(e):+.2f} |")  # fmt: skip
+
+
 def table(errors: dict[str, list[float]]) -> str:
+    """Per group, then per parameter, then all groups together: count, RMS, share beyond 2.5,
+    mean of the normalised errors."""
     rows = [
         "| group | normalised errors | RMS | share beyond 2.5 | mean |",
         "|---|---|---|---|---|",
     ]
-    everything: list[float] = []
-    for g in [*GROUPS, *(k for k in errors if k not in GROUPS)]:
-        e = np.asarray(errors[g])
-        if g in GROUPS:
-            everything += list(e)
-        rows.append(
-            f"| {g} | {e.size} | {np.sqrt(np.mean(e**2)):.2f} | {np.mean(np.abs(e) > 2.5):.1%} "
-            f"| {np.mean(e):+.2f} |"
-        )
-    e = np.asarray(everything)
-    rows.append(
-        f"| all | {e.size} | {np.sqrt(np.mean(e**2)):.2f} | {np.mean(np.abs(e) > 2.5):.1%} "
-        f"| {np.mean(e):+.2f} |"
-    )
+    rows += [
+        _row(g, np.asarray(errors[g])) for g in [*GROUPS, *(k for k in errors if k not in GROUPS)]
+    ]
+    rows.append(_row("all", np.concatenate([np.asarray(errors[g]) for g in GROUPS])))
     return "\n".join(rows)
 
 
