@@ -17,6 +17,7 @@ table; ``--json`` writes every normalised error. Not a timed test: a benchmark o
 
     python benchmarks/monte_carlo.py --preset small --seeds 20
     python benchmarks/monte_carlo.py --sim wander=0 --set segment.max_duration=10
+    python benchmarks/monte_carlo.py --preset city --seeds 3 --keep /tmp/mc-sims
 """
 
 from __future__ import annotations
@@ -129,6 +130,13 @@ def main() -> None:
     p.add_argument("--first-seed", type=int, default=1000, help="seeds no test is tuned to")
     p.add_argument("--json", type=Path)
     p.add_argument(
+        "--keep",
+        type=Path,
+        metavar="DIR",
+        help="keep the simulated missions in DIR/<preset>-<seed> and reuse those already there "
+        "(a city mission takes about 20 minutes to simulate); without it they are deleted",
+    )
+    p.add_argument(
         "--sim",
         action="append",
         default=[],
@@ -154,9 +162,17 @@ def main() -> None:
 
     errors: dict[str, list[float]] = {g: [] for g in GROUPS}
     for seed in range(args.first_seed, args.first_seed + args.seeds):
-        with tempfile.TemporaryDirectory(prefix="mmsqa-mc-") as tmp:
-            sim = simulate(Path(tmp) / "m", seed=seed, config=config, show_progress=False)
-            one = normalised_errors(sim.project, sim.folder / "truth", settings)
+        if args.keep:
+            folder = args.keep / f"{args.preset}-{seed}"
+            if args.sim:  # a changed simulation is another mission
+                folder = folder.with_name(folder.name + "-" + "-".join(sorted(args.sim)))
+            if not (folder / "project.toml").exists():
+                simulate(folder, seed=seed, config=config, show_progress=False, replace=True)
+            one = normalised_errors(folder / "project.toml", folder / "truth", settings)
+        else:
+            with tempfile.TemporaryDirectory(prefix="mmsqa-mc-") as tmp:
+                sim = simulate(Path(tmp) / "m", seed=seed, config=config, show_progress=False)
+                one = normalised_errors(sim.project, sim.folder / "truth", settings)
         for g, v in one.items():
             errors.setdefault(g, []).extend(v)
         rms = {g: float(np.sqrt(np.mean(np.square(one[g])))) for g in GROUPS}

@@ -102,10 +102,15 @@ def test_an_attitude_drift_in_the_outage_is_corrected_with_the_defaults(tmp_path
     assert err.before > 0.05 and err.after < 0.008, err.text()
 
 
-def test_a_latency_is_recovered_where_the_street_turns(tmp_path_factory):
+def test_a_latency_is_recovered_where_the_street_turns_and_warned_of_when_not_estimated(
+    tmp_path_factory,
+):
     """A zigzag street, its scanners stamping their points 3 and -2 ms off the INS's time; with
     ``[adjust] latency = true`` each latency is recovered within 2.5 of its standard deviation,
-    which is under 0.5 ms (at seed 7: -2.88 and 2.02 ms for -3 and 2, std 0.08 ms)."""
+    which is under 0.5 ms (at seed 7: -2.88 and 2.02 ms for -3 and 2, std 0.08 ms). With the
+    defaults (latency off) the adjustment warns of each, within 1 ms (-2.55 and 1.75 ms), and
+    says what to set; the small mission, with no latency, gets no such warning (0.00-0.02 ms
+    probed, std 0.07 ms: test_outputs_of_a_run's verdict is green)."""
     import tomllib
 
     from mmsqa.parallel import closing
@@ -122,3 +127,13 @@ def test_a_latency_is_recovered_where_the_street_turns(tmp_path_factory):
         want = -errors[name]["time_stamp_error_s"]
         assert 0 < e.latency_std_s < 0.0005, (name, e.latency_std_s)
         assert abs(e.latency_s - want) < 2.5 * e.latency_std_s, (name, e.latency_s, want)
+    assert not [w for w in adj.warnings if "latency" in w]
+    plain = load_mission(sim.project)
+    assert not plain.config.adjust.latency
+    with closing(LocalExecutor(2)) as ex:
+        adj = tie_and_adjust(plain, segment(plain).segmentation, executor=ex).adjustment
+    for name in adj.sensor_estimates():
+        (said,) = [w for w in adj.warnings if f"time latency of {name} of" in w]
+        ms = float(said.split(f"time latency of {name} of ")[1].split(" ms")[0])
+        assert abs(ms / 1000 + errors[name]["time_stamp_error_s"]) < 0.001, said
+        assert "Set [adjust] latency = true" in said

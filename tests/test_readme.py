@@ -72,3 +72,26 @@ def test_the_settings_reference_is_the_codes():
     assert text == settings_reference(), "run: python -m mmsqa.settings_doc > docs/settings.md"
     for f in dataclasses.fields(PlanesConfig):
         assert f"| `{f.name}` |" in text
+
+
+def test_the_readmes_segment_table_shows_the_defaults_and_its_qa_table_real_keys():
+    """The README shows the [segment] table with its defaults: each value there is the config's
+    (a default changed in the code and not in the README fails here); its [qa] table (a
+    project's tolerances, whose defaults are 0: not stated) has only keys that exist."""
+    import dataclasses
+    import re
+    import tomllib
+
+    from mmsqa.config import QaConfig, SegmentConfig
+
+    text = (ROOT / "README.md").read_text()
+    blocks = [tomllib.loads(b) for b in re.findall(r"```toml\n(.*?)```", text, re.S)]
+    for name, cls in (("segment", SegmentConfig), ("qa", QaConfig)):
+        shown = [b[name] for b in blocks if name in b and len(b) == 1]
+        assert len(shown) == 1, f"one README block with the [{name}] table alone"
+        defaults = {f.name: getattr(cls(), f.name) for f in dataclasses.fields(cls)}
+        assert len(shown[0]) >= 5
+        for key, value in shown[0].items():
+            assert key in defaults, f"[{name}] {key} is no setting"
+            if name == "segment":
+                assert value == defaults[key], f"README {key} = {value}, default {defaults[key]}"

@@ -39,10 +39,16 @@ def test_outage_boundaries_lie_within_2_s_of_the_rms_rise_and_fall(stage, truth)
     assert k.start > outage["start"] - 2.0
 
 
-def test_intervals_with_constant_rms_are_not_split(stage, truth):
+def test_intervals_with_constant_rms_are_split_only_where_they_are_too_long(stage, truth):
+    seg = stage.segmentation
     quiet = [p["number"] for p in truth["passes"] if p["number"] not in (2, 3)]  # outage, multipath
     for k in quiet:
-        assert len([s for s in stage.segmentation.segments if s.interval == k]) == 1
+        a, b = seg.intervals[k - 1]
+        mine = [s for s in seg.segments if s.interval == k]
+        assert len(mine) == int(np.ceil((b - a) / CFG.max_duration)) >= 2  # 20-23 s passes
+        # split evenly, or shifted by up to a third of a part to keep control in each
+        part = (b - a) / len(mine)
+        assert all(2 / 3 * part - 1e-6 <= s.duration <= 4 / 3 * part + 1e-6 for s in mine)
 
 
 def test_segments_tile_each_interval_and_respect_the_durations(stage):
@@ -58,6 +64,10 @@ def test_segments_tile_each_interval_and_respect_the_durations(stage):
 def test_max_duration_splits_evenly_and_prefers_control():
     acc = TrajectoryAccuracy(np.arange(0.0, 201.0), np.full((201, 3), 0.015))
     edges = split_interval(0.0, 200.0, acc, CFG)
+    assert len(edges) == 11  # 200 s with at most 20 s: ten parts
+    np.testing.assert_allclose(np.diff(edges), 20.0, atol=1e-9)
+    cfg = SegmentConfig(max_duration=60.0)
+    edges = split_interval(0.0, 200.0, acc, cfg)
     assert len(edges) == 5  # 200 s with at most 60 s: four parts
     np.testing.assert_allclose(np.diff(edges), 50.0, atol=1e-9)
     # control only at 10-12 s, 95-97 s, 140-142 s and 190-195 s: shift the splits to keep some in each part
@@ -67,10 +77,10 @@ def test_max_duration_splits_evenly_and_prefers_control():
         np.arange(140, 142, 0.1),
         np.arange(190, 195, 0.1),
     ]
-    edges = split_interval(0.0, 200.0, acc, CFG, ctrl)
+    edges = split_interval(0.0, 200.0, acc, cfg, ctrl)
     for a, b in zip(edges[:-1], edges[1:], strict=True):
         assert any(((t >= a) & (t <= b)).any() for t in ctrl), (a, b)
-        assert CFG.min_duration <= b - a <= CFG.max_duration
+        assert cfg.min_duration <= b - a <= cfg.max_duration
 
 
 def test_a_single_jump_gives_one_boundary_at_the_jump_and_shoulders_beside_it():
@@ -78,8 +88,10 @@ def test_a_single_jump_gives_one_boundary_at_the_jump_and_shoulders_beside_it():
     rms = np.where(t < 17.0, 0.02, 0.04)  # both levels below poor_rms
     acc = TrajectoryAccuracy(t, np.column_stack([rms, rms, rms]) / np.sqrt(3))
     edges = split_interval(0.0, 40.0, acc, CFG)
-    assert len(edges) == 5 and abs(edges[2] - 16.5) < 0.6
+    assert abs(edges[2] - 16.5) < 0.6
     np.testing.assert_allclose(np.diff(edges)[1:3], CFG.poor_max_duration)  # the shoulders
+    # the 22 s after the shoulder is longer than max_duration: split in two
+    assert len(edges) == 6 and np.diff(edges)[3:] == pytest.approx([11.0, 11.0], abs=0.1)
 
 
 def test_poor_gnss_is_cut_into_short_segments():
@@ -208,6 +220,15 @@ def _replace_row(index, text):
     return change
 
 
+def _replace_last_of_interval_1(text):
+    def change(lines):
+        row = [i for i in _data_lines(lines) if lines[i].startswith("1,")][-1]
+        lines[row] = text(lines[row])
+        return lines
+
+    return change
+
+
 @pytest.mark.parametrize(
     ("change", "message"),
     [
@@ -242,7 +263,9 @@ def _replace_row(index, text):
             r"line \d+: interval 1 starts at .* its first segment at",
         ),
         (
-            _replace_row(0, lambda r: f"1,{r.split(',')[1]},{float(r.split(',')[2]) - 1}"),
+            _replace_last_of_interval_1(
+                lambda r: f"1,{r.split(',')[1]},{float(r.split(',')[2]) - 1}"
+            ),
             r"line \d+: interval 1 ends at .* its last segment at",
         ),
     ],
@@ -350,7 +373,7 @@ def test_format_lists_the_intervals(stage):
         ("[segment]\nmin_duration = -1.0\n", "segment.min_duration must be positive"),
         (
             "[segment]\nmin_duration = 40.0\n",
-            r"segment.max_duration \(60.0 s\) must be at least twice",
+            r"segment.max_duration \(20.0 s\) must be at least twice",
         ),
         ("[segment]\nthreshold = 0.1\n", r"unknown key 'threshold' in \[segment\]"),
     ],

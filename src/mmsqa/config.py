@@ -149,7 +149,12 @@ class SegmentConfig:
         "no segment, found or in an edited segments file, may be shorter than this [s]",
         default=0.75,
     )
-    max_duration: float = _doc("longest segment; longer ones are split evenly [s]", default=60.0)
+    max_duration: float = _doc(
+        "longest segment; longer ones are split evenly. About twice adjust.prior_correlation: a"
+        " longer quadratic piece cannot follow the slow wander of a post-processed trajectory,"
+        " and the lever arms common to all sensors take what it leaves (docs/precision.md) [s]",
+        default=20.0,
+    )
     poor_rms: float = _doc(
         "a segment whose mean total position RMS exceeds this is poor GNSS ... [m]", default=0.05
     )
@@ -294,6 +299,12 @@ class AdjustConfig:
         default=False,
     )
     latency_sigma: float = _doc("a-priori sigma of the latency [s]", default=0.01)
+    latency_check: float = _doc(
+        "with latency off, a latency the tie planes would take (one step from the solution with"
+        " it freed) is a warning when it is 4 standard deviations from zero and moves the points"
+        " by more than this at the vehicle's median speed; 0: not checked [m]",
+        default=0.005,
+    )
     position: bool = _doc(
         "estimate trajectory position corrections (quadratic per segment, continuous in value and"
         " slope)",
@@ -701,13 +712,15 @@ def load_project(path: str | Path) -> ProjectConfig:
             path,
             f"segment.max_duration ({seg.max_duration} s) must be at least twice "
             f"segment.min_duration ({seg.min_duration} s)",
-            "so that a long segment can be split into parts no shorter than the minimum",
+            "Raise max_duration or lower min_duration, so that a long segment can be split into"
+            " parts no shorter than the minimum",
         )
     if seg.poor_max_duration < 2 * seg.shortest:
         raise ConfigError(
             path,
             f"segment.poor_max_duration ({seg.poor_max_duration} s) must be at least twice "
             f"segment.shortest ({seg.shortest} s)",
-            "so that poor-GNSS segments can be split into parts no shorter than the shortest",
+            "Raise poor_max_duration or lower shortest, so that poor-GNSS segments can be split"
+            " into parts no shorter than the shortest",
         )
     return cfg

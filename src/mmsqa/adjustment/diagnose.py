@@ -15,24 +15,42 @@ data say little about is held by its prior, silently. Two questions show it:
   the same way, and lever arm and boresight trade with the trajectory (:func:`_one_direction`).
 * **Is a stretch of trajectory tied at all?** A segment with no tie-plane point and no control
   look inside it has corrections that rest on the GNSS accuracy alone.
+* **Is there a latency the run does not estimate?** With ``[adjust] latency`` off, one
+  Gauss-Newton step from the solution with a latency per sensor freed
+  (:func:`unmodelled_latency`) gives the latency the tie planes would take and its standard
+  deviation. Along a straight pass a latency moves the points as an along-track trajectory
+  error does, and the trajectory corrections take it; in turns and where the speed changes they
+  cannot, and the points are left off by up to the latency times the speed.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import logging
+
 import numpy as np
 import scipy.sparse as sp
+from numpy.typing import NDArray
 
+from ..config import AdjustConfig
+from ..georeference import LATENCY
 from ..segmentation import Segmentation
+from ..trajectory import TrajectoryAccuracy
 from .model import Layout
-from .solve import Normals, Problem
+from .solve import Normals, Problem, normal_equations
 from .sparse import Covariance, Factor
 
-__all__ = ["diagnose", "free_covariance"]
+log = logging.getLogger(__name__)
+
+__all__ = ["diagnose", "free_covariance", "unmodelled_latency"]
 
 #: a calibration parameter whose free sigma is above this share of its prior's is flagged
 PRIOR_SHARE = 0.5
 BOTH_WAYS = 0.2  #: below this share of tie planes seen from both directions, the data are one-way
 FREE = 1e-6  #: how much of the trajectory prior is left when judging what the data determine
+#: a latency the tie planes would take is significant beyond this many of its standard
+#: deviations (above the usual 3: docs/precision.md shows them up to 1.5 times small)
+LATENCY_SIGNIFICANCE = 4.0
 
 
 def _kind(group: str) -> str:
@@ -133,4 +151,53 @@ def _untied_segments(prob: Problem, segmentation: Segmentation) -> list[str]:
             out.append(f"segment {n} (interval {seg.interval}, {seg.start:.1f}-{seg.end:.1f} s) has no tie "
                        "planes and no control: its trajectory corrections rest on the GNSS accuracy "
                        "alone. Tie planes or control in that stretch would determine them.")  # fmt: skip
+    return out
+
+
+def unmodelled_latency(
+    prob: Problem,
+    theta: NDArray[np.float64],
+    cfg: AdjustConfig,
+    accuracy: TrajectoryAccuracy | None,
+    scale: float,
+) -> list[str]:
+    """Warnings for the latencies the tie planes would take where ``[adjust] latency`` is off:
+    one Gauss-Newton step from the solution ``theta`` with a latency per sensor freed (a-priori
+    sigma ``latency_sigma``), the standard deviations scaled by ``scale`` (``max(sigma0, 1)``,
+    as the result's). A warning where the latency is ``LATENCY_SIGNIFICANCE`` standard
+    deviations from zero and moves points by more than ``latency_check`` at the tie points'
+    median vehicle speed."""
+    if cfg.latency or cfg.latency_check <= 0 or prob.shared is None:
+        return []
+    lay = prob.layout
+    freed = Layout.build(lay.sensors, lay.spline, dataclasses.replace(cfg, latency=True), accuracy)
+    where = {n: i for i, n in enumerate(lay.names)}
+    start = np.zeros(freed.size)
+    for i, n in enumerate(freed.names):
+        if n in where:
+            start[i] = theta[where[n]]
+    probe = dataclasses.replace(prob, layout=freed)
+    ne = normal_equations(probe, start)
+    factor = Factor(ne.matrix)
+    step = -factor.solve(ne.rhs)
+    index = freed.sensor_index[:, LATENCY]
+    unit = np.zeros((freed.size, index.size))
+    unit[index, np.arange(index.size)] = 1.0
+    std = scale * np.sqrt(np.diag(factor.solve(unit)[index]))
+    speed = np.linalg.norm(prob.shared.velocity, axis=1)
+    out = []
+    for s, name in enumerate(lay.sensors):
+        mine = prob.shared.sensor == s
+        if not mine.any():
+            continue
+        dt, sd = float(step[index[s]]), float(std[s])
+        moved = abs(dt) * float(np.median(speed[mine]))
+        log.info("latency probe %s: %+.3f ms (std %.3f ms), %.1f mm at the median speed",
+                 name, 1e3 * dt, 1e3 * sd, 1e3 * moved)  # fmt: skip
+        if abs(dt) > LATENCY_SIGNIFICANCE * sd and moved > cfg.latency_check:
+            out.append(f"the tie planes see a time latency of {name} of {1e3 * dt:+.2f} ms (standard deviation "
+                       f"{1e3 * sd:.2f} ms, {abs(dt) / sd:.0f} of them), which this run does not estimate: at the "
+                       f"vehicle's median speed it moves the points by {1e3 * moved:.0f} mm, which the trajectory "
+                       "corrections take along straight passes but not in turns. Set [adjust] latency = true "
+                       "(a time offset between the scanner's clock and the INS's)")  # fmt: skip
     return out

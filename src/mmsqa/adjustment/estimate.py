@@ -279,7 +279,7 @@ def adjust_block(
     points were georeferenced with. ``map`` forms the normal equations of a large problem
     (:data:`mmsqa.adjustment.solve.BlockMap`, on ``workers`` processes); the result does not
     depend on it."""
-    from .diagnose import diagnose
+    from .diagnose import diagnose, unmodelled_latency
 
     # the point sigma: the setting, or what the noisiest sensor's measured noise needs
     cfg = dataclasses.replace(cfg, point_sigma=point_sigma(cfg.point_sigma, data.file_noise))
@@ -312,6 +312,7 @@ def adjust_block(
     # a-priori point sigma) says nothing about the survey sigmas that fix the datum
     covariance = inv.scaled(max(sigma0, 1.0) ** 2)
     warnings = diagnose(prob, ne, segmentation)
+    warnings += unmodelled_latency(prob, theta, cfg, accuracy, max(sigma0, 1.0))
     if not converged:
         warnings.insert(0, f"the adjustment did not converge in {cfg.max_iterations} iterations")
     before = evaluate(prob, np.zeros(prob.layout.size))
