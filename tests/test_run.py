@@ -17,6 +17,7 @@ from pathlib import Path
 
 import laspy
 import numpy as np
+import pyproj
 import pytest
 
 from mmsqa.mission import load_mission
@@ -65,6 +66,32 @@ def test_outputs_of_a_run(run):
     assert PRECISION_CAVEAT in (f / "report" / "report.html").read_text()
     docs = Path(__file__).resolve().parents[1] / "docs"
     assert (docs / "precision.md").is_file() and "docs/precision.md" in PRECISION_CAVEAT
+
+
+def test_the_swath_separation_of_a_run_shows_the_outage_and_its_correction(run, mission):
+    """The run measures the separation between passes on smooth ground and facades, before and
+    after: pass 2 (the GNSS outage) lies about 10 cm from the others before, every pass pair
+    within 3 mm RMS after (1.3-2.0 mm at seed 7); the GeoTIFFs are in the project CRS and the
+    report shows them in their bands."""
+    import rasterio
+
+    summary = json.loads((run.folder / "report" / "summary.json").read_text())
+    swath = summary["swath_separation"]
+    rows = {(r["pair"], r["surface"]): r for r in swath["pairs"]}
+    assert rows[("1-2", "ground")]["rms_before_m"] > 0.05
+    assert rows[("1-3", "ground")]["rms_before_m"] < 0.02
+    for r in swath["pairs"]:
+        assert r["cells_after"] > 100 and r["rms_after_m"] < 0.003, r
+    for name in swath["images"]:
+        with rasterio.open(run.folder / "report" / name) as src:
+            assert pyproj.CRS.from_wkt(src.crs.to_wkt()).equals(mission.point_crs.crs)
+            data = src.read(1)
+            assert (data != src.nodata).sum() > 100
+            if "ground-after" in name:  # 99 % of the pixels within the first band
+                assert np.quantile(data[data != src.nodata], 0.99) < 0.01
+    html_text = (run.folder / "report" / "report.html").read_text()
+    assert "Swath separation on smooth surfaces" in html_text and "0–1 cm" in html_text
+    assert (run.folder / "report" / "separation.csv").read_text().startswith("group,pair,surface")
 
 
 def test_the_run_states_its_verdict_inputs_and_corrected_calibration(run, mission, small_mission):
@@ -390,12 +417,18 @@ def test_init_writes_a_project_that_loads(small_mission, tmp_path):
 
 
 def test_demo_command(tmp_path, capsys):
+    # pyogrio sets GDAL's and PROJ's certificate bundle in the environment when it is first
+    # imported: its doing, once, not the run's (which must leave the environment as it was)
+    import pyogrio  # noqa: F401
+    import rasterio  # noqa: F401
+
     from mmsqa.cli import main
 
     env_before = dict(os.environ)
     assert main(["demo", str(tmp_path / "demo"), "--seed", "3", "--quiet"]) == 0
     out = capsys.readouterr().out
     assert "report:" in out and "check points" in out
+    assert "swath separation on smooth ground: largest RMS" in out
     assert (tmp_path / "demo" / "qa" / "report" / "report.html").exists()
     assert dict(os.environ) == env_before
 

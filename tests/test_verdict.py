@@ -183,3 +183,35 @@ def test_looks_that_disagree_with_each_other_are_set_aside():
     assert "another surface: 15.6 cm off the other looks of P1" in out[2].excluded
     assert "its two looks disagree by 8.0 cm" in out[3].excluded
     assert "another bright patch than the target" in out[7].excluded
+
+
+def _swath(rms_after: float, cells_after: int = 500, surface: str = "ground") -> dict:
+    return {"pairs": [{"group": "pass pair", "pair": "1-2", "surface": surface, "cells_before": 500,
+                       "rms_before_m": 0.05, "cells_after": cells_after, "rms_after_m": rms_after}]}  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    "surface, words",
+    [
+        ("ground", "pass pair 1-2: the swath separation on smooth ground is 1.5 cm RMSDz over 500 cells"),
+        ("facade", "pass pair 1-2: the swath separation on smooth facade is 1.5 cm RMS over 500 cells"),
+    ],
+)  # fmt: skip
+def test_a_swath_separation_beyond_the_relative_tolerance_is_red(surface, words):
+    s = copy.deepcopy(healthy())
+    s["swath_separation"] = _swath(0.015, surface=surface)
+    v = judge(s, CONTRACT)
+    assert v.status == "red" and not v.untrustworthy and words in _texts(v)
+    # within the tolerance, or on too few cells to judge: green
+    s["swath_separation"] = _swath(0.006)
+    assert judge(s, CONTRACT).status == "green"
+    s["swath_separation"] = _swath(0.015, cells_after=12)
+    assert judge(s, CONTRACT).status == "green"
+
+
+def test_a_swath_separation_between_passes_checks_the_relative_accuracy_without_tie_planes():
+    s = copy.deepcopy(healthy())
+    s["pass_pairs"] = []
+    assert "relative accuracy not checked" in _texts(judge(s, CONTRACT))
+    s["swath_separation"] = _swath(0.004)
+    assert judge(s, CONTRACT).status == "green"

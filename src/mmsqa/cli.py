@@ -254,6 +254,17 @@ def _print_run(result: RunResult) -> None:
         print(f"  check points (ASPRS Edition 2, {int(c['points'])} points): RMSE_H {c['rmse_h'] * 100:.1f} cm, "
               f"RMSE_V {c['rmse_v'] * 100:.1f} cm (measured {c['rmse_h_measured'] * 100:.1f} and "
               f"{c['rmse_v_measured'] * 100:.1f} cm, with the survey's own accuracy)")  # fmt: skip
+    for surface in ("ground", "facade"):
+        rows = [
+            r
+            for r in s.swath_separation.get("pairs", [])
+            if r["surface"] == surface and r["cells_before"]
+        ]
+        if rows:
+            worst = max(rows, key=lambda r: r["rms_before_m"])
+            after = max((r["rms_after_m"] for r in rows if r["cells_after"]), default=float("nan"))
+            print(f"  swath separation on smooth {surface}: largest RMS {worst['rms_before_m'] * 1000:.1f} mm before "
+                  f"({worst['group']} {worst['pair']}), {after * 1000:.1f} mm after")  # fmt: skip
     _print_sensors(s.sensors)
     if result.applied is None:
         print(

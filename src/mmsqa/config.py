@@ -464,8 +464,9 @@ class QaConfig:
         default=0.0,
     )
     relative_rmse: float = _doc(
-        "largest RMS disagreement between passes (and between sensors) on the tie planes after"
-        " the adjustment, the relative accuracy [m]; 0: none stated",
+        "largest RMS disagreement between passes (and between sensors) on the tie planes and in"
+        " the swath separation on smooth ground and facades after the adjustment, the relative"
+        " accuracy [m]; 0: none stated",
         default=0.0,
     )
     min_check_points: int = _doc(
@@ -551,6 +552,34 @@ class ControlInput:
 
 
 @dataclass(frozen=True)
+class SeparationConfig:
+    """Swath separation: how far the passes and sensors lie apart on smooth surfaces, cell by
+    cell (:mod:`mmsqa.separation`); images (GeoTIFF, PNG) and RMS per pass pair."""
+
+    enabled: bool = _doc("measure the separations and write the images", default=True)
+    cell: float = _doc("cells are cubes this large; the images' pixel [m]", default=0.5)
+    min_points: int = _doc("a file's cell needs this many points to be judged smooth", default=10)
+    max_rms: float = _doc(
+        "a cell is smooth where its points lie within this RMS of their plane (the planarity"
+        " mask: vegetation, edges and corners are left out) [m]",
+        default=0.015,
+    )
+    max_angle: float = _doc(
+        "two passes' planes in a cell are one surface where their normals agree within this [deg]",
+        default=5.0,
+    )
+    ground_angle: float = _doc(
+        "a normal within this of vertical is ground, within this of horizontal a facade [deg]",
+        default=20.0,
+    )
+    bands: tuple[float, ...] = _doc(
+        "the images' colour bands: upper bounds of the absolute separation, ascending; mobile"
+        " survey grade by default, [0.08, 0.16] for the USGS Lidar Base Specification's [m]",
+        default=(0.01, 0.02, 0.03),
+    )
+
+
+@dataclass(frozen=True)
 class ProjectConfig:
     """A project file: the inputs of one mission and the settings that differ from the defaults."""
 
@@ -572,6 +601,9 @@ class ProjectConfig:
     )
     execution: ExecutionSection = _doc(
         "local workers, memory budget or a Dask cluster", default_factory=ExecutionSection
+    )
+    separation: SeparationConfig = _doc(
+        "swath separation images and statistics", default_factory=SeparationConfig
     )
     qa: QaConfig = _doc("the tolerances the verdict judges against", default_factory=QaConfig)
 
@@ -723,4 +755,28 @@ def load_project(path: str | Path) -> ProjectConfig:
             "Raise poor_max_duration or lower shortest, so that poor-GNSS segments can be split"
             " into parts no shorter than the shortest",
         )
+    _check_separation(cfg.separation, path)
     return cfg
+
+
+def _check_separation(sep: SeparationConfig, path: Path) -> None:
+    for key in ("cell", "max_rms"):
+        if getattr(sep, key) <= 0:
+            raise ConfigError(path, f"separation.{key} must be positive, not {getattr(sep, key)}")
+    if sep.min_points < 3:
+        raise ConfigError(
+            path, f"separation.min_points must be at least 3 (a plane), not {sep.min_points}"
+        )
+    for key, top in (("max_angle", 90.0), ("ground_angle", 45.0)):
+        if not 0 < getattr(sep, key) < top:
+            raise ConfigError(
+                path,
+                f"separation.{key} must lie between 0 and {top:g} deg, not {getattr(sep, key)}",
+            )
+    bands = list(sep.bands)
+    if not bands or any(b <= 0 for b in bands) or bands != sorted(set(bands)):
+        raise ConfigError(
+            path,
+            f"separation.bands must be positive and ascending, not {bands}",
+            "e.g. bands = [0.01, 0.02, 0.03] (metres), or [0.08, 0.16] for the USGS bands",
+        )

@@ -22,6 +22,7 @@ from .stages import (
     corrected_paths,
     executing,
     segment,
+    swath_separation,
 )
 
 __all__ = ["RunResult", "run", "output_folder", "write_adjustment"]
@@ -91,9 +92,13 @@ def run(mission: Mission, out: str | Path | None = None, workers: int | None = N
             log.info("applying the corrections")
             applied = apply_corrections(mission, adj.corrections, root / "corrected", executor=ex)
         check_stop()
+        log.info("measuring the swath separation")
+        swath = swath_separation(mission, ties.files, None if applied is None else applied.folder,
+                                 executor=ex)  # fmt: skip
+        check_stop()
         log.info("writing the report")
         summary = write_report(root / "report", mission, seg, adj, applied, ties,
-                               input_checksums(mission), cal.rounds)  # fmt: skip
+                               input_checksums(mission), cal.rounds, swath)  # fmt: skip
         write_record(root / "report" / "run.toml", mission.config, project=str(mission.path),
                      executor=where)  # fmt: skip
     return RunResult(seg, ties, adj, applied, summary, root, cal.rounds)

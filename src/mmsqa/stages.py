@@ -26,7 +26,7 @@ from .adjustment.corrections import Corrections
 from .adjustment.data import AdjustmentData
 from .adjustment.result import AdjustmentResult
 from .apply import AppliedFile
-from .config import AdjustConfig, CoarseConfig, PlanesConfig, SegmentConfig
+from .config import AdjustConfig, CoarseConfig, PlanesConfig, SegmentConfig, SeparationConfig
 from .control import ControlObservation
 from .errors import OutputError
 from .io.calibration import write_calibration
@@ -37,10 +37,12 @@ from .planes.match import TiePlane
 from .planes.noise import SensorNoise
 from .provenance import write_record
 from .segmentation import Segmentation
+from .separation import FileCells, GridFrame, SeparationResult
 
 __all__ = ["SegmentResult", "segment", "SourceFile", "TiePlanesResult", "extract_tie_planes", "adjust",
            "measure_noise", "CoarseTies",
-           "AppliedFile", "ApplyResult", "apply_corrections", "executor_for"]  # fmt: skip
+           "AppliedFile", "ApplyResult", "apply_corrections", "executor_for",
+           "swath_separation"]  # fmt: skip
 
 log = logging.getLogger(__name__)
 
@@ -369,3 +371,54 @@ def _apply_job(job: tuple[str, Corrections, str, str, str]) -> AppliedFile:
 
     project, corrections, sensor, path, target = job
     return apply_file(task_mission(project), corrections, sensor, Path(path), Path(target))
+
+
+# --- 5. swath separation ----------------------------------------------------------------------
+
+
+def swath_separation(
+    mission: Mission,
+    files: Sequence[SourceFile],
+    corrected: Path | None = None,
+    executor: Executor | None = None,
+    config: SeparationConfig | None = None,
+) -> tuple[SeparationResult, ...]:
+    """How far the passes and sensors lie apart on smooth surfaces (:mod:`mmsqa.separation`):
+    the input ``files`` ("before") and, with ``corrected`` (the folder apply_corrections wrote),
+    the same files corrected ("after"). Empty where separation is off or the point CRS is not
+    projected (a separation is a length; logged)."""
+    from .io.las import LasSource
+    from .separation import grid_frame, separations
+
+    cfg = config or mission.config.separation
+    if not cfg.enabled or not files:
+        return ()
+    mins, maxs = [], []
+    for f in files:
+        with LasSource.open(f.path, threads=False) as src:
+            mins.append(np.asarray(src.header.mins, float))
+            maxs.append(np.asarray(src.header.maxs, float))
+    try:
+        frame = grid_frame(np.min(mins, axis=0), np.max(maxs, axis=0), cfg,
+                           mission.point_crs.crs, mission.point_crs.z_to_metre)  # fmt: skip
+    except ValueError as exc:
+        log.warning("no swath separation: %s", exc)
+        return ()
+    states = [("before", [f.path for f in files])]
+    if corrected is not None:
+        states.append(("after", [str(corrected / "lidar" / Path(f.path).name) for f in files]))
+    out = []
+    with executing(mission, None, executor) as ex:
+        for when, paths in states:
+            jobs = [(p, k, f.sensor, f.pass_number, frame, cfg)
+                    for k, (f, p) in enumerate(zip(files, paths, strict=True))]  # fmt: skip
+            cells = ex.map(_cells_job, jobs, progress=f"separation {when}")
+            out.append(separations(cells, frame, cfg, when))
+    return tuple(out)
+
+
+def _cells_job(job: tuple[str, int, str, int, GridFrame, SeparationConfig]) -> FileCells:
+    from .separation import file_cells
+
+    path, k, sensor, pass_number, frame, cfg = job
+    return file_cells(Path(path), k, sensor, pass_number, frame, cfg)

@@ -6,7 +6,9 @@
   by its prior while the data pull it several prior sigmas away, check points worse after the
   adjustment than before. The corrected files are not written (unless forced).
 * **red, fails the tolerances**: the data improved, but RMSE_H, RMSE_V (ASPRS Edition 2, with
-  the checkpoints' survey accuracy) or the relative accuracy between passes exceed ``[qa]``.
+  the checkpoints' survey accuracy) or the relative accuracy between passes exceed ``[qa]``:
+  on the tie planes, or as the swath separation on smooth ground (RMSDz) or facades
+  (:mod:`mmsqa.separation`, pairs with ``MIN_CELLS`` cells).
 * **amber**: meets what was stated, with reasons to look: no tolerance given, fewer check
   points than ``min_check_points``, many looks set aside, a component or the relative accuracy
   not checked, a warning of the adjustment (what the data cannot determine).
@@ -169,7 +171,23 @@ def _tolerances(s: Mapping[str, Any], cfg: QaConfig) -> list[Reason]:
             if _finite(r["rms_after_m"]) and r["rms_after_m"] > cfg.relative_rmse:
                 out.append(f"{r['group']} {r['pair']} disagree by {_cm(r['rms_after_m'])} RMS on {r['tie_planes']} tie "
                            f"planes, more than the {_cm(cfg.relative_rmse)} relative tolerance")  # fmt: skip
+        for r in _swath_pairs(s):
+            if r["rms_after_m"] > cfg.relative_rmse:
+                name = "RMSDz" if r["surface"] == "ground" else "RMS"
+                out.append(f"{r['group']} {r['pair']}: the swath separation on smooth {r['surface']} is "
+                           f"{_cm(r['rms_after_m'])} {name} over {r['cells_after']} cells, more than the "
+                           f"{_cm(cfg.relative_rmse)} relative tolerance")  # fmt: skip
     return [Reason("red", "tolerance", t) for t in out]
+
+
+#: a pair's swath separation is judged where it has this many smooth cells after the adjustment
+MIN_CELLS = 30
+
+
+def _swath_pairs(s: Mapping[str, Any]) -> list[Mapping[str, Any]]:
+    """The swath separation's pairs measured after the adjustment on enough cells."""
+    rows = s.get("swath_separation", {}).get("pairs", [])
+    return [r for r in rows if r["cells_after"] >= MIN_CELLS and _finite(r["rms_after_m"])]
 
 
 def _notes(s: Mapping[str, Any], cfg: QaConfig) -> list[Reason]:
@@ -195,7 +213,7 @@ def _notes(s: Mapping[str, Any], cfg: QaConfig) -> list[Reason]:
                    f"{cfg.max_set_aside:.0%}): see the list of what was set aside and why")  # fmt: skip
     if not [
         r for r in s.get("pass_pairs", []) if r["group"] == "pass pair" and r["tie_planes"] > 0
-    ]:
+    ] and not [r for r in _swath_pairs(s) if r["group"] == "pass pair"]:
         out.append("relative accuracy not checked: no tie plane is seen in two passes (a single pass, or passes that "
                    "share no surface)")  # fmt: skip
     out += list(s.get("input_notes", []))

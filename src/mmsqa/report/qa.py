@@ -24,9 +24,11 @@ from ..adjustment.result import AdjustmentResult
 from ..io.atomic import atomic_write_text
 from ..io.serialize import write_csv, write_json
 from ..mission import Mission
+from ..separation import SeparationResult
 from . import qa_figures
 from .figures import segment_title, segmentation_pngs
 from .gis import write_geopackage
+from .separation import band_labels, separation_figure, write_separation_outputs
 from .summary import QaSummary, summarize
 
 if TYPE_CHECKING:  # the stages' results; the report module is below the stages
@@ -120,13 +122,17 @@ def verdict_html(verdict: dict[str, Any]) -> str:
 
 def write_report(folder: Path, mission: Mission, segment: SegmentResult, adjustment: AdjustmentResult,
                  applied: ApplyResult | None = None, tie_planes: TiePlanesResult | None = None,
-                 inputs: tuple[dict[str, Any], ...] = (), rounds: Sequence[Round] = ()) -> QaSummary:  # fmt: skip
+                 inputs: tuple[dict[str, Any], ...] = (), rounds: Sequence[Round] = (),
+                 separation: Sequence[SeparationResult] = ()) -> QaSummary:  # fmt: skip
     """Write ``report.html``, ``summary.json``, ``check-accuracy.csv``, ``set-aside.csv``,
-    ``pass-pairs.csv`` and ``qa.gpkg`` (:mod:`mmsqa.report.gis`) into ``folder``; return the
+    ``pass-pairs.csv``, ``qa.gpkg`` (:mod:`mmsqa.report.gis`) and, with the swath
+    ``separation`` measured, its GeoTIFFs and ``separation.csv`` into ``folder``; return the
     summary."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
-    summary = summarize(mission, adjustment, applied, tie_planes, inputs=inputs, rounds=rounds)
+    swath = write_separation_outputs(folder, mission, separation, mission.config.separation)
+    summary = summarize(mission, adjustment, applied, tie_planes, inputs=inputs, rounds=rounds,
+                        swath=swath)  # fmt: skip
     write_csv(folder / "pass-pairs.csv", list(summary.pass_pairs))
     rows = []
     for role, by_when in (("check", summary.accuracy), ("control", summary.control_accuracy)):
@@ -141,7 +147,7 @@ def write_report(folder: Path, mission: Mission, segment: SegmentResult, adjustm
     doc = summary.as_dict()
     write_json(folder / "summary.json", doc)
     write_geopackage(folder, mission, segment, adjustment, summary.set_aside)
-    atomic_write_text(folder / "report.html", _html(mission, segment, adjustment, doc))
+    atomic_write_text(folder / "report.html", _html(mission, segment, adjustment, doc, separation))
     return summary
 
 
@@ -184,7 +190,11 @@ def _noise_and_rounds(summary: dict[str, Any]) -> list[str]:
 
 
 def _html(
-    mission: Mission, segment: SegmentResult, res: AdjustmentResult, summary: dict[str, Any]
+    mission: Mission,
+    segment: SegmentResult,
+    res: AdjustmentResult,
+    summary: dict[str, Any],
+    separation: Sequence[SeparationResult] = (),
 ) -> str:
     seps, corr, pairs = res.separations, res.corrections, summary["pass_pairs"]
     st = summary["separations"]
@@ -294,6 +304,7 @@ def _html(
         parts.append(_table([[f"{r['group']} {r['pair']}", r["tie_planes"], _fmt(r["rms_before_m"], 1000),
                               _fmt(r["rms_after_m"], 1000)] for r in pairs],
                             ["pair", "tie planes", "RMS before [mm]", "RMS after [mm]"]))  # fmt: skip
+    parts += _swath_section(summary["swath_separation"], separation)
     # --- calibration
     parts.append("<h2>Calibration corrections and their precision</h2>")
     rows = []
@@ -357,6 +368,28 @@ def _html(
                  "</script>")  # fmt: skip
     parts.append("</body></html>")
     return "\n".join(_kept_with_headings(parts))
+
+
+def _swath_section(swath: dict[str, Any], results: Sequence[SeparationResult]) -> list[str]:
+    """The swath separation: the images in their bands and the RMS per pair and surface."""
+    if not swath:
+        return []
+    parts = ["<h2>Swath separation on smooth surfaces</h2>",
+             f"<p>Where two passes (or two sensors of one pass) both see a smooth surface in a "
+             f"{swath['cell_m']:g} m cell (points within {1000 * swath['max_rms_m']:g} mm RMS of their plane: "
+             "vegetation, edges and corners are left out), the distance between their planes along the normal; "
+             "on the ground that is the height difference whose RMS is the USGS RMSDz. Each pixel shows the "
+             "largest over every pair, in the bands "
+             f"{', '.join(band_labels(swath['bands_m']))}. GeoTIFFs in the project CRS: "
+             f"{', '.join(f'<code>{n}</code>' for n in swath['images'])}.</p>"]  # fmt: skip
+    if results:
+        parts.append(_img(separation_figure(results, swath["bands_m"]), "swath separation"))
+    parts.append(_table([[f"{r['group']} {r['pair']}", r["surface"], r["cells_before"], _fmt(r["rms_before_m"], 1000),
+                          r["cells_after"], _fmt(r["rms_after_m"], 1000), _fmt(r["max_abs_after_m"], 1000)]
+                         for r in swath["pairs"]],
+                        ["pair", "surface", "cells before", "RMS before [mm]", "cells after", "RMS after [mm]",
+                         "largest after [mm]"]))  # fmt: skip
+    return parts
 
 
 def _kept_with_headings(parts: list[str]) -> list[str]:

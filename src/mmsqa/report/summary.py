@@ -65,6 +65,9 @@ class QaSummary:
     input_notes: tuple[str, ...] = ()  #: what the inputs checked against each other show
     inputs: tuple[dict[str, Any], ...] = ()  #: every input file with its size and SHA-256
     corrected_files: tuple[str, ...] = ()
+    #: the swath separation on smooth surfaces: cell, bands, per pair and surface before and
+    #: after [m], the images' file names (:mod:`mmsqa.report.separation`); empty if not measured
+    swath_separation: dict[str, Any] = field(default_factory=dict)
     provenance: dict[str, Any] = field(default_factory=dict)
 
     def as_dict(self) -> dict[str, Any]:
@@ -87,8 +90,10 @@ def summarize(
     qa: QaConfig | None = None,
     inputs: tuple[dict[str, Any], ...] = (),
     rounds: Sequence[Round] = (),
+    swath: dict[str, Any] | None = None,
 ) -> QaSummary:
-    """The report's figures and verdict from the results."""
+    """The report's figures and verdict from the results (``swath``: what
+    :func:`mmsqa.report.separation.write_separation_outputs` returned)."""
     seps, data = adjustment.separations, adjustment.data
     sigma = data.control_sigma
     check = {w: accuracy(seps, w, "check", sigma) for w in WHEN}
@@ -115,6 +120,7 @@ def summarize(
         input_notes=tuple(input_notes(mission)),
         inputs=inputs,
         corrected_files=() if applied is None else tuple(str(f.target) for f in applied.files),
+        swath_separation=swath or {},
         provenance=provenance(),
     )  # fmt: skip
     # the verdict judges the summary as summary.json holds it (so that it can be judged again

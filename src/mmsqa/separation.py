@@ -1,0 +1,383 @@
+"""Swath separation: how far the passes (and the sensors) lie apart on smooth surfaces.
+
+The relative accuracy a contract asks for is measured where two passes see the same smooth
+surface, cell by cell (the USGS Lidar Base Specification's swath-separation images; mobile data
+need finer bands, and facades as well as the ground):
+
+* The points of every file are binned into cubic cells of ``[separation] cell`` metres in the
+  files' CRS, easting, northing and height converted to metres (the CRS must be projected: a
+  separation is a length; a conformal projection scales it by its scale factor, 1e-4 of
+  centimetres). Per file and cell the count, sums and sums of outer products are accumulated
+  chunk by chunk (no file is held whole), relative to the cell's corner for precision.
+* A cell of a file is **smooth** where it has ``min_points`` points that spread in two
+  directions (no scan line) and lie within ``max_rms`` of their plane (the planarity mask that
+  keeps vegetation, edges and corners out); its plane takes the points of its two neighbours
+  along the normal too, so that a surface on a cell boundary is not cut in its noise.
+* Where two files of different passes (a *pass pair*), or two sensors of one pass (a *sensor
+  pair*), are both smooth in a cell and their normals agree within ``max_angle``, the
+  **separation** is the second file's centroid minus the first's along their mean normal,
+  which points up for the ground and towards +east (else +north) for a facade: a signed
+  length [m] whose in-plane part (other scan patterns) is projected out. A normal within
+  ``ground_angle`` of vertical is **ground** (its separation is the height difference whose RMS
+  over the cells is the USGS RMSDz), within ``ground_angle`` of horizontal a **facade**; cells
+  in between (ramps, roofs) count for neither.
+* The images (GeoTIFF in the project CRS, float32 metres, nodata ``NODATA`` as the USGS asks)
+  hold per map pixel the largest absolute separation over every pair and cell in its column:
+  the worst a user would see there.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .config import SeparationConfig
+
+__all__ = [
+    "FileCells",
+    "GridFrame",
+    "PairStats",
+    "SeparationImages",
+    "SeparationResult",
+    "file_cells",
+    "grid_frame",
+    "separations",
+    "NODATA",
+    "CLASSES",
+]
+
+log = logging.getLogger(__name__)
+
+NODATA = -999999.0  #: the GeoTIFFs' nodata (the USGS Lidar Base Specification's)
+CLASSES = ("ground", "facade")
+BITS = 21  #: bits per axis of a cell key: 2 million cells along each axis
+MAX_PIXELS = 25_000_000  #: larger images are coarsened by whole cells
+PAD = 2.0  #: [m] the grid reaches this far beyond the files' extent
+_PACK = np.int64(1 << BITS)
+
+
+@dataclass(frozen=True)
+class GridFrame:
+    """The cell grid all files share: its corner and cell in metres, and the CRS units."""
+
+    origin: NDArray[np.float64]  #: (3,) corner [m]: easting, northing, height
+    cell: float  #: [m]
+    xy_to_metre: float  #: one horizontal CRS unit in metres
+    z_to_metre: float  #: one height unit in metres
+    size: NDArray[np.int64]  #: (3,) cells along each axis
+    unit: str = "metre"  #: the CRS's horizontal unit
+
+    def keys(self, xyz_m: NDArray[np.float64]) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+        """Each point's cell key and its position relative to the cell's corner [m]."""
+        ijk = np.floor((xyz_m - self.origin) / self.cell).astype(np.int64)
+        np.clip(ijk, 0, self.size - 1, out=ijk)
+        rel = xyz_m - self.origin - ijk * self.cell
+        return (ijk[:, 0] * _PACK + ijk[:, 1]) * _PACK + ijk[:, 2], rel
+
+
+def grid_frame(
+    mins: NDArray[np.float64], maxs: NDArray[np.float64], cfg: SeparationConfig, crs: Any,
+    z_to_metre: float,
+) -> GridFrame:  # fmt: skip
+    """The grid over the files' extent (``mins``, ``maxs`` in CRS units), for the projected
+    pyproj ``crs``; a ValueError where the CRS is not projected or the extent too large."""
+    if not crs.is_projected:
+        raise ValueError(f"the point CRS ({crs.name}) is not projected: a separation is a length")
+    units = [a for a in crs.axis_info[:2] if a.unit_conversion_factor]
+    xy = float(units[0].unit_conversion_factor) if units else 1.0
+    scale = np.array([xy, xy, z_to_metre])
+    # padded: corrected points may lie decimetres beyond the files' extent
+    origin = np.floor((mins * scale - PAD) / cfg.cell) * cfg.cell
+    size = np.ceil((maxs * scale + PAD - origin) / cfg.cell).astype(np.int64) + 1
+    if np.any(size >= 1 << BITS):
+        raise ValueError(
+            f"the files span {size * cfg.cell} m: more than {1 << BITS} cells of {cfg.cell} m"
+        )
+    return GridFrame(
+        origin, cfg.cell, xy, z_to_metre, size, units[0].unit_name if units else "metre"
+    )
+
+
+@dataclass
+class _Sums:
+    """Per occupied cell: count, sums and sums of outer products (xx, xy, xz, yy, yz, zz)."""
+
+    keys: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, np.int64))
+    cnt: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
+    s: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 3)))
+    ss: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 6)))
+
+    def add(self, keys: NDArray[np.int64], rel: NDArray[np.float64]) -> None:
+        new, inv = np.unique(keys, return_inverse=True)
+        m = new.size
+        cnt: NDArray[np.float64] = np.bincount(inv, minlength=m).astype(np.float64)
+        s: NDArray[np.float64] = np.column_stack([np.bincount(inv, rel[:, a], m) for a in range(3)])
+        ss: NDArray[np.float64] = np.column_stack(
+            [np.bincount(inv, rel[:, a] * rel[:, b], m) for a, b in _PAIRS]
+        )
+        merged, where = np.unique(np.concatenate([self.keys, new]), return_inverse=True)
+        m = merged.size
+
+        def summed(old: NDArray[np.float64], part: NDArray[np.float64]) -> NDArray[np.float64]:
+            both = np.concatenate([old, part]).reshape(len(where), -1)
+            out = np.column_stack([np.bincount(where, both[:, k], m) for k in range(both.shape[1])])
+            return out.reshape((m, *old.shape[1:]))
+
+        self.cnt, self.s, self.ss = summed(self.cnt, cnt), summed(self.s, s), summed(self.ss, ss)
+        self.keys = merged
+
+
+_PAIRS = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
+
+
+@dataclass(frozen=True)
+class FileCells:
+    """The smooth cells of one file: key, points, centroid (metres from the grid's corner),
+    unit normal (up for the ground, towards +east or +north for a facade), RMS about the plane."""
+
+    file: int
+    sensor: str
+    pass_number: int
+    keys: NDArray[np.int64]
+    count: NDArray[np.float64]
+    centroid: NDArray[np.float64]
+    normal: NDArray[np.float64]
+    rms: NDArray[np.float64]
+    owned: NDArray[np.bool_]  #: the cells that own their surface (:func:`_smooth`)
+    points: int  #: every point read
+
+
+def _fit(cnt: NDArray[np.float64], s: NDArray[np.float64], ss: NDArray[np.float64]
+         ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:  # fmt: skip
+    """Centroid (m, 3), eigenvalues (m, 3) ascending and eigenvectors (m, 3, 3) of the sums."""
+    c = s / cnt[:, None]
+    second = ss / cnt[:, None]
+    cov = np.empty((cnt.size, 3, 3))
+    for k, (a, b) in enumerate(_PAIRS):
+        cov[:, a, b] = cov[:, b, a] = second[:, k] - c[:, a] * c[:, b]
+    w, v = np.linalg.eigh(cov)
+    return c, w, v
+
+
+def _smooth(sums: _Sums, frame: GridFrame, cfg: SeparationConfig) -> tuple[NDArray[Any], ...]:
+    """The smooth cells: each cell's plane is fitted to its points and those of its two
+    neighbours along the grid axis nearest its normal, so that a surface lying on a cell
+    boundary is not cut (a cut keeps one side of its noise and moves the centroid by up to the
+    noise). A cell *owns* the surface when that centroid lies inside it; a surface is counted
+    in the cell that owns it."""
+    own = sums.cnt >= 3
+    keys, cnt, s, ss = sums.keys[own], sums.cnt[own], sums.s[own], sums.ss[own]
+    _, _, v = _fit(cnt, s, ss)
+    axis = np.argmax(np.abs(v[:, :, 0]), axis=1)
+    step = np.array([_PACK * _PACK, _PACK, 1], np.int64)[axis]
+    pc, ps, pss = cnt.copy(), s.copy(), ss.copy()
+    for sign in (-1, 1):
+        nk = keys + sign * step
+        at = np.clip(np.searchsorted(keys, nk), 0, keys.size - 1)
+        has = keys[at] == nk
+        at, rows = at[has], np.flatnonzero(has)
+        # the neighbour's sums moved into this cell's corner frame: p + o, o = sign * cell * e
+        o = np.zeros((rows.size, 3))
+        o[np.arange(rows.size), axis[rows]] = sign * frame.cell
+        n_, s_, ss_ = cnt[at], s[at], ss[at]
+        pc[rows] += n_
+        ps[rows] += s_ + n_[:, None] * o
+        for k, (a, b) in enumerate(_PAIRS):
+            pss[rows, k] += (
+                ss_[:, k] + s_[:, a] * o[:, b] + o[:, a] * s_[:, b] + n_ * o[:, a] * o[:, b]
+            )
+    ok = pc >= cfg.min_points
+    c, w, v = _fit(pc[ok], ps[ok], pss[ok])
+    rms = np.sqrt(np.maximum(w[:, 0], 0.0))
+    spread = np.sqrt(np.maximum(w[:, 1], 0.0)) > 0.15 * frame.cell
+    good = spread & (rms <= cfg.max_rms)
+    normal = v[good, :, 0]
+    normal = normal * _orientation(normal)[:, None]
+    keys, c = keys[ok][good], c[good]
+    along = c[np.arange(c.shape[0]), axis[ok][good]]
+    owned = (along >= 0.0) & (along < frame.cell)
+    ijk = np.column_stack([keys // (_PACK * _PACK), (keys // _PACK) % _PACK, keys % _PACK])
+    return keys, pc[ok][good], c + ijk * frame.cell, normal, rms[good], owned
+
+
+def _orientation(normal: NDArray[np.float64]) -> NDArray[np.float64]:
+    """+1 or -1 per normal: up where it has an up component of note, else towards +east, else
+    +north (a facade facing north or south)."""
+    ref = np.where(np.abs(normal[:, 2]) > 0.1, normal[:, 2],
+                   np.where(np.abs(normal[:, 0]) > 0.1, normal[:, 0], normal[:, 1]))  # fmt: skip
+    return np.where(ref < 0, -1.0, 1.0)
+
+
+def file_cells(path: Path, file: int, sensor: str, pass_number: int, frame: GridFrame,
+               cfg: SeparationConfig) -> FileCells:  # fmt: skip
+    """Stream ``path`` in chunks and keep its smooth cells."""
+    from .io.las import LasSource, xyz_of
+
+    sums = _Sums()
+    scale = np.array([frame.xy_to_metre, frame.xy_to_metre, frame.z_to_metre])
+    points = 0
+    with LasSource.open(path, only=("z",), threads=False) as src:
+        for chunk in src.chunks():
+            keys, rel = frame.keys(xyz_of(chunk) * scale)
+            sums.add(keys, rel)
+            points += len(keys)
+    keys, count, centroid, normal, rms, owned = _smooth(sums, frame, cfg)
+    return FileCells(file, sensor, pass_number, keys, count, centroid, normal, rms, owned, points)
+
+
+@dataclass(frozen=True)
+class PairStats:
+    """The separation of one pass pair (or sensor pair) on one class of surface [m]."""
+
+    group: str  #: "pass pair" or "sensor pair"
+    pair: str  #: "1-2" or "S1-S2"
+    surface: str  #: "ground" or "facade"
+    cells: int
+    rms: float  #: RMS of the separations (RMSDz on the ground)
+    mean: float
+    max_abs: float
+
+    def row(self, when: str) -> dict[str, Any]:
+        return {"when": when, "group": self.group, "pair": self.pair, "surface": self.surface,
+                "cells": self.cells, "rms_m": self.rms, "mean_m": self.mean,
+                "max_abs_m": self.max_abs}  # fmt: skip
+
+
+@dataclass(frozen=True)
+class SeparationImages:
+    """Per class, the largest absolute separation per map pixel [m] (NaN: none), north up."""
+
+    images: dict[str, NDArray[np.float32]]
+    west: float  #: the images' west and north edges [CRS units]
+    north: float
+    pixel: float  #: [CRS units]
+    unit: str = "metre"  #: the CRS's horizontal unit
+
+
+@dataclass(frozen=True)
+class SeparationResult:
+    """One state of the data (before or after the adjustment)."""
+
+    when: str
+    pairs: tuple[PairStats, ...]
+    images: SeparationImages
+    files: int
+    points: int
+
+
+def _pair_name(a: FileCells, b: FileCells) -> tuple[str, str] | None:
+    if a.pass_number != b.pass_number and a.pass_number > 0 and b.pass_number > 0:
+        p, q = sorted((a.pass_number, b.pass_number))
+        return "pass pair", f"{p}-{q}"
+    if a.sensor != b.sensor:
+        s, t = sorted((a.sensor, b.sensor))
+        return "sensor pair", f"{s}-{t}"
+    return None
+
+
+def separations(cells: Sequence[FileCells], frame: GridFrame, cfg: SeparationConfig,
+                when: str) -> SeparationResult:  # fmt: skip
+    """The separations of every pair of files that share smooth cells, their statistics per
+    pass pair and sensor pair and surface, and the images."""
+    cos_max = math.cos(math.radians(cfg.max_angle))
+    up = math.cos(math.radians(cfg.ground_angle))
+    side = math.sin(math.radians(cfg.ground_angle))
+    found: dict[tuple[str, str, str], list[NDArray[np.float64]]] = {}
+    columns: dict[str, list[tuple[NDArray[np.int64], NDArray[np.float64]]]] = {
+        c: [] for c in CLASSES
+    }
+    for i, a in enumerate(cells):
+        for b in cells[i + 1 :]:
+            name = _pair_name(a, b)
+            if name is None:
+                continue
+            ia, ib = _owners(a, b)
+            if ia.size == 0:
+                continue
+            na, nb = a.normal[ia], b.normal[ib]
+            agree = np.einsum("ij,ij->i", na, nb) >= cos_max
+            ia, ib, n = ia[agree], ib[agree], na[agree] + nb[agree]
+            n /= np.linalg.norm(n, axis=1)[:, None]
+            d = np.einsum("ij,ij->i", b.centroid[ib] - a.centroid[ia], n)
+            kind = np.where(np.abs(n[:, 2]) >= up, 0, np.where(np.abs(n[:, 2]) <= side, 1, 2))
+            for k, surface in enumerate(CLASSES):
+                sel = kind == k
+                if sel.any():
+                    found.setdefault((*name, surface), []).append(d[sel])
+                    columns[surface].append((a.keys[ia[sel]] // _PACK, np.abs(d[sel])))
+    pairs = []
+    for (group, pair, surface), parts in sorted(found.items()):
+        d = np.concatenate(parts)
+        pairs.append(PairStats(group, pair, surface, int(d.size), float(np.sqrt(np.mean(d**2))),
+                               float(np.mean(d)), float(np.max(np.abs(d)))))  # fmt: skip
+    return SeparationResult(when, tuple(pairs), _images(columns, frame), len(cells),
+                            sum(c.points for c in cells))  # fmt: skip
+
+
+def _owners(a: FileCells, b: FileCells) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """Cells of ``a`` and ``b`` that own one surface: the same cell, or its neighbour along the
+    axis nearest ``a``'s normal (a separation can carry a surface across a cell boundary)."""
+    ia = np.flatnonzero(a.owned)
+    ib_all = np.flatnonzero(b.owned)
+    bk = b.keys[ib_all]
+    if ia.size == 0 or bk.size == 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    step = np.array([_PACK * _PACK, _PACK, 1], np.int64)[np.argmax(np.abs(a.normal[ia]), axis=1)]
+    found = np.full(ia.size, -1, np.int64)
+    for off in (0, -1, 1):
+        want = a.keys[ia] + off * step
+        at = np.clip(np.searchsorted(bk, want), 0, bk.size - 1)
+        hit = (bk[at] == want) & (found < 0)
+        found[hit] = ib_all[at[hit]]
+    keep = found >= 0
+    return ia[keep], found[keep]
+
+
+def _images(columns: dict[str, list[tuple[NDArray[np.int64], NDArray[np.float64]]]],
+            frame: GridFrame) -> SeparationImages:  # fmt: skip
+    nx, ny = int(frame.size[0]), int(frame.size[1])
+    step = max(1, math.ceil(math.sqrt(nx * ny / MAX_PIXELS)))  # coarsen a very large extent
+    wx, wy = -(-nx // step), -(-ny // step)
+    images = {}
+    for surface, parts in columns.items():
+        img = np.full(wx * wy, -np.inf, np.float32)
+        if parts:
+            col = np.concatenate([p[0] for p in parts])
+            val = np.concatenate([p[1] for p in parts]).astype(np.float32)
+            i, j = col // _PACK // step, col % _PACK // step
+            np.maximum.at(img, (wy - 1 - j) * wx + i, val)  # row 0 is the north edge
+        img[~np.isfinite(img)] = np.nan
+        images[surface] = img.reshape(wy, wx)
+    pixel = step * frame.cell / frame.xy_to_metre
+    west = frame.origin[0] / frame.xy_to_metre
+    north = frame.origin[1] / frame.xy_to_metre + wy * pixel
+    return SeparationImages(images, float(west), float(north), float(pixel), frame.unit)
+
+
+def write_geotiff(target: Path, image: NDArray[np.float32], images: SeparationImages,
+                  crs_wkt: str) -> Path:  # fmt: skip
+    """One image as a float32 GeoTIFF in the project CRS, nodata ``NODATA``, written
+    atomically."""
+    import rasterio
+    from rasterio.transform import Affine
+
+    from .io.atomic import atomic_path
+
+    data = np.where(np.isfinite(image), image, NODATA).astype(np.float32)
+    # north up: x = west + col * pixel, y = north - row * pixel
+    transform = Affine(images.pixel, 0.0, images.west, 0.0, -images.pixel, images.north)
+    with atomic_path(target) as tmp:
+        with rasterio.open(tmp, "w", driver="GTiff", height=data.shape[0], width=data.shape[1],
+                           count=1, dtype="float32", crs=rasterio.crs.CRS.from_wkt(crs_wkt),
+                           transform=transform, nodata=NODATA, compress="deflate",
+                           tiled=data.shape[0] >= 256 and data.shape[1] >= 256) as dst:  # fmt: skip
+            dst.write(data, 1)
+            dst.update_tags(units="m", what="largest absolute separation between passes")
+    return target

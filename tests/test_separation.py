@@ -1,0 +1,138 @@
+"""Swath separation on smooth surfaces: known shifts between two passes recovered cell by cell,
+the planarity mask, the images as GeoTIFF in the project CRS, feet, and the settings' errors."""
+
+from __future__ import annotations
+
+import laspy
+import numpy as np
+import pyproj
+import pytest
+
+from mmsqa.config import SeparationConfig
+from mmsqa.errors import ConfigError
+from mmsqa.separation import NODATA, file_cells, grid_frame, separations, write_geotiff
+
+CFG = SeparationConfig()
+E0, N0, H0 = 691_800.0, 5_336_100.0, 100.0  # metres of EPSG:25832
+
+
+def _street(rng, dz=0.0, dx=0.0, noise=0.001, unit=1.0):
+    """A 20 m x 10 m road rising 2 % to the east, a 5 m facade at 15 m east facing west, and a
+    3 m x 3 m bush (points scattered 30 cm) on the road: ``dz`` lifts the road, ``dx`` moves the
+    facade east [m]; coordinates divided by ``unit`` (metres per CRS unit)."""
+    n = 80_000
+    x, y = rng.uniform(0, 20, n), rng.uniform(0, 10, n)
+    road = np.column_stack([x, y, 0.02 * x + dz + rng.normal(0, noise, n)])
+    m = 40_000
+    fy, fz = rng.uniform(0, 10, m), rng.uniform(0.5, 5.5, m)
+    facade = np.column_stack([15.0 + dx + rng.normal(0, noise, m), fy, fz + 0.3])
+    facade = facade[facade[:, 1] > 0.0]
+    k = 6_000
+    bush = np.column_stack([rng.uniform(4, 7, k), rng.uniform(4, 7, k), rng.uniform(0.2, 1.5, k)])
+    road = road[
+        ~((road[:, 0] > 3.5) & (road[:, 0] < 7.5) & (road[:, 1] > 3.5) & (road[:, 1] < 7.5))
+    ]
+    road = road[road[:, 0] < 14.9]  # the facade stands at the road's end
+    pts = np.vstack([road, facade, bush]) + [E0, N0, H0]
+    return pts / [unit, unit, unit]
+
+
+def _write(path, xyz, crs):
+    header = laspy.LasHeader(point_format=1, version="1.2")
+    header.scales = np.array([0.0001, 0.0001, 0.0001])
+    header.offsets = np.floor(xyz.min(axis=0))
+    header.add_crs(crs)
+    las = laspy.LasData(header)
+    las.x, las.y, las.z = xyz.T
+    las.gps_time = np.zeros(len(xyz))
+    las.write(path)
+    return path
+
+
+def _measure(tmp_path, crs, unit=1.0, cfg=CFG):
+    rng = np.random.default_rng(5)
+    a = _write(tmp_path / "a.las", _street(rng, unit=unit), crs)
+    b = _write(tmp_path / "b.las", _street(rng, dz=0.03, dx=0.02, unit=unit), crs)
+    mins = np.min([laspy.read(p).header.mins for p in (a, b)], axis=0)
+    maxs = np.max([laspy.read(p).header.maxs for p in (a, b)], axis=0)
+    frame = grid_frame(mins, maxs, cfg, crs, unit)
+    cells = [file_cells(a, 0, "S1", 1, frame, cfg), file_cells(b, 1, "S1", 2, frame, cfg)]
+    return separations(cells, frame, cfg, "before"), frame
+
+
+def test_known_shifts_between_two_passes_are_the_separations_on_ground_and_facade(tmp_path):
+    res, _ = _measure(tmp_path, pyproj.CRS("EPSG:25832"))
+    by = {p.surface: p for p in res.pairs}
+    assert set(by) == {"ground", "facade"} and all(p.pair == "1-2" for p in res.pairs)
+    ground, facade = by["ground"], by["facade"]
+    # the road rises 2 %: 3 cm up is 3 cm x cos(1.15 deg) along its normal
+    assert ground.mean == pytest.approx(0.03 * np.cos(np.arctan(0.02)), abs=3e-4)
+    assert ground.rms == pytest.approx(ground.mean, abs=3e-4)
+    assert facade.mean == pytest.approx(0.02, abs=3e-4)  # its normal points east
+    # the road's cells but not the bush's (13.5 m2 of 150 m2 is gone) nor the facade's edges
+    road_cells = (14.9 * 10 - 16) / CFG.cell**2
+    assert 0.85 * road_cells < ground.cells <= road_cells
+    assert 0.8 * 10 * 5 / CFG.cell**2 < facade.cells <= 10 * 6 / CFG.cell**2
+
+
+def test_a_bush_is_no_smooth_surface(tmp_path):
+    res, frame = _measure(tmp_path, pyproj.CRS("EPSG:25832"))
+    img = res.images.images["ground"]
+    px = res.images.pixel
+    col = int((E0 + 5.5 - res.images.west) / px)
+    row = int((res.images.north - (N0 + 5.5)) / px)
+    assert np.isnan(img[row - 2 : row + 3, col - 2 : col + 3]).all()  # the bush
+    row = int((res.images.north - (N0 + 2.0)) / px)
+    assert img[row, col] == pytest.approx(0.03, abs=1e-3)  # the road beside it
+
+
+def test_the_images_are_geotiffs_in_the_project_crs(tmp_path):
+    import rasterio
+
+    crs = pyproj.CRS("EPSG:25832")
+    res, _ = _measure(tmp_path, crs)
+    path = write_geotiff(tmp_path / "g.tif", res.images.images["ground"], res.images, crs.to_wkt())
+    with rasterio.open(path) as src:
+        assert pyproj.CRS.from_wkt(src.crs.to_wkt()).equals(crs)
+        assert src.nodata == NODATA and src.dtypes == ("float32",)
+        data = src.read(1)
+        # a road pixel's centre, found from the file's own transform
+        row, col = src.index(E0 + 10.2, N0 + 2.2)
+        assert data[row, col] == pytest.approx(0.03, abs=1e-3)
+        assert (data == NODATA).sum() > 0 and src.res == (CFG.cell, CFG.cell)
+
+
+def test_coordinates_in_feet_give_separations_in_metres(tmp_path):
+    """The same street in a CRS in US survey feet (Oregon GIC Lambert, as the airborne data of
+    ../shared/data): separations and cells in metres, the image's pixel in feet."""
+    crs = pyproj.CRS("EPSG:2992")  # NAD83 / Oregon GIC Lambert (ft)
+    foot = crs.axis_info[0].unit_conversion_factor
+    res, frame = _measure(tmp_path, crs, unit=foot)
+    ground = next(p for p in res.pairs if p.surface == "ground")
+    assert ground.mean == pytest.approx(0.03 * np.cos(np.arctan(0.02)), abs=3e-4)
+    assert res.images.pixel == pytest.approx(CFG.cell / foot)
+    assert frame.unit in ("US survey foot", "foot")
+
+
+def test_a_geographic_crs_has_no_separation():
+    with pytest.raises(ValueError, match="is not projected: a separation is a length"):
+        grid_frame(np.zeros(3), np.ones(3), CFG, pyproj.CRS("EPSG:4326"), 1.0)
+
+
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("cell = -0.5", r"separation.cell must be positive, not -0.5"),
+        ("min_points = 2", r"separation.min_points must be at least 3 \(a plane\), not 2"),
+        ("max_angle = 95.0", r"separation.max_angle must lie between 0 and 90 deg, not 95.0"),
+        ("ground_angle = 50.0", r"separation.ground_angle must lie between 0 and 45 deg"),
+        ("bands = [0.16, 0.08]", r"separation.bands must be positive and ascending, not \[0.16, 0.08\]"),
+    ],
+)  # fmt: skip
+def test_separation_settings_that_cannot_work_are_refused(small_mission, tmp_path, text, message):
+    from mmsqa.config import load_project
+
+    project = tmp_path / "project.toml"
+    project.write_text((small_mission / "project.toml").read_text() + f"\n[separation]\n{text}\n")
+    with pytest.raises(ConfigError, match=message):
+        load_project(project)
