@@ -60,7 +60,6 @@ def test_minimal_project_with_defaults(tmp_path):
             r"sensors\[0\].files must be a list",
         ),
         (MINIMAL.split("[[sensors]]")[0], r"no \[\[sensors\]\] are given"),
-        (MINIMAL.replace('[trajectory]\nfile = "t.sbet"\n', ""), r"no \[trajectory\] is given"),
         (MINIMAL + '[[sensors]]\nname = "S1"\nfiles = ["b.laz"]\n', "sensor names repeat"),
         (MINIMAL + "[project\n", "is not valid TOML"),
         (MINIMAL + "[project.vertical_unit]\n", "project.vertical_unit must be a number"),
@@ -73,6 +72,28 @@ def test_minimal_project_with_defaults(tmp_path):
 def test_project_errors(tmp_path, text, message):
     with pytest.raises(ConfigError, match=message):
         _load(tmp_path, text)
+
+
+def test_a_project_without_a_trajectory_is_strips_as_delivered(tmp_path):
+    """No [trajectory] (and no [calibration]) is no error: mmsqa run checks such strips as
+    delivered (mmsqa.strips); the adjustment asks for a trajectory with a message that says so."""
+    cfg = _load(tmp_path, MINIMAL.replace('[trajectory]\nfile = "t.sbet"\n', ""))
+    assert cfg.trajectory is None and cfg.separation.passes == "auto"
+
+
+def test_the_adjustment_of_strips_without_a_trajectory_is_a_clear_error(small_mission, tmp_path):
+    import dataclasses
+
+    from mmsqa.errors import InputError
+    from mmsqa.mission import load_mission
+    from mmsqa.pipeline import run
+
+    strips = dataclasses.replace(load_mission(small_mission), trajectory=None)
+    with pytest.raises(
+        InputError,
+        match=r"the adjustment \(mmsqa run does the QA of strips without one\) needs a trajectory",
+    ):
+        run(strips, tmp_path / "out")
 
 
 @pytest.mark.parametrize(("value", "want"), [('"auto"', "auto"), ("true", True), ("false", False)])

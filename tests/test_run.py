@@ -513,3 +513,77 @@ def test_a_second_run_into_a_folder_in_use_refuses_at_once(mission, tmp_path):
             run_mission(mission, out)
         assert time.time() - started < 5
     assert not (out / "report").exists()
+
+
+def _without_trajectory(small_mission, folder):
+    """The small mission's project file with no [trajectory] and no [calibration]: strips as
+    delivered (the simulator numbers each pass in point_source_id)."""
+    import re
+
+    text = (small_mission / "project.toml").read_text()
+    text = re.sub(r"\[trajectory\][^\[]*", "", text)
+    text = re.sub(r"\[calibration\][^\[]*", "", text)
+    assert "[trajectory]" not in text and "lidar/" in text
+    folder.mkdir()
+    for name in ("control.csv", "lidar"):
+        (folder / name).symlink_to(small_mission / name)
+    (folder / "project.toml").write_text(text)
+    return folder
+
+
+def test_strips_without_a_trajectory_are_checked_as_delivered(run, small_mission, tmp_path, capsys):
+    """The same mission with no trajectory: nothing is calibrated (the report says so), the
+    swath separation finds pass 2 (the GNSS outage) 10 cm off the others, which fails the
+    project's 1 cm relative tolerance (red, but not untrustworthy), and the check points as
+    delivered are what the full run measured before its adjustment."""
+    from mmsqa.cli import main
+    from mmsqa.report.strips import NOT_CHECKED
+
+    folder = _without_trajectory(small_mission, tmp_path / "strips")
+    assert main(["run", str(folder), "--workers", "2"]) == 0
+    out = capsys.readouterr().out
+    assert "swath separation on smooth ground" in out and "check points as delivered" in out
+    s = json.loads((folder / "qa" / "report" / "summary.json").read_text())
+    assert s["trajectory"] is False and s["verdict"]["status"] == "red"
+    assert not s["verdict"]["untrustworthy"]
+    texts = [r["text"] for r in s["verdict"]["reasons"]]
+    assert NOT_CHECKED in texts
+    assert any(t.startswith("pass pair 1-2: the swath separation on smooth ground") for t in texts)
+    rows = {(r["pair"], r["surface"]): r for r in s["swath_separation"]["pairs"]}
+    full = {(r["pair"], r["surface"]): r for r in run.summary.swath_separation["pairs"]}
+    assert rows[("1-2", "ground")]["rms_before_m"] == pytest.approx(
+        full[("1-2", "ground")]["rms_before_m"], rel=1e-6
+    )
+    # the full run sets aside one point whose looks disagree after its adjustment (34 and 33
+    # points): as delivered looks disagree because the passes do, and none is set aside
+    mine, before = s["accuracy"]["delivered"], run.summary.accuracy["before"]
+    assert before["points"] <= mine["points"] <= before["points"] + 2 and before["points"] >= 30
+    for comp in ("h", "v"):  # 3.75 / 5.75 cm against 3.79 / 5.73
+        assert mine[f"rmse_{comp}_measured"] == pytest.approx(
+            before[f"rmse_{comp}_measured"], rel=0.05
+        )
+    html_text = (folder / "qa" / "report" / "report.html").read_text()
+    assert "strips without a trajectory" in html_text and "What was checked" in html_text
+    assert not (folder / "qa" / "corrected").exists()
+
+
+def test_airborne_strips_in_one_file_say_what_could_not_be_checked(tmp_path, capsys):
+    """autzen-thin.las (../shared/data): nine flight lines in one file, no trajectory, a few
+    points per 100 m2: told apart by point_source_id, too sparse for a swath separation; the
+    report says so with the density measured and what to change, and the verdict is amber."""
+    from conftest import shared_file
+
+    from mmsqa.cli import main
+
+    las = shared_file("pdal", "autzen-thin.las")
+    (tmp_path / "project.toml").write_text(
+        f'[project]\nname = "autzen"\ncrs = "EPSG:2992"\n\n[[sensors]]\nname = "ALS"\nfiles = ["{las}"]\n'
+    )
+    assert main(["run", str(tmp_path), "--out", str(tmp_path / "qa")]) == 0
+    s = json.loads((tmp_path / "qa" / "report" / "summary.json").read_text())
+    assert s["verdict"]["status"] == "amber"
+    said = " | ".join(r["text"] for r in s["verdict"]["reasons"])
+    assert "no smooth surface is seen by two passes (9 passes: 7326 (ALS)" in said
+    assert "points per square metre of its footprint" in said and "set [separation] cell" in said
+    assert "no control or check points are given" in said
+    assert (tmp_path / "qa" / "report" / "report.html").stat().st_size > 0

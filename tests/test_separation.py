@@ -37,7 +37,7 @@ def _street(rng, dz=0.0, dx=0.0, noise=0.001, unit=1.0):
     return pts / [unit, unit, unit]
 
 
-def _write(path, xyz, crs):
+def _write(path, xyz, crs, source=None):
     header = laspy.LasHeader(point_format=1, version="1.2")
     header.scales = np.array([0.0001, 0.0001, 0.0001])
     header.offsets = np.floor(xyz.min(axis=0))
@@ -45,6 +45,8 @@ def _write(path, xyz, crs):
     las = laspy.LasData(header)
     las.x, las.y, las.z = xyz.T
     las.gps_time = np.zeros(len(xyz))
+    if source is not None:
+        las.point_source_id = source
     las.write(path)
     return path
 
@@ -56,7 +58,7 @@ def _measure(tmp_path, crs, unit=1.0, cfg=CFG):
     mins = np.min([laspy.read(p).header.mins for p in (a, b)], axis=0)
     maxs = np.max([laspy.read(p).header.maxs for p in (a, b)], axis=0)
     frame = grid_frame(mins, maxs, cfg, crs, unit)
-    cells = [file_cells(a, 0, "S1", 1, frame, cfg), file_cells(b, 1, "S1", 2, frame, cfg)]
+    cells = [*file_cells(a, 0, "S1", 1, frame, cfg), *file_cells(b, 1, "S1", 2, frame, cfg)]
     return separations(cells, frame, cfg, "before"), frame
 
 
@@ -112,6 +114,27 @@ def test_coordinates_in_feet_give_separations_in_metres(tmp_path):
     assert ground.mean == pytest.approx(0.03 * np.cos(np.arctan(0.02)), abs=3e-4)
     assert res.images.pixel == pytest.approx(CFG.cell / foot)
     assert frame.unit in ("US survey foot", "foot")
+
+
+def test_two_flight_lines_in_one_file_are_told_apart_by_their_point_source_id(tmp_path):
+    """One file holding two passes (point_source_id 7326 and 7327, as airborne strips come):
+    split by that dimension they are a pass pair, and the separation is the shift between them."""
+    crs = pyproj.CRS("EPSG:25832")
+    rng = np.random.default_rng(5)
+    one, two = _street(rng), _street(rng, dz=0.03, dx=0.02)
+    source = np.concatenate([np.full(len(one), 7326), np.full(len(two), 7327)]).astype(np.uint16)
+    path = _write(tmp_path / "lines.las", np.vstack([one, two]), crs, source)
+    las = laspy.read(path)
+    frame = grid_frame(las.header.mins, las.header.maxs, CFG, crs, 1.0)
+    cells = file_cells(path, 0, "S1", 0, frame, CFG, split="point_source_id")
+    assert [c.pass_number for c in cells] == [7326, 7327]
+    # the 20 m x 10 m street in the 5 m cells of the footprint, give or take a row of them
+    assert 200.0 <= cells[0].footprint <= 400.0
+    assert cells[0].density == pytest.approx(len(one) / cells[0].footprint)  # points per m2
+    res = separations(cells, frame, CFG, "before")
+    ground = next(p for p in res.pairs if p.surface == "ground")
+    assert ground.pair == "7326-7327" and ground.mean == pytest.approx(0.03, abs=1e-3)
+    assert res.passes == ("7326 (S1)", "7327 (S1)") and res.files == 1
 
 
 def test_a_geographic_crs_has_no_separation():

@@ -23,6 +23,7 @@ if TYPE_CHECKING:
     from .parallel import Executor
     from .pipeline import RunResult
     from .segmentation import Segmentation
+    from .strips import StripsResult
     from .verdict import Verdict
 
 __all__ = ["main", "versions"]
@@ -285,10 +286,33 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from .pipeline import run
 
     mission = load_mission(args.project)
+    if mission.trajectory is None:
+        from .pipeline import run_without_trajectory
+
+        with _executor(mission, args) as ex:
+            strips = run_without_trajectory(mission, args.out, executor=ex)
+        _print_strips(strips)
+        return _exit(strips.verdict, args.strict)
     with _executor(mission, args) as ex:
         result = run(mission, args.out, executor=ex, force=args.force)
     _print_run(result)
     return _exit(result.summary.verdict, args.strict)
+
+
+def _print_strips(result: StripsResult) -> None:
+    s = result.summary
+    _print_verdict(result.verdict)
+    rows = s["swath_separation"].get("pairs", [])
+    for surface in ("ground", "facade"):
+        mine = [r for r in rows if r["surface"] == surface]
+        if mine:
+            worst = max(mine, key=lambda r: r["rms_before_m"])
+            print(f"  swath separation on smooth {surface}: {len(mine)} pairs, largest RMS {worst['rms_before_m'] * 1000:.1f} mm "
+                  f"({worst['group']} {worst['pair']}, {worst['cells_before']} cells)")  # fmt: skip
+    c = s["accuracy"]["delivered"]
+    print(f"  check points as delivered: {int(c['points'])} located in {int(c['looks'])} looks"
+          + (f", RMSE_H {c['rmse_h'] * 100:.1f} cm, RMSE_V {c['rmse_v'] * 100:.1f} cm" if c["points"] else ""))  # fmt: skip
+    print(f"report: {result.folder / 'report' / 'report.html'}")
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:

@@ -557,6 +557,12 @@ class SeparationConfig:
     cell (:mod:`mmsqa.separation`); images (GeoTIFF, PNG) and RMS per pass pair."""
 
     enabled: bool = _doc("measure the separations and write the images", default=True)
+    passes: Literal["auto", "file", "point_source_id", "scanner_channel"] = _doc(
+        "how passes are told apart: auto, the laser-on intervals with a trajectory and the"
+        " point_source_id (the flight line's) without one; file, one pass per file (with a"
+        " trajectory: its laser-on interval); or the LAS dimension that numbers them",
+        default="auto",
+    )
     cell: float = _doc("cells are cubes this large; the images' pixel [m]", default=0.5)
     min_points: int = _doc("a file's cell needs this many points to be judged smooth", default=10)
     max_rms: float = _doc(
@@ -727,8 +733,6 @@ def load_project(path: str | Path) -> ProjectConfig:
     cfg = from_mapping(ProjectConfig, read_toml(path), path)
     if not cfg.sensors:
         raise ConfigError(path, "no [[sensors]] are given", "Add a [[sensors]] table per scanner")
-    if cfg.trajectory is None:
-        raise ConfigError(path, "no [trajectory] is given", "Add [trajectory] with file = ...")
     names = [s.name for s in cfg.sensors]
     if len(set(names)) != len(names):
         raise ConfigError(

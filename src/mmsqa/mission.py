@@ -235,6 +235,24 @@ def _frame(traj: Trajectory, crs: PointCrs) -> LocalFrame:
     return LocalFrame.at(crs.geodetic, float(lat), float(lon), float(traj.height.mean()))
 
 
+def _points_frame(files: dict[str, list[Path]], crs: PointCrs) -> LocalFrame:
+    """ENU frame at the centre of the point clouds' extent (strips delivered without a
+    trajectory), from the files' headers."""
+    mins, maxs = [], []
+    for paths in files.values():
+        for p in paths:
+            with LasSource.open(p, threads=False) as src:
+                mins.append(np.asarray(src.header.mins, float))
+                maxs.append(np.asarray(src.header.maxs, float))
+    centre = 0.5 * (np.min(mins, axis=0) + np.max(maxs, axis=0))
+    ecef = crs.to_ecef(*centre[:, None])[0]
+    to = pyproj.Transformer.from_crs(crs.geocentric, crs.geodetic.to_3d(), always_xy=True)
+    lon, lat, height = to.transform(*ecef)
+    return LocalFrame.at(
+        crs.geodetic, float(np.radians(lat)), float(np.radians(lon)), float(height)
+    )
+
+
 def load_mission(path: str | Path) -> Mission:
     """Load a project file (or a folder with ``project.toml``) and check its inputs."""
     path = project_path(path)
@@ -243,34 +261,37 @@ def load_mission(path: str | Path) -> Mission:
     files = _resolve_files(cfg, root, path)
     point_crs = _point_crs(cfg, files, path)
     tcfg = cfg.trajectory
-    assert tcfg is not None
-    accuracy = None
-    if tcfg.format == "sbet":
-        trajectory = read_sbet(root / tcfg.file)
-    else:
-        trajectory, accuracy = read_ascii_trajectory(
-            root / tcfg.file, tcfg.ascii, point_crs.crs, cfg.time.gps_week
-        )
-    if tcfg.accuracy:
-        accuracy = read_smrmsg(root / tcfg.accuracy)
-    datum = None
-    if tcfg.datum:
-        datum = crs_from_user(tcfg.datum, str(path))
-        if not datum.is_geographic:
-            raise ConfigError(path, f"trajectory.datum {tcfg.datum!r} is not a geographic CRS")
-        datum = datum.to_3d()
-    if not cfg.calibration.file:
-        raise ConfigError(path, "no [calibration] file is given", "Add [calibration] file = ...")
-    calibration = read_calibration(root / cfg.calibration.file)
-    for name in files:
-        if name not in calibration:
-            raise ConfigError(
-                root / cfg.calibration.file,
-                f"no calibration for sensor {name!r}",
-                f"Add a [sensors.{name}] table",
+    trajectory, accuracy, datum = None, None, None
+    if tcfg is not None:
+        if tcfg.format == "sbet":
+            trajectory = read_sbet(root / tcfg.file)
+        else:
+            trajectory, accuracy = read_ascii_trajectory(
+                root / tcfg.file, tcfg.ascii, point_crs.crs, cfg.time.gps_week
             )
+        if tcfg.accuracy:
+            accuracy = read_smrmsg(root / tcfg.accuracy)
+        if tcfg.datum:
+            datum = crs_from_user(tcfg.datum, str(path))
+            if not datum.is_geographic:
+                raise ConfigError(path, f"trajectory.datum {tcfg.datum!r} is not a geographic CRS")
+            datum = datum.to_3d()
+    calibration: dict[str, SensorCalibration] = {}
+    if tcfg is not None and not cfg.calibration.file:
+        raise ConfigError(path, "no [calibration] file is given", "Add [calibration] file = ...")
+    if cfg.calibration.file:  # without a trajectory the calibration is not used
+        calibration = read_calibration(root / cfg.calibration.file)
+        for name in files if tcfg is not None else ():
+            if name not in calibration:
+                raise ConfigError(
+                    root / cfg.calibration.file,
+                    f"no calibration for sensor {name!r}",
+                    f"Add a [sensors.{name}] table",
+                )
     control = _control(cfg, root, point_crs)
-    frame = _frame(trajectory, point_crs)
+    frame = (
+        _frame(trajectory, point_crs) if trajectory is not None else _points_frame(files, point_crs)
+    )
     return Mission(
         path,
         cfg,
@@ -282,7 +303,8 @@ def load_mission(path: str | Path) -> Mission:
         control,
         frame,
         trajectory_datum=datum,
-        gps_week=cfg.time.gps_week or _gps_week(files, trajectory),
+        gps_week=cfg.time.gps_week
+        or (None if trajectory is None else _gps_week(files, trajectory)),
     )
 
 
@@ -298,7 +320,8 @@ def share_mission(mission: Mission) -> Iterator[None]:
     instead of reading and transforming it again for every file (an hour at 200 Hz is some
     200 MB)."""
     global _SHARED
-    mission.local_trajectory  # noqa: B018 -- computed before the workers fork
+    if mission.trajectory is not None:
+        mission.local_trajectory  # noqa: B018 -- computed before the workers fork
     before, _SHARED = _SHARED, mission
     try:
         yield

@@ -24,8 +24,9 @@ from .stages import (
     segment,
     swath_separation,
 )
+from .strips import StripsResult
 
-__all__ = ["RunResult", "run", "output_folder", "write_adjustment"]
+__all__ = ["RunResult", "run", "run_without_trajectory", "output_folder", "write_adjustment"]
 
 log = logging.getLogger(__name__)
 
@@ -52,7 +53,9 @@ def run(mission: Mission, out: str | Path | None = None, workers: int | None = N
     """The whole procedure: segment, tie planes and control, adjust, judge, apply, report. The
     per-file stages run on ``executor`` (by default as the project's [execution] says,
     ``workers`` overriding its number of local workers). A run the verdict finds untrustworthy
-    writes no corrected files, unless ``force``."""
+    writes no corrected files, unless ``force``. A mission without a trajectory:
+    :func:`run_without_trajectory`."""
+    mission.require_trajectory("the adjustment (mmsqa run does the QA of strips without one)")
     from .checks import input_notes
     from .io.lock import output_lock
     from .report.planes import write_planes_outputs
@@ -102,6 +105,19 @@ def run(mission: Mission, out: str | Path | None = None, workers: int | None = N
         write_record(root / "report" / "run.toml", mission.config, project=str(mission.path),
                      executor=where)  # fmt: skip
     return RunResult(seg, ties, adj, applied, summary, root, cal.rounds)
+
+
+def run_without_trajectory(mission: Mission, out: str | Path | None = None,
+                           workers: int | None = None, executor: Executor | None = None) -> StripsResult:  # fmt: skip
+    """The QA of strips delivered without a trajectory (:mod:`mmsqa.strips`): the swath
+    separation and the check points as delivered, and a report that says what could not be
+    checked."""
+    from .io.lock import output_lock
+    from .strips import run_strips
+
+    root = Path(out) if out is not None else mission.root / mission.config.project.output
+    with executing(mission, workers, executor) as ex, output_lock(root):
+        return run_strips(mission, root, ex)
 
 
 def _remove_stale_corrections(mission: Mission, folder: Path) -> None:

@@ -60,6 +60,7 @@ CLASSES = ("ground", "facade")
 BITS = 21  #: bits per axis of a cell key: 2 million cells along each axis
 MAX_PIXELS = 25_000_000  #: larger images are coarsened by whole cells
 PAD = 2.0  #: [m] the grid reaches this far beyond the files' extent
+FOOTPRINT_CELL = 5.0  #: [m] the map cells a pass's footprint (for its density) is counted in
 _PACK = np.int64(1 << BITS)
 
 
@@ -152,6 +153,12 @@ class FileCells:
     rms: NDArray[np.float64]
     owned: NDArray[np.bool_]  #: the cells that own their surface (:func:`_smooth`)
     points: int  #: every point read
+    footprint: float = 0.0  #: [m2] the map cells of about ``FOOTPRINT_CELL`` holding a point
+
+    @property
+    def density(self) -> float:
+        """Points per square metre of the footprint."""
+        return self.points / self.footprint if self.footprint else 0.0
 
 
 def _fit(cnt: NDArray[np.float64], s: NDArray[np.float64], ss: NDArray[np.float64]
@@ -216,20 +223,34 @@ def _orientation(normal: NDArray[np.float64]) -> NDArray[np.float64]:
 
 
 def file_cells(path: Path, file: int, sensor: str, pass_number: int, frame: GridFrame,
-               cfg: SeparationConfig) -> FileCells:  # fmt: skip
-    """Stream ``path`` in chunks and keep its smooth cells."""
+               cfg: SeparationConfig, split: str = "") -> list[FileCells]:  # fmt: skip
+    """Stream ``path`` in chunks and keep its smooth cells: one set for the file as pass
+    ``pass_number``, or with ``split`` (a LAS dimension: ``point_source_id``,
+    ``scanner_channel``) one per value of it, the value being the pass."""
     from .io.las import LasSource, xyz_of
 
-    sums = _Sums()
+    sums: dict[int, _Sums] = {}
+    counts: dict[int, int] = {}
     scale = np.array([frame.xy_to_metre, frame.xy_to_metre, frame.z_to_metre])
-    points = 0
-    with LasSource.open(path, only=("z",), threads=False) as src:
+    with LasSource.open(path, only=("z", split) if split else ("z",), threads=False) as src:
         for chunk in src.chunks():
             keys, rel = frame.keys(xyz_of(chunk) * scale)
-            sums.add(keys, rel)
-            points += len(keys)
-    keys, count, centroid, normal, rms, owned = _smooth(sums, frame, cfg)
-    return FileCells(file, sensor, pass_number, keys, count, centroid, normal, rms, owned, points)
+            group = np.asarray(chunk[split], np.int64) if split else np.full(len(keys), pass_number)
+            for g in np.unique(group):
+                sel = group == g
+                sums.setdefault(int(g), _Sums()).add(keys[sel], rel[sel])
+                counts[int(g)] = counts.get(int(g), 0) + int(sel.sum())
+    out = []
+    for g in sorted(sums):
+        # the footprint on a coarser grid: on sparse data every occupied cell holds one point
+        col = sums[g].keys // _PACK
+        step = max(1, round(FOOTPRINT_CELL / frame.cell))
+        coarse = (col // _PACK // step) * _PACK + (col % _PACK) // step
+        footprint = np.unique(coarse).size * (step * frame.cell) ** 2
+        keys, count, centroid, normal, rms, owned = _smooth(sums[g], frame, cfg)
+        out.append(FileCells(file, sensor, g, keys, count, centroid, normal, rms, owned,
+                             counts[g], float(footprint)))  # fmt: skip
+    return out
 
 
 @dataclass(frozen=True)
@@ -270,6 +291,10 @@ class SeparationResult:
     images: SeparationImages
     files: int
     points: int
+    passes: tuple[str, ...] = ()  #: every pass (and sensor) measured, e.g. "7326 (S1)"
+    #: points per square metre of the sparsest pass's footprint (a cell of ``cell`` metres
+    #: holds min_points where it is above min_points / cell^2)
+    density: float = float("nan")
 
 
 def _pair_name(a: FileCells, b: FileCells) -> tuple[str, str] | None:
@@ -317,8 +342,11 @@ def separations(cells: Sequence[FileCells], frame: GridFrame, cfg: SeparationCon
         d = np.concatenate(parts)
         pairs.append(PairStats(group, pair, surface, int(d.size), float(np.sqrt(np.mean(d**2))),
                                float(np.mean(d)), float(np.max(np.abs(d)))))  # fmt: skip
-    return SeparationResult(when, tuple(pairs), _images(columns, frame), len(cells),
-                            sum(c.points for c in cells))  # fmt: skip
+    passes = tuple(f"{c.pass_number} ({c.sensor})" for c in cells)
+    density = min((c.density for c in cells), default=float("nan"))
+    return SeparationResult(when, tuple(pairs), _images(columns, frame),
+                            len({c.file for c in cells}), sum(c.points for c in cells), passes,
+                            density)  # fmt: skip
 
 
 def _owners(a: FileCells, b: FileCells) -> tuple[NDArray[np.int64], NDArray[np.int64]]:

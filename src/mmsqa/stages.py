@@ -10,6 +10,7 @@ changes the mission's.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import shutil
 import tempfile
@@ -404,21 +405,36 @@ def swath_separation(
     except ValueError as exc:
         log.warning("no swath separation: %s", exc)
         return ()
+    split = _split(mission, cfg)
     states = [("before", [f.path for f in files])]
     if corrected is not None:
         states.append(("after", [str(corrected / "lidar" / Path(f.path).name) for f in files]))
     out = []
     with executing(mission, None, executor) as ex:
         for when, paths in states:
-            jobs = [(p, k, f.sensor, f.pass_number, frame, cfg)
+            jobs = [(p, k, f.sensor, f.pass_number or k + 1, frame, cfg, split)
                     for k, (f, p) in enumerate(zip(files, paths, strict=True))]  # fmt: skip
-            cells = ex.map(_cells_job, jobs, progress=f"separation {when}")
+            cells = [
+                c for part in ex.map(_cells_job, jobs, progress=f"separation {when}") for c in part
+            ]
+            if split and all(c.pass_number == 0 for c in cells):  # the files do not set it
+                log.info("no file sets %s: one pass per file", split)
+                cells = [dataclasses.replace(c, pass_number=c.file + 1) for c in cells]
             out.append(separations(cells, frame, cfg, when))
     return tuple(out)
 
 
-def _cells_job(job: tuple[str, int, str, int, GridFrame, SeparationConfig]) -> FileCells:
+def _split(mission: Mission, cfg: SeparationConfig) -> str:
+    """The LAS dimension that tells passes apart within a file ("": the files' own passes):
+    ``[separation] passes``; "auto" is the laser-on intervals with a trajectory and the
+    point_source_id (the flight line's) without one."""
+    if cfg.passes == "auto":
+        return "" if mission.trajectory is not None else "point_source_id"
+    return "" if cfg.passes == "file" else cfg.passes
+
+
+def _cells_job(job: tuple[str, int, str, int, GridFrame, SeparationConfig, str]) -> list[FileCells]:
     from .separation import file_cells
 
-    path, k, sensor, pass_number, frame, cfg = job
-    return file_cells(Path(path), k, sensor, pass_number, frame, cfg)
+    path, k, sensor, pass_number, frame, cfg, split = job
+    return file_cells(Path(path), k, sensor, pass_number, frame, cfg, split)

@@ -26,7 +26,7 @@ from typing import Any, Literal
 
 from .config import QaConfig
 
-__all__ = ["Reason", "Verdict", "judge", "STATUS_ORDER"]
+__all__ = ["Reason", "Verdict", "judge", "judge_strips", "STATUS_ORDER"]
 
 Status = Literal["green", "amber", "red"]
 STATUS_ORDER: tuple[Status, ...] = ("green", "amber", "red")
@@ -154,40 +154,73 @@ def _scan_geometry(files: list[Mapping[str, Any]], tol: float) -> list[str]:
     return out
 
 
-def _tolerances(s: Mapping[str, Any], cfg: QaConfig) -> list[Reason]:
+def _classes(figures: Mapping[str, Any] | None, cfg: QaConfig) -> list[str]:
+    """The accuracy classes of ``[qa]`` the check points' figures exceed."""
     out: list[str] = []
-    after = s.get("accuracy", {}).get("after")
-    if after:
-        for comp, limit, name in (
-            ("h", cfg.horizontal_rmse, "RMSE_H"),
-            ("v", cfg.vertical_rmse, "RMSE_V"),
-        ):
-            v = after[f"rmse_{comp}"]
-            if limit > 0 and _finite(v) and v > limit:
-                out.append(f"{name} {_cm(v)} (measured {_cm(after[f'rmse_{comp}_measured'])}, survey "
-                           f"{_cm(after[f'rmse_{comp}_survey'])}) exceeds the {_cm(limit)} class")  # fmt: skip
+    for comp, limit, name in (
+        ("h", cfg.horizontal_rmse, "RMSE_H"),
+        ("v", cfg.vertical_rmse, "RMSE_V"),
+    ):
+        raw = (figures or {}).get(f"rmse_{comp}")  # None where summary.json holds null
+        v = math.nan if raw is None else float(raw)
+        if limit > 0 and _finite(v) and v > limit:
+            assert figures is not None
+            out.append(f"{name} {_cm(v)} (measured {_cm(figures[f'rmse_{comp}_measured'])}, survey "
+                       f"{_cm(figures[f'rmse_{comp}_survey'])}) exceeds the {_cm(limit)} class")  # fmt: skip
+    return out
+
+
+def _swath_tolerance(s: Mapping[str, Any], cfg: QaConfig, when: str) -> list[str]:
+    """Pairs whose swath separation ``when`` exceeds the relative tolerance."""
+    out: list[str] = []
+    for r in _swath_pairs(s, when) if cfg.relative_rmse > 0 else []:
+        if r[f"rms_{when}_m"] > cfg.relative_rmse:
+            name = "RMSDz" if r["surface"] == "ground" else "RMS"
+            out.append(f"{r['group']} {r['pair']}: the swath separation on smooth {r['surface']} is "
+                       f"{_cm(r[f'rms_{when}_m'])} {name} over {r[f'cells_{when}']} cells, more than the "
+                       f"{_cm(cfg.relative_rmse)} relative tolerance")  # fmt: skip
+    return out
+
+
+def _tolerances(s: Mapping[str, Any], cfg: QaConfig) -> list[Reason]:
+    out: list[str] = _classes(s.get("accuracy", {}).get("after"), cfg)
     if cfg.relative_rmse > 0:
         for r in s.get("pass_pairs", []):
             if _finite(r["rms_after_m"]) and r["rms_after_m"] > cfg.relative_rmse:
                 out.append(f"{r['group']} {r['pair']} disagree by {_cm(r['rms_after_m'])} RMS on {r['tie_planes']} tie "
                            f"planes, more than the {_cm(cfg.relative_rmse)} relative tolerance")  # fmt: skip
-        for r in _swath_pairs(s):
-            if r["rms_after_m"] > cfg.relative_rmse:
-                name = "RMSDz" if r["surface"] == "ground" else "RMS"
-                out.append(f"{r['group']} {r['pair']}: the swath separation on smooth {r['surface']} is "
-                           f"{_cm(r['rms_after_m'])} {name} over {r['cells_after']} cells, more than the "
-                           f"{_cm(cfg.relative_rmse)} relative tolerance")  # fmt: skip
+    out += _swath_tolerance(s, cfg, "after")
     return [Reason("red", "tolerance", t) for t in out]
 
 
-#: a pair's swath separation is judged where it has this many smooth cells after the adjustment
+#: a pair's swath separation is judged where it has this many smooth cells
 MIN_CELLS = 30
 
 
-def _swath_pairs(s: Mapping[str, Any]) -> list[Mapping[str, Any]]:
-    """The swath separation's pairs measured after the adjustment on enough cells."""
+def _swath_pairs(s: Mapping[str, Any], when: str = "after") -> list[Mapping[str, Any]]:
+    """The swath separation's pairs measured ``when`` on enough cells."""
     rows = s.get("swath_separation", {}).get("pairs", [])
-    return [r for r in rows if r["cells_after"] >= MIN_CELLS and _finite(r["rms_after_m"])]
+    return [r for r in rows if r[f"cells_{when}"] >= MIN_CELLS and _finite(r[f"rms_{when}_m"])]
+
+
+def judge_strips(s: Mapping[str, Any], cfg: QaConfig) -> Verdict:
+    """The verdict on strips delivered without a trajectory (:mod:`mmsqa.strips`): at best
+    amber (nothing could be calibrated); red where the check points as delivered or the swath
+    separation exceed ``[qa]``; every thing not checked is a reason to look."""
+    red = _classes(s.get("accuracy", {}).get("delivered"), cfg)
+    red += _swath_tolerance(s, cfg, "before")
+    notes = list(s.get("not_checked", []))
+    if cfg.horizontal_rmse <= 0 and cfg.vertical_rmse <= 0 and cfg.relative_rmse <= 0:
+        notes.append("no tolerance is stated in [qa] (horizontal_rmse, vertical_rmse, relative_rmse): the "
+                     "figures are reported, not judged")  # fmt: skip
+    points = int(s.get("accuracy", {}).get("delivered", {}).get("points", 0))
+    if points < cfg.min_check_points and s.get("coverage", {}).get("check_points_given", 0):
+        notes.append(f"{points} check points were measured, fewer than the {cfg.min_check_points} a product "
+                     "accuracy assessment needs (ASPRS Edition 2)")  # fmt: skip
+    reasons = [Reason("red", "tolerance", t) for t in red] + [
+        Reason("amber", "note", t) for t in notes
+    ]
+    return Verdict("red" if red else "amber", tuple(reasons))
 
 
 def _notes(s: Mapping[str, Any], cfg: QaConfig) -> list[Reason]:

@@ -46,11 +46,10 @@ PRECISION_CAVEAT = (
     "What these standard deviations assume (docs/precision.md): tie points independent (or as "
     "the variance components say), the control's survey sigmas, the accuracy file's RMS as the "
     "trajectory's prior, and a trajectory error that the quadratic pieces between segment "
-    "boundaries can follow (short pieces wherever the RMS is poor for the mission). On 20 "
-    "simulated missions with known truth the errors divided by them had an RMS of 0.95 for the "
-    "boresight and 0.73 for the lever arms; on a city mission with 60 s segments in good GNSS "
-    "the lever arms common to all sensors were 6-8 times too small ([segment] max_duration = 20 "
-    "mends it). Where the accuracy file understates the trajectory's errors they are too small: "
+    "boundaries can follow (short pieces wherever the RMS is poor for the mission, none longer "
+    "than 20 s). On 20 simulated missions with known truth the errors divided by them had an RMS "
+    "of 0.90 for the boresight and 0.82 for the lever arms; on three city missions 0.50 and 0.65 "
+    "(cautious). Where the accuracy file understates the trajectory's errors they are too small: "
     "the pass-to-pass residuals and the check points show it."
 )
 
@@ -384,11 +383,17 @@ def _swath_section(swath: dict[str, Any], results: Sequence[SeparationResult]) -
              f"{', '.join(f'<code>{n}</code>' for n in swath['images'])}.</p>"]  # fmt: skip
     if results:
         parts.append(_img(separation_figure(results, swath["bands_m"]), "swath separation"))
-    parts.append(_table([[f"{r['group']} {r['pair']}", r["surface"], r["cells_before"], _fmt(r["rms_before_m"], 1000),
-                          r["cells_after"], _fmt(r["rms_after_m"], 1000), _fmt(r["max_abs_after_m"], 1000)]
-                         for r in swath["pairs"]],
-                        ["pair", "surface", "cells before", "RMS before [mm]", "cells after", "RMS after [mm]",
-                         "largest after [mm]"]))  # fmt: skip
+    if any(r.when == "after" for r in results) or not results:
+        parts.append(_table([[f"{r['group']} {r['pair']}", r["surface"], r["cells_before"], _fmt(r["rms_before_m"], 1000),
+                              r["cells_after"], _fmt(r["rms_after_m"], 1000), _fmt(r["max_abs_after_m"], 1000)]
+                             for r in swath["pairs"]],
+                            ["pair", "surface", "cells before", "RMS before [mm]", "cells after", "RMS after [mm]",
+                             "largest after [mm]"]))  # fmt: skip
+    else:  # as delivered only
+        parts.append(_table([[f"{r['group']} {r['pair']}", r["surface"], r["cells_before"], _fmt(r["rms_before_m"], 1000),
+                              _fmt(r["mean_before_m"], 1000), _fmt(r["max_abs_before_m"], 1000)]
+                             for r in swath["pairs"]],
+                            ["pair", "surface", "cells", "RMS [mm]", "mean [mm]", "largest [mm]"]))  # fmt: skip
     return parts
 
 

@@ -163,6 +163,8 @@ PRESETS = {
     # the small mission with an INS whose heading drifts 0.03 degrees in the outage (roll and
     # pitch 0.01), as its SMRMSG shows
     "attitude": SimulationConfig(preset="attitude", outage_attitude_deg=(0.01, 0.01, 0.03)),
+    # the same INS drift on a city-sized mission, which determines the heading boresight
+    "city-attitude": _city().with_(preset="city-attitude", outage_attitude_deg=(0.01, 0.01, 0.03)),
     # a zigzag street (three turns of 50-60 degrees) whose scanners stamp their points 3 and
     # -2 ms off the INS's time
     "latency": SimulationConfig(

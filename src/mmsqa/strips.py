@@ -1,0 +1,136 @@
+"""QA of strips delivered without a trajectory: what the points alone can show.
+
+Without a trajectory nothing can be calibrated or corrected: the boresight, the lever arms and
+the trajectory corrections all act through the sensor's pose at each point's time. What needs
+no trajectory is checked, as delivered:
+
+* the **relative accuracy**: the swath separation between passes on smooth ground and facades
+  (:mod:`mmsqa.separation`; passes told apart by ``point_source_id``, the flight line's, unless
+  ``[separation] passes`` says otherwise);
+* the **check points**: every look at a control or check point located in the points as the
+  full run locates it (:func:`mmsqa.control.locate_control`: a plane fitted around a point on a
+  plane, a bright target on its host surface), and the ASPRS Edition 2 accuracy of the looks.
+
+The report says what could not be checked and why, and the verdict is at best amber: a QA of the
+delivery, not of a calibration.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .adjustment.check import Separation, separation_stats
+from .control import ControlObservation, NearControl, locate_control
+from .mission import Mission, share_mission, task_mission
+from .parallel import Executor
+from .separation import SeparationResult
+from .verdict import Verdict
+
+__all__ = ["StripsResult", "run_strips", "delivered_control"]
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class StripsResult:
+    swath: tuple[SeparationResult, ...]
+    looks: tuple[ControlObservation, ...]
+    summary: dict[str, Any]  #: as report/summary.json holds it
+    verdict: Verdict
+    folder: Path  #: the output folder; the report is folder / "report" / "report.html"
+
+
+def _file_looks(job: tuple[str, int]) -> list[ControlObservation]:
+    from scipy.spatial import cKDTree
+
+    from .io.las import LasSource, xyz_of
+
+    mission = task_mission(job[0])
+    k = job[1]
+    sensor, path = mission.all_files()[k]
+    cfg = mission.config.planes
+    ctrl_local = mission.control_local()
+    if len(ctrl_local) == 0:
+        return []
+    tree = cKDTree(ctrl_local)
+    reach = max(cfg.control_radius, cfg.target_radius)
+    near: dict[int, NearControl] = {}
+    offset = 0
+    with LasSource.open(path, threads=False) as src:
+        timed = src.has_gps_time
+        for chunk in src.chunks():
+            x = xyz_of(chunk)
+            local = mission.point_crs.to_local(mission.frame, x[:, 0], x[:, 1], x[:, 2])
+            dist, which = tree.query(local, distance_upper_bound=reach)
+            hit = np.flatnonzero(np.isfinite(dist))
+            t = np.asarray(chunk.gps_time, float) if timed else np.zeros(len(x))
+            intensity = np.asarray(chunk.intensity, float)
+            for c in np.unique(which[hit]):
+                sel = hit[which[hit] == c]
+                nc = near.setdefault(int(c), NearControl())
+                nc.xyz.append(local[sel])
+                nc.t.append(t[sel])
+                nc.r.append(np.zeros((sel.size, 3)))  # no trajectory: no scanner vectors
+                nc.intensity.append(intensity[sel])
+                nc.index.append(offset + sel)
+            offset += len(x)
+    ctrl = mission.control
+    assert ctrl is not None
+    shapes = [(ctrl.target_shape(i, cfg.target_shape), ctrl.target_size(i, cfg.target_size))
+              for i in range(len(ctrl))]  # fmt: skip
+    return locate_control(ctrl_local, list(ctrl.kind), near, k, cfg, shapes)
+
+
+def delivered_control(mission: Mission, executor: Executor) -> list[ControlObservation]:
+    """Every look at every control and check point in the delivered points."""
+    if mission.control is None or len(mission.control) == 0:
+        return []
+    jobs = [(str(mission.path), k) for k in range(len(mission.all_files()))]
+    with share_mission(mission):
+        parts = executor.map(_file_looks, jobs, progress="control")
+    return [o for part in parts for o in part]
+
+
+def _separations(mission: Mission, looks: list[ControlObservation]) -> list[Separation]:
+    """The located looks as :class:`~mmsqa.adjustment.check.Separation`, before = after =
+    delivered. None is set aside for disagreeing with the other looks of its point, as the full
+    run does after its adjustment: as delivered, looks disagree because the passes do, and
+    setting them aside would hide what this QA is to show."""
+    ctrl = mission.control
+    if ctrl is None:
+        return []
+    out = []
+    for o in looks:
+        if not o.seen:
+            continue
+        role = str(ctrl.role[o.control])
+        out.append(Separation(o.control, str(ctrl.ids[o.control]), role, o.kind, o.file, o.time,
+                              o.normal, o.separation, o.separation, False))  # fmt: skip
+    return out
+
+
+def run_strips(mission: Mission, root: Path, executor: Executor) -> StripsResult:
+    """The QA of a mission without a trajectory into ``root``/report: the swath separation (and
+    its GeoTIFFs), the check points as delivered, the report and its verdict."""
+    from .provenance import write_record
+    from .report.strips import write_strips_report
+    from .stages import SourceFile, swath_separation
+
+    log.info("no trajectory: the relative accuracy and the check points, as delivered")
+    files = [SourceFile(s, str(p), 0) for s, p in mission.all_files()]
+    swath = swath_separation(mission, files, executor=executor)
+    looks = delivered_control(mission, executor)
+    seps = _separations(mission, looks)
+    summary, verdict = write_strips_report(root / "report", mission, swath, looks, seps)
+    write_record(root / "report" / "run.toml", mission.config, project=str(mission.path),
+                 executor=executor.describe())  # fmt: skip
+    return StripsResult(swath, tuple(looks), summary, verdict, root)
+
+
+def check_stats(seps: list[Separation]) -> dict[str, dict[str, float]]:
+    return {role: separation_stats(seps, role) for role in ("control", "check")}
