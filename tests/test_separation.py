@@ -137,6 +137,20 @@ def test_two_flight_lines_in_one_file_are_told_apart_by_their_point_source_id(tm
     assert res.passes == ("7326 (S1)", "7327 (S1)") and res.files == 1
 
 
+def test_passes_told_apart_by_a_dimension_the_file_lacks_is_a_clear_error(tmp_path):
+    from mmsqa.errors import InputError
+
+    crs = pyproj.CRS("EPSG:25832")
+    path = _write(tmp_path / "a.las", _street(np.random.default_rng(1)), crs)
+    las = laspy.read(path)
+    frame = grid_frame(las.header.mins, las.header.maxs, CFG, crs, 1.0)
+    with pytest.raises(
+        InputError,
+        match=r"a.las: has no scanner_channel dimension to tell its passes apart \(point format 1\)",
+    ):
+        file_cells(path, 0, "S1", 0, frame, CFG, split="scanner_channel")
+
+
 def test_a_geographic_crs_has_no_separation():
     with pytest.raises(ValueError, match="is not projected: a separation is a length"):
         grid_frame(np.zeros(3), np.ones(3), CFG, pyproj.CRS("EPSG:4326"), 1.0)

@@ -227,12 +227,19 @@ def file_cells(path: Path, file: int, sensor: str, pass_number: int, frame: Grid
     """Stream ``path`` in chunks and keep its smooth cells: one set for the file as pass
     ``pass_number``, or with ``split`` (a LAS dimension: ``point_source_id``,
     ``scanner_channel``) one per value of it, the value being the pass."""
+    from .errors import InputError
     from .io.las import LasSource, xyz_of
 
     sums: dict[int, _Sums] = {}
     counts: dict[int, int] = {}
     scale = np.array([frame.xy_to_metre, frame.xy_to_metre, frame.z_to_metre])
-    with LasSource.open(path, only=("z", split) if split else ("z",), threads=False) as src:
+    # the scanner channel comes with x and y in LAS 1.4 LAZ (its XY_RETURNS_CHANNEL layer)
+    only = ("z", "point_source_id") if split == "point_source_id" else ("z",)
+    with LasSource.open(path, only=only, threads=False) as src:
+        if split and split not in src.header.point_format.dimension_names:
+            raise InputError(path, f"has no {split} dimension to tell its passes apart (point format "
+                             f"{src.header.point_format.id})", "Set [separation] passes = \"file\" "
+                             "(one pass per file) or \"point_source_id\"")  # fmt: skip
         for chunk in src.chunks():
             keys, rel = frame.keys(xyz_of(chunk) * scale)
             group = np.asarray(chunk[split], np.int64) if split else np.full(len(keys), pass_number)
