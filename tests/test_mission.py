@@ -278,3 +278,75 @@ def test_control_in_another_crs_is_taken_into_the_projects(small_mission, tmp_pa
     (folder / "project.toml").write_text(text.replace("EPSG:4937", "EPSG:999999"))
     with pytest.raises(CrsError, match="cannot understand the CRS 'EPSG:999999'"):
         load_mission(folder)
+
+
+def _geoid_grid(path, lon, lat, n=47.0, slope=0.5):
+    """A geoid model as PROJ reads it (GeoTIFF, EPSG:4979 lon/lat, float32 metres): ``n`` at
+    the centre of ``lon``/``lat`` rising ``slope`` metres per degree east."""
+    import rasterio
+    from rasterio.transform import Affine
+
+    west, north, step = np.floor(lon.min()) - 1, np.ceil(lat.max()) + 1, 0.05
+    cols, rows = (
+        int((np.ceil(lon.max()) + 1 - west) / step) + 1,
+        int((north - np.floor(lat.min()) + 1) / step) + 1,
+    )
+    centre = 0.5 * (lon.min() + lon.max())
+    grid_lon = west + step * np.arange(cols)
+    data = np.tile(n + slope * (grid_lon - centre), (rows, 1)).astype(np.float32)
+    with rasterio.open(
+        path,
+        "w",
+        driver="GTiff",
+        height=rows,
+        width=cols,
+        count=1,
+        dtype="float32",
+        crs="EPSG:4979",
+        transform=Affine(step, 0, west - step / 2, 0, -step, north + step / 2),
+    ) as d:
+        d.write(data, 1)
+    return lambda x: n + slope * (x - centre)
+
+
+def test_orthometric_control_heights_are_made_ellipsoidal_with_a_geoid_grid(
+    small_mission, tmp_path
+):
+    """The control given with orthometric heights ([control] geoid = a GeoTIFF geoid model, N
+    about 47 m): loaded, each height is the orthometric one plus the grid's N at the point, as
+    PROJ interpolates it; a missing grid and one that does not cover the control are errors."""
+    import shutil
+
+    import pyproj
+
+    folder = tmp_path / "m"
+    shutil.copytree(small_mission, folder, ignore=shutil.ignore_patterns("qa", "truth"))
+    plain = load_mission(folder)
+    lon, lat = pyproj.Transformer.from_crs(
+        plain.point_crs.crs, "EPSG:4326", always_xy=True
+    ).transform(*plain.control.xyz[:, :2].T)
+    n_at = _geoid_grid(folder / "geoid.tif", np.asarray(lon), np.asarray(lat))
+    c = plain.control
+    orthometric = c.xyz[:, 2] - n_at(np.asarray(lon))
+    rows = [f"{i},{x:.4f},{y:.4f},{z:.4f},{k},{r}" for i, x, y, z, k, r in
+            zip(c.ids, c.xyz[:, 0], c.xyz[:, 1], orthometric, c.kind, c.role, strict=True)]  # fmt: skip
+    (folder / "control-ortho.csv").write_text("id,x,y,z,kind,role\n" + "\n".join(rows) + "\n")
+    text = (
+        (folder / "project.toml")
+        .read_text()
+        .replace('file = "control.csv"', 'file = "control-ortho.csv"\ngeoid = "geoid.tif"')
+    )
+    (folder / "project.toml").write_text(text)
+    moved = load_mission(folder)
+    np.testing.assert_allclose(
+        moved.control.xyz, plain.control.xyz, atol=2e-3
+    )  # bilinear, 0.05 deg
+    (folder / "project.toml").write_text(text.replace("geoid.tif", "missing.tif"))
+    with pytest.raises(
+        InputError, match=r"missing.tif: the geoid grid of \[control\] geoid does not exist"
+    ):
+        load_mission(folder)
+    _geoid_grid(folder / "far.tif", np.asarray(lon) + 30.0, np.asarray(lat))
+    (folder / "project.toml").write_text(text.replace("geoid.tif", "far.tif"))
+    with pytest.raises(InputError, match=r"far.tif: does not cover control points"):
+        load_mission(folder)

@@ -533,6 +533,12 @@ class ControlInput:
         " heights, its geoid grid installed for PROJ); empty: the project's CRS",
         default="",
     )
+    geoid: str = _doc(
+        "a geoid grid (GeoTIFF or GTX, as PROJ reads it; relative to the project file) that the"
+        " control's heights are above: they are orthometric and the point clouds' ellipsoidal,"
+        " and ellipsoidal = orthometric + the grid's geoid height at the point",
+        default="",
+    )
     columns: tuple[ControlColumn, ...] = _doc(
         "column names in file order, for a file whose header line is missing or names them"
         " otherwise (northing/easting/height are y/x/z); empty: from the header line, or PNEZD"

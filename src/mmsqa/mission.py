@@ -209,21 +209,59 @@ def _control(cfg: ProjectConfig, root: Path, point_crs: PointCrs) -> ControlSet 
         return None
     path = root / c.file
     control = read_control(path, c.columns, c.target_words, c.check_words)
-    if not c.crs or len(control) == 0:
+    if len(control) == 0:
         return control
+    if c.crs:
+        control = _control_in_crs(control, c.crs, path, point_crs)
+    if c.geoid:
+        control = _on_ellipsoid(control, root / c.geoid, point_crs)
+    return control
+
+
+def _on_ellipsoid(control: ControlSet, grid: Path, point_crs: PointCrs) -> ControlSet:
+    """Orthometric control heights made ellipsoidal with the geoid ``grid``: h = H + N (PROJ's
+    vgridshift, bilinear in the grid)."""
+    if not grid.is_file():
+        raise InputError(grid, "the geoid grid of [control] geoid does not exist",
+                         "Give the path of the grid file (GeoTIFF or GTX), relative to the project file")  # fmt: skip
+    to_geo = pyproj.Transformer.from_crs(point_crs.crs, point_crs.geodetic, always_xy=True)
+    lon, lat = to_geo.transform(control.xyz[:, 0], control.xyz[:, 1])
     try:
-        source = crs_from_user(c.crs)
+        shift = pyproj.Transformer.from_pipeline(
+            "+proj=pipeline +step +proj=unitconvert +xy_in=deg +xy_out=rad "
+            f"+step +proj=vgridshift +grids={grid.resolve()} +multiplier=1 "
+            "+step +proj=unitconvert +xy_in=rad +xy_out=deg"
+        )
+        _, _, n = shift.transform(lon, lat, np.zeros(len(lon)))
+    except pyproj.exceptions.ProjError as exc:
+        raise InputError(grid, f"is not a geoid grid PROJ can read ({exc})",
+                         "Give a GeoTIFF or GTX geoid model") from None  # fmt: skip
+    n = np.asarray(n, float)
+    outside = ~np.isfinite(n) | (np.abs(n) > 1e4)
+    if outside.any():
+        ids = ", ".join(control.ids[i] for i in np.flatnonzero(outside)[:5])
+        raise InputError(grid, f"does not cover control points {ids} ({int(outside.sum())} of {len(n)})",
+                         "Give a geoid grid that covers the survey area")  # fmt: skip
+    xyz = control.xyz.copy()
+    xyz[:, 2] += n / point_crs.z_to_metre
+    return replace(control, xyz=xyz)
+
+
+def _control_in_crs(control: ControlSet, crs: str, path: Path, point_crs: PointCrs) -> ControlSet:
+    """The control taken from its own ``crs`` into the point clouds'."""
+    try:
+        source = crs_from_user(crs)
         to = pyproj.Transformer.from_crs(source, point_crs.crs, always_xy=True)
         x, y, z = to.transform(
             control.xyz[:, 0], control.xyz[:, 1], control.xyz[:, 2], errcheck=True
         )
     except (pyproj.exceptions.CRSError, pyproj.exceptions.ProjError) as exc:
-        raise CrsError(path, f"its coordinates cannot be taken from [control] crs = {c.crs!r} to the project's CRS "
+        raise CrsError(path, f"its coordinates cannot be taken from [control] crs = {crs!r} to the project's CRS "
                              f"({exc})", "Name a CRS pyproj knows; for orthometric heights install the geoid "
                              "grid PROJ needs (projsync, or PROJ_DATA)") from None  # fmt: skip
     xyz = np.column_stack([x, y, z])
     if not np.isfinite(xyz).all():
-        raise CrsError(path, f"[control] crs = {c.crs!r} gives no coordinates for some points",
+        raise CrsError(path, f"[control] crs = {crs!r} gives no coordinates for some points",
                        "Check the CRS and the column order (northing, easting)")  # fmt: skip
     return replace(control, xyz=xyz)
 
