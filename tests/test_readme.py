@@ -1,4 +1,5 @@
-"""The README's commands are the ones CI and users run."""
+"""The README's commands are the ones CI and users run; the docs it links to say what the code
+does."""
 
 import os
 
@@ -24,15 +25,18 @@ def test_ci_runs_exactly_the_readme_test_command():
     assert _commands()[1] in ci
 
 
+REFERENCE = ROOT / "docs" / "reference.md"  #: what the README links to for the details
+
+
 def _python_example() -> str:
-    text = (ROOT / "README.md").read_text()
+    text = REFERENCE.read_text()
     section = text.split("## Python API", 1)[1]
     return section.split("```python\n", 1)[1].split("```", 1)[0]
 
 
 @pytest.mark.slow
 def test_the_python_example_runs(small_mission, tmp_path, capsys):
-    """The README's Python example, on the small simulated mission (for the demo's folder)."""
+    """The reference's Python example, on the small simulated mission (for the demo's folder)."""
     import shutil
 
     demo = tmp_path / "mmsqa-demo"
@@ -42,7 +46,7 @@ def test_the_python_example_runs(small_mission, tmp_path, capsys):
     cwd = os.getcwd()
     os.chdir(tmp_path)
     try:
-        exec(compile(code, "README.md", "exec"), {})
+        exec(compile(code, "docs/reference.md", "exec"), {})
     finally:
         os.chdir(cwd)
     out = capsys.readouterr().out
@@ -51,10 +55,10 @@ def test_the_python_example_runs(small_mission, tmp_path, capsys):
     assert len(list((demo / "api" / "corrected" / "lidar").glob("*.laz"))) == 8
 
 
-def test_the_readme_lists_the_exit_codes_of_the_command_line():
+def test_the_reference_lists_the_exit_codes_of_the_command_line():
     from mmsqa.cli import EXIT_CODES
 
-    text = (ROOT / "README.md").read_text()
+    text = REFERENCE.read_text()
     table = text.split("Exit codes:", 1)[1].split("\n\n", 1)[0]
     for code in EXIT_CODES:
         assert f" {code} " in table, code
@@ -74,9 +78,9 @@ def test_the_settings_reference_is_the_codes():
         assert f"| `{f.name}` |" in text
 
 
-def test_the_readmes_segment_table_shows_the_defaults_and_its_qa_table_real_keys():
-    """The README shows the [segment] table with its defaults: each value there is the config's
-    (a default changed in the code and not in the README fails here); its [qa] table (a
+def test_the_references_segment_table_shows_the_defaults_and_its_qa_table_real_keys():
+    """The reference shows the [segment] table with its defaults: each value there is the
+    config's (a default changed in the code and not in the docs fails here); its [qa] table (a
     project's tolerances, whose defaults are 0: not stated) has only keys that exist."""
     import dataclasses
     import re
@@ -84,14 +88,21 @@ def test_the_readmes_segment_table_shows_the_defaults_and_its_qa_table_real_keys
 
     from mmsqa.config import QaConfig, SegmentConfig
 
-    text = (ROOT / "README.md").read_text()
+    text = REFERENCE.read_text()
     blocks = [tomllib.loads(b) for b in re.findall(r"```toml\n(.*?)```", text, re.S)]
     for name, cls in (("segment", SegmentConfig), ("qa", QaConfig)):
         shown = [b[name] for b in blocks if name in b and len(b) == 1]
-        assert len(shown) == 1, f"one README block with the [{name}] table alone"
+        assert len(shown) == 1, f"one block with the [{name}] table alone"
         defaults = {f.name: getattr(cls(), f.name) for f in dataclasses.fields(cls)}
         assert len(shown[0]) >= 5
         for key, value in shown[0].items():
             assert key in defaults, f"[{name}] {key} is no setting"
             if name == "segment":
-                assert value == defaults[key], f"README {key} = {value}, default {defaults[key]}"
+                assert value == defaults[key], f"docs: {key} = {value}, default {defaults[key]}"
+
+
+def test_the_readme_says_what_it_does_and_links_every_doc():
+    text = (ROOT / "README.md").read_text()
+    assert len(text.splitlines()) < 120, "the README keeps the set-up, what it does and links"
+    for doc in ("docs/guide.md", "docs/settings.md", "docs/reference.md", "docs/precision.md"):
+        assert f"]({doc})" in text and (ROOT / doc).is_file(), doc

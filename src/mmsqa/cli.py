@@ -217,7 +217,7 @@ def _cmd_apply(args: argparse.Namespace) -> int:
     return 0
 
 
-#: The exit codes, the one table (the README lists it): done, whatever the verdict unless
+#: The exit codes, the one table (docs/reference.md lists it): done, whatever the verdict unless
 #: --strict; a clear error in an input, an output or the command, OS errors included; a red
 #: verdict under --strict; interrupted (Ctrl-C, SIGTERM), with no partial output left
 EXIT_OK, EXIT_ERROR, EXIT_RED, EXIT_INTERRUPTED = 0, 2, 3, 130
