@@ -587,3 +587,23 @@ def test_airborne_strips_in_one_file_say_what_could_not_be_checked(tmp_path, cap
     assert "points per square metre of its footprint" in said and "set [separation] cell" in said
     assert "no control or check points are given" in said
     assert (tmp_path / "qa" / "report" / "report.html").stat().st_size > 0
+
+
+def test_the_residual_map_is_on_the_projects_map_with_the_trajectory_ids_and_a_scale(run, mission):
+    from matplotlib.offsetbox import AnchoredOffsetbox
+
+    from mmsqa.report.qa_figures import residual_figure
+
+    fig = residual_figure(run.adjustment, mission)
+    ax = fig.axes[0]
+    labels = {t.get_text() for t in ax.texts}
+    seen = {s.id for s in run.adjustment.separations}
+    assert seen and seen <= labels  # every located control and check point named
+    assert mission.point_crs.crs.name in ax.get_xlabel()
+    assert {"trajectory", "tie planes", "control points", "check points"} <= {
+        t.get_text() for t in ax.get_legend().get_texts()
+    }
+    assert any(isinstance(a, AnchoredOffsetbox) for a in ax.artists)  # the scale bar
+    # on the map: the trajectory's line lies in the CRS's coordinates less a round origin
+    line = ax.get_lines()[0].get_xydata()
+    assert 0 <= line[:, 0].min() < 100 and 0 <= line[:, 1].min() < 100

@@ -347,7 +347,7 @@ def _html(
         parts.append("<p>None.</p>")
     # --- map
     parts.append("<h2>Map of the residuals</h2>")
-    parts.append(_img(qa_figures.residual_map(res), "residual map"))
+    parts.append(_img(qa_figures.residual_map(res, mission), "residual map"))
     if summary["inputs"]:
         parts.append("<h2>Inputs</h2>")
         parts.append(_table([[html.escape(r["what"]), f"<code>{html.escape(r['path'])}</code>", f"{r['bytes']:,}",

@@ -8,14 +8,16 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from ..adjustment.check import Separation, signed_separation
 from ..adjustment.corrections import Corrections
 from ..adjustment.result import AdjustmentResult
+from ..mission import Mission
 from ..segmentation import Segmentation
 
 __all__ = ["position_corrections", "separation_over_time", "separation_histograms", "pass_pairs",
-           "residual_map"]  # fmt: skip
+           "residual_map", "residual_figure"]  # fmt: skip
 
 
 def _plt() -> Any:
@@ -139,43 +141,75 @@ def pass_pairs(rows: list[dict[str, Any]]) -> bytes:
     return _png(fig)
 
 
-def residual_map(result: AdjustmentResult) -> bytes:
-    """A map of the corridor: tie planes and control coloured by their residual after."""
+def residual_map(result: AdjustmentResult, mission: Mission) -> bytes:
+    """The corridor on the project's map: the trajectory, the tie planes coloured by their
+    residual after the adjustment, the control (triangles) and check points (squares) by their
+    separation after, labelled with their ids, and a scale bar."""
+    return _png(residual_figure(result, mission))
+
+
+def residual_figure(result: AdjustmentResult, mission: Mission) -> Any:
+    """The figure of :func:`residual_map` (for tests that read its labels)."""
+    from matplotlib.colors import Normalize
+    from mpl_toolkits.axes_grid1.anchored_artists import AnchoredSizeBar
+
     plt = _plt()
-    fig, ax = plt.subplots(figsize=(11, 7))
-    seps, control_local = result.separations, result.data.control_local
+    frame, crs = mission.frame, mission.point_crs
+
+    def on_map(local: NDArray[np.float64]) -> NDArray[np.float64]:
+        return crs.from_ecef(frame.to_ecef(local))[:, :2] if len(local) else np.zeros((0, 2))
+
+    traj = mission.local_trajectory
+    step = max(1, len(traj.time) // 4000)
+    path = on_map(traj.position[::step])
+    origin = np.floor(path.min(axis=0) / 100.0) * 100.0 if len(path) else np.zeros(2)
+    xy = path - origin
+    # as tall as the corridor needs at this width (equal axes)
+    aspect = float(np.ptp(xy[:, 1]) / max(np.ptp(xy[:, 0]), 1.0)) if len(xy) else 0.6
+    fig, ax = plt.subplots(figsize=(11, float(np.clip(8.5 * aspect + 1.8, 3.5, 9.0))))
+    ax.plot(xy[:, 0], xy[:, 1], color="0.6", lw=0.8, label="trajectory", zorder=1)
     centroids, res = [], []
     for p in result.tie_planes:
         if p.after is not None:
             centroids.append(p.after.centroid)
             res.append(1000 * np.sqrt(np.mean(p.after.residual**2)))
-    cent = np.array(centroids).reshape(-1, 3)
-    sc = ax.scatter(
-        cent[:, 0],
-        cent[:, 1],
-        c=res,
-        s=10,
-        cmap="viridis",
-        vmin=0,
-        vmax=max(5.0, np.percentile(res, 95)) if res else 5,
-    )
-    fig.colorbar(sc, ax=ax, label="tie plane residual RMS after [mm]")
+    cent = on_map(np.array(centroids).reshape(-1, 3)) - origin
+    top = max(5.0, float(np.percentile(res, 95))) if res else 5.0
+    sc = ax.scatter(cent[:, 0], cent[:, 1], c=res, s=8, cmap="viridis", norm=Normalize(0, top),
+                    zorder=2, label="tie planes")  # fmt: skip
+    fig.colorbar(sc, ax=ax, label="tie plane residual RMS after [mm]", shrink=0.5, pad=0.01)
+    seps = result.separations
     if seps:
         by: dict[int, list[float]] = {}
+        role: dict[int, str] = {}
+        name: dict[int, str] = {}
         for s in seps:
             by.setdefault(s.control, []).append(float(np.linalg.norm(s.after)))
+            role[s.control], name[s.control] = s.role, s.id
         ids = sorted(by)
-        v = [100 * np.sqrt(np.mean(np.square(by[c]))) for c in ids]
-        pts = control_local[ids]
-        sc2 = ax.scatter(pts[:, 0], pts[:, 1], c=v, s=60, marker="^", cmap="magma_r", vmin=0,
-                         vmax=max(2.0, max(v)), edgecolor="black")  # fmt: skip
-        fig.colorbar(sc2, ax=ax, label="control separation after [cm]")
+        v = np.array([100 * np.sqrt(np.mean(np.square(by[c]))) for c in ids])
+        pts = on_map(result.data.control_local[ids]) - origin
+        norm = Normalize(0, max(2.0, float(v.max())))
+        for r, marker in (("control", "^"), ("check", "s")):
+            sel = np.array([role[c] == r for c in ids])
+            if sel.any():
+                sc2 = ax.scatter(pts[sel, 0], pts[sel, 1], c=v[sel], s=55, marker=marker,
+                                 cmap="magma_r", norm=norm, edgecolor="black", zorder=3,
+                                 label=f"{r} points")  # fmt: skip
+        for c, (x, y) in zip(ids, pts, strict=True):
+            ax.annotate(name[c], (x, y), xytext=(3, 3), textcoords="offset points", fontsize=6)
+        fig.colorbar(
+            sc2, ax=ax, label="control / check separation after [cm]", shrink=0.5, pad=0.01
+        )
+    span = float(np.ptp(xy[:, 0])) if len(xy) else 100.0
+    bar = 10 ** np.floor(np.log10(max(span / 5, 1.0)))
+    ax.add_artist(AnchoredSizeBar(ax.transData, bar, f"{bar:g} {crs.crs.axis_info[0].unit_name}",
+                                  "lower right", frameon=False, size_vertical=bar / 50))  # fmt: skip
     ax.set_aspect("equal")
-    ax.set_xlabel("east [m] (local frame)")
-    ax.set_ylabel("north [m] (local frame)")
-    ax.set_title(
-        "Tie planes (dots) and control (triangles) by residual after the adjustment", loc="left"
-    )
+    ax.set_xlabel(f"east − {origin[0]:,.0f} ({crs.crs.name})")
+    ax.set_ylabel(f"north − {origin[1]:,.0f}")
+    ax.set_title("Tie planes and control by residual after the adjustment", loc="left")
+    ax.legend(loc="upper left", fontsize=8, frameon=False)
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    return _png(fig)
+    return fig
