@@ -607,3 +607,21 @@ def test_the_residual_map_is_on_the_projects_map_with_the_trajectory_ids_and_a_s
     # on the map: the trajectory's line lies in the CRS's coordinates less a round origin
     line = ax.get_lines()[0].get_xydata()
     assert 0 <= line[:, 0].min() < 100 and 0 <= line[:, 1].min() < 100
+
+
+def test_a_single_airborne_strip_says_it_holds_one_pass(tmp_path):
+    """leeward's points.las (../shared/data), one strip (point_source_id 36), given without its
+    trajectory: the report says the relative accuracy needs two passes, and nothing else fails."""
+    from conftest import shared_file
+
+    from mmsqa.cli import main
+
+    las = shared_file("leeward", "points.las")
+    (tmp_path / "project.toml").write_text(
+        f'[project]\nname = "leeward"\n\n[[sensors]]\nname = "ALS"\nfiles = ["{las}"]\n'
+    )
+    assert main(["run", str(tmp_path), "--out", str(tmp_path / "qa")]) == 0
+    s = json.loads((tmp_path / "qa" / "report" / "summary.json").read_text())
+    said = " | ".join(r["text"] for r in s["verdict"]["reasons"])
+    assert s["verdict"]["status"] == "amber"
+    assert "the relative accuracy is not checked: the points hold one pass (36 (ALS))" in said

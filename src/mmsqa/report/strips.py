@@ -42,6 +42,10 @@ def _not_checked(mission: Mission, swath: Sequence[SeparationResult], looks: Seq
     if not swath:
         out.append("the swath separation was not measured: the point CRS is not projected, or [separation] "
                    "enabled = false")  # fmt: skip
+    elif len({p.split(" ")[0] for p in swath[0].passes}) < 2:
+        out.append(f"the relative accuracy is not checked: the points hold one pass ({', '.join(swath[0].passes)}), and "
+                   "a swath separation needs two that overlap (several passes in one file are told apart by "
+                   "[separation] passes)")  # fmt: skip
     elif not [r for r in pairs if r["group"] == "pass pair"]:
         r = swath[0]
         need = cfg.min_points / cfg.cell**2
