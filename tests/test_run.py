@@ -587,6 +587,12 @@ def test_airborne_strips_in_one_file_say_what_could_not_be_checked(tmp_path, cap
     assert "points per square metre of its footprint" in said and "set [separation] cell" in said
     assert "no control or check points are given" in said
     assert (tmp_path / "qa" / "report" / "report.html").stat().st_size > 0
+    # judged again with a stated contract, by its own rules: still amber, no longer "no tolerance"
+    assert main(["report", str(tmp_path / "qa"), "--vertical-rmse", "0.1"]) == 0
+    again = json.loads((tmp_path / "qa" / "report" / "summary.json").read_text())["verdict"]
+    assert again["status"] == "amber" and not any(
+        "no tolerance" in r["text"] for r in again["reasons"]
+    )
 
 
 def test_the_residual_map_is_on_the_projects_map_with_the_trajectory_ids_and_a_scale(run, mission):

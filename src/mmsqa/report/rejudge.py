@@ -16,7 +16,7 @@ from ..errors import InputError
 from ..io.atomic import atomic_write_text
 from ..io.lock import output_lock
 from ..io.serialize import write_json
-from ..verdict import Verdict, judge
+from ..verdict import Verdict, judge, judge_strips
 from .qa import VERDICT_END, VERDICT_START, verdict_html
 
 __all__ = ["judge_again"]
@@ -55,7 +55,8 @@ def _judge_again(folder: Path, changes: Mapping[str, Any] | None) -> Verdict:
         ) from exc
     recorded = record.get("config", {}).get("qa", {})
     qa = from_mapping(QaConfig, {**recorded, **(changes or {})}, "mmsqa report", "qa")
-    verdict = judge(summary, qa)
+    # strips delivered without a trajectory have their own rules (mmsqa.strips)
+    verdict = (judge if summary.get("trajectory", True) else judge_strips)(summary, qa)
     summary["verdict"] = {**verdict.as_dict(), "qa": to_mapping(qa)}
     write_json(summary_path, summary)
     page = _read(html_path, "QA report")
