@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from .adjustment.check import Separation, separation_stats
+from .adjustment.check import Separation
 from .control import ControlObservation, NearControl, locate_control
 from .mission import Mission, share_mission, task_mission
 from .parallel import Executor
@@ -130,7 +130,3 @@ def run_strips(mission: Mission, root: Path, executor: Executor) -> StripsResult
     write_record(root / "report" / "run.toml", mission.config, project=str(mission.path),
                  executor=executor.describe())  # fmt: skip
     return StripsResult(swath, tuple(looks), summary, verdict, root)
-
-
-def check_stats(seps: list[Separation]) -> dict[str, dict[str, float]]:
-    return {role: separation_stats(seps, role) for role in ("control", "check")}
