@@ -31,7 +31,7 @@ from scipy.special import log_ndtr
 from .config import PlanesConfig
 from .planes.fit import PlaneFit, fit_plane, plane_basis
 
-__all__ = ["ControlObservation", "NearControl", "locate_control", "fit_plane_robust"]
+__all__ = ["ControlObservation", "NearControl", "gather_near", "locate_control", "fit_plane_robust"]
 
 INLIER = 0.015  #: [m] the default of [planes] control_inlier
 NEAR = 0.3  #: [m] a control point's plane is the one with most points this close to it, along the plane
@@ -72,6 +72,22 @@ class NearControl:
             return z, np.zeros(0), z, np.zeros(0), np.zeros(0, np.int64)
         return (np.concatenate(self.xyz), np.concatenate(self.t), np.concatenate(self.r),
                 np.concatenate(self.intensity), np.concatenate(self.index))  # fmt: skip
+
+
+def gather_near(near: dict[int, NearControl], tree: Any, reach: float, local: NDArray, t: NDArray,
+                r: NDArray, intensity: NDArray, index: NDArray) -> None:  # fmt: skip
+    """Add the points of one chunk within ``reach`` [m] of a control point (``tree``: a cKDTree
+    of the control in the local frame) to ``near``, by control point."""
+    dist, which = tree.query(local, distance_upper_bound=reach)
+    hit = np.flatnonzero(np.isfinite(dist))
+    for c in np.unique(which[hit]):
+        sel = hit[which[hit] == c]
+        nc = near.setdefault(int(c), NearControl())
+        nc.xyz.append(local[sel])
+        nc.t.append(t[sel])
+        nc.r.append(r[sel])
+        nc.intensity.append(np.asarray(intensity[sel], np.float64))
+        nc.index.append(index[sel])
 
 
 @dataclass

@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from .adjustment.check import Separation
-from .control import ControlObservation, NearControl, locate_control
+from .control import ControlObservation, NearControl, gather_near, locate_control
 from .mission import Mission, share_mission, task_mission
 from .parallel import Executor
 from .separation import SeparationResult
@@ -66,18 +66,10 @@ def _file_looks(job: tuple[str, int]) -> list[ControlObservation]:
         for chunk in src.chunks():
             x = xyz_of(chunk)
             local = mission.point_crs.to_local(mission.frame, x[:, 0], x[:, 1], x[:, 2])
-            dist, which = tree.query(local, distance_upper_bound=reach)
-            hit = np.flatnonzero(np.isfinite(dist))
             t = np.asarray(chunk.gps_time, float) if timed else np.zeros(len(x))
-            intensity = np.asarray(chunk.intensity, float)
-            for c in np.unique(which[hit]):
-                sel = hit[which[hit] == c]
-                nc = near.setdefault(int(c), NearControl())
-                nc.xyz.append(local[sel])
-                nc.t.append(t[sel])
-                nc.r.append(np.zeros((sel.size, 3)))  # no trajectory: no scanner vectors
-                nc.intensity.append(intensity[sel])
-                nc.index.append(offset + sel)
+            # no trajectory: no scanner vectors
+            gather_near(near, tree, reach, local, t, np.zeros((len(x), 3)),
+                        np.asarray(chunk.intensity), offset + np.arange(len(x)))  # fmt: skip
             offset += len(x)
     ctrl = mission.control
     assert ctrl is not None

@@ -15,7 +15,7 @@ from numpy.typing import NDArray
 
 from ..adjustment.corrections import Corrections
 from ..config import PlanesConfig
-from ..control import ControlObservation, NearControl, locate_control
+from ..control import ControlObservation, NearControl, gather_near, locate_control
 from ..mission import Mission
 from ..pointstream import corrected_local, correction_shift_of
 from ..scangeometry import ScanGeometry
@@ -141,17 +141,8 @@ def scan_file(job: ScanJob) -> FileScan:
             if job.coarse is not None:
                 coarse += extract_patches(k, *tile, job.coarse)
         if tree is not None:
-            dist, which = tree.query(local, distance_upper_bound=reach)
-            hit = np.flatnonzero(np.isfinite(dist))
-            intensity = np.asarray(batch.points.intensity)
-            for c in np.unique(which[hit]):
-                sel = hit[which[hit] == c]
-                nc = near.setdefault(int(c), NearControl())
-                nc.xyz.append(local[sel])
-                nc.t.append(batch.time[sel])
-                nc.r.append(batch.scanner[sel])
-                nc.intensity.append(intensity[sel].astype(np.float64))
-                nc.index.append(index[sel])
+            gather_near(near, tree, reach, local, batch.time, batch.scanner,
+                        np.asarray(batch.points.intensity), index)  # fmt: skip
     for tile in tiles.flush():
         patches += extract_patches(k, *tile, cfg, thickness)
         if job.coarse is not None:
