@@ -23,7 +23,7 @@ from .gpstime import week_seconds_from_adjusted
 from .io.ascii_trajectory import read_ascii_trajectory
 from .io.calibration import read_calibration
 from .io.control import ControlSet, read_control
-from .io.las import LasSource
+from .io.las import LasSource, extent
 from .io.sbet import read_sbet
 from .io.smrmsg import read_smrmsg
 from .trajectory import LocalTrajectory, Trajectory, TrajectoryAccuracy
@@ -276,13 +276,8 @@ def _frame(traj: Trajectory, crs: PointCrs) -> LocalFrame:
 def _points_frame(files: dict[str, list[Path]], crs: PointCrs) -> LocalFrame:
     """ENU frame at the centre of the point clouds' extent (strips delivered without a
     trajectory), from the files' headers."""
-    mins, maxs = [], []
-    for paths in files.values():
-        for p in paths:
-            with LasSource.open(p, threads=False) as src:
-                mins.append(np.asarray(src.header.mins, float))
-                maxs.append(np.asarray(src.header.maxs, float))
-    centre = 0.5 * (np.min(mins, axis=0) + np.max(maxs, axis=0))
+    mins, maxs = extent(p for paths in files.values() for p in paths)
+    centre = 0.5 * (mins + maxs)
     ecef = crs.to_ecef(*centre[:, None])[0]
     to = pyproj.Transformer.from_crs(crs.geocentric, crs.geodetic.to_3d(), always_xy=True)
     lon, lat, height = to.transform(*ecef)

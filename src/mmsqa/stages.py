@@ -325,7 +325,7 @@ def apply_corrections(
     if len(set(names)) != len(names):
         raise OutputError(f"{folder}: two input files share a name; give them distinct names")
     _check_free_space(folder, [Path(p) for _, p in chosen])
-    jobs = [(str(mission.path), corrections, s, str(p), str(folder / "lidar" / Path(p).name))
+    jobs = [(str(mission.path), corrections, s, str(p), str(corrected_path(folder, p)))
             for s, p in chosen]  # fmt: skip
     with share_mission(mission), executing(mission, workers, executor) as ex:
         done = ex.map(_apply_job, jobs, progress="apply")
@@ -346,9 +346,14 @@ TRAJECTORY_FILE, CALIBRATION_FILE, RECORD_FILE = (
 )
 
 
+def corrected_path(folder: Path, source: str | Path) -> Path:
+    """Where :func:`apply_corrections` writes the corrected ``source`` in ``folder``."""
+    return Path(folder) / "lidar" / Path(source).name
+
+
 def corrected_paths(mission: Mission, folder: Path) -> list[Path]:
     """Every file :func:`apply_corrections` writes into ``folder`` for the mission's files."""
-    lidar = [folder / "lidar" / Path(p).name for _, p in mission.all_files()]
+    lidar = [corrected_path(folder, p) for _, p in mission.all_files()]
     return lidar + [folder / n for n in (TRAJECTORY_FILE, CALIBRATION_FILE, RECORD_FILE)]
 
 
@@ -388,27 +393,22 @@ def swath_separation(
     the input ``files`` ("before") and, with ``corrected`` (the folder apply_corrections wrote),
     the same files corrected ("after"). Empty where separation is off or the point CRS is not
     projected (a separation is a length; logged)."""
-    from .io.las import LasSource
+    from .io.las import extent
     from .separation import grid_frame, separations
 
     cfg = config or mission.config.separation
     if not cfg.enabled or not files:
         return ()
-    mins, maxs = [], []
-    for f in files:
-        with LasSource.open(f.path, threads=False) as src:
-            mins.append(np.asarray(src.header.mins, float))
-            maxs.append(np.asarray(src.header.maxs, float))
     try:
-        frame = grid_frame(np.min(mins, axis=0), np.max(maxs, axis=0), cfg,
-                           mission.point_crs.crs, mission.point_crs.z_to_metre)  # fmt: skip
+        frame = grid_frame(*extent(f.path for f in files), cfg, mission.point_crs.crs,
+                           mission.point_crs.z_to_metre)  # fmt: skip
     except ValueError as exc:
         log.warning("no swath separation: %s", exc)
         return ()
     split = _split(mission, cfg)
     states = [("before", [f.path for f in files])]
     if corrected is not None:
-        states.append(("after", [str(corrected / "lidar" / Path(f.path).name) for f in files]))
+        states.append(("after", [str(corrected_path(corrected, f.path)) for f in files]))
     out = []
     with executing(mission, None, executor) as ex:
         for when, paths in states:

@@ -10,7 +10,7 @@ write) are interpreted here; heights use VerticalUnitsGeoKey when present.
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
@@ -24,7 +24,7 @@ from ..errors import CrsError, InputError, OutputError
 from ..frames import PointCrs
 from .atomic import atomic_path
 
-__all__ = ["LasSource", "LasSink", "xyz_of", "DEFAULT_CHUNK"]
+__all__ = ["LasSource", "LasSink", "xyz_of", "extent", "DEFAULT_CHUNK"]
 
 DEFAULT_CHUNK = 1_000_000
 
@@ -124,6 +124,17 @@ def read_las_crs(header: laspy.LasHeader, path: Path) -> PointCrs | None:
 def xyz_of(points: laspy.ScaleAwarePointRecord) -> NDArray[np.float64]:
     """Scaled coordinates (N, 3) in the file's CRS units."""
     return np.column_stack([np.asarray(points.x), np.asarray(points.y), np.asarray(points.z)])
+
+
+def extent(paths: Iterable[str | Path]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The smallest and largest x, y, z of the files together, from their headers [stored
+    units]."""
+    mins, maxs = [], []
+    for p in paths:
+        with LasSource.open(p, threads=False) as src:
+            mins.append(np.asarray(src.header.mins, float))
+            maxs.append(np.asarray(src.header.maxs, float))
+    return np.min(mins, axis=0), np.max(maxs, axis=0)
 
 
 @dataclass
