@@ -209,30 +209,33 @@ def judge_strips(s: Mapping[str, Any], cfg: QaConfig) -> Verdict:
     separation exceed ``[qa]``; every thing not checked is a reason to look."""
     red = _classes(s.get("accuracy", {}).get("delivered"), cfg)
     red += _swath_tolerance(s, cfg, "before")
-    notes = list(s.get("not_checked", []))
-    if cfg.horizontal_rmse <= 0 and cfg.vertical_rmse <= 0 and cfg.relative_rmse <= 0:
-        notes.append("no tolerance is stated in [qa] (horizontal_rmse, vertical_rmse, relative_rmse): the "
-                     "figures are reported, not judged")  # fmt: skip
-    points = int(s.get("accuracy", {}).get("delivered", {}).get("points", 0))
-    if points < cfg.min_check_points and s.get("coverage", {}).get("check_points_given", 0):
-        notes.append(f"{points} check points were measured, fewer than the {cfg.min_check_points} a product "
-                     "accuracy assessment needs (ASPRS Edition 2)")  # fmt: skip
+    notes = list(s.get("not_checked", [])) + _no_tolerance(cfg)
+    if s.get("coverage", {}).get("check_points_given", 0):  # none given: not_checked says so
+        notes += _few_check_points(s.get("accuracy", {}).get("delivered"), cfg)
     reasons = [Reason("red", "tolerance", t) for t in red] + [
         Reason("amber", "note", t) for t in notes
     ]
     return Verdict("red" if red else "amber", tuple(reasons))
 
 
-def _notes(s: Mapping[str, Any], cfg: QaConfig) -> list[Reason]:
-    out: list[str] = []
+def _no_tolerance(cfg: QaConfig) -> list[str]:
     if cfg.horizontal_rmse <= 0 and cfg.vertical_rmse <= 0 and cfg.relative_rmse <= 0:
-        out.append("no tolerance is stated in [qa] (horizontal_rmse, vertical_rmse, relative_rmse): the figures "
-                   "are reported, not judged")  # fmt: skip
-    after = s.get("accuracy", {}).get("after") or {}
-    points = int(after.get("points", 0))
+        return ["no tolerance is stated in [qa] (horizontal_rmse, vertical_rmse, relative_rmse): the figures "
+                "are reported, not judged"]  # fmt: skip
+    return []
+
+
+def _few_check_points(figures: Mapping[str, Any] | None, cfg: QaConfig) -> list[str]:
+    points = int((figures or {}).get("points", 0))
     if points < cfg.min_check_points:
-        out.append(f"{points} check points were measured, fewer than the {cfg.min_check_points} a product accuracy "
-                   "assessment needs (ASPRS Edition 2)")  # fmt: skip
+        return [f"{points} check points were measured, fewer than the {cfg.min_check_points} a product accuracy "
+                "assessment needs (ASPRS Edition 2)"]  # fmt: skip
+    return []
+
+
+def _notes(s: Mapping[str, Any], cfg: QaConfig) -> list[Reason]:
+    after = s.get("accuracy", {}).get("after") or {}
+    out = _no_tolerance(cfg) + _few_check_points(after, cfg)
     for comp, limit, name in (
         ("h", cfg.horizontal_rmse, "horizontal"),
         ("v", cfg.vertical_rmse, "vertical"),
