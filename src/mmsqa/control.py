@@ -95,7 +95,7 @@ class ControlObservation:
     """One control point as one file (pass and sensor) sees it."""
 
     control: int  #: index into the mission's control set
-    file: int
+    file: int  #: its source (the full run: ``TiePlanesResult.files``; strips: the file)
     kind: str  #: "plane" or "target"
     seen: bool
     problem: str  #: why not seen, or ""

@@ -97,7 +97,7 @@ def run(mission: Mission, out: str | Path | None = None, workers: int | None = N
         check_stop()
         log.info("measuring the swath separation")
         swath = swath_separation(mission, ties.files, None if applied is None else applied.folder,
-                                 executor=ex)  # fmt: skip
+                                 executor=ex, segmentation=seg.segmentation)  # fmt: skip
         check_stop()
         log.info("writing the report")
         summary = write_report(root / "report", mission, seg, adj, applied, ties,

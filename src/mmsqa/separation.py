@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -223,10 +223,12 @@ def _orientation(normal: NDArray[np.float64]) -> NDArray[np.float64]:
 
 
 def file_cells(path: Path, file: int, sensor: str, pass_number: int, frame: GridFrame,
-               cfg: SeparationConfig, split: str = "") -> list[FileCells]:  # fmt: skip
+               cfg: SeparationConfig, split: str = "",
+               group: Callable[[Any, Any], NDArray[np.int64]] | None = None) -> list[FileCells]:  # fmt: skip
     """Stream ``path`` in chunks and keep its smooth cells: one set for the file as pass
     ``pass_number``, or with ``split`` (a LAS dimension: ``point_source_id``,
-    ``scanner_channel``) one per value of it, the value being the pass."""
+    ``scanner_channel``) one per value of it, the value being the pass; or with ``group``
+    (source, chunk) -> the pass of each point (read with its GPS time; -1: leave it out)."""
     from .errors import InputError
     from .io.las import LasSource, xyz_of
 
@@ -234,7 +236,9 @@ def file_cells(path: Path, file: int, sensor: str, pass_number: int, frame: Grid
     counts: dict[int, int] = {}
     scale = np.array([frame.xy_to_metre, frame.xy_to_metre, frame.z_to_metre])
     # the scanner channel comes with x and y in LAS 1.4 LAZ (its XY_RETURNS_CHANNEL layer)
-    only = ("z", "point_source_id") if split == "point_source_id" else ("z",)
+    only: tuple[str, ...] = ("z", "point_source_id") if split == "point_source_id" else ("z",)
+    if group is not None:
+        only += ("gps_time",)
     with LasSource.open(path, only=only, threads=False) as src:
         if split and split not in src.header.point_format.dimension_names:
             raise InputError(path, f"has no {split} dimension to tell its passes apart (point format "
@@ -242,9 +246,14 @@ def file_cells(path: Path, file: int, sensor: str, pass_number: int, frame: Grid
                              "(one pass per file) or \"point_source_id\"")  # fmt: skip
         for chunk in src.chunks():
             keys, rel = frame.keys(xyz_of(chunk) * scale)
-            group = np.asarray(chunk[split], np.int64) if split else np.full(len(keys), pass_number)
-            for g in np.unique(group):
-                sel = group == g
+            if group is not None:
+                passes = group(src, chunk)
+            elif split:
+                passes = np.asarray(chunk[split], np.int64)
+            else:
+                passes = np.full(len(keys), pass_number)
+            for g in np.unique(passes[passes >= 0]):  # -1: no pass of this job's
+                sel = passes == g
                 sums.setdefault(int(g), _Sums()).add(keys[sel], rel[sel])
                 counts[int(g)] = counts.get(int(g), 0) + int(sel.sum())
     out = []

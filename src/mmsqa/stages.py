@@ -19,7 +19,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from functools import reduce
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
@@ -39,6 +39,9 @@ from .planes.noise import SensorNoise
 from .provenance import write_record
 from .segmentation import Segmentation
 from .separation import FileCells, GridFrame, SeparationResult
+
+if TYPE_CHECKING:
+    from .planes.scan import FileScan
 
 __all__ = ["SegmentResult", "segment", "SourceFile", "TiePlanesResult", "extract_tie_planes", "adjust",
            "measure_noise", "CoarseTies",
@@ -117,7 +120,8 @@ def segment(
 
 
 class SourceFile(NamedTuple):
-    """One input file: its sensor, path and laser-on interval (pass, 1-based; 0 if none)."""
+    """One source: a file, and of its points those of one sensor in one laser-on interval (pass,
+    1-based; 0 if none). A file of one pass of one sensor is one source."""
 
     sensor: str
     path: str
@@ -135,7 +139,9 @@ class TiePlanesResult:
     patches: int  #: patches extracted in all files
     control: tuple[ControlObservation, ...]  #: every look at a control point, by point, then file
     unseen: tuple[str, ...]  #: ids of control points that no file sees well
-    files: tuple[SourceFile, ...]  #: every input file
+    #: every source: one pass of one sensor in a file (a file per source, usually); the
+    #: ``file`` of the patches and looks indexes these
+    files: tuple[SourceFile, ...]
     points: int  #: points read in all files
     samples: AdjustmentData  #: the adjustment's input
     config: PlanesConfig  #: the settings it was made with
@@ -145,6 +151,33 @@ class TiePlanesResult:
     noise: tuple[SensorNoise, ...] = ()  #: every sensor's measured noise (the thresholds' source)
     corrections: Corrections | None = None  #: the geometry it was extracted on; None: delivered
     coarse: CoarseTies | None = None  #: the coarse round's tie planes, when asked for
+
+
+def _sources(scans: list[FileScan], intervals: Sequence[tuple[float, float]]
+             ) -> tuple[list[SourceFile], list[int]]:  # fmt: skip
+    """The sources of the scans: one per pass of each file (most files are one pass), in file
+    order, and the file (sample store) of each. Renumbers the patches' and looks' ``file`` to
+    their source, so that two passes in one file are two looks at a surface, as two files are."""
+    from .planes.scan import pass_of
+
+    files: list[SourceFile] = []
+    stores: list[int] = []
+    for s in scans:
+        index = {}
+        for n in s.passes or (0,):
+            index[n] = len(files)
+            files.append(SourceFile(s.sensor, s.path, n))
+            stores.append(s.file)
+        own = [*s.patches, *s.coarse]
+        passes = pass_of(intervals, np.array([p.t_min for p in own] + [o.time for o in s.control]))
+        source = [index.get(int(n), len(files) - len(index)) for n in passes]
+        for patch, j in zip(own, source[: len(own)], strict=True):
+            patch.file = j
+        s.control = [
+            dataclasses.replace(o, file=j)
+            for o, j in zip(s.control, source[len(own) :], strict=True)
+        ]
+    return files, stores
 
 
 def measure_noise(
@@ -219,15 +252,17 @@ def extract_tie_planes(
         )
         own = [per_sensor.get(sensor, cfg) for sensor, _ in mission.all_files()]
         jobs = [ScanJob(str(mission.path), k, str(folder), c,
-                        None if coarse is None else coarse_planes_config(c, coarse), corrections)
+                        None if coarse is None else coarse_planes_config(c, coarse), corrections,
+                        segmentation.intervals)
                 for k, c in enumerate(own)]  # fmt: skip
         try:
             with share_mission(mission):
                 scans = ex.map(scan_file, jobs, progress="planes")
+            files, stores = _sources(scans, segmentation.intervals)
             patches = [p for s in scans for p in s.patches]
             ties, ambiguous = match_patches(patches, matching)
             selected = select_tie_planes(ties, matching, segmentation)
-            load_samples([p for t in selected for p in t.patches], folder)
+            load_samples([p for t in selected for p in t.patches], folder, stores=stores)
             coarse_selected: list[TiePlane] = []
             coarse_matching = None if coarse is None else coarse_planes_config(matching, coarse)
             if coarse_matching is not None:
@@ -235,7 +270,9 @@ def extract_tie_planes(
                     [p for s in scans for p in s.coarse], coarse_matching
                 )
                 coarse_selected = select_tie_planes(coarse_ties, coarse_matching, segmentation)
-                load_samples([p for t in coarse_selected for p in t.patches], folder, "coarse")
+                load_samples(
+                    [p for t in coarse_selected for p in t.patches], folder, "coarse", stores
+                )
         finally:
             shutil.rmtree(folder, ignore_errors=True)
     # by control point, then file, each file's looks in their order
@@ -243,12 +280,6 @@ def extract_tie_planes(
     seen = {o.control for o in observations if o.seen}
     ids = [] if mission.control is None else list(mission.control.ids)
     unseen = tuple(ids[c] for c in range(len(ids)) if c not in seen)
-    files = []
-    for s in scans:
-        times = np.concatenate([p.sample_t for p in s.patches]) if s.patches else np.zeros(0)
-        mid = float(np.median(times)) if times.size else np.nan
-        k = next((i + 1 for i, (a, b) in enumerate(segmentation.intervals) if a <= mid <= b), 0)
-        files.append(SourceFile(s.sensor, s.path, k))
     levels = {s: n.noise for s, n in noise.items()}
     samples = AdjustmentData.from_planes(mission, selected, observations, files, levels)
     coarse_result = None
@@ -320,13 +351,16 @@ def apply_corrections(
     from .apply import apply_trajectory
 
     folder = Path(folder)
-    chosen = list(files) if files is not None else mission.all_files()
-    names = [Path(p).name for _, p in chosen]
+    # one output a file, whichever sensors' points it holds
+    chosen: dict[Path, list[str]] = {}
+    for sensor, p in files if files is not None else mission.all_files():
+        chosen.setdefault(Path(p), []).append(sensor)
+    names = [p.name for p in chosen]
     if len(set(names)) != len(names):
         raise OutputError(f"{folder}: two input files share a name; give them distinct names")
-    _check_free_space(folder, [Path(p) for _, p in chosen])
-    jobs = [(str(mission.path), corrections, s, str(p), str(corrected_path(folder, p)))
-            for s, p in chosen]  # fmt: skip
+    _check_free_space(folder, list(chosen))
+    jobs = [(str(mission.path), corrections, str(p), str(corrected_path(folder, p)), tuple(s))
+            for p, s in chosen.items()]  # fmt: skip
     with share_mission(mission), executing(mission, workers, executor) as ex:
         done = ex.map(_apply_job, jobs, progress="apply")
     traj = apply_trajectory(mission, corrections, folder / TRAJECTORY_FILE)
@@ -353,7 +387,7 @@ def corrected_path(folder: Path, source: str | Path) -> Path:
 
 def corrected_paths(mission: Mission, folder: Path) -> list[Path]:
     """Every file :func:`apply_corrections` writes into ``folder`` for the mission's files."""
-    lidar = [corrected_path(folder, p) for _, p in mission.all_files()]
+    lidar = [corrected_path(folder, p) for p in mission.paths()]
     return lidar + [folder / n for n in (TRAJECTORY_FILE, CALIBRATION_FILE, RECORD_FILE)]
 
 
@@ -372,11 +406,11 @@ def _check_free_space(folder: Path, inputs: list[Path]) -> None:
                           f"{free / 2**20:,.0f} MB free; free some space or choose another output folder")  # fmt: skip
 
 
-def _apply_job(job: tuple[str, Corrections, str, str, str]) -> AppliedFile:
+def _apply_job(job: tuple[str, Corrections, str, str, tuple[str, ...]]) -> AppliedFile:
     from .apply import apply_file
 
-    project, corrections, sensor, path, target = job
-    return apply_file(task_mission(project), corrections, sensor, Path(path), Path(target))
+    project, corrections, path, target, sensors = job
+    return apply_file(task_mission(project), corrections, Path(path), Path(target), 1, sensors)
 
 
 # --- 5. swath separation ----------------------------------------------------------------------
@@ -388,10 +422,12 @@ def swath_separation(
     corrected: Path | None = None,
     executor: Executor | None = None,
     config: SeparationConfig | None = None,
+    segmentation: Segmentation | None = None,
 ) -> tuple[SeparationResult, ...]:
     """How far the passes and sensors lie apart on smooth surfaces (:mod:`mmsqa.separation`):
     the input ``files`` ("before") and, with ``corrected`` (the folder apply_corrections wrote),
-    the same files corrected ("after"). Empty where separation is off or the point CRS is not
+    the same files corrected ("after"). A file that is several of ``files`` (passes) is split by
+    ``segmentation``'s laser-on intervals. Empty where separation is off or the point CRS is not
     projected (a separation is a length; logged)."""
     from .io.las import extent
     from .separation import grid_frame, separations
@@ -406,16 +442,29 @@ def swath_separation(
         log.warning("no swath separation: %s", exc)
         return ()
     split = _split(mission, cfg)
-    states = [("before", [f.path for f in files])]
+    # one job per file and sensor; a file of several passes (laser-on intervals) is split by
+    # time, a file of several scanners by their channels
+    by_source: dict[tuple[str, str], list[SourceFile]] = {}
+    for f in files:
+        by_source.setdefault((f.path, f.sensor), []).append(f)
+    jobs = []
+    for k, ((path, sensor), fs) in enumerate(by_source.items()):
+        by_time = not split and len(fs) > 1 and segmentation is not None
+        channel = mission.channel(sensor)
+        jobs.append(_CellsJob(path, k, sensor, fs[0].pass_number or k + 1, frame, cfg, split,
+                              str(mission.path) if by_time or channel is not None else "",
+                              tuple(segmentation.intervals) if by_time and segmentation else (),
+                              -1 if channel is None else channel))  # fmt: skip
+    states = [("before", jobs)]
     if corrected is not None:
-        states.append(("after", [str(corrected_path(corrected, f.path)) for f in files]))
+        states.append(
+            ("after", [j._replace(path=str(corrected_path(corrected, j.path))) for j in jobs])
+        )
     out = []
     with executing(mission, None, executor) as ex:
-        for when, paths in states:
-            jobs = [(p, k, f.sensor, f.pass_number or k + 1, frame, cfg, split)
-                    for k, (f, p) in enumerate(zip(files, paths, strict=True))]  # fmt: skip
+        for when, state in states:
             cells = [
-                c for part in ex.map(_cells_job, jobs, progress=f"separation {when}") for c in part
+                c for part in ex.map(_cells_job, state, progress=f"separation {when}") for c in part
             ]
             if split and all(c.pass_number == 0 for c in cells):  # the files do not set it
                 log.info("no file sets %s: one pass per file", split)
@@ -433,8 +482,43 @@ def _split(mission: Mission, cfg: SeparationConfig) -> str:
     return "" if cfg.passes == "file" else cfg.passes
 
 
-def _cells_job(job: tuple[str, int, str, int, GridFrame, SeparationConfig, str]) -> list[FileCells]:
+class _CellsJob(NamedTuple):
+    """One file of the swath separation (what goes to a worker)."""
+
+    path: str
+    file: int
+    sensor: str
+    pass_number: int
+    frame: GridFrame
+    config: SeparationConfig
+    split: str  #: a LAS dimension that tells passes apart, or ""
+    #: the project, when its time base splits the file (by ``intervals``, the laser-on
+    #: intervals) or its sensors (by ``channel``, the LAS scanner_channel; -1: all points)
+    project: str = ""
+    intervals: tuple[tuple[float, float], ...] = ()
+    channel: int = -1
+
+
+def _cells_job(job: _CellsJob) -> list[FileCells]:
+    from .planes.scan import pass_of
     from .separation import file_cells
 
-    path, k, sensor, pass_number, frame, cfg, split = job
-    return file_cells(Path(path), k, sensor, pass_number, frame, cfg, split)
+    group = None
+    if job.project:
+        mission = task_mission(job.project)
+
+        def group(src: Any, chunk: Any) -> Any:
+            if job.intervals:
+                passes = pass_of(
+                    job.intervals, mission.point_times(src, np.asarray(chunk.gps_time))
+                )
+            elif job.split:
+                passes = np.asarray(chunk[job.split], np.int64)
+            else:
+                passes = np.full(len(chunk), job.pass_number)
+            if job.channel >= 0:  # the points of other scanners are left out (-1)
+                passes = np.where(np.asarray(chunk.scanner_channel) == job.channel, passes, -1)
+            return passes
+
+    return file_cells(Path(job.path), job.file, job.sensor, job.pass_number, job.frame,
+                      job.config, job.split, group)  # fmt: skip

@@ -43,7 +43,7 @@ class AdjustmentData:
     tie_r: NDArray[np.float64]  #: (N, 3)
     tie_file: NDArray[np.int64]  #: (N,)
     tie_plane: NDArray[np.int64]  #: (N,) tie-plane id
-    tie_index: NDArray[np.int64]  #: (N,) index of the point in its file
+    tie_index: NDArray[np.int64]  #: (N,) index of the point among its sensor's points in its file
     # every look (file, time) in which a control point was located
     look_control: NDArray[np.int64]  #: (L,) index into the control arrays
     look_file: NDArray[np.int64]  #: (L,)

@@ -38,7 +38,9 @@ Tile = tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDAr
 class Patch:
     """A planar region found in one file (one pass of one sensor)."""
 
-    file: int  #: index of the file in the mission's list
+    #: index of its file in the mission's list where it is extracted; after the planes stage's
+    #: scan, of its source (one pass of one sensor in a file: ``TiePlanesResult.files``)
+    file: int
     n: int
     s: NDArray[np.float64]  #: (3,) sum of points [m]
     ss: NDArray[np.float64]  #: (3, 3) sum of outer products [m^2]
@@ -46,7 +48,7 @@ class Patch:
     t_min: float
     t_max: float
     #: samples for the adjustment: (m, 3) local [m], (m,) time [s], (m, 3) scanner vector [m],
-    #: (m,) index of the point in its file
+    #: (m,) index of the point among its sensor's points in its file
     sample_xyz: NDArray[np.float64] = field(repr=False)
     sample_t: NDArray[np.float64] = field(repr=False)
     sample_r: NDArray[np.float64] = field(repr=False)

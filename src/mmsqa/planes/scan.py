@@ -6,6 +6,7 @@ tile, locate the control in it, and leave the patches' samples in a store beside
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -19,7 +20,7 @@ from ..control import ControlObservation, NearControl, gather_near, locate_contr
 from ..mission import Mission
 from ..pointstream import corrected_local, correction_shift_of
 from ..scangeometry import ScanGeometry
-from .extract import CellThickness, Patch, TileBuffer, extract_patches
+from .extract import CellThickness, Patch, Tile, TileBuffer, extract_patches
 
 __all__ = ["ScanJob", "FileScan", "scan_file", "store_samples", "load_samples", "sample_store"]
 
@@ -37,6 +38,9 @@ class ScanJob:
     #: extract on the geometry these corrections give (a later round); None: as delivered. The
     #: samples handed on keep the delivered coordinates: the adjustment starts from those
     corrections: Corrections | None = None
+    #: the laser-on intervals (start, end) [s]: a file's points in different intervals are
+    #: different passes, never fitted together (none: the file is one pass)
+    intervals: tuple[tuple[float, float], ...] = ()
 
 
 def store_samples(patches: list[Patch], path: Path) -> None:
@@ -64,13 +68,15 @@ def store_samples(patches: list[Patch], path: Path) -> None:
         p.sample_xyz, p.sample_r, p.sample_index = (np.zeros_like(arrays[n][:0]) for n in arrays)
 
 
-def load_samples(patches: list[Patch], folder: Path, kind: str = "") -> None:
+def load_samples(patches: list[Patch], folder: Path, kind: str = "",
+                 stores: Sequence[int] | None = None) -> None:  # fmt: skip
     """Put back the samples of ``patches`` that :func:`store_samples` wrote into ``folder``, one
-    file's store read at a time."""
+    file's store read at a time; ``stores``: the file (store) of each ``Patch.file`` when those
+    are sources (:func:`pass_of`), the same numbers by default."""
     by_file: dict[int, list[Patch]] = {}
     for p in patches:
         if p.stored is not None:
-            by_file.setdefault(p.file, []).append(p)
+            by_file.setdefault(p.file if stores is None else stores[p.file], []).append(p)
     for k, members in sorted(by_file.items()):
         with np.load(sample_store(folder, k, kind)) as z:
             arrays = {n: z[n] for n in ("sample_xyz", "sample_r", "sample_index")}
@@ -102,6 +108,19 @@ class FileScan:
         None  #: do its points fit its scanner (:mod:`mmsqa.scangeometry`)
     )
     coarse: list[Patch] = field(default_factory=list)  #: its patches for a coarse round
+    #: the passes (laser-on intervals, 1-based; 0: outside them) its points fall in
+    passes: tuple[int, ...] = ()
+
+
+def pass_of(intervals: Sequence[tuple[float, float]], t: NDArray[np.float64]) -> NDArray[np.int64]:
+    """The laser-on interval (1-based) of each time ``t`` [s]; 0 outside every interval."""
+    if not intervals:
+        return np.zeros(len(t), np.int64)
+    start = np.array([a for a, _ in intervals])
+    end = np.array([b for _, b in intervals])
+    k = np.searchsorted(start, t, side="right") - 1
+    inside = (k >= 0) & (t <= end[np.clip(k, 0, None)])
+    return np.where(inside, k + 1, 0)
 
 
 def scan_file(job: ScanJob) -> FileScan:
@@ -116,16 +135,22 @@ def scan_file(job: ScanJob) -> FileScan:
     k = job.file
     sensor, path = mission.all_files()[k]
     cfg = job.config or mission.config.planes
-    tiles = TileBuffer(cfg)
+    tiles: dict[int, TileBuffer] = {}  # by pass: two passes in one file never share a tile
     thickness = CellThickness()
     geometry = ScanGeometry(sensor)
     patches: list[Patch] = []
     coarse: list[Patch] = []
     ctrl_local = mission.control_local()
     tree = cKDTree(ctrl_local) if len(ctrl_local) else None
-    near: dict[int, NearControl] = {}
+    near: dict[int, dict[int, NearControl]] = {}  # by pass, then control point
     reach = max(cfg.control_radius, cfg.target_radius)
     offset = 0
+
+    def extract(tile: Tile) -> None:
+        patches.extend(extract_patches(k, *tile, cfg, thickness))
+        if job.coarse is not None:
+            coarse.extend(extract_patches(k, *tile, job.coarse))
+
     for batch in stream_points(mission, sensor, path, workers=1):
         n = len(batch.time)
         index = np.arange(offset, offset + n)
@@ -136,22 +161,27 @@ def scan_file(job: ScanJob) -> FileScan:
             local = corrected_local(
                 mission, sensor, batch.time, local, job.corrections, batch.scanner
             )
-        for tile in tiles.add(local, batch.time, batch.scanner, index):
-            patches += extract_patches(k, *tile, cfg, thickness)
-            if job.coarse is not None:
-                coarse += extract_patches(k, *tile, job.coarse)
-        if tree is not None:
-            gather_near(near, tree, reach, local, batch.time, batch.scanner,
-                        np.asarray(batch.points.intensity), index)  # fmt: skip
-    for tile in tiles.flush():
-        patches += extract_patches(k, *tile, cfg, thickness)
-        if job.coarse is not None:
-            coarse += extract_patches(k, *tile, job.coarse)
+        passes = pass_of(job.intervals, batch.time)
+        seen = np.unique(passes)
+        intensity = np.asarray(batch.points.intensity)
+        for p in seen:
+            sel = slice(None) if seen.size == 1 else passes == p
+            t, r = batch.time[sel], batch.scanner[sel]
+            for tile in tiles.setdefault(int(p), TileBuffer(cfg)).add(local[sel], t, r, index[sel]):
+                extract(tile)
+            if tree is not None:
+                gather_near(near.setdefault(int(p), {}), tree, reach, local[sel], t, r,
+                            intensity[sel], index[sel])  # fmt: skip
+    for buffer in tiles.values():
+        for tile in buffer.flush():
+            extract(tile)
     ctrl = mission.control
     kinds = [] if ctrl is None else list(ctrl.kind)
     shapes = [] if ctrl is None else [(ctrl.target_shape(i, cfg.target_shape), ctrl.target_size(i, cfg.target_size))
                                       for i in range(len(ctrl))]  # fmt: skip
-    looks = locate_control(ctrl_local, kinds, near, k, cfg, shapes)
+    looks = [
+        o for p in sorted(near) for o in locate_control(ctrl_local, kinds, near[p], k, cfg, shapes)
+    ]
     if job.corrections is not None:  # back to the delivered coordinates the adjustment starts from
         for p in patches + coarse:
             p.sample_xyz = _delivered(
@@ -161,7 +191,8 @@ def scan_file(job: ScanJob) -> FileScan:
     if job.store:
         store_samples(patches, sample_store(Path(job.store), k))
         store_samples(coarse, sample_store(Path(job.store), k, "coarse"))
-    return FileScan(k, sensor, str(path), offset, patches, looks, thickness, geometry, coarse)
+    return FileScan(k, sensor, str(path), offset, patches, looks, thickness, geometry, coarse,
+                    tuple(sorted(tiles)))  # fmt: skip
 
 
 def _delivered(mission: Mission, sensor: str, t: NDArray[np.float64], xyz: NDArray[np.float64],
