@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -60,39 +61,68 @@ def crs_jacobian(
 def apply_file(
     mission: Mission,
     corrections: Corrections,
-    sensor: str,
     path: Path,
     target: Path,
     workers: int = 1,
+    sensors: Sequence[str] = (),
 ) -> AppliedFile:
-    """Write ``target``: the points of ``path`` with the corrections applied."""
-    from .pointstream import correction_shift_of, stream_points
+    """Write ``target``: the points of ``path`` with the corrections applied, each scanner's
+    with its own where the file holds several (told apart by their channels; the points of a
+    channel no sensor takes are copied as they are). ``sensors``: whose points the file holds
+    (by default the project's sensors that name it)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from .pointstream import correction_shift_of, georeferenced
 
     path, target = Path(path), Path(target)
-    inputs = tuple(p for _, p in mission.all_files())
+    inputs = tuple(mission.paths())
     if target.exists() and any(target.resolve() == p.resolve() for p in inputs):
         raise OutputError(
             f"{target}: refusing to overwrite an input file; choose another output folder"
         )
-    with LasSource.open(path, threads=False) as src:
-        header = src.header
-    n, ss, mx = 0, 0.0, 0.0
-    with LasSink(target, header, protect=inputs, threads=workers > 1) as sink:
-        for batch in stream_points(mission, sensor, path, workers=workers):
-            t = batch.time
-            shift = correction_shift_of(mission, sensor, t, batch.local, corrections, batch.scanner)
-            jac = crs_jacobian(mission, batch.local.mean(axis=0))
-            d = shift @ jac.T
-            pts = batch.points
+    sensors = list(sensors) or mission.sensors_of(path)
+    if not sensors:
+        raise OutputError(f"{path}: no sensor of the project takes its points; nothing to correct")
+    n, ss, mx, untouched = 0, 0.0, 0.0, 0
+    with (
+        LasSource.open(path, threads=workers > 1) as src,
+        LasSink(target, src.header, protect=inputs, threads=workers > 1) as sink,
+        ThreadPoolExecutor(workers) as pool,
+    ):
+        src.require_gps_time()
+        for pts in src.chunks():
+            d = np.zeros((len(pts), 3))
+            length = np.zeros(len(pts))
+            taken = np.zeros(len(pts), bool)
+            for sensor in sensors:
+                channel = mission.channel(sensor)
+                if channel is None:
+                    sel: NDArray[np.bool_] | slice = slice(None)
+                    batch = georeferenced(mission, sensor, src, pts, pool)
+                else:
+                    src.require_scanner_channel(sensor)
+                    mask = np.asarray(pts.scanner_channel) == channel
+                    if not mask.any():
+                        continue
+                    sel = mask
+                    batch = georeferenced(mission, sensor, src, pts[mask], pool)
+                shift = correction_shift_of(mission, sensor, batch.time, batch.local, corrections,
+                                            batch.scanner)  # fmt: skip
+                d[sel] = shift @ crs_jacobian(mission, batch.local.mean(axis=0)).T
+                length[sel] = np.linalg.norm(shift, axis=1)
+                taken[sel] = True
             for k, dim in enumerate(("X", "Y", "Z")):
                 # the stored integer plus the shift on the file's grid (scale and offset kept)
                 raw = np.asarray(pts[dim], dtype=np.int64)
                 pts[dim] = np.round(raw + d[:, k] / pts.scales[k]).astype(np.int64)
             sink.write(pts)
-            length = np.linalg.norm(shift, axis=1)
-            n += len(t)
+            n += len(pts)
+            untouched += int((~taken).sum())
             ss += float((length**2).sum())
             mx = max(mx, float(length.max())) if length.size else mx
+    if untouched:
+        log.warning("%s: %d points of scanner channels no sensor takes were copied uncorrected",
+                    path.name, untouched)  # fmt: skip
     return AppliedFile(path, target, n, float(np.sqrt(ss / max(n, 1))), mx)
 
 

@@ -42,10 +42,16 @@ def _doc(text: str, **kw: Any) -> Any:
 
 @dataclass(frozen=True)
 class SensorInput:
-    """One scanner and its point-cloud files (one file per pass is usual)."""
+    """One scanner and its point-cloud files (one file per pass is usual; a file may hold
+    several passes, told apart by time, and several scanners, told apart by ``channel``)."""
 
     name: str = _doc("sensor name, as in the calibration file")
     files: tuple[str, ...] = _doc("LAS/LAZ files or glob patterns, relative to the project file")
+    channel: int | None = _doc(
+        "where one file holds several scanners: this one's LAS scanner_channel (0-3; point"
+        " formats 6-10); unset: every point of its files is this scanner's",
+        default=None,
+    )
 
 
 AsciiColumn = Literal[
@@ -744,6 +750,10 @@ def load_project(path: str | Path) -> ProjectConfig:
         raise ConfigError(
             path, f"sensor names repeat: {names}", "Give each [[sensors]] its own name"
         )
+    for sensor in cfg.sensors:
+        if sensor.channel is not None and not 0 <= sensor.channel <= 3:
+            raise ConfigError(path, f"sensor {sensor.name}: channel {sensor.channel} is no LAS scanner channel",
+                              "A LAS 1.4 scanner_channel is 0, 1, 2 or 3")  # fmt: skip
     seg = cfg.segment
     for key in ("laser_gap", "rms_jump", "min_duration", "shortest", "max_duration", "poor_max_duration",
                 "control_radius"):  # fmt: skip

@@ -8,7 +8,8 @@ so that the file documents itself. Names are matched without regard to case (``G
 calibration file, as words of their file names (``Run1_Left.laz`` belongs to ``Left``); without
 a calibration, by the words that tell scanners apart in file names (``left``/``right``,
 ``S1``/``S2``, ``scanner1``). A file that fits no sensor, or several, is not guessed: the file
-says so, and it is left out until the user places it.
+says so (with the scanner channels it holds, when more than one: a file of several scanners),
+and it is left out until the user places it.
 """
 
 from __future__ import annotations
@@ -73,6 +74,27 @@ def _group(clouds: list[Path], names: list[str]) -> tuple[dict[str, list[Path]],
     if len(names) == 1 and not sensors:  # one sensor: every file is its
         return {names[0]: clouds}, []
     return sensors, unsure
+
+
+#: points read to see which scanner channels a file holds
+CHANNEL_SAMPLE = 200_000
+
+
+def _channels(path: Path) -> list[int]:
+    """The LAS scanner channels among a file's first points (none for formats without them, or
+    a file that cannot be read: the run will say why)."""
+    import numpy as np
+
+    from .errors import InputError
+    from .io.las import LasSource
+
+    try:
+        with LasSource.open(path, only=("z",), threads=False) as src:
+            if "scanner_channel" not in src.header.point_format.dimension_names:
+                return []
+            return sorted(int(c) for c in np.unique(src.read(CHANNEL_SAMPLE).scanner_channel))
+    except InputError:
+        return []
 
 
 def _section(name: str, cls: type) -> str:
@@ -146,7 +168,12 @@ def write_project_template(folder: str | Path, force: bool = False) -> Path:
         text += [
             "# UNSURE: these point clouds fit no sensor or several; add each to its sensor's files:"
         ]
-        text += [f"#   {_rel(p, root)}" for p in unsure] + [""]
+        for p in unsure:
+            channels = _channels(p)
+            text.append(f"#   {_rel(p, root)}" + (
+                f"  (holds scanner channels {', '.join(map(str, channels))}: name it in the files of each of"
+                " its sensors, with that sensor's channel = N)" if len(channels) > 1 else ""))  # fmt: skip
+        text.append("")
     if not sensors:
         text += ["[[sensors]]", 'name = "S1"', "files = []  # FILL IN: no LAS/LAZ files found", ""]
     for name, files in sensors.items():

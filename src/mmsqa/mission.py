@@ -116,7 +116,20 @@ class Mission:
         return self.point_crs.to_local(self.frame, xyz[:, 0], xyz[:, 1], xyz[:, 2])
 
     def all_files(self) -> list[tuple[str, Path]]:
+        """Every (sensor, file): a file holding two scanners' points is there once for each."""
         return [(s, p) for s, paths in self.files.items() for p in paths]
+
+    def paths(self) -> list[Path]:
+        """Every point-cloud file once, in the order of :meth:`all_files`."""
+        return list(dict.fromkeys(p for _, p in self.all_files()))
+
+    def sensors_of(self, path: Path) -> list[str]:
+        """The sensors whose points ``path`` holds."""
+        return [s for s, p in self.all_files() if p == path]
+
+    def channel(self, sensor: str) -> int | None:
+        """The LAS scanner_channel of the sensor's points; None: all points of its files."""
+        return next(s.channel for s in self.config.sensors if s.name == sensor)
 
 
 def _resolve_files(cfg: ProjectConfig, root: Path, path: Path) -> dict[str, list[Path]]:
@@ -136,13 +149,21 @@ def _resolve_files(cfg: ProjectConfig, root: Path, path: Path) -> dict[str, list
                 )
             found.extend(matches)
         files[sensor.name] = found
-    owner: dict[Path, str] = {}
+    # a file may be several sensors' only when each names its scanner channel, and no two alike
+    channel = {s.name: s.channel for s in cfg.sensors}
+    owners: dict[Path, list[str]] = {}
     for name, paths in files.items():
         for p in paths:
-            other = owner.setdefault(p.resolve(), name)
-            if other != name:
-                raise InputError(path, f"the file {p} is matched by the files of two sensors, {other} and {name}",
-                                 "Make the [[sensors]] files patterns name each file once (one sensor a file)")  # fmt: skip
+            others = owners.setdefault(p.resolve(), [])
+            for other in others:
+                if channel[other] is None or channel[name] is None:
+                    raise InputError(path, f"the file {p} is matched by the files of two sensors, {other} and {name}",
+                                     "Make the [[sensors]] files patterns name each file once, or, where one file "
+                                     "holds both scanners, give each sensor its channel (the LAS scanner_channel)")  # fmt: skip
+                if channel[other] == channel[name]:
+                    raise InputError(path, f"the sensors {other} and {name} both take channel {channel[name]} of {p}",
+                                     "Give each sensor of a file its own scanner channel")  # fmt: skip
+            others.append(name)
     return files
 
 
@@ -152,7 +173,8 @@ def _point_crs(cfg: ProjectConfig, files: dict[str, list[Path]], path: Path) -> 
         user = crs_from_user(cfg.project.crs, str(path))
         fallback = PointCrs.from_crs(user, cfg.project.vertical_unit or None, source=str(path))
     found: PointCrs | None = None
-    for paths in files.values():
+    channel = {s.name: s.channel for s in cfg.sensors}
+    for sensor, paths in files.items():
         for p in paths:
             with LasSource.open(p) as src:
                 if src.point_count == 0:
@@ -161,6 +183,8 @@ def _point_crs(cfg: ProjectConfig, files: dict[str, list[Path]], path: Path) -> 
                         "the point cloud holds no points",
                         "Export it again, or leave it out of [[sensors]]",
                     )
+                if channel[sensor] is not None:
+                    src.require_scanner_channel(sensor)
                 crs = src.crs(fallback)
             if found is None:
                 found = crs

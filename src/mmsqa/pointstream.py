@@ -25,7 +25,14 @@ from .io.las import DEFAULT_CHUNK, LasSource, xyz_of
 from .mission import Mission
 from .trajectory import LocalTrajectory, Pose
 
-__all__ = ["PointBatch", "stream_points", "BLOCK", "corrected_local", "correction_shift_of"]
+__all__ = [
+    "PointBatch",
+    "stream_points",
+    "georeferenced",
+    "BLOCK",
+    "corrected_local",
+    "correction_shift_of",
+]
 
 BLOCK = 65536
 
@@ -54,31 +61,42 @@ def stream_points(
     chunk_size: int = DEFAULT_CHUNK,
     workers: int | None = None,
 ) -> Iterator[PointBatch]:
-    """Yield :class:`PointBatch` chunks of one file; never holds more than one chunk.
+    """Yield :class:`PointBatch` chunks of one file, the points of ``sensor`` (all but those of
+    other scanner channels when it has one); never holds more than one chunk.
 
     ``workers``: threads for the per-point work and LAZ decompression (all cores by default; 1 in
     worker processes that each stream their own files).
     """
-    calib = mission.calibration[sensor]
-    traj = mission.local_trajectory
     workers = workers or os.cpu_count() or 1
+    channel = mission.channel(sensor)
     with LasSource.open(path, threads=workers > 1) as src, ThreadPoolExecutor(workers) as pool:
         src.require_gps_time()
+        if channel is not None:
+            src.require_scanner_channel(sensor)
         for points in src.chunks(chunk_size):
-            t = mission.point_times(src, np.asarray(points.gps_time))
-            traj.check_times(t, path)
-            xyz = xyz_of(points)
-            local = np.empty_like(xyz)
-            scanner = np.empty_like(xyz)
-            jobs = [
-                pool.submit(
-                    _block, mission, traj, calib, t[a:b], xyz[a:b], local[a:b], scanner[a:b]
-                )
-                for a, b in _blocks(len(t))
-            ]
-            for job in jobs:
-                job.result()
-            yield PointBatch(sensor, path, points, t, local, scanner, traj)
+            if channel is not None:
+                points = points[np.asarray(points.scanner_channel) == channel]
+            yield georeferenced(mission, sensor, src, points, pool)
+
+
+def georeferenced(mission: Mission, sensor: str, src: LasSource, points: laspy.ScaleAwarePointRecord,
+                  pool: ThreadPoolExecutor) -> PointBatch:  # fmt: skip
+    """``points`` of ``src``, all of ``sensor``: their times, local coordinates and scanner-frame
+    vectors, worked out in blocks on ``pool``."""
+    calib = mission.calibration[sensor]
+    traj = mission.local_trajectory
+    t = mission.point_times(src, np.asarray(points.gps_time))
+    traj.check_times(t, src.path)
+    xyz = xyz_of(points)
+    local = np.empty_like(xyz)
+    scanner = np.empty_like(xyz)
+    jobs = [
+        pool.submit(_block, mission, traj, calib, t[a:b], xyz[a:b], local[a:b], scanner[a:b])
+        for a, b in _blocks(len(t))
+    ]
+    for job in jobs:
+        job.result()
+    return PointBatch(sensor, src.path, points, t, local, scanner, traj)
 
 
 def correction_shift_of(mission: Mission, sensor: str, t: NDArray[np.float64], local: NDArray[np.float64],

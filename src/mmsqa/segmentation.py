@@ -95,7 +95,7 @@ def laser_on_intervals(mission: Mission, laser_gap: float) -> list[tuple[float, 
     nbins = int(np.ceil((t1 - t0) / width)) + 1
     lo = np.full(nbins, np.inf)
     hi = np.full(nbins, -np.inf)
-    for _, path in progress(mission.all_files(), desc="laser-on intervals", unit="file"):
+    for path in progress(mission.paths(), desc="laser-on intervals", unit="file"):
         with LasSource.open(path, only=("gps_time",)) as src:
             src.require_gps_time()
             for pts in src.chunks():

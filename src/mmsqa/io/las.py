@@ -235,6 +235,13 @@ class LasSource:
                 self.path, f"is damaged or truncated ({exc})", "Export the file again"
             ) from None
 
+    def require_scanner_channel(self, sensor: str) -> None:
+        """An error when the points have no scanner channel for ``sensor`` to be taken by."""
+        if "scanner_channel" not in self.header.point_format.dimension_names:
+            raise InputError(self.path, f"sensor {sensor} takes its points by scanner channel, and point format "
+                             f"{self.header.point_format.id} has none",
+                             "Export with point format 6-10 (LAS 1.4), or one file per scanner with no channel set")  # fmt: skip
+
     def require_gps_time(self) -> None:
         if not self.has_gps_time:
             raise InputError(

@@ -84,7 +84,10 @@ def probe_file(job: NoiseJob) -> tuple[str, CellThickness]:
     mission = task_mission(job.project)
     sensor, path = mission.all_files()[job.file]
     counts = CellThickness()
+    channel = mission.channel(sensor)
     with LasSource.open(path, only=("z", "gps_time"), threads=False) as src:
+        if channel is not None:
+            src.require_scanner_channel(sensor)
         n = src.point_count
         for k in range(WINDOWS):
             start = int((k + 0.5) * n / WINDOWS)
@@ -100,6 +103,8 @@ def probe_file(job: NoiseJob) -> tuple[str, CellThickness]:
                 continue
             gps = np.concatenate([np.asarray(p.gps_time) for p in pieces])
             keep = gps <= gps[0] + WINDOW_SECONDS
+            if channel is not None:  # a file of two scanners: this sensor's points
+                keep &= np.concatenate([np.asarray(p.scanner_channel) for p in pieces]) == channel
             xyz = np.concatenate([xyz_of(p) for p in pieces])[keep]
             local = mission.point_crs.to_local(mission.frame, xyz[:, 0], xyz[:, 1], xyz[:, 2])
             if job.corrections is not None:

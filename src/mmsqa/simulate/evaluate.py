@@ -41,9 +41,9 @@ def point_errors(mission: Mission, corrected: Path | None) -> TruthError:
     truth_folder = mission.root / "truth" / "lidar"
     n, before, after = 0, 0.0, 0.0
     have_after = corrected is not None and all(
-        (corrected / p.name).is_file() for _, p in mission.all_files()
+        (corrected / p.name).is_file() for p in mission.paths()
     )
-    for _, path in mission.all_files():
+    for path in mission.paths():
         with LasSource.open(truth_folder / path.name, threads=False) as truth, LasSource.open(path, threads=False) as src:  # fmt: skip
             fixed = (
                 LasSource.open(Path(corrected or "") / path.name, threads=False)
