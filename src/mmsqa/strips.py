@@ -66,7 +66,8 @@ def _file_looks(job: tuple[str, int]) -> list[ControlObservation]:
         for chunk in src.chunks():
             x = xyz_of(chunk)
             local = mission.point_crs.to_local(mission.frame, x[:, 0], x[:, 1], x[:, 2])
-            t = np.asarray(chunk.gps_time, float) if timed else np.zeros(len(x))
+            # GPS seconds of week, as the full run's looks (adjusted standard time converted)
+            t = mission.point_times(src, np.asarray(chunk.gps_time)) if timed else np.zeros(len(x))
             # no trajectory: no scanner vectors
             gather_near(near, tree, reach, local, t, np.zeros((len(x), 3)),
                         np.asarray(chunk.intensity), offset + np.arange(len(x)))  # fmt: skip
