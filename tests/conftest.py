@@ -3,6 +3,7 @@ simulated mission per test session."""
 
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 
 import pytest
@@ -51,3 +52,22 @@ def planes(mission, tmp_path_factory):
     from helpers import planes_written
 
     return planes_written(mission, tmp_path_factory.mktemp("planes"), workers=2)
+
+
+@pytest.fixture
+def copy(small_mission, tmp_path):
+    """A copy of the small mission's inputs with pass 1 only (cheap to modify)."""
+    dst = tmp_path / "m"
+    dst.mkdir()
+    for name in (
+        "project.toml",
+        "calibration.toml",
+        "trajectory.sbet",
+        "trajectory.smrmsg",
+        "control.csv",
+    ):
+        shutil.copy(small_mission / name, dst / name)
+    (dst / "lidar").mkdir()
+    for s in ("S1", "S2"):
+        shutil.copy(small_mission / "lidar" / f"pass01_{s}.laz", dst / "lidar" / f"pass01_{s}.laz")
+    return dst

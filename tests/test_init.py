@@ -83,3 +83,22 @@ def test_every_commented_default_uncommented_reads_back_as_the_default(tmp_path)
             assert got == (list(want) if isinstance(want, tuple) else want), line
             checked += 1
     assert checked > 80
+
+
+def test_a_file_of_several_scanners_is_said_to_hold_their_channels(tmp_path):
+    """One file for the whole mission, both scanners in it: not placed, and the note says which
+    scanner channels it holds and what to write."""
+    import laspy
+    import numpy as np
+
+    las = laspy.LasData(laspy.LasHeader(point_format=6, version="1.4"))
+    las.x, las.y, las.z = np.zeros(10), np.zeros(10), np.zeros(10)
+    las.scanner_channel = np.repeat([0, 1], 5).astype(np.uint8)
+    las.write(tmp_path / "mission.laz")
+    (tmp_path / "calibration.toml").write_text(
+        "[sensors.Left]\nlever_arm_m = [0, 0, 0]\nboresight_deg = [0, 0, 0]\n"
+        "[sensors.Right]\nlever_arm_m = [0, 0, 0]\nboresight_deg = [0, 0, 0]\n"
+    )
+    text = write_project_template(tmp_path).read_text()
+    assert "#   mission.laz  (holds scanner channels 0, 1: name it in the files of each of its sensors, with " \
+           "that sensor's channel = N)" in text  # fmt: skip

@@ -12,25 +12,6 @@ from mmsqa.mission import load_mission
 from mmsqa.pointstream import stream_points
 
 
-@pytest.fixture
-def copy(small_mission, tmp_path):
-    """A copy of the small mission's inputs with pass 1 only (cheap to modify)."""
-    dst = tmp_path / "m"
-    dst.mkdir()
-    for name in (
-        "project.toml",
-        "calibration.toml",
-        "trajectory.sbet",
-        "trajectory.smrmsg",
-        "control.csv",
-    ):
-        shutil.copy(small_mission / name, dst / name)
-    (dst / "lidar").mkdir()
-    for s in ("S1", "S2"):
-        shutil.copy(small_mission / "lidar" / f"pass01_{s}.laz", dst / "lidar" / f"pass01_{s}.laz")
-    return dst
-
-
 def test_load_and_info(copy):
     m = load_mission(copy)
     assert m.point_crs.crs.to_epsg() == 25832
@@ -249,10 +230,26 @@ def test_a_disk_too_small_for_the_corrected_files_is_refused_before_writing(
     assert not (out / "lidar").exists()
 
 
+def _control_variant(plain, name: str, xyz, setting: str, digits: int = 4) -> str:
+    """The control of the mission ``plain`` written to ``name`` beside it with the coordinates
+    ``xyz`` (three columns), and its project file pointed there with ``setting`` added to
+    [control]; returns the project file's text."""
+    c, folder = plain.control, plain.root
+    rows = [f"{i},{x:.{digits}f},{y:.{digits}f},{z:.4f},{k},{r}"
+            for i, x, y, z, k, r in zip(c.ids, *xyz, c.kind, c.role, strict=True)]  # fmt: skip
+    (folder / name).write_text("id,x,y,z,kind,role\n" + "\n".join(rows) + "\n")
+    text = (
+        (folder / "project.toml")
+        .read_text()
+        .replace('file = "control.csv"', f'file = "{name}"\n{setting}')
+    )
+    (folder / "project.toml").write_text(text)
+    return text
+
+
 def test_control_in_another_crs_is_taken_into_the_projects(small_mission, tmp_path):
     """The small mission's control given in ETRS89 geographic coordinates (lon, lat, ellipsoidal
     height; [control] crs = "EPSG:4937"): loaded, it is where the UTM file puts it."""
-    import shutil
 
     import pyproj
 
@@ -261,18 +258,7 @@ def test_control_in_another_crs_is_taken_into_the_projects(small_mission, tmp_pa
     plain = load_mission(folder)
     to_geo = pyproj.Transformer.from_crs(plain.point_crs.crs, "EPSG:4937", always_xy=True)
     lon, lat, h = to_geo.transform(*plain.control.xyz.T)
-    c = plain.control
-    rows = [
-        f"{i},{x:.9f},{y:.9f},{z:.4f},{k},{r}"
-        for i, x, y, z, k, r in zip(c.ids, lon, lat, h, c.kind, c.role, strict=True)
-    ]
-    (folder / "control-geo.csv").write_text("id,x,y,z,kind,role\n" + "\n".join(rows) + "\n")
-    text = (
-        (folder / "project.toml")
-        .read_text()
-        .replace('file = "control.csv"', 'file = "control-geo.csv"\ncrs = "EPSG:4937"')
-    )
-    (folder / "project.toml").write_text(text)
+    text = _control_variant(plain, "control-geo.csv", (lon, lat, h), 'crs = "EPSG:4937"', digits=9)
     moved = load_mission(folder)
     np.testing.assert_allclose(moved.control.xyz, plain.control.xyz, atol=2e-4)
     (folder / "project.toml").write_text(text.replace("EPSG:4937", "EPSG:999999"))
@@ -315,7 +301,6 @@ def test_orthometric_control_heights_are_made_ellipsoidal_with_a_geoid_grid(
     """The control given with orthometric heights ([control] geoid = a GeoTIFF geoid model, N
     about 47 m): loaded, each height is the orthometric one plus the grid's N at the point, as
     PROJ interpolates it; a missing grid and one that does not cover the control are errors."""
-    import shutil
 
     import pyproj
 
@@ -326,17 +311,11 @@ def test_orthometric_control_heights_are_made_ellipsoidal_with_a_geoid_grid(
         plain.point_crs.crs, "EPSG:4326", always_xy=True
     ).transform(*plain.control.xyz[:, :2].T)
     n_at = _geoid_grid(folder / "geoid.tif", np.asarray(lon), np.asarray(lat))
-    c = plain.control
-    orthometric = c.xyz[:, 2] - n_at(np.asarray(lon))
-    rows = [f"{i},{x:.4f},{y:.4f},{z:.4f},{k},{r}" for i, x, y, z, k, r in
-            zip(c.ids, c.xyz[:, 0], c.xyz[:, 1], orthometric, c.kind, c.role, strict=True)]  # fmt: skip
-    (folder / "control-ortho.csv").write_text("id,x,y,z,kind,role\n" + "\n".join(rows) + "\n")
-    text = (
-        (folder / "project.toml")
-        .read_text()
-        .replace('file = "control.csv"', 'file = "control-ortho.csv"\ngeoid = "geoid.tif"')
+    xyz = plain.control.xyz
+    orthometric = xyz[:, 2] - n_at(np.asarray(lon))
+    text = _control_variant(
+        plain, "control-ortho.csv", (xyz[:, 0], xyz[:, 1], orthometric), 'geoid = "geoid.tif"'
     )
-    (folder / "project.toml").write_text(text)
     moved = load_mission(folder)
     np.testing.assert_allclose(
         moved.control.xyz, plain.control.xyz, atol=2e-3
