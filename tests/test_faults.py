@@ -53,9 +53,8 @@ def _reference() -> dict:
 
 
 def test_an_output_folder_nobody_may_write_is_a_message(small_mission, immutable, capsys):
-    """... and once the folder may be written, the run into it gives the undisturbed result."""
-    from fingerprint import differences, fingerprint
-
+    """... before any work, leaving nothing behind (that a run into a folder after a failed one
+    gives the undisturbed result is the killed run's test, test_run.py)."""
     before = _digest(_inputs(small_mission))
     code = main(["run", str(small_mission), "--out", str(immutable / "out"), "--workers", "1"])
     err = capsys.readouterr().err
@@ -63,10 +62,6 @@ def test_an_output_folder_nobody_may_write_is_a_message(small_mission, immutable
     assert err.startswith("mmsqa: error: ") and "locked" in err and "Operation not permitted" in err
     assert _digest(_inputs(small_mission)) == before
     assert not list(immutable.iterdir())
-    subprocess.run(["chattr", "-i", str(immutable)], check=True)
-    assert main(["run", str(small_mission), "--out", str(immutable / "out"), "--workers", "1"]) == 0
-    assert differences(fingerprint(immutable / "out"), _reference()) == []
-    subprocess.run(["chattr", "+i", str(immutable)], check=True)  # as the fixture leaves it
 
 
 @pytest.fixture

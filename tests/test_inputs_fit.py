@@ -15,7 +15,6 @@ import pytest
 from mmsqa.georeference import SensorCalibration
 from mmsqa.io.calibration import read_calibration, write_calibration
 from mmsqa.mission import load_mission
-from mmsqa.parallel import LocalExecutor
 from mmsqa.pipeline import run
 from mmsqa.scangeometry import ScanGeometry
 
@@ -36,7 +35,7 @@ def _copy(small_mission, folder):
 
 
 def _verdict(folder):
-    result = run(load_mission(folder), folder / "qa", executor=LocalExecutor(1))
+    result = run(load_mission(folder), folder / "qa", workers=2)
     v = result.summary.verdict
     assert v.status == "red" and v.untrustworthy
     assert result.applied is None and not (folder / "qa" / "corrected").exists()

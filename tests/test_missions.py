@@ -115,14 +115,16 @@ def test_a_latency_is_recovered_where_the_street_turns_and_warned_of_when_not_es
 
     from mmsqa.parallel import closing
     from mmsqa.rounds import tie_and_adjust
-    from mmsqa.stages import segment
+    from mmsqa.stages import adjust, segment
 
     folder = tmp_path_factory.mktemp("latency") / "mission"
     sim = simulate(folder, seed=7, preset_name="latency", show_progress=False)
     mission = load_mission(sim.project).with_settings(adjust={"latency": True})
     errors = tomllib.loads((folder / "truth" / "truth.toml").read_text())["calibration_errors"]
+    seg = segment(mission).segmentation
     with closing(LocalExecutor(2)) as ex:
-        adj = tie_and_adjust(mission, segment(mission).segmentation, executor=ex).adjustment
+        cal = tie_and_adjust(mission, seg, executor=ex)
+    adj = cal.adjustment
     for name, e in adj.sensor_estimates().items():
         want = -errors[name]["time_stamp_error_s"]
         assert 0 < e.latency_std_s < 0.0005, (name, e.latency_std_s)
@@ -130,8 +132,9 @@ def test_a_latency_is_recovered_where_the_street_turns_and_warned_of_when_not_es
     assert not [w for w in adj.warnings if "latency" in w]
     plain = load_mission(sim.project)
     assert not plain.config.adjust.latency
-    with closing(LocalExecutor(2)) as ex:
-        adj = tie_and_adjust(plain, segment(plain).segmentation, executor=ex).adjustment
+    # the same tie planes (the settings that differ are the adjustment's), adjusted as delivered
+    assert [r.kind for r in cal.rounds] == ["fine"]
+    adj = adjust(plain, cal.tie_planes, seg)
     for name in adj.sensor_estimates():
         (said,) = [w for w in adj.warnings if f"time latency of {name} of" in w]
         ms = float(said.split(f"time latency of {name} of ")[1].split(" ms")[0])

@@ -81,8 +81,9 @@ def test_the_project_file_sets_the_execution(small_mission, tmp_path):
 def test_results_are_the_same_on_one_process_and_on_a_dask_cluster(mission, planes, tmp_path):
     """The planes stage (reading, inverse georeferencing, extraction, control location) on a real
     local Dask cluster of two worker processes gives the same tie samples, bit for bit, as the two
-    local processes of the `planes` fixture and one local process; so does applying corrections
-    to the points."""
+    local processes of the `planes` fixture (and one local process: the run on one process gives
+    the recorded reference, test_run.py's test_outputs_are_those_recorded); so does applying
+    corrections to the points."""
     from dataclasses import fields
 
     import laspy
@@ -95,7 +96,6 @@ def test_results_are_the_same_on_one_process_and_on_a_dask_cluster(mission, plan
     from mmsqa.stages import adjust, apply_corrections, extract_tie_planes
 
     corr = adjust(mission, planes.samples, segment_mission(mission)).corrections
-    one = extract_tie_planes(mission, executor=LocalExecutor(1))
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                                   dashboard_address=None) as cluster:  # fmt: skip
         with distributed.Client(cluster) as client:
@@ -115,11 +115,10 @@ def test_results_are_the_same_on_one_process_and_on_a_dask_cluster(mission, plan
             assert own.client.status == "running"
         assert own.client.status == "closed"
     b = apply_corrections(mission, corr, tmp_path / "b", files, executor=LocalExecutor(1))
-    for f in fields(one.samples):
+    for f in fields(dask.samples):
         ref = getattr(planes.samples, f.name)
-        for other in (one, dask):
-            np.testing.assert_array_equal(getattr(other.samples, f.name), ref, err_msg=f.name)
-    assert len(one.ties) == len(dask.ties) == len(planes.ties) > 50
+        np.testing.assert_array_equal(getattr(dask.samples, f.name), ref, err_msg=f.name)
+    assert len(dask.ties) == len(planes.ties) > 50
     for fa, fb in zip(a.files, b.files, strict=True):
         pa, pb = laspy.read(fa.target), laspy.read(fb.target)
         assert fa.points == fb.points > 0

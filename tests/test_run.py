@@ -155,7 +155,6 @@ def test_a_run_that_finds_no_tie_plane_is_red_and_corrects_nothing(mission, tmp_
     """Settings no data can meet (cells thinner than 0.5 mm against 5 mm range noise, taken as
     given, not raised to the measured noise): no tie plane, a red verdict that says what was
     measured against which threshold, and no corrected files unless forced."""
-    from mmsqa.parallel import LocalExecutor
     from mmsqa.stages import corrected_paths
 
     strict = mission.with_settings(planes={"cell_thickness": 0.0005, "from_data": False})
@@ -164,7 +163,7 @@ def test_a_run_that_finds_no_tie_plane_is_red_and_corrects_nothing(mission, tmp_
     for p in earlier:
         p.parent.mkdir(parents=True, exist_ok=True)
         p.write_bytes(b"an earlier run's corrected points")
-    result = run_mission(strict, tmp_path / "out", executor=LocalExecutor(1))
+    result = run_mission(strict, tmp_path / "out", workers=2)
     assert len(earlier) == 11 and not any(p.exists() for p in earlier)
     v = result.summary.verdict
     assert v.status == "red" and v.untrustworthy
@@ -178,7 +177,7 @@ def test_a_run_that_finds_no_tie_plane_is_red_and_corrects_nothing(mission, tmp_
     assert result.applied is None and not list((tmp_path / "out" / "corrected").rglob("*.*"))
     page = (tmp_path / "out" / "report" / "report.html").read_text()
     assert "verdict red" in page and "untrustworthy" in page
-    forced = run_mission(strict, tmp_path / "forced", executor=LocalExecutor(1), force=True)
+    forced = run_mission(strict, tmp_path / "forced", workers=2, force=True)
     assert forced.applied is not None and len(forced.applied.files) == 8
     assert all(p.is_file() for p in corrected_paths(strict, tmp_path / "forced" / "corrected"))
 
@@ -382,9 +381,9 @@ def test_apply_refuses_to_overwrite_an_input(mission, run):
     from mmsqa.apply import apply_file
     from mmsqa.errors import OutputError
 
-    sensor, path = mission.all_files()[0]
+    _, path = mission.all_files()[0]
     with pytest.raises(OutputError, match="refusing to overwrite an input file"):
-        apply_file(mission, run.adjustment.corrections, sensor, path, path)
+        apply_file(mission, run.adjustment.corrections, path, path)
 
 
 def test_cli_apply_checks_its_file_arguments(small_mission, run, capsys):
