@@ -37,7 +37,7 @@ def _floor(mission: Path, workers: int, memory: str) -> dict:
     n = 0
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory() as out:
-        for _, path in m.all_files():
+        for path in m.paths():
             with laspy.open(path, laz_backend=backend) as reader:
                 with laspy.open(Path(out) / path.name, mode="w", header=reader.header, do_compress=True,
                                 laz_backend=backend) as writer:  # fmt: skip

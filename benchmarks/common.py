@@ -44,7 +44,7 @@ def plain_read(
 
     n = 0
     t0 = time.perf_counter()
-    for _, path in load_mission(mission).all_files():
+    for path in load_mission(mission).paths():
         with laspy.open(path, laz_backend=laspy.LazBackend.LazrsParallel) as reader:
             for pts in reader.chunk_iterator(chunk):
                 _ = [pts[d] for d in dims]

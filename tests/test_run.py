@@ -59,6 +59,12 @@ def test_outputs_of_a_run(run):
     # the adjustment forms its normal equations on as many processes as the executor fits
     assert record["executor"].startswith("local, 1 worker")
     assert tomllib.loads((f / "adjust" / "adjust-run.toml").read_text())["workers"] == 1
+    # how long each stage took, with the throughput of the whole
+    took = record["seconds"]
+    stages = ("segment", "planes", "adjust", "apply", "separation", "report")
+    assert list(took)[: len(stages)] == list(stages) and all(took[k] > 0 for k in stages)
+    assert abs(took["total"] - sum(took[k] for k in stages)) < 0.01
+    assert took["points"] == run.tie_planes.points and took["points_per_second"] > 0
     assert not list(f.rglob("*.part"))
     # the calibration's precision says what it assumes, and where that is written down
     from mmsqa.report.qa import PRECISION_CAVEAT
@@ -92,6 +98,27 @@ def test_the_swath_separation_of_a_run_shows_the_outage_and_its_correction(run, 
     html_text = (run.folder / "report" / "report.html").read_text()
     assert "Swath separation on smooth surfaces" in html_text and "0–1 cm" in html_text
     assert (run.folder / "report" / "separation.csv").read_text().startswith("group,pair,surface")
+
+
+def test_the_swath_separation_gathered_on_the_side_is_the_one_read_from_the_files(run, mission):
+    """The run gathers the separation's cells where the planes stage and apply read the points;
+    reading every input and every corrected file again for it gives the same numbers, to the
+    last bit, and the same images."""
+    from mmsqa.stages import cells_plan, separations_of, swath_separation
+
+    plan = cells_plan(mission)
+    side = separations_of(
+        plan, run.tie_planes.cells, [c for f in run.applied.files for c in f.cells]
+    )
+    read = swath_separation(mission, run.tie_planes.files, run.applied.folder,
+                            segmentation=run.segment.segmentation)  # fmt: skip
+    assert [s.when for s in side] == [s.when for s in read] == ["before", "after"]
+    for a, b in zip(side, read, strict=True):
+        assert a.pairs == b.pairs and len(a.pairs) == 14
+        assert (a.files, a.points, a.passes, a.density) == (b.files, b.points, b.passes, b.density)
+        assert set(a.images.images) == set(b.images.images) == {"ground", "facade"}
+        for name, image in a.images.images.items():
+            np.testing.assert_array_equal(image, b.images.images[name])
 
 
 def test_the_run_states_its_verdict_inputs_and_corrected_calibration(run, mission, small_mission):
@@ -426,7 +453,12 @@ def test_demo_command(tmp_path, capsys):
     env_before = dict(os.environ)
     assert main(["demo", str(tmp_path / "demo"), "--seed", "3", "--quiet"]) == 0
     out = capsys.readouterr().out
-    assert "report:" in out and "check points" in out
+    assert (
+        "report:" in out
+        and "check points" in out
+        and "  time: " in out
+        and "points per second" in out
+    )
     assert "swath separation on smooth ground: largest RMS" in out
     assert (tmp_path / "demo" / "qa" / "report" / "report.html").exists()
     assert dict(os.environ) == env_before

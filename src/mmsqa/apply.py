@@ -22,7 +22,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -30,9 +30,11 @@ from numpy.typing import NDArray
 
 from .adjustment.corrections import Corrections
 from .errors import OutputError
-from .io.las import LasSink, LasSource
+from .io.las import LasSink, LasSource, xyz_of
 from .mission import Mission
 from .rotation import euler_zyx
+from .segmentation import pass_of
+from .separation import CellsPlan, CellSums, FileCells, require_split
 
 __all__ = ["apply_file", "apply_trajectory", "crs_jacobian", "AppliedFile"]
 
@@ -46,6 +48,9 @@ class AppliedFile:
     points: int
     rms_shift: float  #: RMS length of the corrections applied [m]
     max_shift: float  #: [m]
+    #: the corrected points' smooth cells for the swath separation (with a plan), by sensor
+    #: and pass
+    cells: tuple[FileCells, ...] = field(default=(), repr=False)
 
 
 def crs_jacobian(
@@ -65,11 +70,15 @@ def apply_file(
     target: Path,
     workers: int = 1,
     sensors: Sequence[str] = (),
+    cells: CellsPlan | None = None,
+    intervals: Sequence[tuple[float, float]] = (),
 ) -> AppliedFile:
     """Write ``target``: the points of ``path`` with the corrections applied, each scanner's
     with its own where the file holds several (told apart by their channels; the points of a
     channel no sensor takes are copied as they are). ``sensors``: whose points the file holds
-    (by default the project's sensors that name it)."""
+    (by default the project's sensors that name it). With ``cells``, the corrected points' cells
+    for the swath separation are gathered on the side, by pass (``intervals``, the laser-on
+    intervals, or ``cells.split``), for the sensors of the mission's files."""
     from concurrent.futures import ThreadPoolExecutor
 
     from .pointstream import correction_shift_of, georeferenced
@@ -84,14 +93,21 @@ def apply_file(
     if not sensors:
         raise OutputError(f"{path}: no sensor of the project takes its points; nothing to correct")
     n, ss, mx, untouched = 0, 0.0, 0.0, 0
+    mine = mission.all_files()
+    swath = (
+        {} if cells is None else {s: CellSums(cells.frame) for s in sensors if (s, path) in mine}
+    )
     with (
         LasSource.open(path, threads=workers > 1) as src,
         LasSink(target, src.header, protect=inputs, threads=workers > 1) as sink,
         ThreadPoolExecutor(workers) as pool,
     ):
         src.require_gps_time()
+        if cells is not None and cells.split:
+            require_split(src, cells.split)
         for pts in src.chunks():
             d = np.zeros((len(pts), 3))
+            own: dict[str, tuple[NDArray[np.bool_] | slice, NDArray[np.float64]]] = {}
             length = np.zeros(len(pts))
             taken = np.zeros(len(pts), bool)
             for sensor in sensors:
@@ -111,11 +127,21 @@ def apply_file(
                 d[sel] = shift @ crs_jacobian(mission, batch.local.mean(axis=0)).T
                 length[sel] = np.linalg.norm(shift, axis=1)
                 taken[sel] = True
+                own[sensor] = (sel, batch.time)
             for k, dim in enumerate(("X", "Y", "Z")):
                 # the stored integer plus the shift on the file's grid (scale and offset kept)
                 raw = np.asarray(pts[dim], dtype=np.int64)
                 pts[dim] = np.round(raw + d[:, k] / pts.scales[k]).astype(np.int64)
             sink.write(pts)
+            if swath:
+                xyz = xyz_of(pts)  # as written: the stored integers on the file's grid
+                for sensor, (sel, t) in own.items():
+                    if sensor in swath and cells is not None:
+                        part = pts[sel] if isinstance(sel, np.ndarray) else pts
+                        passes = (np.asarray(part[cells.split], np.int64) if cells.split
+                                  else pass_of(intervals, t) if intervals
+                                  else np.full(len(t), mine.index((sensor, path)) + 1))  # fmt: skip
+                        swath[sensor].add(xyz[sel], passes)
             n += len(pts)
             untouched += int((~taken).sum())
             ss += float((length**2).sum())
@@ -123,7 +149,9 @@ def apply_file(
     if untouched:
         log.warning("%s: %d points of scanner channels no sensor takes were copied uncorrected",
                     path.name, untouched)  # fmt: skip
-    return AppliedFile(path, target, n, float(np.sqrt(ss / max(n, 1))), mx)
+    gathered = tuple(c for sensor, sums in swath.items() if cells is not None
+                     for c in sums.cells(mine.index((sensor, path)), sensor, cells.config))  # fmt: skip
+    return AppliedFile(path, target, n, float(np.sqrt(ss / max(n, 1))), mx, gathered)
 
 
 def apply_trajectory(mission: Mission, corrections: Corrections, target: Path) -> Path:

@@ -274,6 +274,10 @@ def _print_run(result: RunResult) -> None:
     else:
         print(f"  corrected {result.applied.points:,} points in {len(result.applied.files)} files, the trajectory "
               "and the calibration")  # fmt: skip
+    if result.seconds:
+        from .pipeline import describe_seconds
+
+        print(f"  time: {describe_seconds(result.seconds, result.tie_planes.points)}")
     print(f"report: {result.folder / 'report' / 'report.html'}")
 
 

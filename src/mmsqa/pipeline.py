@@ -4,7 +4,8 @@ and its writer puts the result into its folder of the run (:mod:`mmsqa.report`).
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass
+import time
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from .adjustment.result import AdjustmentResult
@@ -19,10 +20,11 @@ from .stages import (
     SegmentResult,
     TiePlanesResult,
     apply_corrections,
+    cells_plan,
     corrected_paths,
     executing,
     segment,
-    swath_separation,
+    separations_of,
 )
 from .strips import StripsResult
 
@@ -46,6 +48,8 @@ class RunResult:
     summary: QaSummary
     folder: Path  #: the output folder; the report is folder / "report" / "report.html"
     rounds: tuple[Round, ...] = ()  #: coarse to fine: every round that led to the adjustment
+    #: wall-clock seconds of each stage (segment, planes, adjust, apply, separation, report)
+    seconds: dict[str, float] = field(default_factory=dict)
 
 
 def run(mission: Mission, out: str | Path | None = None, workers: int | None = None,
@@ -64,6 +68,15 @@ def run(mission: Mission, out: str | Path | None = None, workers: int | None = N
     from .report.summary import input_checksums, summarize
 
     root = Path(out) if out is not None else mission.root / mission.config.project.output
+    seconds: dict[str, float] = {}
+    clock = time.perf_counter()
+
+    def lap(stage: str) -> None:  # the time since the last lap goes to ``stage``
+        nonlocal clock
+        now = time.perf_counter()
+        seconds[stage] = seconds.get(stage, 0.0) + now - clock
+        clock = now
+
     with executing(mission, workers, executor) as ex, output_lock(root):
         where = ex.describe()
         log.info("running on %s", where)
@@ -72,6 +85,7 @@ def run(mission: Mission, out: str | Path | None = None, workers: int | None = N
         log.info("segmenting the trajectory")
         seg = segment(mission)
         write_segment_outputs(seg, mission, root / "segments")
+        lap("segment")
         log.info("tie planes and control, and the adjustment, coarse to fine as the data need")
         # the patches' samples wait beside the outputs (where a cluster's workers reach them);
         # an adjustment forms its normal equations on as many local processes as the budget
@@ -80,11 +94,17 @@ def run(mission: Mission, out: str | Path | None = None, workers: int | None = N
                              store=root / "planes" / ".patch-samples",
                              adjust_workers=getattr(ex, "fitting_workers", None))  # fmt: skip
         ties, adj = cal.tie_planes, cal.adjustment
+        plan = cells_plan(mission) if ties.cells else None
+        lap("planes")  # the adjustments' share goes to "adjust"
+        seconds["planes"] -= cal.seconds.get("adjust", 0.0)
+        seconds["adjust"] = cal.seconds.get("adjust", 0.0)
         write_planes_outputs(ties, mission, seg.segmentation, root / "planes")
+        lap("planes")
         write_adjustment(adj, mission, seg.segmentation, root / "adjust")
         check_stop()
         # the verdict before the corrections are applied: an untrustworthy run corrects nothing
         verdict = summarize(mission, adj, tie_planes=ties, rounds=cal.rounds).verdict
+        lap("adjust")
         applied = None
         if verdict.untrustworthy and not force:
             log.info(
@@ -93,18 +113,35 @@ def run(mission: Mission, out: str | Path | None = None, workers: int | None = N
             _remove_stale_corrections(mission, root / "corrected")
         else:
             log.info("applying the corrections")
-            applied = apply_corrections(mission, adj.corrections, root / "corrected", executor=ex)
+            applied = apply_corrections(mission, adj.corrections, root / "corrected", executor=ex,
+                                        cells=plan, segmentation=seg.segmentation)  # fmt: skip
+        lap("apply")
         check_stop()
         log.info("measuring the swath separation")
-        swath = swath_separation(mission, ties.files, None if applied is None else applied.folder,
-                                 executor=ex, segmentation=seg.segmentation)  # fmt: skip
+        # the cells were gathered where the planes stage and apply read the points
+        swath = () if plan is None else separations_of(
+            plan, ties.cells, None if applied is None else [c for f in applied.files for c in f.cells])  # fmt: skip
+        lap("separation")
         check_stop()
         log.info("writing the report")
         summary = write_report(root / "report", mission, seg, adj, applied, ties,
                                input_checksums(mission), cal.rounds, swath)  # fmt: skip
+        lap("report")
+        total = sum(seconds.values())
+        timing = {**{k: round(v, 3) for k, v in seconds.items()}, "total": round(total, 3),
+                  "points": ties.points, "points_per_second": round(ties.points / total) if total else 0}  # fmt: skip
         write_record(root / "report" / "run.toml", mission.config, project=str(mission.path),
-                     executor=where)  # fmt: skip
-    return RunResult(seg, ties, adj, applied, summary, root, cal.rounds)
+                     executor=where, seconds=timing)  # fmt: skip
+    log.info("stage times: %s", describe_seconds(seconds, ties.points))
+    return RunResult(seg, ties, adj, applied, summary, root, cal.rounds, seconds)
+
+
+def describe_seconds(seconds: dict[str, float], points: int) -> str:
+    """The stages' times in one line, with the points read per second of the whole."""
+    total = sum(seconds.values())
+    parts = ", ".join(f"{k} {v:.1f} s" for k, v in seconds.items())
+    rate = f", {points / total:,.0f} points per second" if total > 0 else ""
+    return f"{total:.1f} s ({parts}){rate}"
 
 
 def run_without_trajectory(mission: Mission, out: str | Path | None = None,

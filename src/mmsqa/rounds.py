@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -85,6 +86,8 @@ class Calibrated:
     tie_planes: TiePlanesResult
     adjustment: AdjustmentResult
     rounds: tuple[Round, ...]
+    #: seconds spent extracting tie planes and adjusting, over every round
+    seconds: dict[str, float] = field(default_factory=dict)
 
 
 def _estimates(adj: AdjustmentResult) -> dict[str, dict[str, list[float]]]:
@@ -152,22 +155,32 @@ def tie_and_adjust(
     ``adjust_workers``: how many local processes may form an adjustment's normal equations now
     (all cores by default)."""
 
+    seconds = {"planes": 0.0, "adjust": 0.0}
+
     def adjusted(data: TiePlanesResult | AdjustmentData, config: AdjustConfig) -> AdjustmentResult:
         check_stop()
         n = adjust_workers() if adjust_workers is not None else None
-        return adjust(mission, data, segmentation, config=config, workers=n)
+        start = time.perf_counter()
+        try:
+            return adjust(mission, data, segmentation, config=config, workers=n)
+        finally:
+            seconds["adjust"] += time.perf_counter() - start
 
     cfg = mission.config
     coarse, fine_adjust, limit = cfg.coarse, cfg.adjust, cfg.qa.prior_pull
     rounds: list[Round] = []
     corrections: Corrections | None = None
+    delivered: tuple[Any, ...] = ()
     with executing(mission, workers, executor) as ex:
         previous: Agreement | None = None
         for k in range(coarse.max_rounds + 1):
             last = coarse.mode == "never" or k == coarse.max_rounds
             check_stop()
+            start = time.perf_counter()
             ties = extract_tie_planes(mission, segmentation, executor=ex, store=store,
                                       corrections=corrections, coarse=None if last else coarse)  # fmt: skip
+            seconds["planes"] += time.perf_counter() - start
+            delivered = delivered or ties.cells  # the first round reads the files as delivered
             if ties.coarse is None:
                 break
             agree = agreement(ties.coarse.ties)
@@ -209,4 +222,6 @@ def tie_and_adjust(
         for res, why in widened:
             rounds.append(Round(len(rounds) + 1, "widened", why, len(ties.ties), noise, final_agreement,
                                 _estimates(res), _priors(res.config)))  # fmt: skip
-    return Calibrated(ties, result, tuple(rounds))
+    if delivered and not ties.cells:  # the swath separation's "before" from the first read
+        ties = dataclasses.replace(ties, cells=delivered)
+    return Calibrated(ties, result, tuple(rounds), seconds)

@@ -29,6 +29,7 @@ All times are trajectory seconds; RMS in metres.
 from __future__ import annotations
 
 import logging
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
@@ -48,6 +49,7 @@ __all__ = [
     "Segment",
     "Segmentation",
     "laser_on_intervals",
+    "pass_of",
     "control_times",
     "split_interval",
     "segment_mission",
@@ -118,6 +120,17 @@ def laser_on_intervals(mission: Mission, laser_gap: float) -> list[tuple[float, 
         last = hi[b]
     intervals.append((float(start), float(last)))
     return intervals
+
+
+def pass_of(intervals: Sequence[tuple[float, float]], t: NDArray[np.float64]) -> NDArray[np.int64]:
+    """The laser-on interval (1-based) of each time ``t`` [s]; 0 outside every interval."""
+    if not intervals:
+        return np.zeros(len(t), np.int64)
+    start = np.array([a for a, _ in intervals])
+    end = np.array([b for _, b in intervals])
+    k = np.searchsorted(start, t, side="right") - 1
+    inside = (k >= 0) & (t <= end[np.clip(k, 0, None)])
+    return np.where(inside, k + 1, 0)
 
 
 # --- control availability ----------------------------------------------------------------------

@@ -33,7 +33,7 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -222,6 +222,49 @@ def _orientation(normal: NDArray[np.float64]) -> NDArray[np.float64]:
     return np.where(ref < 0, -1.0, 1.0)
 
 
+class CellsPlan(NamedTuple):
+    """What a stage that reads the files gathers for the swath separation on the side."""
+
+    frame: GridFrame
+    config: SeparationConfig
+    #: the LAS dimension that tells passes apart within a file; "": the laser-on intervals
+    split: str = ""
+
+
+class CellSums:
+    """The cell sums of one file's points by pass, as its chunks stream by (where it is read:
+    the planes stage's scan for the points as delivered, apply for the corrected ones, or
+    :func:`file_cells`); :meth:`cells` keeps the smooth ones."""
+
+    def __init__(self, frame: GridFrame) -> None:
+        self.frame = frame
+        self.sums: dict[int, _Sums] = {}
+        self.counts: dict[int, int] = {}
+        self.scale = np.array([frame.xy_to_metre, frame.xy_to_metre, frame.z_to_metre])
+
+    def add(self, xyz: NDArray[np.float64], passes: NDArray[np.int64]) -> None:
+        """Points ``xyz`` (N, 3) in CRS units and the pass of each (-1: leave it out)."""
+        keys, rel = self.frame.keys(xyz * self.scale)
+        for g in np.unique(passes[passes >= 0]):
+            sel = passes == g
+            self.sums.setdefault(int(g), _Sums()).add(keys[sel], rel[sel])
+            self.counts[int(g)] = self.counts.get(int(g), 0) + int(sel.sum())
+
+    def cells(self, file: int, sensor: str, cfg: SeparationConfig) -> list[FileCells]:
+        out = []
+        frame = self.frame
+        for g in sorted(self.sums):
+            # the footprint on a coarser grid: on sparse data every occupied cell holds one point
+            col = self.sums[g].keys // _PACK
+            step = max(1, round(FOOTPRINT_CELL / frame.cell))
+            coarse = (col // _PACK // step) * _PACK + (col % _PACK) // step
+            footprint = np.unique(coarse).size * (step * frame.cell) ** 2
+            keys, count, centroid, normal, rms, owned = _smooth(self.sums[g], frame, cfg)
+            out.append(FileCells(file, sensor, g, keys, count, centroid, normal, rms, owned,
+                                 self.counts[g], float(footprint)))  # fmt: skip
+        return out
+
+
 def file_cells(path: Path, file: int, sensor: str, pass_number: int, frame: GridFrame,
                cfg: SeparationConfig, split: str = "",
                group: Callable[[Any, Any], NDArray[np.int64]] | None = None) -> list[FileCells]:  # fmt: skip
@@ -229,44 +272,34 @@ def file_cells(path: Path, file: int, sensor: str, pass_number: int, frame: Grid
     ``pass_number``, or with ``split`` (a LAS dimension: ``point_source_id``,
     ``scanner_channel``) one per value of it, the value being the pass; or with ``group``
     (source, chunk) -> the pass of each point (read with its GPS time; -1: leave it out)."""
-    from .errors import InputError
     from .io.las import LasSource, xyz_of
 
-    sums: dict[int, _Sums] = {}
-    counts: dict[int, int] = {}
-    scale = np.array([frame.xy_to_metre, frame.xy_to_metre, frame.z_to_metre])
+    sums = CellSums(frame)
     # the scanner channel comes with x and y in LAS 1.4 LAZ (its XY_RETURNS_CHANNEL layer)
     only: tuple[str, ...] = ("z", "point_source_id") if split == "point_source_id" else ("z",)
     if group is not None:
         only += ("gps_time",)
     with LasSource.open(path, only=only, threads=False) as src:
-        if split and split not in src.header.point_format.dimension_names:
-            raise InputError(path, f"has no {split} dimension to tell its passes apart (point format "
-                             f"{src.header.point_format.id})", "Set [separation] passes = \"file\" "
-                             "(one pass per file) or \"point_source_id\"")  # fmt: skip
+        require_split(src, split)
         for chunk in src.chunks():
-            keys, rel = frame.keys(xyz_of(chunk) * scale)
             if group is not None:
                 passes = group(src, chunk)
             elif split:
                 passes = np.asarray(chunk[split], np.int64)
             else:
-                passes = np.full(len(keys), pass_number)
-            for g in np.unique(passes[passes >= 0]):  # -1: no pass of this job's
-                sel = passes == g
-                sums.setdefault(int(g), _Sums()).add(keys[sel], rel[sel])
-                counts[int(g)] = counts.get(int(g), 0) + int(sel.sum())
-    out = []
-    for g in sorted(sums):
-        # the footprint on a coarser grid: on sparse data every occupied cell holds one point
-        col = sums[g].keys // _PACK
-        step = max(1, round(FOOTPRINT_CELL / frame.cell))
-        coarse = (col // _PACK // step) * _PACK + (col % _PACK) // step
-        footprint = np.unique(coarse).size * (step * frame.cell) ** 2
-        keys, count, centroid, normal, rms, owned = _smooth(sums[g], frame, cfg)
-        out.append(FileCells(file, sensor, g, keys, count, centroid, normal, rms, owned,
-                             counts[g], float(footprint)))  # fmt: skip
-    return out
+                passes = np.full(len(chunk), pass_number, np.int64)
+            sums.add(xyz_of(chunk), passes)
+    return sums.cells(file, sensor, cfg)
+
+
+def require_split(src: Any, split: str) -> None:
+    """An error when ``split`` (a LAS dimension that tells passes apart) is not in the file."""
+    from .errors import InputError
+
+    if split and split not in src.header.point_format.dimension_names:
+        raise InputError(src.path, f"has no {split} dimension to tell its passes apart (point format "
+                         f"{src.header.point_format.id})", "Set [separation] passes = \"file\" "
+                         "(one pass per file) or \"point_source_id\"")  # fmt: skip
 
 
 @dataclass(frozen=True)

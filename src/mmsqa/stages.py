@@ -38,7 +38,7 @@ from .planes.match import TiePlane
 from .planes.noise import SensorNoise
 from .provenance import write_record
 from .segmentation import Segmentation
-from .separation import FileCells, GridFrame, SeparationResult
+from .separation import CellsPlan, FileCells, GridFrame, SeparationResult
 
 if TYPE_CHECKING:
     from .planes.scan import FileScan
@@ -151,6 +151,9 @@ class TiePlanesResult:
     noise: tuple[SensorNoise, ...] = ()  #: every sensor's measured noise (the thresholds' source)
     corrections: Corrections | None = None  #: the geometry it was extracted on; None: delivered
     coarse: CoarseTies | None = None  #: the coarse round's tie planes, when asked for
+    #: the smooth cells of every file as delivered, for the swath separation (gathered in the
+    #: same read; empty when it is off, or extracted on corrected geometry)
+    cells: tuple[FileCells, ...] = ()
 
 
 def _sources(scans: list[FileScan], intervals: Sequence[tuple[float, float]]
@@ -158,7 +161,7 @@ def _sources(scans: list[FileScan], intervals: Sequence[tuple[float, float]]
     """The sources of the scans: one per pass of each file (most files are one pass), in file
     order, and the file (sample store) of each. Renumbers the patches' and looks' ``file`` to
     their source, so that two passes in one file are two looks at a surface, as two files are."""
-    from .planes.scan import pass_of
+    from .segmentation import pass_of
 
     files: list[SourceFile] = []
     stores: list[int] = []
@@ -251,9 +254,10 @@ def extract_tie_planes(
             Path(store) if store is not None else Path(tempfile.mkdtemp(prefix="mmsqa-samples-"))
         )
         own = [per_sensor.get(sensor, cfg) for sensor, _ in mission.all_files()]
+        plan = cells_plan(mission) if corrections is None else None
         jobs = [ScanJob(str(mission.path), k, str(folder), c,
                         None if coarse is None else coarse_planes_config(c, coarse), corrections,
-                        segmentation.intervals)
+                        segmentation.intervals, plan)
                 for k, c in enumerate(own)]  # fmt: skip
         try:
             with share_mission(mission):
@@ -290,7 +294,8 @@ def extract_tie_planes(
     return TiePlanesResult(tuple(selected), len(ties), ambiguous, len(patches), tuple(observations),
                            unseen, tuple(files), sum(s.points for s in scans), samples, matching, thickness,
                            tuple({"file": s.path, **s.geometry.summary()} for s in scans if s.geometry),
-                           tuple(noise.values()), corrections, coarse_result)  # fmt: skip
+                           tuple(noise.values()), corrections, coarse_result,
+                           tuple(c for s in scans for c in s.cells))  # fmt: skip
 
 
 # --- 3. the block adjustment ------------------------------------------------------------------
@@ -343,11 +348,15 @@ def apply_corrections(
     files: Sequence[tuple[str, Path]] | None = None,
     workers: int | None = None,
     executor: Executor | None = None,
+    cells: CellsPlan | None = None,
+    segmentation: Segmentation | None = None,
 ) -> ApplyResult:
     """Write the corrected point clouds (one per input file, same name, into ``folder``/lidar),
     the corrected trajectory (``folder``/trajectory.sbet) and the corrected calibration
     (``folder``/calibration.toml). ``files``: (sensor, path) pairs, all of the mission's by
-    default."""
+    default. With ``cells``, the corrected points' cells for the swath separation are gathered
+    as they are written (``AppliedFile.cells``; passes by ``segmentation``'s laser-on intervals
+    unless ``cells.split`` says otherwise)."""
     from .apply import apply_trajectory
 
     folder = Path(folder)
@@ -359,8 +368,9 @@ def apply_corrections(
     if len(set(names)) != len(names):
         raise OutputError(f"{folder}: two input files share a name; give them distinct names")
     _check_free_space(folder, list(chosen))
-    jobs = [(str(mission.path), corrections, str(p), str(corrected_path(folder, p)), tuple(s))
-            for p, s in chosen.items()]  # fmt: skip
+    intervals = () if segmentation is None else tuple(segmentation.intervals)
+    jobs = [(str(mission.path), corrections, str(p), str(corrected_path(folder, p)), tuple(s), cells,
+             intervals) for p, s in chosen.items()]  # fmt: skip
     with share_mission(mission), executing(mission, workers, executor) as ex:
         done = ex.map(_apply_job, jobs, progress="apply")
     traj = apply_trajectory(mission, corrections, folder / TRAJECTORY_FILE)
@@ -406,14 +416,52 @@ def _check_free_space(folder: Path, inputs: list[Path]) -> None:
                           f"{free / 2**20:,.0f} MB free; free some space or choose another output folder")  # fmt: skip
 
 
-def _apply_job(job: tuple[str, Corrections, str, str, tuple[str, ...]]) -> AppliedFile:
+def _apply_job(job: tuple[str, Corrections, str, str, tuple[str, ...], CellsPlan | None,
+                          tuple[tuple[float, float], ...]]) -> AppliedFile:  # fmt: skip
     from .apply import apply_file
 
-    project, corrections, path, target, sensors = job
-    return apply_file(task_mission(project), corrections, Path(path), Path(target), 1, sensors)
+    project, corrections, path, target, sensors, cells, intervals = job
+    return apply_file(task_mission(project), corrections, Path(path), Path(target), 1, sensors,
+                      cells, intervals)  # fmt: skip
 
 
 # --- 5. swath separation ----------------------------------------------------------------------
+
+
+def cells_plan(mission: Mission, config: SeparationConfig | None = None) -> CellsPlan | None:
+    """The swath separation's grid over the mission's files and how passes are told apart;
+    None where separation is off or the point CRS is not projected (a separation is a length;
+    logged)."""
+    from .io.las import extent
+    from .separation import CellsPlan, grid_frame
+
+    cfg = config or mission.config.separation
+    if not cfg.enabled:
+        return None
+    try:
+        frame = grid_frame(*extent(mission.paths()), cfg, mission.point_crs.crs,
+                           mission.point_crs.z_to_metre)  # fmt: skip
+    except ValueError as exc:
+        log.warning("no swath separation: %s", exc)
+        return None
+    return CellsPlan(frame, cfg, _split(mission, cfg))
+
+
+def separations_of(plan: CellsPlan, before: Sequence[FileCells],
+                   after: Sequence[FileCells] | None = None) -> tuple[SeparationResult, ...]:  # fmt: skip
+    """The swath separation before (and after) from the files' smooth cells, by file and pass."""
+    from .separation import separations
+
+    out = []
+    for when, part in (("before", before), ("after", after)):
+        if part is None:
+            continue
+        cells = sorted(part, key=lambda c: (c.file, c.pass_number))
+        if plan.split and all(c.pass_number == 0 for c in cells):  # the files do not set it
+            log.info("no file sets %s: one pass per file", plan.split)
+            cells = [dataclasses.replace(c, pass_number=c.file + 1) for c in cells]
+        out.append(separations(cells, plan.frame, plan.config, when))
+    return tuple(out)
 
 
 def swath_separation(
@@ -424,24 +472,16 @@ def swath_separation(
     config: SeparationConfig | None = None,
     segmentation: Segmentation | None = None,
 ) -> tuple[SeparationResult, ...]:
-    """How far the passes and sensors lie apart on smooth surfaces (:mod:`mmsqa.separation`):
-    the input ``files`` ("before") and, with ``corrected`` (the folder apply_corrections wrote),
-    the same files corrected ("after"). A file that is several of ``files`` (passes) is split by
-    ``segmentation``'s laser-on intervals. Empty where separation is off or the point CRS is not
-    projected (a separation is a length; logged)."""
-    from .io.las import extent
-    from .separation import grid_frame, separations
-
-    cfg = config or mission.config.separation
-    if not cfg.enabled or not files:
+    """How far the passes and sensors lie apart on smooth surfaces (:mod:`mmsqa.separation`),
+    every file read for it: the input ``files`` ("before") and, with ``corrected`` (the folder
+    apply_corrections wrote), the same files corrected ("after"). A file that is several of
+    ``files`` (passes) is split by ``segmentation``'s laser-on intervals. Empty where
+    :func:`cells_plan` is None. (The full run gathers the cells where the planes stage and apply
+    read the points: :func:`separations_of`.)"""
+    plan = cells_plan(mission, config)
+    if plan is None or not files:
         return ()
-    try:
-        frame = grid_frame(*extent(f.path for f in files), cfg, mission.point_crs.crs,
-                           mission.point_crs.z_to_metre)  # fmt: skip
-    except ValueError as exc:
-        log.warning("no swath separation: %s", exc)
-        return ()
-    split = _split(mission, cfg)
+    frame, cfg, split = plan
     # one job per file and sensor; a file of several passes (laser-on intervals) is split by
     # time, a file of several scanners by their channels
     by_source: dict[tuple[str, str], list[SourceFile]] = {}
@@ -455,22 +495,13 @@ def swath_separation(
                               str(mission.path) if by_time or channel is not None else "",
                               tuple(segmentation.intervals) if by_time and segmentation else (),
                               -1 if channel is None else channel))  # fmt: skip
-    states = [("before", jobs)]
+    states = [jobs]
     if corrected is not None:
-        states.append(
-            ("after", [j._replace(path=str(corrected_path(corrected, j.path))) for j in jobs])
-        )
-    out = []
+        states.append([j._replace(path=str(corrected_path(corrected, j.path))) for j in jobs])
     with executing(mission, None, executor) as ex:
-        for when, state in states:
-            cells = [
-                c for part in ex.map(_cells_job, state, progress=f"separation {when}") for c in part
-            ]
-            if split and all(c.pass_number == 0 for c in cells):  # the files do not set it
-                log.info("no file sets %s: one pass per file", split)
-                cells = [dataclasses.replace(c, pass_number=c.file + 1) for c in cells]
-            out.append(separations(cells, frame, cfg, when))
-    return tuple(out)
+        cells = [[c for part in ex.map(_cells_job, state, progress=f"separation {when}") for c in part]
+                 for when, state in zip(("before", "after"), states, strict=False)]  # fmt: skip
+    return separations_of(plan, cells[0], cells[1] if len(cells) > 1 else None)
 
 
 def _split(mission: Mission, cfg: SeparationConfig) -> str:
@@ -500,7 +531,7 @@ class _CellsJob(NamedTuple):
 
 
 def _cells_job(job: _CellsJob) -> list[FileCells]:
-    from .planes.scan import pass_of
+    from .segmentation import pass_of
     from .separation import file_cells
 
     group = None

@@ -17,9 +17,12 @@ from numpy.typing import NDArray
 from ..adjustment.corrections import Corrections
 from ..config import PlanesConfig
 from ..control import ControlObservation, NearControl, gather_near, locate_control
+from ..io.las import LasSource, xyz_of
 from ..mission import Mission
 from ..pointstream import corrected_local, correction_shift_of
 from ..scangeometry import ScanGeometry
+from ..segmentation import pass_of
+from ..separation import CellsPlan, CellSums, FileCells, require_split
 from .extract import CellThickness, Patch, Tile, TileBuffer, extract_patches
 
 __all__ = ["ScanJob", "FileScan", "scan_file", "store_samples", "load_samples", "sample_store"]
@@ -41,6 +44,8 @@ class ScanJob:
     #: the laser-on intervals (start, end) [s]: a file's points in different intervals are
     #: different passes, never fitted together (none: the file is one pass)
     intervals: tuple[tuple[float, float], ...] = ()
+    #: also gather the swath separation's cells of the points as delivered (read once)
+    cells: CellsPlan | None = None
 
 
 def store_samples(patches: list[Patch], path: Path) -> None:
@@ -72,7 +77,8 @@ def load_samples(patches: list[Patch], folder: Path, kind: str = "",
                  stores: Sequence[int] | None = None) -> None:  # fmt: skip
     """Put back the samples of ``patches`` that :func:`store_samples` wrote into ``folder``, one
     file's store read at a time; ``stores``: the file (store) of each ``Patch.file`` when those
-    are sources (:func:`pass_of`), the same numbers by default."""
+    are sources (a pass of a file: :func:`mmsqa.stages.extract_tie_planes`), the same numbers by
+    default."""
     by_file: dict[int, list[Patch]] = {}
     for p in patches:
         if p.stored is not None:
@@ -110,17 +116,8 @@ class FileScan:
     coarse: list[Patch] = field(default_factory=list)  #: its patches for a coarse round
     #: the passes (laser-on intervals, 1-based; 0: outside them) its points fall in
     passes: tuple[int, ...] = ()
-
-
-def pass_of(intervals: Sequence[tuple[float, float]], t: NDArray[np.float64]) -> NDArray[np.int64]:
-    """The laser-on interval (1-based) of each time ``t`` [s]; 0 outside every interval."""
-    if not intervals:
-        return np.zeros(len(t), np.int64)
-    start = np.array([a for a, _ in intervals])
-    end = np.array([b for _, b in intervals])
-    k = np.searchsorted(start, t, side="right") - 1
-    inside = (k >= 0) & (t <= end[np.clip(k, 0, None)])
-    return np.where(inside, k + 1, 0)
+    #: its smooth cells for the swath separation, by pass (with ``ScanJob.cells``)
+    cells: list[FileCells] = field(default_factory=list)
 
 
 def scan_file(job: ScanJob) -> FileScan:
@@ -146,6 +143,12 @@ def scan_file(job: ScanJob) -> FileScan:
     reach = max(cfg.control_radius, cfg.target_radius)
     offset = 0
 
+    swath = None if job.cells is None else CellSums(job.cells.frame)
+    split = "" if job.cells is None else job.cells.split
+    if split:
+        with LasSource.open(path, only=("z",), threads=False) as src:
+            require_split(src, split)
+
     def extract(tile: Tile) -> None:
         patches.extend(extract_patches(k, *tile, cfg, thickness))
         if job.coarse is not None:
@@ -162,6 +165,9 @@ def scan_file(job: ScanJob) -> FileScan:
                 mission, sensor, batch.time, local, job.corrections, batch.scanner
             )
         passes = pass_of(job.intervals, batch.time)
+        if swath is not None:
+            group = np.asarray(batch.points[split], np.int64) if split else passes
+            swath.add(xyz_of(batch.points), group if job.intervals or split else passes + k + 1)
         seen = np.unique(passes)
         intensity = np.asarray(batch.points.intensity)
         for p in seen:
@@ -191,8 +197,9 @@ def scan_file(job: ScanJob) -> FileScan:
     if job.store:
         store_samples(patches, sample_store(Path(job.store), k))
         store_samples(coarse, sample_store(Path(job.store), k, "coarse"))
+    cells = [] if swath is None or job.cells is None else swath.cells(k, sensor, job.cells.config)
     return FileScan(k, sensor, str(path), offset, patches, looks, thickness, geometry, coarse,
-                    tuple(sorted(tiles)))  # fmt: skip
+                    tuple(sorted(tiles)), cells)  # fmt: skip
 
 
 def _delivered(mission: Mission, sensor: str, t: NDArray[np.float64], xyz: NDArray[np.float64],
