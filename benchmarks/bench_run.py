@@ -67,7 +67,8 @@ def _run(mission: Path, workers: int, memory: str) -> dict:
     return {"points": points, "seconds": seconds, "peak_worker_mb": child, "workers": ex.workers,
             "peak_total_mb": mem.peak_mb, "main_mb": {k: v for k, v in mem.main_mb.items() if k},
             "control_before": s.separations["control"]["rms_before"],
-            "control_after": s.separations["control"]["rms_after"], "verdict": s.verdict.status}  # fmt: skip
+            "control_after": s.separations["control"]["rms_after"], "verdict": s.verdict.status,
+            "stages": result.seconds}  # fmt: skip
 
 
 def main() -> None:
@@ -107,6 +108,8 @@ def main() -> None:
               f"peak {ours['peak_total_mb']:6.0f} MB in all (PSS of main + workers; RSS {ours['peak_rss_mb']:.0f} MB "
               f"main, {ours['peak_worker_mb']:.0f} MB largest child, shared pages counted in each)")  # fmt: skip
         print(f"ratio                {ours['seconds'] / floor['seconds']:7.2f} times the floor")
+        print("stages               " + ", ".join(f"{k} {v:.1f} s ({v / floor['seconds']:.2f})"
+                                                  for k, v in ours["stages"].items()))  # fmt: skip
         print(
             "main process, peak PSS per stage: "
             + ", ".join(f"{k} {v:.0f} MB" for k, v in ours["main_mb"].items())

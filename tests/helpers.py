@@ -45,3 +45,32 @@ def adjusted(mission: Any, samples: Any, segmentation: Any, folder: Path, **kw: 
     result = adjust(mission, samples, segmentation, **kw)
     write_adjustment(result, mission, segmentation, Path(folder))
     return Written(result, Path(folder))
+
+
+def simulated_run(
+    tmp_path_factory: Any, name: str, seed: int, sparser: float = 2.0, **changes: Any
+) -> tuple:
+    """Simulate preset ``name`` (``changes`` to its settings) and run it whole on two workers:
+    the mission, the run's result and its points' errors against the truth."""
+    import dataclasses
+
+    from mmsqa.mission import load_mission
+    from mmsqa.parallel import LocalExecutor
+    from mmsqa.pipeline import run
+    from mmsqa.simulate.evaluate import point_errors
+    from mmsqa.simulate.mission import simulate
+    from mmsqa.simulate.presets import preset
+
+    cfg = preset(name)
+    # a spinning sensor fires ``sparser`` times less often (a lighter mission, the same geometry)
+    scanners = tuple(
+        dataclasses.replace(s, angle_step_deg=sparser * s.angle_step_deg) for s in cfg.scanners
+    )
+    if cfg.scanners[0].beams_deg:
+        changes.setdefault("scanners", scanners)
+    folder = tmp_path_factory.mktemp(name) / "mission"
+    sim = simulate(folder, seed=seed, config=cfg.with_(**changes), show_progress=False)
+    mission = load_mission(sim.project)
+    result = run(mission, executor=LocalExecutor(2))
+    corrected = None if result.applied is None else result.folder / "corrected" / "lidar"
+    return mission, result, point_errors(mission, corrected)

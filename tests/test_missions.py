@@ -1,79 +1,26 @@
-"""Whole missions outside the defaults' class, with the defaults (issue 16): a 16-beam spinning
-sensor (1.5 cm range noise) on a car and on a UAV, both on a fresh installation (mounting off by
-1.5 degrees and 10 cm), and profile scanners whose calibration carries a 5 degree heading error;
-and (issue 17) an INS whose attitude drifts in the GNSS outage, and scanners whose time stamps
-are milliseconds off the INS's. Each is simulated with its truth, run with `mmsqa run`'s
-procedure, and its corrected points or calibration compared with the truth."""
+"""Whole missions outside the defaults' class, with the defaults (issue 16): profile scanners
+whose calibration carries a 5 degree heading error; and (issue 17) an INS whose attitude drifts
+in the GNSS outage, and scanners whose time stamps are milliseconds off the INS's. Each is
+simulated with its truth, run with `mmsqa run`'s procedure, and its corrected points or
+calibration compared with the truth. Spinning sensors: test_missions_spinning.py."""
 
 from __future__ import annotations
 
-import dataclasses
-
 import pytest
+from helpers import simulated_run
 
 from mmsqa.mission import load_mission
 from mmsqa.parallel import LocalExecutor
-from mmsqa.pipeline import run
-from mmsqa.simulate.evaluate import point_errors
 from mmsqa.simulate.mission import simulate
-from mmsqa.simulate.presets import preset
 
 pytestmark = pytest.mark.slow
-
-RANGE_NOISE = 0.015  #: the spinning sensor's [m]
-SURVEY = 0.01  #: the control's own error per coordinate [m]
-
-
-def _run(tmp_path_factory, name: str, seed: int, sparser: float = 2.0, **changes):
-    cfg = preset(name)
-    # a spinning sensor fires ``sparser`` times less often (a lighter mission, the same geometry)
-    scanners = tuple(
-        dataclasses.replace(s, angle_step_deg=sparser * s.angle_step_deg) for s in cfg.scanners
-    )
-    if cfg.scanners[0].beams_deg:
-        changes.setdefault("scanners", scanners)
-    folder = tmp_path_factory.mktemp(name) / "mission"
-    sim = simulate(folder, seed=seed, config=cfg.with_(**changes), show_progress=False)
-    mission = load_mission(sim.project)
-    result = run(mission, executor=LocalExecutor(2))
-    corrected = None if result.applied is None else result.folder / "corrected" / "lidar"
-    return mission, result, point_errors(mission, corrected)
-
-
-@pytest.fixture(scope="module")
-def spinning_car(tmp_path_factory):
-    return _run(tmp_path_factory, "spinning", 1, sparser=3.0)  # 2.2 M points
-
-
-@pytest.fixture(scope="module")
-def spinning_uav(tmp_path_factory):
-    return _run(tmp_path_factory, "uav", 1, legs=((90.0, 0.0, 0.010),))
-
-
-@pytest.mark.parametrize("which", ["spinning_car", "spinning_uav"])
-def test_a_spinning_sensor_on_a_fresh_installation_is_calibrated_with_the_defaults(which, request):
-    """Pass to pass within 1.5 times the range noise; every point within 1.5 times the noise
-    plus the control's own error of the truth (RMS 3-D); a coarse round first, because the
-    passes lay tens of centimetres apart; the sensor's 16 beam cones recognised in every file."""
-    mission, result, err = request.getfixturevalue(which)
-    s = result.summary
-    assert s.verdict.status != "red", [r.text for r in s.verdict.reasons]
-    assert err.before > 0.2 and err.after < 1.5 * RANGE_NOISE + SURVEY, err.text()
-    pairs = [p for p in s.pass_pairs if p["group"] == "pass pair"]
-    assert pairs and all(p["rms_after_m"] < 1.5 * RANGE_NOISE for p in pairs)
-    kinds = [r["kind"] for r in s.rounds]
-    assert kinds[0] == "coarse" and kinds[-1] in ("fine", "widened")
-    assert all(g["beams"] == 16 for g in s.scan_geometry)
-    # the thresholds rose with the measured noise, and the point sigma with them
-    assert all(n["cell_thickness"] > 0.012 for n in s.noise)
-    assert result.adjustment.point_sigma > 0.005
 
 
 def test_a_five_degree_heading_error_in_the_calibration_is_found(tmp_path_factory):
     """The small mission, its scanners' nominal heading 5 degrees off: the passes lie half a
     metre apart, a coarse round corrects the heading and the fine one ends where the mission
     without the error ends (7.6 mm RMS from the truth at seed 7)."""
-    mission, result, err = _run(tmp_path_factory, "heading", 7)
+    mission, result, err = simulated_run(tmp_path_factory, "heading", 7)
     s = result.summary
     assert s.verdict.status == "green", [r.text for r in s.verdict.reasons]
     assert s.rounds[0]["kind"] == "coarse"
@@ -89,7 +36,7 @@ def test_an_attitude_drift_in_the_outage_is_corrected_with_the_defaults(tmp_path
     RMS 3-D of the truth (7.7 mm at seed 7; 7.8 held everywhere, 7.8 estimated everywhere)."""
     import tomllib
 
-    mission, result, err = _run(tmp_path_factory, "attitude", 7)
+    mission, result, err = simulated_run(tmp_path_factory, "attitude", 7)
     s = result.summary
     outage = next(e for e in tomllib.loads((mission.root / "truth" / "truth.toml").read_text())["episodes"]
                   if e["kind"] == "outage")  # fmt: skip
