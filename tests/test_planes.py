@@ -419,3 +419,12 @@ def test_a_point_at_a_step_is_not_located_on_either_surface():
     assert not at_step.seen and "two surfaces at the point, 15.0 cm apart" in at_step.problem
     away = _observe(0, "plane", np.array([-0.9, 0.0, 0.0]), 0, points, PlanesConfig())
     assert away.seen and abs(away.separation[2]) < 0.005
+
+
+def test_the_robust_fits_cross_product_is_numpys_bit_for_bit():
+    from mmsqa.control import _cross
+
+    rng = np.random.default_rng(1)
+    for _ in range(2000):
+        u, v = rng.normal(size=3) * rng.uniform(0, 100), rng.normal(size=3)
+        assert np.array_equal(_cross(u, v), np.cross(u, v))

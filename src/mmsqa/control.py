@@ -114,6 +114,14 @@ class ControlObservation:
     )
 
 
+def _cross(u: NDArray[np.float64], v: NDArray[np.float64]) -> NDArray[np.float64]:
+    """u x v of two 3-vectors: numpy's products and differences, one by one, without the cost
+    of np.cross's generality (called tens of thousands of times a run)."""
+    u0, u1, u2 = u.tolist()
+    v0, v1, v2 = v.tolist()
+    return np.array([u1 * v2 - u2 * v1, u2 * v0 - u0 * v2, u0 * v1 - u1 * v0])
+
+
 def fit_plane_robust(
     xyz: NDArray[np.float64],
     seed: int = 0,
@@ -134,7 +142,7 @@ def fit_plane_robust(
     best_score = 0
     for _ in range(tries):
         a, b, c = xyz[rng.choice(len(xyz), 3, replace=False)]
-        n = np.cross(b - a, c - a)
+        n = _cross(b - a, c - a)
         norm = np.linalg.norm(n)
         if norm < 1e-6:
             continue

@@ -42,9 +42,18 @@ def segmentation_pngs(
 ) -> list[bytes]:
     """The paper's Figures 2 and 3: total position RMS over each laser-on interval, the segment
     boundaries, and a strip where control is available; one PNG per ``INTERVALS_PER_FIGURE``
-    intervals."""
+    intervals. The same segmentation and accuracy, with equal rows, give the same figures: the
+    last ones are kept (the segments folder and the report show them both, and drawing them
+    takes seconds)."""
     import matplotlib.pyplot as plt
 
+    if (
+        _last is not None
+        and _last[0] is seg
+        and _last[1] is accuracy
+        and _last[2:4] == (list(rows), title)
+    ):
+        return list(_last[4])
     n = len(seg.intervals)
     pages = []
     for first in range(0, n, INTERVALS_PER_FIGURE):
@@ -54,7 +63,16 @@ def segmentation_pngs(
         fig.savefig(buf, format="png", dpi=110)
         plt.close(fig)
         pages.append(buf.getvalue())
+    _remember((seg, accuracy, [dict(r) for r in rows], title, tuple(pages)))
     return pages
+
+
+_last: tuple[Any, ...] | None = None  #: the objects of the last figures drawn, and their PNGs
+
+
+def _remember(last: tuple[Any, ...]) -> None:
+    global _last
+    _last = last
 
 
 def figure_pages(path: Path, count: int) -> list[Path]:
