@@ -100,21 +100,19 @@ def test_the_swath_separation_gathered_on_the_side_is_the_one_read_from_the_file
     """The run gathers the separation's cells where the planes stage and apply read the points;
     reading every input and every corrected file again for it gives the same numbers, to the
     last bit, and the same images."""
-    from mmsqa.stages import cells_plan, separations_of, swath_separation
+    from mmsqa.stages import swath_separation
 
-    plan = cells_plan(mission)
-    side = separations_of(
-        plan, run.tie_planes.cells, [c for f in run.applied.files for c in f.cells]
-    )
     read = swath_separation(mission, run.tie_planes.files, run.applied.folder,
                             segmentation=run.segment.segmentation)  # fmt: skip
-    assert [s.when for s in side] == [s.when for s in read] == ["before", "after"]
-    for a, b in zip(side, read, strict=True):
+    assert [s.when for s in run.swath] == [s.when for s in read] == ["before", "after"]
+    for a, b in zip(run.swath, read, strict=True):
         assert a.pairs == b.pairs and len(a.pairs) == 14
         assert (a.files, a.points, a.passes, a.density) == (b.files, b.points, b.passes, b.density)
         assert set(a.images.images) == set(b.images.images) == {"ground", "facade"}
         for name, image in a.images.images.items():
             np.testing.assert_array_equal(image, b.images.images[name])
+    # the cells themselves are let go once measured: hundreds of MB on a city mission
+    assert run.tie_planes.cells == () and all(f.cells == () for f in run.applied.files)
 
 
 def test_the_run_states_its_verdict_inputs_and_corrected_calibration(run, mission, small_mission):

@@ -3,6 +3,7 @@ and its writer puts the result into its folder of the run (:mod:`mmsqa.report`).
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import time
 from dataclasses import dataclass, field
@@ -15,6 +16,7 @@ from .provenance import write_record
 from .report.summary import QaSummary
 from .rounds import Round, tie_and_adjust
 from .segmentation import Segmentation
+from .separation import SeparationResult
 from .stages import (
     ApplyResult,
     SegmentResult,
@@ -24,7 +26,7 @@ from .stages import (
     corrected_paths,
     executing,
     segment,
-    separations_of,
+    separation_of,
 )
 from .strips import StripsResult
 
@@ -50,6 +52,8 @@ class RunResult:
     rounds: tuple[Round, ...] = ()  #: coarse to fine: every round that led to the adjustment
     #: wall-clock seconds of each stage (segment, planes, adjust, apply, separation, report)
     seconds: dict[str, float] = field(default_factory=dict)
+    #: the swath separation before and after (after: when corrected files were written)
+    swath: tuple[SeparationResult, ...] = ()
 
 
 def run(mission: Mission, out: str | Path | None = None, workers: int | None = None,
@@ -95,6 +99,9 @@ def run(mission: Mission, out: str | Path | None = None, workers: int | None = N
                              adjust_workers=getattr(ex, "fitting_workers", None))  # fmt: skip
         ties, adj = cal.tie_planes, cal.adjustment
         plan = cells_plan(mission) if ties.cells else None
+        # the separation as delivered now, and its cells let go (hundreds of MB on a city)
+        swath = [] if plan is None else [separation_of(plan, ties.cells, "before")]
+        ties = dataclasses.replace(ties, cells=())
         lap("planes")  # the adjustments' share goes to "adjust"
         seconds["planes"] -= cal.seconds.get("adjust", 0.0)
         seconds["adjust"] = cal.seconds.get("adjust", 0.0)
@@ -118,14 +125,17 @@ def run(mission: Mission, out: str | Path | None = None, workers: int | None = N
         lap("apply")
         check_stop()
         log.info("measuring the swath separation")
-        # the cells were gathered where the planes stage and apply read the points
-        swath = () if plan is None else separations_of(
-            plan, ties.cells, None if applied is None else [c for f in applied.files for c in f.cells])  # fmt: skip
+        # the corrected points' cells were gathered where apply wrote them
+        if plan is not None and applied is not None:
+            swath.append(separation_of(plan, [c for f in applied.files for c in f.cells], "after"))
+            applied = dataclasses.replace(
+                applied, files=tuple(dataclasses.replace(f, cells=()) for f in applied.files)
+            )
         lap("separation")
         check_stop()
         log.info("writing the report")
         summary = write_report(root / "report", mission, seg, adj, applied, ties,
-                               input_checksums(mission), cal.rounds, swath)  # fmt: skip
+                               input_checksums(mission), cal.rounds, tuple(swath))  # fmt: skip
         lap("report")
         total = sum(seconds.values())
         timing = {**{k: round(v, 3) for k, v in seconds.items()}, "total": round(total, 3),
@@ -133,7 +143,7 @@ def run(mission: Mission, out: str | Path | None = None, workers: int | None = N
         write_record(root / "report" / "run.toml", mission.config, project=str(mission.path),
                      executor=where, seconds=timing)  # fmt: skip
     log.info("stage times: %s", describe_seconds(seconds, ties.points))
-    return RunResult(seg, ties, adj, applied, summary, root, cal.rounds, seconds)
+    return RunResult(seg, ties, adj, applied, summary, root, cal.rounds, seconds, tuple(swath))
 
 
 def describe_seconds(seconds: dict[str, float], points: int) -> str:

@@ -447,21 +447,15 @@ def cells_plan(mission: Mission, config: SeparationConfig | None = None) -> Cell
     return CellsPlan(frame, cfg, _split(mission, cfg))
 
 
-def separations_of(plan: CellsPlan, before: Sequence[FileCells],
-                   after: Sequence[FileCells] | None = None) -> tuple[SeparationResult, ...]:  # fmt: skip
-    """The swath separation before (and after) from the files' smooth cells, by file and pass."""
+def separation_of(plan: CellsPlan, cells: Sequence[FileCells], when: str) -> SeparationResult:
+    """The swath separation of one state ("before", "after") from the files' smooth cells."""
     from .separation import separations
 
-    out = []
-    for when, part in (("before", before), ("after", after)):
-        if part is None:
-            continue
-        cells = sorted(part, key=lambda c: (c.file, c.pass_number))
-        if plan.split and all(c.pass_number == 0 for c in cells):  # the files do not set it
-            log.info("no file sets %s: one pass per file", plan.split)
-            cells = [dataclasses.replace(c, pass_number=c.file + 1) for c in cells]
-        out.append(separations(cells, plan.frame, plan.config, when))
-    return tuple(out)
+    cells = sorted(cells, key=lambda c: (c.file, c.pass_number))
+    if plan.split and all(c.pass_number == 0 for c in cells):  # the files do not set it
+        log.info("no file sets %s: one pass per file", plan.split)
+        cells = [dataclasses.replace(c, pass_number=c.file + 1) for c in cells]
+    return separations(cells, plan.frame, plan.config, when)
 
 
 def swath_separation(
@@ -477,7 +471,7 @@ def swath_separation(
     apply_corrections wrote), the same files corrected ("after"). A file that is several of
     ``files`` (passes) is split by ``segmentation``'s laser-on intervals. Empty where
     :func:`cells_plan` is None. (The full run gathers the cells where the planes stage and apply
-    read the points: :func:`separations_of`.)"""
+    read the points: :func:`separation_of`.)"""
     plan = cells_plan(mission, config)
     if plan is None or not files:
         return ()
@@ -498,10 +492,12 @@ def swath_separation(
     states = [jobs]
     if corrected is not None:
         states.append([j._replace(path=str(corrected_path(corrected, j.path))) for j in jobs])
+    out = []
     with executing(mission, None, executor) as ex:
-        cells = [[c for part in ex.map(_cells_job, state, progress=f"separation {when}") for c in part]
-                 for when, state in zip(("before", "after"), states, strict=False)]  # fmt: skip
-    return separations_of(plan, cells[0], cells[1] if len(cells) > 1 else None)
+        for when, state in zip(("before", "after"), states, strict=False):
+            parts = ex.map(_cells_job, state, progress=f"separation {when}")
+            out.append(separation_of(plan, [c for part in parts for c in part], when))
+    return tuple(out)
 
 
 def _split(mission: Mission, cfg: SeparationConfig) -> str:
