@@ -94,11 +94,12 @@ def run(mission: Mission, out: str | Path | None = None, workers: int | None = N
         # the patches' samples wait beside the outputs (where a cluster's workers reach them);
         # an adjustment forms its normal equations on as many local processes as the budget
         # holds then (all cores beside a cluster)
+        # the swath separation's cells are gathered where the planes stage and apply read
+        plan = cells_plan(mission)
         cal = tie_and_adjust(mission, seg.segmentation, executor=ex,
                              store=root / "planes" / ".patch-samples",
-                             adjust_workers=getattr(ex, "fitting_workers", None))  # fmt: skip
+                             adjust_workers=getattr(ex, "fitting_workers", None), cells=plan)  # fmt: skip
         ties, adj = cal.tie_planes, cal.adjustment
-        plan = cells_plan(mission) if ties.cells else None
         # the separation as delivered now, and its cells let go (hundreds of MB on a city)
         swath = [] if plan is None else [separation_of(plan, ties.cells, "before")]
         ties = dataclasses.replace(ties, cells=())

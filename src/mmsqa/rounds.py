@@ -47,6 +47,7 @@ from .mission import Mission
 from .parallel import Executor, check_stop
 from .planes.coarse import Agreement, agreement
 from .segmentation import Segmentation
+from .separation import CellsPlan
 from .stages import TiePlanesResult, adjust, executing, extract_tie_planes
 
 __all__ = ["Round", "Calibrated", "tie_and_adjust", "widen_held_priors"]
@@ -149,11 +150,13 @@ def tie_and_adjust(
     executor: Executor | None = None,
     store: str | Path | None = None,
     adjust_workers: Callable[[], int] | None = None,
+    cells: CellsPlan | None = None,
 ) -> Calibrated:
     """Tie planes and the adjustment, coarse to fine as the data need (the module's steps).
     ``store``: where the patches' samples wait (:func:`mmsqa.stages.extract_tie_planes`);
     ``adjust_workers``: how many local processes may form an adjustment's normal equations now
-    (all cores by default)."""
+    (all cores by default); ``cells``: gather the swath separation's cells in the first read
+    (of the points as delivered)."""
 
     seconds = {"planes": 0.0, "adjust": 0.0}
 
@@ -178,7 +181,8 @@ def tie_and_adjust(
             check_stop()
             start = time.perf_counter()
             ties = extract_tie_planes(mission, segmentation, executor=ex, store=store,
-                                      corrections=corrections, coarse=None if last else coarse)  # fmt: skip
+                                      corrections=corrections, coarse=None if last else coarse,
+                                      cells=cells if k == 0 else None)  # fmt: skip
             seconds["planes"] += time.perf_counter() - start
             delivered = delivered or ties.cells  # the first round reads the files as delivered
             if ties.coarse is None:

@@ -221,6 +221,7 @@ def extract_tie_planes(
     noise: Mapping[str, SensorNoise] | None = None,
     corrections: Corrections | None = None,
     coarse: CoarseConfig | None = None,
+    cells: CellsPlan | None = None,
 ) -> TiePlanesResult:
     """Extract planes per sensor and pass, match them into tie planes, select them, locate the
     control (section 3.1). The files are scanned on ``executor`` (by default as the project's
@@ -231,7 +232,9 @@ def extract_tie_planes(
     The thresholds follow each sensor's ``noise`` (measured first by :func:`measure_noise` when
     not given and [planes] from_data is on). ``corrections``: extract on the geometry they give
     (a later round of coarse to fine); ``coarse``: also extract and match the coarse round's
-    patches (:func:`mmsqa.planes.coarse.coarse_planes_config`), in the same read."""
+    patches (:func:`mmsqa.planes.coarse.coarse_planes_config`), in the same read; ``cells``
+    (:func:`cells_plan`): also gather the swath separation's cells of the points as delivered
+    (``TiePlanesResult.cells``; not with ``corrections``)."""
     from .planes.coarse import coarse_planes_config
     from .planes.match import match_patches
     from .planes.noise import derived_config, matching_config
@@ -254,7 +257,7 @@ def extract_tie_planes(
             Path(store) if store is not None else Path(tempfile.mkdtemp(prefix="mmsqa-samples-"))
         )
         own = [per_sensor.get(sensor, cfg) for sensor, _ in mission.all_files()]
-        plan = cells_plan(mission) if corrections is None else None
+        plan = cells if corrections is None else None
         jobs = [ScanJob(str(mission.path), k, str(folder), c,
                         None if coarse is None else coarse_planes_config(c, coarse), corrections,
                         segmentation.intervals, plan)
