@@ -72,7 +72,7 @@ def run(mission: Mission, out: str | Path | None = None, workers: int | None = N
     from .report.summary import input_checksums, summarize
 
     root = Path(out) if out is not None else mission.root / mission.config.project.output
-    seconds: dict[str, float] = {}
+    seconds = dict.fromkeys(("segment", "planes", "adjust", "apply", "separation", "report"), 0.0)
     clock = time.perf_counter()
 
     def lap(stage: str) -> None:  # the time since the last lap goes to ``stage``
@@ -100,12 +100,13 @@ def run(mission: Mission, out: str | Path | None = None, workers: int | None = N
                              store=root / "planes" / ".patch-samples",
                              adjust_workers=getattr(ex, "fitting_workers", None), cells=plan)  # fmt: skip
         ties, adj = cal.tie_planes, cal.adjustment
+        lap("planes")  # the adjustments' share goes to "adjust"
+        seconds["planes"] -= cal.seconds.get("adjust", 0.0)
+        seconds["adjust"] += cal.seconds.get("adjust", 0.0)
         # the separation as delivered now, and its cells let go (hundreds of MB on a city)
         swath = [] if plan is None else [separation_of(plan, ties.cells, "before")]
         ties = dataclasses.replace(ties, cells=())
-        lap("planes")  # the adjustments' share goes to "adjust"
-        seconds["planes"] -= cal.seconds.get("adjust", 0.0)
-        seconds["adjust"] = cal.seconds.get("adjust", 0.0)
+        lap("separation")
         write_planes_outputs(ties, mission, seg.segmentation, root / "planes")
         lap("planes")
         write_adjustment(adj, mission, seg.segmentation, root / "adjust")
