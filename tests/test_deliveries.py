@@ -139,3 +139,32 @@ def test_the_pass_of_a_time_is_its_laser_on_interval():
     t = np.array([9.9, 10.0, 15.0, 20.0, 25.0, 30.0, 40.0, 40.1])
     assert pass_of(intervals, t).tolist() == [0, 1, 1, 1, 0, 2, 2, 0]
     assert pass_of([], t).tolist() == [0] * 8
+
+
+def test_each_sensor_streams_its_own_points_of_a_file_of_two(copy):
+    """Pass 1 of both scanners in one file, one after the other (not interleaved in time):
+    each sensor's stream holds its points and only those, in chunks that are never empty."""
+    from mmsqa.pointstream import stream_points
+
+    parts = [laspy.read(copy / "lidar" / f"pass01_{s}.laz") for s in ("S1", "S2")]
+    both = laspy.LasData(parts[0].header)
+    both.points = laspy.ScaleAwarePointRecord(np.concatenate([p.points.array for p in parts]),
+                                              parts[0].header.point_format, parts[0].header.scales,
+                                              parts[0].header.offsets)  # fmt: skip
+    both.update_header()
+    both.write(copy / "lidar" / "pass01_both.laz")
+    text = (copy / "project.toml").read_text()
+    for sensor, channel in CHANNELS.items():
+        text = text.replace(
+            f'files = ["lidar/*_{sensor}.laz"]',
+            f'files = ["lidar/pass01_both.laz"]\nchannel = {channel}',
+        )
+    (copy / "project.toml").write_text(text)
+    m = load_mission(copy)
+    for sensor, part in zip(("S1", "S2"), parts, strict=True):
+        batches = list(stream_points(m, sensor, m.paths()[0], chunk_size=60_000, workers=1))
+        assert all(len(b.time) > 0 for b in batches)
+        assert sum(len(b.time) for b in batches) == len(part.points)
+        assert all(
+            (np.asarray(b.points.scanner_channel) == CHANNELS[sensor]).all() for b in batches
+        )

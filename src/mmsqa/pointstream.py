@@ -76,6 +76,8 @@ def stream_points(
         for points in src.chunks(chunk_size):
             if channel is not None:
                 points = points[np.asarray(points.scanner_channel) == channel]
+                if len(points) == 0:  # a stretch of the file that is another scanner's
+                    continue
             yield georeferenced(mission, sensor, src, points, pool)
 
 
