@@ -34,7 +34,7 @@ from .io.las import LasSink, LasSource, xyz_of
 from .mission import Mission
 from .rotation import euler_zyx
 from .segmentation import pass_of
-from .separation import CellsPlan, CellSums, FileCells, require_split
+from .separation import CellsPlan, CellSums, FileCells, pass_groups, require_split
 
 __all__ = ["apply_file", "apply_trajectory", "crs_jacobian", "AppliedFile"]
 
@@ -93,10 +93,10 @@ def apply_file(
     if not sensors:
         raise OutputError(f"{path}: no sensor of the project takes its points; nothing to correct")
     n, ss, mx, untouched = 0, 0.0, 0.0, 0
+    # the corrected cells of each sensor of the mission's files, by its index among them
     mine = mission.all_files()
-    swath = (
-        {} if cells is None else {s: CellSums(cells.frame) for s in sensors if (s, path) in mine}
-    )
+    index = {s: mine.index((s, path)) for s in sensors if (s, path) in mine}
+    swath = {} if cells is None else {s: CellSums(cells.frame) for s in index}
     with (
         LasSource.open(path, threads=workers > 1) as src,
         LasSink(target, src.header, protect=inputs, threads=workers > 1) as sink,
@@ -133,15 +133,15 @@ def apply_file(
                 raw = np.asarray(pts[dim], dtype=np.int64)
                 pts[dim] = np.round(raw + d[:, k] / pts.scales[k]).astype(np.int64)
             sink.write(pts)
-            if swath:
+            if swath and cells is not None:
                 xyz = xyz_of(pts)  # as written: the stored integers on the file's grid
                 for sensor, (sel, t) in own.items():
-                    if sensor in swath and cells is not None:
+                    if sensor in swath:
                         part = pts[sel] if isinstance(sel, np.ndarray) else pts
-                        passes = (np.asarray(part[cells.split], np.int64) if cells.split
-                                  else pass_of(intervals, t) if intervals
-                                  else np.full(len(t), mine.index((sensor, path)) + 1))  # fmt: skip
-                        swath[sensor].add(xyz[sel], passes)
+                        by_time = pass_of(intervals, t) if intervals else None
+                        swath[sensor].add(
+                            xyz[sel], pass_groups(part, cells.split, by_time, index[sensor] + 1)
+                        )
             n += len(pts)
             untouched += int((~taken).sum())
             ss += float((length**2).sum())
@@ -150,7 +150,7 @@ def apply_file(
         log.warning("%s: %d points of scanner channels no sensor takes were copied uncorrected",
                     path.name, untouched)  # fmt: skip
     gathered = tuple(c for sensor, sums in swath.items() if cells is not None
-                     for c in sums.cells(mine.index((sensor, path)), sensor, cells.config))  # fmt: skip
+                     for c in sums.cells(index[sensor], sensor, cells.config))  # fmt: skip
     return AppliedFile(path, target, n, float(np.sqrt(ss / max(n, 1))), mx, gathered)
 
 

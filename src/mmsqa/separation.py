@@ -265,6 +265,18 @@ class CellSums:
         return out
 
 
+def pass_groups(points: Any, split: str, by_time: NDArray[np.int64] | None, pass_number: int
+                ) -> NDArray[np.int64]:  # fmt: skip
+    """The pass of each of ``points`` (a LAS record) for the swath separation: its ``split``
+    dimension (a LAS one that numbers the passes), else ``by_time`` (the laser-on interval of
+    each point), else ``pass_number`` for all."""
+    if split:
+        return np.asarray(points[split], np.int64)
+    if by_time is not None:
+        return by_time
+    return np.full(len(points), pass_number, np.int64)
+
+
 def file_cells(path: Path, file: int, sensor: str, pass_number: int, frame: GridFrame,
                cfg: SeparationConfig, split: str = "",
                group: Callable[[Any, Any], NDArray[np.int64]] | None = None) -> list[FileCells]:  # fmt: skip
@@ -282,12 +294,9 @@ def file_cells(path: Path, file: int, sensor: str, pass_number: int, frame: Grid
     with LasSource.open(path, only=only, threads=False) as src:
         require_split(src, split)
         for chunk in src.chunks():
-            if group is not None:
-                passes = group(src, chunk)
-            elif split:
-                passes = np.asarray(chunk[split], np.int64)
-            else:
-                passes = np.full(len(chunk), pass_number, np.int64)
+            passes = (
+                pass_groups(chunk, split, None, pass_number) if group is None else group(src, chunk)
+            )
             sums.add(xyz_of(chunk), passes)
     return sums.cells(file, sensor, cfg)
 

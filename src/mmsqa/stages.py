@@ -531,21 +531,19 @@ class _CellsJob(NamedTuple):
 
 def _cells_job(job: _CellsJob) -> list[FileCells]:
     from .segmentation import pass_of
-    from .separation import file_cells
+    from .separation import file_cells, pass_groups
 
     group = None
     if job.project:
         mission = task_mission(job.project)
 
         def group(src: Any, chunk: Any) -> Any:
+            by_time = None
             if job.intervals:
-                passes = pass_of(
+                by_time = pass_of(
                     job.intervals, mission.point_times(src, np.asarray(chunk.gps_time))
                 )
-            elif job.split:
-                passes = np.asarray(chunk[job.split], np.int64)
-            else:
-                passes = np.full(len(chunk), job.pass_number)
+            passes = pass_groups(chunk, job.split, by_time, job.pass_number)
             if job.channel >= 0:  # the points of other scanners are left out (-1)
                 passes = np.where(np.asarray(chunk.scanner_channel) == job.channel, passes, -1)
             return passes

@@ -22,7 +22,7 @@ from ..mission import Mission
 from ..pointstream import corrected_local, correction_shift_of
 from ..scangeometry import ScanGeometry
 from ..segmentation import pass_of
-from ..separation import CellsPlan, CellSums, FileCells, require_split
+from ..separation import CellsPlan, CellSums, FileCells, pass_groups, require_split
 from .extract import CellThickness, Patch, Tile, TileBuffer, extract_patches
 
 __all__ = ["ScanJob", "FileScan", "scan_file", "store_samples", "load_samples", "sample_store"]
@@ -166,8 +166,8 @@ def scan_file(job: ScanJob) -> FileScan:
             )
         passes = pass_of(job.intervals, batch.time)
         if swath is not None:
-            group = np.asarray(batch.points[split], np.int64) if split else passes
-            swath.add(xyz_of(batch.points), group if job.intervals or split else passes + k + 1)
+            by_time = passes if job.intervals else None
+            swath.add(xyz_of(batch.points), pass_groups(batch.points, split, by_time, k + 1))
         seen = np.unique(passes)
         intensity = np.asarray(batch.points.intensity)
         for p in seen:
