@@ -47,13 +47,13 @@ def segmentation_pngs(
     takes seconds)."""
     import matplotlib.pyplot as plt
 
-    if (
-        _last is not None
-        and _last[0] is seg
-        and _last[1] is accuracy
-        and _last[2:4] == (list(rows), title)
-    ):
-        return list(_last[4])
+    for last_seg, last_accuracy, last_rows, last_title, last_pages in _LAST:
+        if (
+            last_seg is seg
+            and last_accuracy is accuracy
+            and (last_rows, last_title) == (list(rows), title)
+        ):
+            return list(last_pages)
     n = len(seg.intervals)
     pages = []
     for first in range(0, n, INTERVALS_PER_FIGURE):
@@ -63,16 +63,12 @@ def segmentation_pngs(
         fig.savefig(buf, format="png", dpi=110)
         plt.close(fig)
         pages.append(buf.getvalue())
-    _remember((seg, accuracy, [dict(r) for r in rows], title, tuple(pages)))
+    _LAST[:] = [(seg, accuracy, [dict(r) for r in rows], title, tuple(pages))]
     return pages
 
 
-_last: tuple[Any, ...] | None = None  #: the objects of the last figures drawn, and their PNGs
-
-
-def _remember(last: tuple[Any, ...]) -> None:
-    global _last
-    _last = last
+#: the last figures drawn and what they were drawn from (one entry)
+_LAST: list[tuple[Any, Any, list[dict[str, Any]], str, tuple[bytes, ...]]] = []
 
 
 def figure_pages(path: Path, count: int) -> list[Path]:
