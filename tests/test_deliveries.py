@@ -17,16 +17,17 @@ from mmsqa.mission import load_mission
 CHANNELS = {"S1": 0, "S2": 1}  #: the simulator writes each scanner's index as its channel
 
 
-def _merge(sources: list[Path], target: Path) -> None:
-    """The points of ``sources`` in one file, in time order (as a system that writes one file
-    per mission would), every dimension kept."""
+def _merge(sources: list[Path], target: Path, in_time_order: bool = True) -> None:
+    """The points of ``sources`` in one file, every dimension kept: in time order (as a system
+    that writes one file per mission would), or one file's after the other."""
     parts = [laspy.read(p) for p in sources]
     header = parts[0].header
     points = np.concatenate([p.points.array for p in parts])
-    order = np.argsort(points["gps_time"], kind="stable")
+    if in_time_order:
+        points = points[np.argsort(points["gps_time"], kind="stable")]
     merged = laspy.LasData(header)
     merged.points = laspy.ScaleAwarePointRecord(
-        points[order], header.point_format, header.scales, header.offsets
+        points, header.point_format, header.scales, header.offsets
     )
     merged.update_header()
     merged.write(target)
@@ -146,13 +147,8 @@ def test_each_sensor_streams_its_own_points_of_a_file_of_two(copy):
     each sensor's stream holds its points and only those, in chunks that are never empty."""
     from mmsqa.pointstream import stream_points
 
-    parts = [laspy.read(copy / "lidar" / f"pass01_{s}.laz") for s in ("S1", "S2")]
-    both = laspy.LasData(parts[0].header)
-    both.points = laspy.ScaleAwarePointRecord(np.concatenate([p.points.array for p in parts]),
-                                              parts[0].header.point_format, parts[0].header.scales,
-                                              parts[0].header.offsets)  # fmt: skip
-    both.update_header()
-    both.write(copy / "lidar" / "pass01_both.laz")
+    sources = [copy / "lidar" / f"pass01_{s}.laz" for s in ("S1", "S2")]
+    _merge(sources, copy / "lidar" / "pass01_both.laz", in_time_order=False)
     text = (copy / "project.toml").read_text()
     for sensor, channel in CHANNELS.items():
         text = text.replace(
@@ -161,10 +157,10 @@ def test_each_sensor_streams_its_own_points_of_a_file_of_two(copy):
         )
     (copy / "project.toml").write_text(text)
     m = load_mission(copy)
-    for sensor, part in zip(("S1", "S2"), parts, strict=True):
+    for sensor, source in zip(("S1", "S2"), sources, strict=True):
         batches = list(stream_points(m, sensor, m.paths()[0], chunk_size=60_000, workers=1))
         assert all(len(b.time) > 0 for b in batches)
-        assert sum(len(b.time) for b in batches) == len(part.points)
+        assert sum(len(b.time) for b in batches) == laspy.read(source).header.point_count
         assert all(
             (np.asarray(b.points.scanner_channel) == CHANNELS[sensor]).all() for b in batches
         )
