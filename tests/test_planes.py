@@ -428,3 +428,54 @@ def test_the_robust_fits_cross_product_is_numpys_bit_for_bit():
     for _ in range(2000):
         u, v = rng.normal(size=3) * rng.uniform(0, 100), rng.normal(size=3)
         assert np.array_equal(_cross(u, v), np.cross(u, v))
+
+
+@pytest.mark.parametrize("spread", [5.0, 500.0])  # a grid the points fill, one they do not
+def test_the_occupied_cells_are_numpys_unique_whichever_way_they_are_found(spread):
+    from mmsqa.planes.extract import _occupied
+
+    rng = np.random.default_rng(2)
+    key3 = np.floor(rng.uniform(0, spread, (20000, 3))).astype(np.int64)
+    dims = key3.max(axis=0) + 3
+    flat = (key3[:, 0] + 1) * dims[1] * dims[2] + (key3[:, 1] + 1) * dims[2] + key3[:, 2] + 1
+    ukeys, inv = _occupied(flat, int(dims.prod()))
+    want_keys, want_inv = np.unique(flat, return_inverse=True)
+    assert np.array_equal(ukeys, want_keys) and np.array_equal(inv, want_inv)
+
+
+def test_the_planar_neighbours_are_those_a_lookup_per_offset_finds_in_its_order():
+    from mmsqa.planes.extract import _planar_neighbours
+
+    rng = np.random.default_rng(3)
+    dims = np.array([12, 9, 7])
+    key3 = rng.integers(1, dims - 1, (300, 3))  # inside the padding, as cell_moments keys are
+    keys = np.unique(key3[:, 0] * dims[1] * dims[2] + key3[:, 1] * dims[2] + key3[:, 2])
+    first, nbrs = _planar_neighbours(keys, dims)
+    lookup = {int(k): i for i, k in enumerate(keys)}
+    offsets = [dx * dims[1] * dims[2] + dy * dims[2] + dz
+               for dx in (-1, 0, 1) for dy in (-1, 0, 1) for dz in (-1, 0, 1) if dx or dy or dz]  # fmt: skip
+    for i, k in enumerate(keys):
+        want = [lookup[int(k + o)] for o in offsets if int(k + o) in lookup]
+        assert nbrs[first[i] : first[i + 1]] == want
+
+
+def test_the_points_gathered_near_the_control_are_all_within_reach_and_no_more():
+    from scipy.spatial import cKDTree
+
+    from mmsqa.control import NearControl, gather_near
+
+    rng = np.random.default_rng(4)
+    control = np.array([[10.0, 5.0, 1.0], [10.4, 5.3, 0.0], [80.0, -20.0, 2.0], [500.0, 0, 0]])
+    around = np.repeat(control[:3], 1000, axis=0) + rng.normal(0, 1.0, (3000, 3))
+    local = np.vstack([rng.uniform([-10, -40, -2], [120, 40, 5], (200000, 3)), around])
+    reach = 1.5
+    tree = cKDTree(control)
+    near: dict[int, NearControl] = {}
+    n = len(local)
+    gather_near(near, tree, reach, local, np.arange(n) * 1.0, local, np.ones(n), np.arange(n))
+    dist, which = tree.query(local, distance_upper_bound=reach)
+    for c in range(len(control)):
+        want = np.flatnonzero(np.isfinite(dist) & (which == c))
+        got = near[c].arrays()[4] if c in near else np.zeros(0, np.int64)
+        assert np.array_equal(got, want)
+    assert sum(len(v.arrays()[4]) for v in near.values()) > 1000

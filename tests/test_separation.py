@@ -173,3 +173,32 @@ def test_separation_settings_that_cannot_work_are_refused(small_mission, tmp_pat
     project.write_text((small_mission / "project.toml").read_text() + f"\n[separation]\n{text}\n")
     with pytest.raises(ConfigError, match=message):
         load_project(project)
+
+
+def test_cell_sums_added_chunk_by_chunk_are_those_of_merging_by_sorting():
+    from mmsqa.separation import _PAIRS, _Sums
+
+    rng = np.random.default_rng(5)
+    sums = _Sums()
+    keys_all, cnt, s, ss = np.zeros(0, np.int64), np.zeros(0), np.zeros((0, 3)), np.zeros((0, 6))
+    for chunk in range(6):  # overlapping and new cells, as a file's chunks bring them
+        keys = rng.integers(100 * chunk, 100 * chunk + 250, 5000)
+        rel = rng.uniform(0, 1, (5000, 3))
+        sums.add(keys, rel)
+        # the merge by np.unique of old and new keys that the searchsorted merge replaced
+        new, inv = np.unique(keys, return_inverse=True)
+        m = new.size
+        part = (np.bincount(inv, minlength=m).astype(float),
+                np.column_stack([np.bincount(inv, rel[:, a], m) for a in range(3)]),
+                np.column_stack([np.bincount(inv, rel[:, a] * rel[:, b], m) for a, b in _PAIRS]))  # fmt: skip
+        keys_all, where = np.unique(np.concatenate([keys_all, new]), return_inverse=True)
+        cnt, s, ss = (np.column_stack([np.bincount(where, np.concatenate([o, p]).reshape(len(where), -1)[:, k],
+                                                   keys_all.size)
+                                       for k in range(p.reshape(m, -1).shape[1])]).reshape((keys_all.size, *o.shape[1:]))
+                      for o, p in zip((cnt, s, ss), part, strict=True))  # fmt: skip
+        assert np.array_equal(sums.keys, keys_all)
+        assert (
+            np.array_equal(sums.cnt, cnt)
+            and np.array_equal(sums.s, s)
+            and np.array_equal(sums.ss, ss)
+        )

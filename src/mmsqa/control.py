@@ -78,16 +78,38 @@ def gather_near(near: dict[int, NearControl], tree: Any, reach: float, local: ND
                 r: NDArray, intensity: NDArray, index: NDArray) -> None:  # fmt: skip
     """Add the points of one chunk within ``reach`` [m] of a control point (``tree``: a cKDTree
     of the control in the local frame) to ``near``, by control point."""
-    dist, which = tree.query(local, distance_upper_bound=reach)
-    hit = np.flatnonzero(np.isfinite(dist))
-    for c in np.unique(which[hit]):
-        sel = hit[which[hit] == c]
+    candidates = _near_control(np.asarray(tree.data), reach, local)
+    dist, which = tree.query(local[candidates], distance_upper_bound=reach)
+    found = np.isfinite(dist)
+    hit, which = candidates[found], which[found]
+    for c in np.unique(which):
+        sel = hit[which == c]
         nc = near.setdefault(int(c), NearControl())
         nc.xyz.append(local[sel])
         nc.t.append(t[sel])
         nc.r.append(r[sel])
         nc.intensity.append(np.asarray(intensity[sel], np.float64))
         nc.index.append(index[sel])
+
+
+def _near_control(control: NDArray, reach: float, local: NDArray) -> NDArray[np.int64]:
+    """The indices of the points ``local`` in the squares of side ``reach`` around a control
+    point's (its own and the eight beside it): all that can lie within ``reach`` of one, found
+    on a grid over the chunk before the tree is asked about the few (a chunk holds a million
+    points, a control point's reach a few hundred)."""
+    if len(local) == 0 or len(control) == 0:
+        return np.zeros(0, np.int64)
+    ij = np.floor(local[:, :2] / reach).astype(np.int64)
+    lo, hi = ij.min(axis=0), ij.max(axis=0)
+    shape = hi - lo + 1
+    if shape.prod() > 4 * len(local) + 65536:  # scattered points: the tree alone
+        return np.arange(len(local))
+    marked = np.zeros(shape, bool)
+    for c in np.floor(control[:, :2] / reach).astype(np.int64) - lo:
+        a, b = np.maximum(c - 1, 0), np.minimum(c + 2, shape)
+        if np.all(a < b):
+            marked[a[0] : b[0], a[1] : b[1]] = True
+    return np.flatnonzero(marked[ij[:, 0] - lo[0], ij[:, 1] - lo[1]])
 
 
 @dataclass

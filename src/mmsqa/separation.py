@@ -77,9 +77,10 @@ class GridFrame:
 
     def keys(self, xyz_m: NDArray[np.float64]) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
         """Each point's cell key and its position relative to the cell's corner [m]."""
-        ijk = np.floor((xyz_m - self.origin) / self.cell).astype(np.int64)
+        d = xyz_m - self.origin
+        ijk = np.floor(d / self.cell).astype(np.int64)
         np.clip(ijk, 0, self.size - 1, out=ijk)
-        rel = xyz_m - self.origin - ijk * self.cell
+        rel = d - ijk * self.cell
         return (ijk[:, 0] * _PACK + ijk[:, 1]) * _PACK + ijk[:, 2], rel
 
 
@@ -123,13 +124,21 @@ class _Sums:
         ss: NDArray[np.float64] = np.column_stack(
             [np.bincount(inv, rel[:, a] * rel[:, b], m) for a, b in _PAIRS]
         )
-        merged, where = np.unique(np.concatenate([self.keys, new]), return_inverse=True)
-        m = merged.size
+        # both key lists are sorted: the new cells go in between the old, whose sums go first
+        pos = np.searchsorted(self.keys, new)
+        known = np.zeros(new.size, bool)
+        inside = pos < self.keys.size
+        known[inside] = self.keys[pos[inside]] == new[inside]
+        fresh = new[~known]
+        merged = np.insert(self.keys, pos[~known], fresh)
+        was = np.arange(self.keys.size) + np.searchsorted(fresh, self.keys)
+        now = np.searchsorted(merged, new)
 
         def summed(old: NDArray[np.float64], part: NDArray[np.float64]) -> NDArray[np.float64]:
-            both = np.concatenate([old, part]).reshape(len(where), -1)
-            out = np.column_stack([np.bincount(where, both[:, k], m) for k in range(both.shape[1])])
-            return out.reshape((m, *old.shape[1:]))
+            out = np.zeros((merged.size, *old.shape[1:]))
+            out[was] = old
+            out[now] += part  # the new keys are distinct: one addition each, old + part
+            return out
 
         self.cnt, self.s, self.ss = summed(self.cnt, cnt), summed(self.s, s), summed(self.ss, ss)
         self.keys = merged

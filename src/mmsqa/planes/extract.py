@@ -105,7 +105,7 @@ def cell_moments(xyz: NDArray[np.float64], size: float, min_points: int) -> Cell
     key3 = np.floor((xyz - origin) / size).astype(np.int64)
     dims = key3.max(axis=0) + 3
     flat = (key3[:, 0] + 1) * dims[1] * dims[2] + (key3[:, 1] + 1) * dims[2] + (key3[:, 2] + 1)
-    ukeys, inv = np.unique(flat, return_inverse=True)
+    ukeys, inv = _occupied(flat, int(dims.prod()))
     m = ukeys.size
     cnt, s, ss = _cell_stats(xyz - origin, inv, m)
     ok = cnt >= min_points
@@ -115,6 +115,17 @@ def cell_moments(xyz: NDArray[np.float64], size: float, min_points: int) -> Cell
     spread = np.sqrt(np.maximum(w[:, 1], 0)) > 0.15 * size  # spread in two directions: no line
     rms = np.sqrt(np.maximum(w[:, 0], 0))
     return CellMoments(origin, dims, ukeys, inv, cnt, s, ss, ok, c, w, v, rms, spread)
+
+
+def _occupied(flat: NDArray[np.int64], size: int) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """``np.unique(flat, return_inverse=True)`` of cell keys below ``size``: by counting on the
+    dense grid where it is not much larger than the points (no sort), else by sorting."""
+    if size > 8 * flat.size + 65536:
+        return np.unique(flat, return_inverse=True)
+    occupied = np.bincount(flat, minlength=size) > 0
+    ukeys = np.flatnonzero(occupied)
+    rank = np.cumsum(occupied) - 1
+    return ukeys, rank[flat]
 
 
 def extract_patches(
@@ -143,12 +154,10 @@ def extract_patches(
         return []
     normals = v[planar][:, :, 0]
     centroid = c[planar]
-    order = np.argsort(w[planar][:, 0])  # grow from the thinnest cells
-    lookup = {int(k): i for i, k in enumerate(ukeys[cells])}
-    region = np.full(cells.size, -1)
+    order = np.argsort(w[planar][:, 0]).tolist()  # grow from the thinnest cells
+    first_nbr, nbrs = _planar_neighbours(ukeys[cells], dims)
+    region = [-1] * cells.size
     cos_max = np.cos(np.radians(cfg.max_angle))
-    offsets = [dx * dims[1] * dims[2] + dy * dims[2] + dz
-               for dx in (-1, 0, 1) for dy in (-1, 0, 1) for dz in (-1, 0, 1) if dx or dy or dz]  # fmt: skip
     regions: list[list[int]] = []  # the cells of every region grown
     for seed in order:
         if region[seed] >= 0:
@@ -163,10 +172,8 @@ def extract_patches(
         queue = deque([seed])
         while queue:
             cur = queue.popleft()
-            base = int(ukeys[cells[cur]])
-            for off in offsets:
-                j = lookup.get(base + off)
-                if j is None or region[j] >= 0:
+            for j in nbrs[first_nbr[cur] : first_nbr[cur + 1]]:
+                if region[j] >= 0:
                     continue
                 if abs(normals[j] @ plane.normal) < cos_max:
                     continue
@@ -184,7 +191,7 @@ def extract_patches(
         regions.append(members)
     patches = []
     cell_region = np.full(m, -1)
-    cell_region[cells] = region
+    cell_region[cells] = np.asarray(region, np.int64)
     point_region = cell_region[inv]
     by_region = np.argsort(point_region, kind="stable")
     first = np.searchsorted(point_region[by_region], np.arange(len(regions) + 1))
@@ -234,6 +241,24 @@ def extract_patches(
         )
         patches.append(patch)
     return patches
+
+
+def _planar_neighbours(
+    keys: NDArray[np.int64], dims: NDArray[np.int64]
+) -> tuple[list[int], list[int]]:
+    """The planar cells among the 26 neighbours of each planar cell (``keys``: their flat keys,
+    ascending, on a grid of ``dims`` padded by one cell), in the order of the offsets
+    (dx, dy, dz) from (-1, -1, -1) to (1, 1, 1): cell ``i``'s are
+    ``nbrs[first[i]:first[i + 1]]``. Found for all cells at once, not by a lookup per
+    neighbour in the growing loop."""
+    offsets = np.array([dx * dims[1] * dims[2] + dy * dims[2] + dz
+                        for dx in (-1, 0, 1) for dy in (-1, 0, 1) for dz in (-1, 0, 1)
+                        if dx or dy or dz], np.int64)  # fmt: skip
+    wanted = keys[:, None] + offsets[None, :]
+    at = np.minimum(np.searchsorted(keys, wanted), keys.size - 1)
+    found = keys[at] == wanted
+    first = np.concatenate([[0], np.cumsum(found.sum(axis=1))])
+    return first.tolist(), at[found].tolist()  # row-major: each cell's in offset order
 
 
 #: bin edges of :class:`CellThickness` [m]
