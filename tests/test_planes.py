@@ -479,3 +479,22 @@ def test_the_points_gathered_near_the_control_are_all_within_reach_and_no_more()
         got = near[c].arrays()[4] if c in near else np.zeros(0, np.int64)
         assert np.array_equal(got, want)
     assert sum(len(v.arrays()[4]) for v in near.values()) > 1000
+
+
+def test_scanner_vectors_of_a_few_points_are_those_of_the_whole_chunk(mission):
+    """The planes stage works out the scanner vectors of its samples alone (on demand): they
+    must be the numbers the whole chunk's inversion gives them, to the bit."""
+    from mmsqa.pointstream import stream_points
+    from mmsqa.scangeometry import SAMPLE, ScanGeometry
+
+    sensor, path = mission.all_files()[0]
+    every = next(iter(stream_points(mission, sensor, path, workers=2)))
+    lazy = next(iter(stream_points(mission, sensor, path, workers=1, scanner=False)))
+    assert lazy.vectors is None and np.array_equal(lazy.local, every.local)
+    pick = np.random.default_rng(6).choice(len(every.time), 500, replace=False)
+    assert np.array_equal(lazy.scanner_at(pick), every.scanner[pick])
+    assert np.array_equal(lazy.scanner, every.scanner)
+    whole, sampled = ScanGeometry(sensor), ScanGeometry(sensor)
+    whole.add(every.scanner, mission.calibration)
+    sampled.add(lazy.scanner_at(slice(None, None, SAMPLE)), mission.calibration, sampled=True)
+    assert whole.summary() == sampled.summary()

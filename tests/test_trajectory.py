@@ -76,3 +76,22 @@ def test_to_body_equals_the_pose_path():
     pose = traj.pose_at(t)
     expected = np.einsum("nji,nj->ni", pose.rotation, x - pose.position)
     np.testing.assert_allclose(traj.to_body(t, x), expected, atol=1e-12)
+
+
+def test_pose_near_and_to_body_gather_element_by_element_the_numbers_of_whole_matrices():
+    """Both gather the rotation's nine elements one by one (cheaper than (N, 3, 3) gathers):
+    the numbers must be those of the matrices gathered whole, to the bit."""
+    traj, _ = _local(400)
+    rng = np.random.default_rng(5)
+    t = np.sort(rng.uniform(traj.time[0], traj.time[-1], 5000))
+    i = np.clip(np.searchsorted(traj.time, t, side="right") - 1, 0, traj.time.size - 2)
+    f = (t - traj.time[i]) / (traj.time[i + 1] - traj.time[i])
+    r0 = traj.rotation[i]
+    whole = r0 + f[:, None, None] * (traj.rotation[i + 1] - r0)
+    assert np.array_equal(traj.pose_near(t).rotation, whole)
+    # at the records (no turn left to slerp) to_body is R^T (x - p) with R gathered whole
+    at, x = traj.time[:-1], rng.normal(0, 30, (traj.time.size - 1, 3))
+    r, d = traj.rotation[:-1], x - traj.position[:-1]
+    want = np.column_stack([r[:, 0, k] * d[:, 0] + r[:, 1, k] * d[:, 1] + r[:, 2, k] * d[:, 2]
+                            for k in range(3)])  # fmt: skip
+    assert np.array_equal(traj.to_body(at, x), want)

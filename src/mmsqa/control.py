@@ -20,7 +20,7 @@ and reported, as are control points that no file sees.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -75,9 +75,12 @@ class NearControl:
 
 
 def gather_near(near: dict[int, NearControl], tree: Any, reach: float, local: NDArray, t: NDArray,
-                r: NDArray, intensity: NDArray, index: NDArray) -> None:  # fmt: skip
+                r: NDArray | Callable[[NDArray[np.int64]], NDArray], intensity: NDArray,
+                index: NDArray) -> None:  # fmt: skip
     """Add the points of one chunk within ``reach`` [m] of a control point (``tree``: a cKDTree
-    of the control in the local frame) to ``near``, by control point."""
+    of the control in the local frame) to ``near``, by control point. ``r``: the scanner
+    vectors of the chunk's points, or a function that gives those of the points at the
+    indices it is handed (the few near control)."""
     candidates = _near_control(np.asarray(tree.data), reach, local)
     dist, which = tree.query(local[candidates], distance_upper_bound=reach)
     found = np.isfinite(dist)
@@ -87,7 +90,7 @@ def gather_near(near: dict[int, NearControl], tree: Any, reach: float, local: ND
         nc = near.setdefault(int(c), NearControl())
         nc.xyz.append(local[sel])
         nc.t.append(t[sel])
-        nc.r.append(r[sel])
+        nc.r.append(r(sel) if callable(r) else r[sel])
         nc.intensity.append(np.asarray(intensity[sel], np.float64))
         nc.index.append(index[sel])
 

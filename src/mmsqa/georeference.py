@@ -239,7 +239,9 @@ def correction_shift(
     r = np.asarray(r, dtype=np.float64)
     m = _model(len(r), Pose(pose.position, np.broadcast_to(np.eye(3), (len(r), 3, 3))), sensor,
                correction, dp, dtheta)  # fmt: skip
-    v_s, _, _, _ = _scanner_corrected(r, m.corr)
+    # S(r) = r (times 1.0: the same numbers) without scanner corrections: no ranges and angles
+    unscaled = m.corr.range_offset == 0.0 and m.corr.scan_scale == 0.0
+    v_s = r if unscaled else _scanner_corrected(r, m.corr)[0]
     delta = m.corr.lever_arm + v_s @ m.mount.T - r @ sensor.matrix.T
     rd = np.einsum("nij,nj->ni", pose.rotation, delta)
     late = _latency_shift(m.corr, point_velocity, len(r))

@@ -46,8 +46,25 @@ class PointBatch:
     points: laspy.ScaleAwarePointRecord  #: the chunk as read (every dimension)
     time: NDArray[np.float64]  #: (N,) trajectory seconds
     local: NDArray[np.float64]  #: (N, 3) [m], local ENU
-    scanner: NDArray[np.float64]  #: (N, 3) [m], scanner-frame vectors (nominal calibration)
     trajectory: LocalTrajectory = field(repr=False)
+    calibration: SensorCalibration = field(repr=False)  #: the sensor's nominal calibration
+    #: (N, 3) [m] the scanner-frame vectors of all, where they were worked out with the batch
+    vectors: NDArray[np.float64] | None = field(default=None, repr=False)
+
+    @property
+    def scanner(self) -> NDArray[np.float64]:
+        """(N, 3) [m] scanner-frame vectors (nominal calibration) of every point."""
+        return self.vectors if self.vectors is not None else self.scanner_at(slice(None))
+
+    def scanner_at(self, index: NDArray[np.int64] | slice) -> NDArray[np.float64]:
+        """The scanner-frame vectors of the points ``index`` alone: the same numbers as
+        ``scanner[index]`` (the inversion works point by point), for a stage that needs them
+        of a few (the planes stage: its patches' samples, the points near control)."""
+        if self.vectors is not None:
+            return self.vectors[index]
+        return scanner_vectors(
+            self.trajectory, self.calibration, self.time[index], self.local[index]
+        )
 
     def pose(self, index: NDArray[np.int64] | slice = slice(None)) -> Pose:
         """Vehicle poses at the times of the points ``index`` (all by default), on demand."""
@@ -60,12 +77,14 @@ def stream_points(
     path: Path,
     chunk_size: int = DEFAULT_CHUNK,
     workers: int | None = None,
+    scanner: bool = True,
 ) -> Iterator[PointBatch]:
     """Yield :class:`PointBatch` chunks of one file, the points of ``sensor`` (all but those of
     other scanner channels when it has one); never holds more than one chunk.
 
     ``workers``: threads for the per-point work and LAZ decompression (all cores by default; 1 in
-    worker processes that each stream their own files).
+    worker processes that each stream their own files). ``scanner``: work out every point's
+    scanner vector with the batch; False: on demand (:meth:`PointBatch.scanner_at`).
     """
     workers = workers or os.cpu_count() or 1
     channel = mission.channel(sensor)
@@ -78,27 +97,36 @@ def stream_points(
                 points = points[np.asarray(points.scanner_channel) == channel]
                 if len(points) == 0:  # a stretch of the file that is another scanner's
                     continue
-            yield georeferenced(mission, sensor, src, points, pool)
+            yield georeferenced(mission, sensor, src, points, pool, scanner)
 
 
 def georeferenced(mission: Mission, sensor: str, src: LasSource, points: laspy.ScaleAwarePointRecord,
-                  pool: ThreadPoolExecutor) -> PointBatch:  # fmt: skip
-    """``points`` of ``src``, all of ``sensor``: their times, local coordinates and scanner-frame
-    vectors, worked out in blocks on ``pool``."""
+                  pool: ThreadPoolExecutor, scanner: bool = True) -> PointBatch:  # fmt: skip
+    """``points`` of ``src``, all of ``sensor``: their times, local coordinates and (with
+    ``scanner``) scanner-frame vectors, worked out in blocks on ``pool``."""
     calib = mission.calibration[sensor]
     traj = mission.local_trajectory
     t = mission.point_times(src, np.asarray(points.gps_time))
     traj.check_times(t, src.path)
     xyz = xyz_of(points)
     local = np.empty_like(xyz)
-    scanner = np.empty_like(xyz)
+    vectors = np.empty_like(xyz) if scanner else None
     jobs = [
-        pool.submit(_block, mission, traj, calib, t[a:b], xyz[a:b], local[a:b], scanner[a:b])
+        pool.submit(
+            _block,
+            mission,
+            traj,
+            calib,
+            t[a:b],
+            xyz[a:b],
+            local[a:b],
+            None if vectors is None else vectors[a:b],
+        )  # fmt: skip
         for a, b in _blocks(len(t))
     ]
     for job in jobs:
         job.result()
-    return PointBatch(sensor, src.path, points, t, local, scanner, traj)
+    return PointBatch(sensor, src.path, points, t, local, traj, calib, vectors)
 
 
 def correction_shift_of(mission: Mission, sensor: str, t: NDArray[np.float64], local: NDArray[np.float64],
@@ -130,7 +158,9 @@ def _blocks(n: int) -> list[tuple[int, int]]:
 
 
 def _block(mission: Mission, traj: LocalTrajectory, calib: SensorCalibration, t: NDArray[np.float64],
-           xyz: NDArray[np.float64], local: NDArray[np.float64], scanner: NDArray[np.float64]) -> None:  # fmt: skip
-    """One block: CRS -> local frame, then back to scanner-frame vectors (results in place)."""
+           xyz: NDArray[np.float64], local: NDArray[np.float64], scanner: NDArray[np.float64] | None) -> None:  # fmt: skip
+    """One block: CRS -> local frame, then back to scanner-frame vectors (results in place;
+    ``scanner`` None: the local frame only)."""
     local[:] = mission.point_crs.to_local(mission.frame, xyz[:, 0], xyz[:, 1], xyz[:, 2])
-    scanner_vectors(traj, calib, t, local, out=scanner)
+    if scanner is not None:
+        scanner_vectors(traj, calib, t, local, out=scanner)

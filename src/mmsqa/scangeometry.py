@@ -131,9 +131,11 @@ class ScanGeometry:
         mid = 0.5 * (self.beams[1:] + self.beams[:-1])
         return np.searchsorted(mid, alpha).astype(np.int64)
 
-    def add(self, r: NDArray[np.float64], calibration: Mapping[str, SensorCalibration]) -> None:
-        """Add a chunk's scanner vectors (recovered with this file's sensor's calibration)."""
-        r = r[::SAMPLE]
+    def add(self, r: NDArray[np.float64], calibration: Mapping[str, SensorCalibration],
+            sampled: bool = False) -> None:  # fmt: skip
+        """Add a chunk's scanner vectors (recovered with this file's sensor's calibration);
+        ``sampled``: ``r`` are those of every ``SAMPLE``-th point of the chunk already."""
+        r = r if sampled else r[::SAMPLE]
         if not len(r):
             return
         alpha, theta = out_of_plane(r), scan_angle(r)

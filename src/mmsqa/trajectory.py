@@ -244,8 +244,17 @@ class LocalTrajectory:
         sub-micrometre); ``t`` must lie inside the trajectory (not checked)."""
         t = np.asarray(t, dtype=np.float64)
         i, f = self._locate(t)
-        r0 = self.rotation[i]
-        return Pose(self._position(i, f), r0 + f[:, None, None] * (self.rotation[i + 1] - r0))
+        # element by element from the (N, 9) view: the same numbers as r0 + f (r1 - r0) of the
+        # (M, 3, 3) gathers, at half their cost (nine gathers of one double, not two of nine)
+        rows = self.rotation.reshape(-1, 9)
+        after = i + 1
+        rotation = np.empty((t.size, 3, 3))
+        flat = rotation.reshape(t.size, 9)
+        for e in range(9):
+            col = rows[:, e]
+            r0 = col[i]
+            flat[:, e] = r0 + f * (col[after] - r0)
+        return Pose(self._position(i, f), rotation)
 
     def motion_at(self, t: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """The trajectory's velocity (M, 3) [m/s] and angular rate in the local frame (M, 3)
@@ -286,10 +295,11 @@ class LocalTrajectory:
             self.check_times(t, what)
         i, f = self._locate(t)
         d = np.asarray(x, dtype=np.float64) - self.position[i] - f[:, None] * self._dpos[i]  # type: ignore[attr-defined]
-        r = self.rotation[i]
-        u0 = r[:, 0, 0] * d[:, 0] + r[:, 1, 0] * d[:, 1] + r[:, 2, 0] * d[:, 2]
-        u1 = r[:, 0, 1] * d[:, 0] + r[:, 1, 1] * d[:, 1] + r[:, 2, 1] * d[:, 2]
-        u2 = r[:, 0, 2] * d[:, 0] + r[:, 1, 2] * d[:, 1] + r[:, 2, 2] * d[:, 2]
+        rows = self.rotation.reshape(-1, 9)  # R[k, j] is column 3 k + j: gathered one by one
+        d0, d1, d2 = d[:, 0], d[:, 1], d[:, 2]
+        u0 = rows[:, 0][i] * d0 + rows[:, 3][i] * d1 + rows[:, 6][i] * d2
+        u1 = rows[:, 1][i] * d0 + rows[:, 4][i] * d1 + rows[:, 7][i] * d2
+        u2 = rows[:, 2][i] * d0 + rows[:, 5][i] * d1 + rows[:, 8][i] * d2
         # exp(f K)^T u = u - a (w x u) + b w x (w x u), Rodrigues with a, b of the angle f |w|
         w = self._increments[i]  # type: ignore[attr-defined]
         theta = self._angles[i]  # type: ignore[attr-defined]

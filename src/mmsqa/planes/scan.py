@@ -17,10 +17,11 @@ from numpy.typing import NDArray
 from ..adjustment.corrections import Corrections
 from ..config import PlanesConfig
 from ..control import ControlObservation, NearControl, gather_near, locate_control
+from ..georeference import scanner_vectors
 from ..io.las import LasSource, xyz_of
 from ..mission import Mission
 from ..pointstream import corrected_local, correction_shift_of
-from ..scangeometry import ScanGeometry
+from ..scangeometry import SAMPLE, ScanGeometry
 from ..segmentation import pass_of
 from ..separation import CellsPlan, CellSums, FileCells, pass_groups, require_split
 from .extract import CellThickness, Patch, Tile, TileBuffer, extract_patches
@@ -154,11 +155,15 @@ def scan_file(job: ScanJob) -> FileScan:
         if job.coarse is not None:
             coarse.extend(extract_patches(k, *tile, job.coarse))
 
-    for batch in stream_points(mission, sensor, path, workers=1):
+    # as delivered, the scanner vectors are needed of few points (the patches' samples, the
+    # points near control, every SAMPLE-th for the scan geometry): worked out for those alone.
+    # A corrected round needs them all, to correct the points and to take the samples back
+    everyone = job.corrections is not None
+    for batch in stream_points(mission, sensor, path, workers=1, scanner=everyone):
         n = len(batch.time)
         index = np.arange(offset, offset + n)
         offset += n
-        geometry.add(batch.scanner, mission.calibration)
+        geometry.add(batch.scanner_at(slice(None, None, SAMPLE)), mission.calibration, sampled=True)
         local = batch.local
         if job.corrections is not None:
             local = corrected_local(
@@ -171,16 +176,24 @@ def scan_file(job: ScanJob) -> FileScan:
         seen = np.unique(passes)
         intensity = np.asarray(batch.points.intensity)
         for p in seen:
-            sel = slice(None) if seen.size == 1 else passes == p
-            t, r = batch.time[sel], batch.scanner[sel]
+            sel = slice(None) if seen.size == 1 else np.flatnonzero(passes == p)
+            t = batch.time[sel]
+            # no vectors: a tile's points carry none, its patches' samples get theirs below
+            r = batch.scanner[sel] if everyone else np.empty((len(t), 0))
             for tile in tiles.setdefault(int(p), TileBuffer(cfg)).add(local[sel], t, r, index[sel]):
                 extract(tile)
             if tree is not None:
-                gather_near(near.setdefault(int(p), {}), tree, reach, local[sel], t, r,
+                of_pass = np.arange(n)[sel]
+                vectors = r if everyone else (lambda i, at=of_pass, b=batch: b.scanner_at(at[i]))
+                gather_near(near.setdefault(int(p), {}), tree, reach, local[sel], t, vectors,
                             intensity[sel], index[sel])  # fmt: skip
     for buffer in tiles.values():
         for tile in buffer.flush():
             extract(tile)
+    if not everyone:  # the samples' vectors, from the delivered points they are
+        traj, calib = mission.local_trajectory, mission.calibration[sensor]
+        for patch in patches + coarse:
+            patch.sample_r = scanner_vectors(traj, calib, patch.sample_t, patch.sample_xyz)
     ctrl = mission.control
     kinds = [] if ctrl is None else list(ctrl.kind)
     shapes = [] if ctrl is None else [(ctrl.target_shape(i, cfg.target_shape), ctrl.target_size(i, cfg.target_size))
