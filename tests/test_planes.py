@@ -498,3 +498,29 @@ def test_scanner_vectors_of_a_few_points_are_those_of_the_whole_chunk(mission):
     whole.add(every.scanner, mission.calibration)
     sampled.add(lazy.scanner_at(slice(None, None, SAMPLE)), mission.calibration, sampled=True)
     assert whole.summary() == sampled.summary()
+
+
+def test_the_overlap_of_two_patches_counts_what_a_tree_of_all_their_cells_counts():
+    from scipy.spatial import cKDTree
+
+    from mmsqa.planes.match import _overlap
+
+    rng = np.random.default_rng(7)
+    plane = fit_plane(3.0, np.array([0.0, 0.0, 0.3]), np.diag([1.0, 1.0, 0.03]))
+    cell = 0.8
+    grid = np.array([[x, y, 0.1] for x in np.arange(0, 8, cell) for y in np.arange(0, 4, cell)])
+    for shift in (0.0, 3.1, 7.5, 8.7, 20.0):  # half over, at the rim, beside it, far away
+        a = grid + rng.normal(0, 0.05, grid.shape)
+        b = grid[: len(grid) // 2] + [shift, 0.4, 0.0]
+        pa, pb = (_patch(c) for c in (a, b))
+        basis = np.column_stack(plane_basis(plane.normal))
+        small, big = b @ basis, a @ basis
+        hits = np.isfinite(cKDTree(big).query(small, distance_upper_bound=0.75 * cell)[0]).sum()
+        assert _overlap(pa, pb, plane, cell) == (hits * cell * cell, hits / len(small))
+    assert _overlap(pa, pb, plane, cell) == (0.0, 0.0)
+
+
+def _patch(cells):
+    z = np.zeros((0, 3))
+    return Patch(0, len(cells), cells.sum(axis=0), cells.T @ cells, cells, 0.0, 1.0, z,
+                 np.zeros(0), z, np.zeros(0, np.int64))  # fmt: skip

@@ -110,7 +110,13 @@ def _overlap(a: Patch, b: Patch, plane: PlaneFit, cell: float) -> tuple[float, f
     basis = np.column_stack(plane_basis(plane.normal))
     pa, pb = a.cells @ basis, b.cells @ basis
     small, big = (pa, pb) if len(pa) <= len(pb) else (pb, pa)
-    hits = cKDTree(big).query(small, distance_upper_bound=0.75 * cell)[0]
+    reach = 0.75 * cell
+    # only the cells inside the other's box (grown by the reach) can share: most candidate
+    # pairs are neighbours that share none, and those need no tree
+    inside = np.all((small >= big.min(axis=0) - reach) & (small <= big.max(axis=0) + reach), axis=1)
+    if not inside.any():
+        return 0.0, 0.0
+    hits = cKDTree(big).query(small[inside], distance_upper_bound=reach)[0]
     shared = int(np.isfinite(hits).sum())
     return shared * cell * cell, shared / len(small)
 

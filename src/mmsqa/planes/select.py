@@ -48,17 +48,20 @@ def select_tie_planes(
     ok.sort(key=quality, reverse=True)
     chosen: dict[int, TiePlane] = {}
     if segmentation is not None:
-        classes = {t.id: orientation_class(t.plane.normal) for t in ok}
+        classes = [orientation_class(t.plane.normal) for t in ok]
+        spans = [(t.t_min, t.t_max) for t in ok]
+        # every tie plane's sample times, sorted: it sees a segment if one lies inside
+        times = [np.sort(np.concatenate([p.sample_t for p in t.patches])) for t in ok]
         for seg in segmentation.segments:
             taken: dict[str, int] = {}
-            for t in ok:
-                if t.t_max < seg.start or t.t_min > seg.end:
+            for k, t in enumerate(ok):
+                c = classes[k]
+                if spans[k][1] < seg.start or spans[k][0] > seg.end:
                     continue
-                sees = any(
-                    ((p.sample_t >= seg.start) & (p.sample_t <= seg.end)).any() for p in t.patches
-                )
-                c = classes[t.id]
-                if sees and taken.get(c, 0) < cfg.per_segment_class:
+                if taken.get(c, 0) >= cfg.per_segment_class:
+                    continue
+                first = np.searchsorted(times[k], seg.start, side="left")
+                if first < times[k].size and times[k][first] <= seg.end:
                     taken[c] = taken.get(c, 0) + 1
                     chosen[t.id] = t
     for t in ok:
