@@ -524,3 +524,24 @@ def _patch(cells):
     z = np.zeros((0, 3))
     return Patch(0, len(cells), cells.sum(axis=0), cells.T @ cells, cells, 0.0, 1.0, z,
                  np.zeros(0), z, np.zeros(0, np.int64))  # fmt: skip
+
+
+def test_comparing_every_pair_finds_the_neighbours_the_tree_finds_at_the_reach_too():
+    from scipy.spatial import cKDTree
+
+    from mmsqa.planes import match
+
+    rng = np.random.default_rng(8)
+    reach = 0.75 * 0.8
+    for _ in range(200):
+        big = rng.uniform(0, 5, (rng.integers(1, 150), 2))
+        small = np.vstack(
+            [
+                rng.uniform(-1, 6, (rng.integers(1, 100), 2)),
+                big[:3] + [reach, 0.0],
+                big[:2] + [0.0, -reach],
+            ]
+        )  # at the reach exactly
+        want = int(np.isfinite(cKDTree(big).query(small, distance_upper_bound=reach)[0]).sum())
+        assert len(small) * len(big) <= match.BRUTE_PAIRS
+        assert match._within(small, big, reach) == want

@@ -29,6 +29,7 @@ from numpy.typing import NDArray
 from scipy.special import log_ndtr
 
 from .config import PlanesConfig
+from .planes.extract import column_max, column_min
 from .planes.fit import PlaneFit, fit_plane, plane_basis
 
 __all__ = ["ControlObservation", "NearControl", "gather_near", "locate_control", "fit_plane_robust"]
@@ -103,7 +104,7 @@ def _near_control(control: NDArray, reach: float, local: NDArray) -> NDArray[np.
     if len(local) == 0 or len(control) == 0:
         return np.zeros(0, np.int64)
     ij = np.floor(local[:, :2] / reach).astype(np.int64)
-    lo, hi = ij.min(axis=0), ij.max(axis=0)
+    lo, hi = column_min(ij), column_max(ij)
     shape = hi - lo + 1
     if shape.prod() > 4 * len(local) + 65536:  # scattered points: the tree alone
         return np.arange(len(local))

@@ -116,9 +116,25 @@ def _overlap(a: Patch, b: Patch, plane: PlaneFit, cell: float) -> tuple[float, f
     inside = np.all((small >= big.min(axis=0) - reach) & (small <= big.max(axis=0) + reach), axis=1)
     if not inside.any():
         return 0.0, 0.0
-    hits = cKDTree(big).query(small[inside], distance_upper_bound=reach)[0]
-    shared = int(np.isfinite(hits).sum())
+    shared = _within(small[inside], big, reach)
     return shared * cell * cell, shared / len(small)
+
+
+#: point pairs up to which :func:`_within` compares every pair rather than build a tree
+BRUTE_PAIRS = 20_000
+
+
+def _within(small: NDArray[np.float64], big: NDArray[np.float64], reach: float) -> int:
+    """How many of the points ``small`` (k, 2) have one of ``big`` closer than ``reach``: what
+    ``cKDTree(big).query(small, distance_upper_bound=reach)`` finds (the squared distance
+    ``dx^2 + dy^2`` below ``reach^2``, as the tree sums and compares it), by comparing every
+    pair when they are few (most tie-plane candidates: a tree costs more than the pairs)."""
+    if len(small) * len(big) > BRUTE_PAIRS:
+        hits = cKDTree(big).query(small, distance_upper_bound=reach)[0]
+        return int(np.isfinite(hits).sum())
+    dx = small[:, None, 0] - big[None, :, 0]
+    dy = small[:, None, 1] - big[None, :, 1]
+    return int(np.any(dx * dx + dy * dy < reach * reach, axis=1).sum())
 
 
 def _consistent(members: list[Patch], cfg: PlanesConfig) -> list[Patch]:
