@@ -432,13 +432,13 @@ def test_the_robust_fits_cross_product_is_numpys_bit_for_bit():
 
 @pytest.mark.parametrize("spread", [5.0, 500.0])  # a grid the points fill, one they do not
 def test_the_occupied_cells_are_numpys_unique_whichever_way_they_are_found(spread):
-    from mmsqa.planes.extract import _occupied
+    from mmsqa.cellgrid import occupied
 
     rng = np.random.default_rng(2)
     key3 = np.floor(rng.uniform(0, spread, (20000, 3))).astype(np.int64)
     dims = key3.max(axis=0) + 3
     flat = (key3[:, 0] + 1) * dims[1] * dims[2] + (key3[:, 1] + 1) * dims[2] + key3[:, 2] + 1
-    ukeys, inv = _occupied(flat, int(dims.prod()))
+    ukeys, inv = occupied(flat, int(dims.prod()))
     want_keys, want_inv = np.unique(flat, return_inverse=True)
     assert np.array_equal(ukeys, want_keys) and np.array_equal(inv, want_inv)
 
@@ -512,7 +512,7 @@ def test_the_overlap_of_two_patches_counts_what_a_tree_of_all_their_cells_counts
     for shift in (0.0, 3.1, 7.5, 8.7, 20.0):  # half over, at the rim, beside it, far away
         a = grid + rng.normal(0, 0.05, grid.shape)
         b = grid[: len(grid) // 2] + [shift, 0.4, 0.0]
-        pa, pb = (_patch(c) for c in (a, b))
+        pa, pb = (_patch_of_cells(c) for c in (a, b))
         basis = np.column_stack(plane_basis(plane.normal))
         small, big = b @ basis, a @ basis
         hits = np.isfinite(cKDTree(big).query(small, distance_upper_bound=0.75 * cell)[0]).sum()
@@ -520,7 +520,7 @@ def test_the_overlap_of_two_patches_counts_what_a_tree_of_all_their_cells_counts
     assert _overlap(pa, pb, plane, cell) == (0.0, 0.0)
 
 
-def _patch(cells):
+def _patch_of_cells(cells):
     z = np.zeros((0, 3))
     return Patch(0, len(cells), cells.sum(axis=0), cells.T @ cells, cells, 0.0, 1.0, z,
                  np.zeros(0), z, np.zeros(0, np.int64))  # fmt: skip

@@ -28,8 +28,8 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.special import log_ndtr
 
+from .cellgrid import column_max, column_min
 from .config import PlanesConfig
-from .planes.extract import column_max, column_min
 from .planes.fit import PlaneFit, fit_plane, plane_basis
 
 __all__ = ["ControlObservation", "NearControl", "gather_near", "locate_control", "fit_plane_robust"]

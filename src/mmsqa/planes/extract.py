@@ -18,18 +18,17 @@ from __future__ import annotations
 from collections import deque
 from collections.abc import Iterator
 from dataclasses import dataclass, field
-from typing import NamedTuple, TypeVar
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
+from ..cellgrid import column_max, column_min, occupied
 from ..config import PlanesConfig
 from .fit import PlaneFit, fit_plane
 
 __all__ = ["Patch", "extract_patches", "TileBuffer", "Tile", "CellThickness", "CellMoments",
-           "cell_moments", "column_min", "column_max"]  # fmt: skip
-
-_T = TypeVar("_T", bound=np.generic)
+           "cell_moments"]  # fmt: skip
 
 #: the points of one tile: local (N, 3) [m], times (N,) [s], scanner vectors (N, 3) [m] and
 #: their indices in the file (N,)
@@ -101,26 +100,13 @@ class CellMoments(NamedTuple):
     spread: NDArray[np.bool_]  #: (k,) spread in two directions: more than 0.15 cell sizes
 
 
-def column_min(a: NDArray[_T]) -> NDArray[_T]:
-    """``a.min(axis=0)`` of a tall narrow array (N, k), column by column: the same numbers, at
-    a twentieth of the time numpy's reduction over the long axis takes."""
-    out: NDArray[_T] = np.array([a[:, k].min() for k in range(a.shape[1])], dtype=a.dtype)
-    return out
-
-
-def column_max(a: NDArray[_T]) -> NDArray[_T]:
-    """``a.max(axis=0)``, as :func:`column_min`."""
-    out: NDArray[_T] = np.array([a[:, k].max() for k in range(a.shape[1])], dtype=a.dtype)
-    return out
-
-
 def cell_moments(xyz: NDArray[np.float64], size: float, min_points: int) -> CellMoments:
     """Bin ``xyz`` (N, 3) [m] into cells of ``size`` and fit each cell's plane."""
     origin = column_min(xyz)
     key3 = np.floor((xyz - origin) / size).astype(np.int64)
     dims = column_max(key3) + 3
     flat = (key3[:, 0] + 1) * dims[1] * dims[2] + (key3[:, 1] + 1) * dims[2] + (key3[:, 2] + 1)
-    ukeys, inv = _occupied(flat, int(dims.prod()))
+    ukeys, inv = occupied(flat, int(dims.prod()))
     m = ukeys.size
     cnt, s, ss = _cell_stats(xyz - origin, inv, m)
     ok = cnt >= min_points
@@ -130,17 +116,6 @@ def cell_moments(xyz: NDArray[np.float64], size: float, min_points: int) -> Cell
     spread = np.sqrt(np.maximum(w[:, 1], 0)) > 0.15 * size  # spread in two directions: no line
     rms = np.sqrt(np.maximum(w[:, 0], 0))
     return CellMoments(origin, dims, ukeys, inv, cnt, s, ss, ok, c, w, v, rms, spread)
-
-
-def _occupied(flat: NDArray[np.int64], size: int) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
-    """``np.unique(flat, return_inverse=True)`` of cell keys below ``size``: by counting on the
-    dense grid where it is not much larger than the points (no sort), else by sorting."""
-    if size > 8 * flat.size + 65536:
-        return np.unique(flat, return_inverse=True)
-    occupied = np.bincount(flat, minlength=size) > 0
-    ukeys = np.flatnonzero(occupied)
-    rank = np.cumsum(occupied) - 1
-    return ukeys, rank[flat]
 
 
 def extract_patches(
