@@ -545,3 +545,32 @@ def test_comparing_every_pair_finds_the_neighbours_the_tree_finds_at_the_reach_t
         want = int(np.isfinite(cKDTree(big).query(small, distance_upper_bound=reach)[0]).sum())
         assert len(small) * len(big) <= match.BRUTE_PAIRS
         assert match._within(small, big, reach) == want
+
+
+def test_a_tie_plane_sees_a_segment_when_one_of_its_samples_lies_in_it():
+    from mmsqa.planes.select import sees
+
+    rng = np.random.default_rng(9)
+    for _ in range(300):
+        parts = [rng.uniform(0, 50, rng.integers(0, 20)) for _ in range(3)]
+        times = np.sort(np.concatenate(parts))
+        a = float(rng.uniform(-5, 55))
+        b = a + float(rng.choice([0.0, rng.uniform(0, 10)]))
+        if times.size and rng.random() < 0.3:
+            a = b = float(rng.choice(times))  # a segment that ends on a sample
+        want = any(((p >= a) & (p <= b)).any() for p in parts)
+        assert sees(times, a, b) == want
+
+
+def test_pairs_tested_in_pieces_on_forked_processes_make_the_same_tie_planes(planes, monkeypatch):
+    from mmsqa.parallel import process_map
+    from mmsqa.planes import match
+
+    patches = [p for t in planes.ties for p in t.patches]
+    here, _ = match.match_patches(patches, planes.config)
+    monkeypatch.setattr(match, "PARALLEL_PAIRS", 0)
+    forked, _ = match.match_patches(patches, planes.config, process_map(2))
+    assert len(here) > 50
+    assert [[patches.index(p) for p in t.patches] for t in forked] == [
+        [patches.index(p) for p in t.patches] for t in here
+    ]

@@ -235,6 +235,7 @@ def extract_tie_planes(
     patches (:func:`mmsqa.planes.coarse.coarse_planes_config`), in the same read; ``cells``
     (:func:`cells_plan`): also gather the swath separation's cells of the points as delivered
     (``TiePlanesResult.cells``; not with ``corrections``)."""
+    from .parallel import default_workers, process_map
     from .planes.coarse import coarse_planes_config
     from .planes.match import match_patches
     from .planes.noise import derived_config, matching_config
@@ -267,14 +268,15 @@ def extract_tie_planes(
                 scans = ex.map(scan_file, jobs, progress="planes")
             files, stores = _sources(scans, segmentation.intervals)
             patches = [p for s in scans for p in s.patches]
-            ties, ambiguous = match_patches(patches, matching)
+            pair_map = process_map(workers or default_workers())  # forked: the patches stay here
+            ties, ambiguous = match_patches(patches, matching, pair_map)
             selected = select_tie_planes(ties, matching, segmentation)
             load_samples([p for t in selected for p in t.patches], folder, stores=stores)
             coarse_selected: list[TiePlane] = []
             coarse_matching = None if coarse is None else coarse_planes_config(matching, coarse)
             if coarse_matching is not None:
                 coarse_ties, _ = match_patches(
-                    [p for s in scans for p in s.coarse], coarse_matching
+                    [p for s in scans for p in s.coarse], coarse_matching, pair_map
                 )
                 coarse_selected = select_tie_planes(coarse_ties, coarse_matching, segmentation)
                 load_samples(

@@ -14,7 +14,7 @@ dropped (reported as ambiguous). Within a group, patches that lean more than
 from __future__ import annotations
 
 import operator
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import reduce
 
@@ -158,12 +158,23 @@ def _consistent(members: list[Patch], cfg: PlanesConfig) -> list[Patch]:
     return members
 
 
-def match_patches(patches: list[Patch], cfg: PlanesConfig) -> tuple[list[TiePlane], int]:
-    """Tie planes from the patches of all files; returns them and the number of ambiguous groups."""
-    if not patches:
-        return [], 0
-    planes = [p.plane for p in patches]
-    pairs = candidate_pairs(patches, cfg.match_distance + cfg.cell_size)
+#: a map over pieces of the candidate pairs in forked processes, which inherit the patches
+#: (only a piece's number goes out): :func:`mmsqa.parallel.process_map`
+PairMap = Callable[
+    [Callable[[int], list[tuple[int, int]]], Sequence[int]], list[list[tuple[int, int]]]
+]
+#: candidate pairs from which the pairs are tested in pieces through a :data:`PairMap`
+PARALLEL_PAIRS = 20_000
+PIECES = 8  #: the pieces the candidate pairs are cut into (contiguous: the order is kept)
+
+#: the patches, their planes, the candidate pairs and the settings of the call whose forked
+#: processes test the pairs
+_FORKED: tuple[list[Patch], list[PlaneFit], NDArray[np.int64], PlanesConfig] | None = None
+
+
+def _corresponding(patches: list[Patch], planes: list[PlaneFit], pairs: NDArray[np.int64],
+                   cfg: PlanesConfig) -> list[tuple[int, int]]:  # fmt: skip
+    """The candidate ``pairs`` whose patches correspond (the module's tests), in their order."""
     cos_max = np.cos(np.radians(cfg.match_angle))
     good = []
     for i, j in pairs:
@@ -176,7 +187,38 @@ def match_patches(patches: list[Patch], cfg: PlanesConfig) -> tuple[list[TiePlan
             continue
         area, fraction = _overlap(patches[i], patches[j], pi, cfg.cell_size)
         if area >= cfg.match_overlap and fraction >= cfg.match_overlap_fraction:
-            good.append((i, j))
+            good.append((int(i), int(j)))
+    return good
+
+
+def _piece(pairs: NDArray[np.int64], k: int) -> NDArray[np.int64]:
+    return np.array_split(pairs, PIECES)[k]
+
+
+def _forked_piece(k: int) -> list[tuple[int, int]]:
+    patches, planes, pairs, cfg = _FORKED  # type: ignore[misc]
+    return _corresponding(patches, planes, _piece(pairs, k), cfg)
+
+
+def match_patches(patches: list[Patch], cfg: PlanesConfig, map: PairMap | None = None
+                  ) -> tuple[list[TiePlane], int]:  # fmt: skip
+    """Tie planes from the patches of all files; returns them and the number of ambiguous groups.
+    ``map``: tests the candidate pairs of a large mission in pieces on forked processes (the
+    same pairs in the same order as here)."""
+    global _FORKED
+    if not patches:
+        return [], 0
+    planes = [p.plane for p in patches]
+    pairs = candidate_pairs(patches, cfg.match_distance + cfg.cell_size)
+    cos_max = np.cos(np.radians(cfg.match_angle))
+    if map is None or len(pairs) < PARALLEL_PAIRS:
+        good = _corresponding(patches, planes, pairs, cfg)
+    else:
+        _FORKED = (patches, planes, pairs, cfg)
+        try:
+            good = [ij for piece in map(_forked_piece, range(PIECES)) for ij in piece]
+        finally:
+            _FORKED = None
     n = len(patches)
     if not good:
         return [], 0

@@ -21,7 +21,7 @@ from ..config import PlanesConfig
 from ..segmentation import Segmentation
 from .match import TiePlane
 
-__all__ = ["orientation_class", "select_tie_planes", "quality"]
+__all__ = ["orientation_class", "select_tie_planes", "quality", "sample_times", "sees"]
 
 
 def orientation_class(normal: np.ndarray) -> str:
@@ -40,6 +40,18 @@ def quality(tie: TiePlane) -> float:
     return tie.points * area / thick
 
 
+def sample_times(tie: TiePlane) -> np.ndarray:
+    """The times [s] of all of ``tie``'s samples, sorted (what :func:`sees` asks)."""
+    return np.sort(np.concatenate([p.sample_t for p in tie.patches]))
+
+
+def sees(times: np.ndarray, start: float, end: float) -> bool:
+    """Whether a tie plane with the sorted sample ``times`` has one in [start, end]: it sees a
+    trajectory segment there."""
+    first = np.searchsorted(times, start, side="left")
+    return bool(first < times.size and times[first] <= end)
+
+
 def select_tie_planes(
     ties: list[TiePlane], cfg: PlanesConfig, segmentation: Segmentation | None = None
 ) -> list[TiePlane]:
@@ -50,8 +62,7 @@ def select_tie_planes(
     if segmentation is not None:
         classes = [orientation_class(t.plane.normal) for t in ok]
         spans = [(t.t_min, t.t_max) for t in ok]
-        # every tie plane's sample times, sorted: it sees a segment if one lies inside
-        times = [np.sort(np.concatenate([p.sample_t for p in t.patches])) for t in ok]
+        times = [sample_times(t) for t in ok]
         for seg in segmentation.segments:
             taken: dict[str, int] = {}
             for k, t in enumerate(ok):
@@ -60,8 +71,7 @@ def select_tie_planes(
                     continue
                 if taken.get(c, 0) >= cfg.per_segment_class:
                     continue
-                first = np.searchsorted(times[k], seg.start, side="left")
-                if first < times[k].size and times[k][first] <= seg.end:
+                if sees(times[k], seg.start, seg.end):
                     taken[c] = taken.get(c, 0) + 1
                     chosen[t.id] = t
     for t in ok:

@@ -24,7 +24,7 @@ import numpy as np
 from ..io.atomic import atomic_path
 from ..io.serialize import write_csv
 from ..mission import Mission
-from ..planes.select import orientation_class
+from ..planes.select import orientation_class, sample_times, sees
 from ..provenance import write_record
 from ..segmentation import Segmentation
 
@@ -67,8 +67,9 @@ def count_rows(stage: TiePlanesResult, segmentation: Segmentation) -> list[dict[
             if sum(stage.files[f].sensor == s for f in files) >= 2:
                 c[("sensor pair", f"{s}-{s}")] += 1
         c[("class", orientation_class(t.plane.normal))] += 1
+        times = sample_times(t)
         for n, seg in enumerate(segmentation.segments, start=1):
-            if any(((p.sample_t >= seg.start) & (p.sample_t <= seg.end)).any() for p in t.patches):
+            if sees(times, seg.start, seg.end):
                 c[("segment", str(n))] += 1
     for n in range(1, len(segmentation.segments) + 1):
         c.setdefault(("segment", str(n)), 0)
