@@ -574,3 +574,26 @@ def test_pairs_tested_in_pieces_on_forked_processes_make_the_same_tie_planes(pla
     assert [[patches.index(p) for p in t.patches] for t in forked] == [
         [patches.index(p) for p in t.patches] for t in here
     ]
+
+
+def test_the_target_likelihood_terms_for_all_points_at_once_are_those_point_by_point():
+    from scipy.special import log_ndtr
+
+    from mmsqa.control import _added, _distances, _square_margin
+
+    rng = np.random.default_rng(10)
+    pts, cells = rng.normal(0, 0.2, (40, 2)), rng.normal(0, 0.1, (300, 2))
+    dist = _distances(pts, cells)
+    margin = _square_margin(pts, cells, 0.15, 0.3)
+    ca, sa = np.cos(0.3), np.sin(0.3)
+    want = np.zeros(len(cells))
+    for k, p in enumerate(pts):  # the loops these replaced
+        assert np.array_equal(dist[k], np.hypot(*(p - cells).T))
+        d = p - cells
+        a, b = d[:, 0] * ca + d[:, 1] * sa, -d[:, 0] * sa + d[:, 1] * ca
+        assert np.array_equal(margin[k], 0.15 - np.maximum(np.abs(a), np.abs(b)))
+        want += log_ndtr((0.15 - dist[k]) / 0.01)
+    for k in range(10):
+        want += log_ndtr(margin[k] / 0.01)
+    got = _added(log_ndtr((0.15 - dist) / 0.01), log_ndtr(margin[:10] / 0.01), len(cells))
+    assert np.array_equal(got, want)

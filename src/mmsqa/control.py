@@ -274,21 +274,36 @@ def _disc_centre(
     for step in (COARSE_STEP, FINE_STEP):
         axes = [np.arange(a, b + 0.5 * step, step) for a, b in zip(lo, hi, strict=True)]
         cells = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 2)
-        loglik = np.zeros(len(cells))
-        for p in b2:
-            loglik += log_ndtr((radius - np.hypot(*(p - cells).T)) / EDGE_SIGMA)
-        for p in d2:
-            loglik += log_ndtr((np.hypot(*(p - cells).T) - radius) / EDGE_SIGMA)
-        c, cov, lo, hi = _posterior(loglik, cells, step)
+        inside = log_ndtr((radius - _distances(b2, cells)) / EDGE_SIGMA)
+        outside = log_ndtr((_distances(d2, cells) - radius) / EDGE_SIGMA)
+        c, cov, lo, hi = _posterior(_added(inside, outside, len(cells)), cells, step)
     return start + basis @ c, cov
+
+
+def _distances(points: NDArray, cells: NDArray) -> NDArray:
+    """(P, M) distances of the points (P, 2) from every candidate centre (M, 2) [m]."""
+    return np.hypot(points[:, None, 0] - cells[None, :, 0], points[:, None, 1] - cells[None, :, 1])
+
+
+def _added(inside: NDArray, outside: NDArray, m: int) -> NDArray:
+    """The log-likelihood over the candidates: the points' terms (rows) added one by one, in
+    the points' order (the terms are worked out for all points at once; the sum keeps its
+    order, and so its last bits)."""
+    loglik = np.zeros(m)
+    for row in inside:
+        loglik += row
+    for row in outside:
+        loglik += row
+    return loglik
 
 
 def _square_margin(p: NDArray, cells: NDArray, half: float, angle: float) -> NDArray:
     """How far inside a square of half side ``half`` turned by ``angle`` [rad] in the plane the
-    point ``p`` (2,) lies, for every candidate centre ``cells`` (M, 2) [m]; negative outside."""
+    points ``p`` (P, 2) lie, for every candidate centre ``cells`` (M, 2) [m]: (P, M); negative
+    outside."""
     ca, sa = np.cos(angle), np.sin(angle)
-    d = p - cells
-    a, b = d[:, 0] * ca + d[:, 1] * sa, -d[:, 0] * sa + d[:, 1] * ca
+    dx, dy = p[:, None, 0] - cells[None, :, 0], p[:, None, 1] - cells[None, :, 1]
+    a, b = dx * ca + dy * sa, -dx * sa + dy * ca
     return half - np.maximum(np.abs(a), np.abs(b))
 
 
@@ -313,11 +328,9 @@ def _square_centre(
         cells = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 2)
         best: tuple[float, float, NDArray] | None = None
         for angle in angles:
-            loglik = np.zeros(len(cells))
-            for p in b2:
-                loglik += log_ndtr(_square_margin(p, cells, half, angle) / EDGE_SIGMA)
-            for p in d2:
-                loglik += log_ndtr(-_square_margin(p, cells, half, angle) / EDGE_SIGMA)
+            inside = log_ndtr(_square_margin(b2, cells, half, angle) / EDGE_SIGMA)
+            outside = log_ndtr(-_square_margin(d2, cells, half, angle) / EDGE_SIGMA)
+            loglik = _added(inside, outside, len(cells))
             if best is None or loglik.max() > best[0]:
                 best = (float(loglik.max()), float(angle), loglik)
         assert best is not None
@@ -349,9 +362,8 @@ def _disc_evidence(
     if square is None:
         inside = np.hypot(rel @ u, rel @ v) <= radius
     else:
-        inside = (
-            _square_margin(np.zeros(2), -np.column_stack([rel @ u, rel @ v]), radius, square) >= 0
-        )
+        rel2 = -np.column_stack([rel @ u, rel @ v])
+        inside = _square_margin(np.zeros((1, 2)), rel2, radius, square)[0] >= 0
     table = np.array([[np.sum(inside & bright), np.sum(inside & ~bright)],
                       [np.sum(~inside & bright), np.sum(~inside & ~bright)]], dtype=np.float64)  # fmt: skip
     expected = (
