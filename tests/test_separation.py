@@ -202,3 +202,17 @@ def test_cell_sums_added_chunk_by_chunk_are_those_of_merging_by_sorting():
             and np.array_equal(sums.s, s)
             and np.array_equal(sums.ss, ss)
         )
+
+
+def test_cell_keys_of_points_inside_and_beyond_the_grid_are_those_of_the_plain_formula():
+    from mmsqa.separation import _PACK, GridFrame
+
+    frame = GridFrame(np.array([100.0, 200.0, 10.0]), 0.5, 1.0, 1.0, np.array([40, 30, 20]))
+    rng = np.random.default_rng(11)
+    for lo, hi in (([101, 201, 11], [119, 214, 19]), ([90, 190, 0], [130, 225, 30])):
+        xyz = rng.uniform(lo, hi, (5000, 3))  # inside the grid, then beyond it on every side
+        d = xyz - frame.origin
+        ijk = np.clip(np.floor(d / frame.cell).astype(np.int64), 0, frame.size - 1)
+        keys, rel = frame.keys(xyz)
+        assert np.array_equal(keys, (ijk[:, 0] * _PACK + ijk[:, 1]) * _PACK + ijk[:, 2])
+        assert np.array_equal(rel, d - ijk * frame.cell)

@@ -38,6 +38,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
+from .cellgrid import column_max, column_min
 from .config import SeparationConfig
 
 __all__ = [
@@ -78,10 +79,13 @@ class GridFrame:
     def keys(self, xyz_m: NDArray[np.float64]) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
         """Each point's cell key and its position relative to the cell's corner [m]."""
         d = xyz_m - self.origin
-        ijk = np.floor(d / self.cell).astype(np.int64)
-        np.clip(ijk, 0, self.size - 1, out=ijk)
-        rel = d - ijk * self.cell
-        return (ijk[:, 0] * _PACK + ijk[:, 1]) * _PACK + ijk[:, 2], rel
+        q = d / self.cell
+        np.floor(q, out=q)  # in place: a million points' temporaries cost as much as the sums
+        ijk = q.astype(np.int64)
+        if np.any(column_min(ijk) < 0) or np.any(column_max(ijk) > self.size - 1):
+            np.clip(ijk, 0, self.size - 1, out=ijk)
+        np.subtract(d, ijk * self.cell, out=d)
+        return (ijk[:, 0] * _PACK + ijk[:, 1]) * _PACK + ijk[:, 2], d
 
 
 def grid_frame(
@@ -253,7 +257,7 @@ class CellSums:
 
     def add(self, xyz: NDArray[np.float64], passes: NDArray[np.int64]) -> None:
         """Points ``xyz`` (N, 3) in CRS units and the pass of each (-1: leave it out)."""
-        keys, rel = self.frame.keys(xyz * self.scale)
+        keys, rel = self.frame.keys(xyz if np.all(self.scale == 1.0) else xyz * self.scale)
         for g in np.unique(passes[passes >= 0]):
             sel = passes == g
             self.sums.setdefault(int(g), _Sums()).add(keys[sel], rel[sel])
