@@ -216,3 +216,5 @@ def test_cell_keys_of_points_inside_and_beyond_the_grid_are_those_of_the_plain_f
         keys, rel = frame.keys(xyz)
         assert np.array_equal(keys, (ijk[:, 0] * _PACK + ijk[:, 1]) * _PACK + ijk[:, 2])
         assert np.array_equal(rel, d - ijk * frame.cell)
+    keys, rel = frame.keys(np.zeros((0, 3)))
+    assert keys.shape == (0,) and rel.shape == (0, 3)

@@ -82,7 +82,7 @@ class GridFrame:
         q = d / self.cell
         np.floor(q, out=q)  # in place: a million points' temporaries cost as much as the sums
         ijk = q.astype(np.int64)
-        if np.any(column_min(ijk) < 0) or np.any(column_max(ijk) > self.size - 1):
+        if len(ijk) and (np.any(column_min(ijk) < 0) or np.any(column_max(ijk) > self.size - 1)):
             np.clip(ijk, 0, self.size - 1, out=ijk)
         np.subtract(d, ijk * self.cell, out=d)
         return (ijk[:, 0] * _PACK + ijk[:, 1]) * _PACK + ijk[:, 2], d
