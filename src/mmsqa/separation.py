@@ -253,11 +253,13 @@ class CellSums:
         self.frame = frame
         self.sums: dict[int, _Sums] = {}
         self.counts: dict[int, int] = {}
-        self.scale = np.array([frame.xy_to_metre, frame.xy_to_metre, frame.z_to_metre])
+        scale = np.array([frame.xy_to_metre, frame.xy_to_metre, frame.z_to_metre])
+        #: CRS units to metres; None: the CRS is in metres already (no copy of every chunk)
+        self.scale = None if np.all(scale == 1.0) else scale
 
     def add(self, xyz: NDArray[np.float64], passes: NDArray[np.int64]) -> None:
         """Points ``xyz`` (N, 3) in CRS units and the pass of each (-1: leave it out)."""
-        keys, rel = self.frame.keys(xyz if np.all(self.scale == 1.0) else xyz * self.scale)
+        keys, rel = self.frame.keys(xyz if self.scale is None else xyz * self.scale)
         for g in np.unique(passes[passes >= 0]):
             sel = passes == g
             self.sums.setdefault(int(g), _Sums()).add(keys[sel], rel[sel])

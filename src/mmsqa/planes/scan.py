@@ -183,8 +183,10 @@ def scan_file(job: ScanJob) -> FileScan:
             for tile in tiles.setdefault(int(p), TileBuffer(cfg)).add(local[sel], t, r, index[sel]):
                 extract(tile)
             if tree is not None:
-                of_pass = np.arange(n)[sel]
-                vectors = r if everyone else (lambda i, at=of_pass, b=batch: b.scanner_at(at[i]))
+                # the pass's i-th point is the batch's sel[i] (itself where the batch is one pass)
+                at = None if isinstance(sel, slice) else sel
+                vectors = r if everyone else (
+                    lambda i, at=at, b=batch: b.scanner_at(i if at is None else at[i]))  # fmt: skip
                 gather_near(near.setdefault(int(p), {}), tree, reach, local[sel], t, vectors,
                             intensity[sel], index[sel])  # fmt: skip
     for buffer in tiles.values():
