@@ -40,7 +40,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .rotation import euler_zyx, euler_zyx_derivatives, rot_x
-from .trajectory import LocalTrajectory, Pose
+from .trajectory import LocalTrajectory, NearPoses, Pose
 
 __all__ = [
     "SensorCalibration",
@@ -219,7 +219,7 @@ def georeference(
 def correction_shift(
     r: ArrayLike,
     x: ArrayLike,
-    pose: Pose,
+    pose: Pose | NearPoses,
     sensor: SensorCalibration,
     correction: SensorCorrection | None = None,
     dp: ArrayLike | None = None,
@@ -237,13 +237,14 @@ def correction_shift(
     the trajectory's position at the points' times. A latency correction adds ``dt_s u``
     (``point_velocity``, module docstring)."""
     r = np.asarray(r, dtype=np.float64)
-    m = _model(len(r), Pose(pose.position, np.broadcast_to(np.eye(3), (len(r), 3, 3))), sensor,
+    # the model is given R = I (it needs no position): dR alone
+    m = _model(len(r), Pose(np.empty((0, 3)), np.broadcast_to(np.eye(3), (len(r), 3, 3))), sensor,
                correction, dp, dtheta)  # fmt: skip
     # S(r) = r (times 1.0: the same numbers) without scanner corrections: no ranges and angles
     unscaled = m.corr.range_offset == 0.0 and m.corr.scan_scale == 0.0
     v_s = r if unscaled else _scanner_corrected(r, m.corr)[0]
     delta = m.corr.lever_arm + v_s @ m.mount.T - r @ sensor.matrix.T
-    rd = np.einsum("nij,nj->ni", pose.rotation, delta)
+    rd = pose.rotate(delta)
     late = _latency_shift(m.corr, point_velocity, len(r))
     if not m.dtheta.any():
         return m.dp + rd + late
@@ -265,13 +266,7 @@ def scanner_vectors(
     :func:`inverse_georeference` with no correction at the trajectory's interpolated poses
     (tested), without forming the rotation matrices; ``t`` is not checked against the
     trajectory's span (the reader checks it once per chunk)."""
-    v = trajectory.to_body(t, x, check=False)
-    v -= sensor.lever_arm
-    b = sensor.matrix
-    out = np.empty_like(v) if out is None else out
-    for k in range(3):  # v @ B without BLAS threads for a 3 x 3 product
-        out[:, k] = v[:, 0] * b[0, k] + v[:, 1] * b[1, k] + v[:, 2] * b[2, k]
-    return out
+    return trajectory.to_scanner(t, x, sensor.lever_arm, sensor.matrix, out)
 
 
 def inverse_georeference(

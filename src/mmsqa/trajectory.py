@@ -24,7 +24,7 @@ from .errors import InputError, TimeRangeError
 from .frames import LocalFrame, ecef_to_geodetic, geodetic_to_ecef
 from .rotation import euler_zyx, euler_zyx_from_matrix, matrix_to_rotvec
 
-__all__ = ["Trajectory", "TrajectoryAccuracy", "LocalTrajectory", "Pose"]
+__all__ = ["Trajectory", "TrajectoryAccuracy", "LocalTrajectory", "Pose", "NearPoses"]
 
 ARCMIN = np.pi / (180.0 * 60.0)
 
@@ -175,6 +175,52 @@ class Pose:
     position: NDArray[np.float64]  #: (N, 3) [m], local ENU
     rotation: NDArray[np.float64]  #: (N, 3, 3) R_local_body
 
+    def rotate(self, v: NDArray[np.float64]) -> NDArray[np.float64]:
+        """``R v`` of every vector ``v`` (N, 3) [m], each by its own pose's rotation."""
+        return np.einsum("nij,nj->ni", self.rotation, v)
+
+
+class NearPoses:
+    """Poses at times ``t`` as :meth:`LocalTrajectory.pose_near` gives them, formed only as far
+    as they are used: :meth:`rotate` turns vectors without storing a matrix (a million
+    rotations are 72 MB written and read again), ``position`` and ``rotation`` are worked out
+    when first asked for."""
+
+    def __init__(self, trajectory: LocalTrajectory, t: NDArray[np.float64]) -> None:
+        self.trajectory = trajectory
+        self.t = t
+        self._pose: Pose | None = None
+
+    def _formed(self) -> Pose:
+        if self._pose is None:
+            from .compiled.trajectory import near_poses
+
+            tr, n = self.trajectory, self.t.size
+            position, rotation = np.empty((n, 3)), np.empty((n, 3, 3))
+            near_poses(tr.time, tr.position, tr._dpos, tr._rows, self.t, position,  # type: ignore[attr-defined]
+                       rotation.reshape(n, 9))  # fmt: skip
+            self._pose = Pose(position, rotation)
+        return self._pose
+
+    @property
+    def position(self) -> NDArray[np.float64]:
+        return self._formed().position
+
+    @property
+    def rotation(self) -> NDArray[np.float64]:
+        return self._formed().rotation
+
+    def rotate(self, v: NDArray[np.float64]) -> NDArray[np.float64]:
+        """``R v`` of every vector ``v`` (N, 3): the same numbers as :meth:`Pose.rotate`."""
+        from .compiled.trajectory import rotate_near
+
+        if self._pose is not None:
+            return self._pose.rotate(v)
+        tr = self.trajectory
+        out = np.empty((self.t.size, 3))
+        rotate_near(tr.time, tr._rows, self.t, np.ascontiguousarray(v, np.float64), out)  # type: ignore[attr-defined]
+        return out
+
 
 @dataclass(frozen=True)
 class LocalTrajectory:
@@ -202,6 +248,8 @@ class LocalTrajectory:
         # unit quaternions (x, y, z, w) of the samples, for interpolation without matrices
         object.__setattr__(self, "_quat", Rotation.from_matrix(self.rotation[:-1]).as_quat())
         object.__setattr__(self, "_dpos", np.diff(self.position, axis=0))
+        # the rotations as (N, 9) rows, for the compiled interpolation (mmsqa.compiled)
+        object.__setattr__(self, "_rows", np.ascontiguousarray(self.rotation.reshape(-1, 9)))
 
     @property
     def span(self) -> tuple[float, float]:
@@ -236,25 +284,14 @@ class LocalTrajectory:
         i, f = self._locate(t)
         return Pose(self._position(i, f), self._slerp(i, f))
 
-    def pose_near(self, t: ArrayLike) -> Pose:
+    def pose_near(self, t: ArrayLike) -> NearPoses:
         """Poses at times ``t`` with the position as :meth:`pose_at` gives it and the rotation
         matrices interpolated element by element: off the slerp by the square of the rotation
         between two epochs (at 200 Hz and 30 deg/s, 7e-6 rad), and not quite orthonormal, at a
         fraction of the cost. For rotating small vectors only (a correction of centimetres:
-        sub-micrometre); ``t`` must lie inside the trajectory (not checked)."""
-        t = np.asarray(t, dtype=np.float64)
-        i, f = self._locate(t)
-        # element by element from the (N, 9) view: the same numbers as r0 + f (r1 - r0) of the
-        # (M, 3, 3) gathers, at half their cost (nine gathers of one double, not two of nine)
-        rows = self.rotation.reshape(-1, 9)
-        after = i + 1
-        rotation = np.empty((t.size, 3, 3))
-        flat = rotation.reshape(t.size, 9)
-        for e in range(9):
-            col = rows[:, e]
-            r0 = col[i]
-            flat[:, e] = r0 + f * (col[after] - r0)
-        return Pose(self._position(i, f), rotation)
+        sub-micrometre; :meth:`NearPoses.rotate` forms no matrix); ``t`` must lie inside the
+        trajectory (not checked)."""
+        return NearPoses(self, np.ascontiguousarray(t, dtype=np.float64))
 
     def motion_at(self, t: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """The trajectory's velocity (M, 3) [m/s] and angular rate in the local frame (M, 3)
@@ -293,28 +330,24 @@ class LocalTrajectory:
         t = np.asarray(t, dtype=np.float64)
         if check:
             self.check_times(t, what)
-        i, f = self._locate(t)
-        d = np.asarray(x, dtype=np.float64) - self.position[i] - f[:, None] * self._dpos[i]  # type: ignore[attr-defined]
-        rows = self.rotation.reshape(-1, 9)  # R[k, j] is column 3 k + j: gathered one by one
-        d0, d1, d2 = d[:, 0], d[:, 1], d[:, 2]
-        u0 = rows[:, 0][i] * d0 + rows[:, 3][i] * d1 + rows[:, 6][i] * d2
-        u1 = rows[:, 1][i] * d0 + rows[:, 4][i] * d1 + rows[:, 7][i] * d2
-        u2 = rows[:, 2][i] * d0 + rows[:, 5][i] * d1 + rows[:, 8][i] * d2
-        # exp(f K)^T u = u - a (w x u) + b w x (w x u), Rodrigues with a, b of the angle f |w|
-        w = self._increments[i]  # type: ignore[attr-defined]
-        theta = self._angles[i]  # type: ignore[attr-defined]
-        phi = f * theta
-        tiny = theta < 1e-6
-        safe = np.where(tiny, 1.0, theta)
-        a = np.where(tiny, f, np.sin(phi) / safe)
-        b = np.where(tiny, 0.5 * f * f, (1.0 - np.cos(phi)) / (safe * safe))
-        w0, w1, w2 = w[:, 0], w[:, 1], w[:, 2]
-        c0, c1, c2 = w1 * u2 - w2 * u1, w2 * u0 - w0 * u2, w0 * u1 - w1 * u0
-        e0, e1, e2 = w1 * c2 - w2 * c1, w2 * c0 - w0 * c2, w0 * c1 - w1 * c0
-        out = np.empty((t.size, 3))
-        out[:, 0] = u0 - a * c0 + b * e0
-        out[:, 1] = u1 - a * c1 + b * e1
-        out[:, 2] = u2 - a * c2 + b * e2
+        return self.to_scanner(t, x, np.zeros(3), np.eye(3))
+
+    def to_scanner(self, t: ArrayLike, x: ArrayLike, lever: NDArray[np.float64],
+                   mount: NDArray[np.float64], out: NDArray[np.float64] | None = None
+                   ) -> NDArray[np.float64]:  # fmt: skip
+        """``mount^T (R(t)^T (x - p(t)) - lever)``: local points (M, 3) as the vectors of a frame
+        mounted on the body at ``lever`` (3,) [m] with the rotation ``mount`` (3, 3) (body from
+        it), into ``out`` if given; ``t`` is not checked. Compiled
+        (:func:`mmsqa.compiled.trajectory.body_vectors`): ``R(t)^T`` applied as
+        ``exp(f K)^T R_i^T (x - p)`` with Rodrigues' formula, ``u - a (w x u) + b w x (w x u)``."""
+        from .compiled.trajectory import body_vectors
+
+        t = np.ascontiguousarray(t, dtype=np.float64)
+        x = np.ascontiguousarray(x, dtype=np.float64)
+        out = np.empty((t.size, 3)) if out is None else out
+        body_vectors(self.time, self.position, self._dpos, self._rows, self._increments,  # type: ignore[attr-defined]
+                     self._angles, t, x, np.asarray(lever, np.float64),  # type: ignore[attr-defined]
+                     np.asarray(mount, np.float64), out)  # fmt: skip
         return out
 
     def _slerp(self, i: NDArray[np.int64], f: NDArray[np.float64]) -> NDArray[np.float64]:

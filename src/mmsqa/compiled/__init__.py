@@ -1,0 +1,28 @@
+"""Per-point loops compiled with numba, where numpy's one-array-at-a-time steps cost more than
+the arithmetic (each step a pass over memory and a temporary array).
+
+The rule every kernel here keeps: the same floating-point operations, in the same order, as the
+numpy expressions it replaces, so that the numbers are the same to the bit (numba neither
+reorders nor fuses operations unless asked: no ``fastmath``, hence no fused multiply-add; the
+transcendental functions are the C library's, as numpy's are here). The tests hold each kernel
+against its numpy form. Compiled on first use into the package's ``__pycache__`` (``cache``:
+once per machine, not per process; ``NUMBA_CACHE_DIR`` moves it), with numpy's arithmetic
+errors (a division by zero gives inf or nan, as in numpy, instead of raising) and without the
+GIL (threads may run them side by side).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any, TypeVar
+
+import numba
+
+__all__ = ["kernel"]
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+
+def kernel(fn: F) -> F:
+    """``fn`` compiled as this package's kernels are (module docstring)."""
+    return numba.njit(cache=True, nogil=True, error_model="numpy")(fn)  # type: ignore[return-value]

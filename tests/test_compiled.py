@@ -1,0 +1,91 @@
+"""The compiled kernels (:mod:`mmsqa.compiled`) against the numpy forms they replaced: the same
+numbers to the bit (the same operations in the same order; no AVX-512 libm here)."""
+
+import numpy as np
+
+from mmsqa.georeference import SensorCalibration, scanner_vectors
+from mmsqa.rotation import euler_zyx
+from mmsqa.trajectory import LocalTrajectory
+
+
+def _trajectory(n=400, rate=200.0):
+    t = 1000.0 + np.arange(n) / rate
+    pos = np.column_stack([10.0 * (t - t[0]), np.sin(t), np.full(n, 2.0)])
+    # a turn of about 30 deg/s, and a stretch that does not turn (the small-angle branch)
+    s = np.minimum(t - t[0], 1.0)
+    ang = np.column_stack([0.01 * np.sin(s), 0.02 * np.cos(3 * s), 0.5 + 0.5 * s])
+    return LocalTrajectory(t, pos, euler_zyx(ang))
+
+
+def _points(traj, n=20_000, seed=3):
+    rng = np.random.default_rng(seed)
+    t = np.sort(rng.uniform(traj.time[0], traj.time[-1], n))
+    t[:5] = traj.time[:5]  # on the records themselves
+    t[-1] = traj.time[-1]  # the very end: the last interval, fraction 1
+    return t, rng.normal(0, 30, (n, 3))
+
+
+def _to_body_numpy(traj, t, x):
+    """LocalTrajectory.to_body as it was written in numpy (session 11)."""
+    i = np.clip(np.searchsorted(traj.time, t, side="right") - 1, 0, traj.time.size - 2)
+    t0 = traj.time[i]
+    f = (t - t0) / (traj.time[i + 1] - t0)
+    d = x - traj.position[i] - f[:, None] * np.diff(traj.position, axis=0)[i]
+    rows = traj.rotation.reshape(-1, 9)
+    d0, d1, d2 = d[:, 0], d[:, 1], d[:, 2]
+    u0 = rows[:, 0][i] * d0 + rows[:, 3][i] * d1 + rows[:, 6][i] * d2
+    u1 = rows[:, 1][i] * d0 + rows[:, 4][i] * d1 + rows[:, 7][i] * d2
+    u2 = rows[:, 2][i] * d0 + rows[:, 5][i] * d1 + rows[:, 8][i] * d2
+    w = traj._increments[i]
+    theta = traj._angles[i]
+    phi = f * theta
+    tiny = theta < 1e-6
+    safe = np.where(tiny, 1.0, theta)
+    a = np.where(tiny, f, np.sin(phi) / safe)
+    b = np.where(tiny, 0.5 * f * f, (1.0 - np.cos(phi)) / (safe * safe))
+    w0, w1, w2 = w[:, 0], w[:, 1], w[:, 2]
+    c0, c1, c2 = w1 * u2 - w2 * u1, w2 * u0 - w0 * u2, w0 * u1 - w1 * u0
+    e0, e1, e2 = w1 * c2 - w2 * c1, w2 * c0 - w0 * c2, w0 * c1 - w1 * c0
+    return np.column_stack([u0 - a * c0 + b * e0, u1 - a * c1 + b * e1, u2 - a * c2 + b * e2])
+
+
+def test_body_and_scanner_vectors_are_the_numpy_numbers():
+    traj = _trajectory()
+    assert (traj._angles < 1e-6).any() and (traj._angles > 1e-6).any()  # both branches
+    t, x = _points(traj)
+    body = _to_body_numpy(traj, t, x)
+    assert np.array_equal(traj.to_body(t, x), body)
+    calib = SensorCalibration("S", [0.3, -0.2, -1.1], np.radians([1.0, -2.0, 91.0]))
+    v = body - calib.lever_arm
+    b = calib.matrix
+    want = np.column_stack([v[:, 0] * b[0, k] + v[:, 1] * b[1, k] + v[:, 2] * b[2, k]
+                            for k in range(3)])  # fmt: skip
+    assert np.array_equal(scanner_vectors(traj, calib, t, x), want)
+    # into a given array, a slice of a larger one (as the reader's blocks are)
+    out = np.zeros((len(t) + 10, 3))
+    scanner_vectors(traj, calib, t, x, out=out[5 : 5 + len(t)])
+    assert np.array_equal(out[5 : 5 + len(t)], want) and not out[:5].any()
+
+
+def test_near_poses_rotate_without_matrices_to_the_bit():
+    traj = _trajectory()
+    t, _ = _points(traj)
+    i = np.clip(np.searchsorted(traj.time, t, side="right") - 1, 0, traj.time.size - 2)
+    f = (t - traj.time[i]) / (traj.time[i + 1] - traj.time[i])
+    r0 = traj.rotation[i]
+    whole = r0 + f[:, None, None] * (traj.rotation[i + 1] - r0)
+    position = traj.position[i] + f[:, None] * np.diff(traj.position, axis=0)[i]
+    v = np.random.default_rng(8).normal(0, 0.01, (len(t), 3))
+    near = traj.pose_near(t)
+    # rotated first (no matrix formed), then formed: both as einsum of the whole matrices
+    assert np.array_equal(near.rotate(v), np.einsum("nij,nj->ni", whole, v))
+    assert np.array_equal(near.rotation, whole) and np.array_equal(near.position, position)
+    assert np.array_equal(near.rotate(v), np.einsum("nij,nj->ni", whole, v))
+
+
+def test_the_kernels_take_no_points():
+    traj = _trajectory()
+    empty = np.zeros((0, 3))
+    assert traj.to_body(np.zeros(0), empty).shape == (0, 3)
+    near = traj.pose_near(np.zeros(0))
+    assert near.rotate(empty).shape == (0, 3) and near.rotation.shape == (0, 3, 3)
