@@ -89,3 +89,50 @@ def test_the_kernels_take_no_points():
     assert traj.to_body(np.zeros(0), empty).shape == (0, 3)
     near = traj.pose_near(np.zeros(0))
     assert near.rotate(empty).shape == (0, 3) and near.rotation.shape == (0, 3, 3)
+
+
+def test_unique_inverse_is_numpys():
+    from mmsqa.compiled.cells import unique_inverse
+
+    rng = np.random.default_rng(11)
+    # runs of equal keys (points of one cell after another), wide and negative keys, collisions
+    keys = np.repeat(rng.integers(-(1 << 40), 1 << 40, 3000), rng.integers(1, 30, 3000))
+    keys = np.concatenate([keys, rng.integers(0, 50, 5000), [0, 0, -1]])
+    for k in (keys, keys[:1], keys[:0], np.zeros(7, np.int64)):
+        u, inv = unique_inverse(k)
+        want_u, want_inv = np.unique(k, return_inverse=True)
+        assert np.array_equal(u, want_u) and np.array_equal(inv, want_inv)
+
+
+def test_binned_sums_are_bincounts_to_the_bit():
+    from mmsqa.compiled.cells import binned_sums
+
+    rng = np.random.default_rng(12)
+    m = 500
+    inv = rng.integers(0, m, 100_000)
+    inv[:5] = m - 1  # the last cell; some cells empty
+    xyz = rng.normal(1000.0, 40.0, (inv.size, 3))
+    origin = np.array([950.0, 900.0, -20.0])
+    cnt, s, ss = binned_sums(inv, m, xyz, origin)
+    p = xyz - origin
+    assert np.array_equal(cnt, np.bincount(inv, minlength=m).astype(np.float64))
+    assert np.array_equal(s, np.column_stack([np.bincount(inv, p[:, a], m) for a in range(3)]))
+    pairs = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
+    want = np.column_stack([np.bincount(inv, p[:, a] * p[:, b], m) for a, b in pairs])
+    assert np.array_equal(ss, want)
+
+
+def test_grid_keys_are_the_numpy_keys_and_clip_to_the_grid():
+    from mmsqa.compiled.cells import grid_keys
+
+    rng = np.random.default_rng(13)
+    origin, cell = np.array([500_000.0, 4_000_000.0, -10.0]), 0.5
+    size = np.array([4000, 3000, 200], np.int64)
+    xyz = origin + rng.uniform(-5.0, 2100.0, (50_000, 3)) * [1.0, 0.8, 0.06]  # some beyond
+    pack = 1 << 21
+    keys, rel = grid_keys(xyz, origin, cell, size, pack)
+    d = xyz - origin
+    ijk = np.clip(np.floor(d / cell).astype(np.int64), 0, size - 1)
+    assert (np.floor(d / cell) < 0).any() and (np.floor(d / cell) > size - 1).any()
+    assert np.array_equal(keys, (ijk[:, 0] * pack + ijk[:, 1]) * pack + ijk[:, 2])
+    assert np.array_equal(rel, d - ijk * cell)

@@ -31,9 +31,12 @@ def column_max(a: NDArray[_T]) -> NDArray[_T]:
 
 def occupied(flat: NDArray[np.int64], size: int) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
     """``np.unique(flat, return_inverse=True)`` of cell keys below ``size``: by counting on the
-    dense grid where it is not much larger than the points (no sort), else by sorting."""
+    dense grid where it is not much larger than the points (no sort), else by a hash table
+    (:func:`mmsqa.compiled.cells.unique_inverse`)."""
     if size > 8 * flat.size + 65536:
-        return np.unique(flat, return_inverse=True)
+        from .compiled.cells import unique_inverse
+
+        return unique_inverse(np.ascontiguousarray(flat, np.int64))  # type: ignore[no-any-return]
     taken = np.bincount(flat, minlength=size) > 0
     ukeys = np.flatnonzero(taken)
     rank = np.cumsum(taken) - 1

@@ -38,7 +38,6 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from .cellgrid import column_max, column_min
 from .config import SeparationConfig
 
 __all__ = [
@@ -78,14 +77,11 @@ class GridFrame:
 
     def keys(self, xyz_m: NDArray[np.float64]) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
         """Each point's cell key and its position relative to the cell's corner [m]."""
-        d = xyz_m - self.origin
-        q = d / self.cell
-        np.floor(q, out=q)  # in place: a million points' temporaries cost as much as the sums
-        ijk = q.astype(np.int64)
-        if len(ijk) and (np.any(column_min(ijk) < 0) or np.any(column_max(ijk) > self.size - 1)):
-            np.clip(ijk, 0, self.size - 1, out=ijk)
-        np.subtract(d, ijk * self.cell, out=d)
-        return (ijk[:, 0] * _PACK + ijk[:, 1]) * _PACK + ijk[:, 2], d
+        from .compiled.cells import grid_keys
+
+        # floor((x - origin) / cell), clipped to the grid; x - origin - ijk cell (compiled)
+        xyz = np.ascontiguousarray(xyz_m, np.float64)
+        return grid_keys(xyz, self.origin, self.cell, self.size, int(_PACK))  # type: ignore[no-any-return]
 
 
 def grid_frame(
@@ -121,13 +117,11 @@ class _Sums:
     ss: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 6)))
 
     def add(self, keys: NDArray[np.int64], rel: NDArray[np.float64]) -> None:
-        new, inv = np.unique(keys, return_inverse=True)
-        m = new.size
-        cnt: NDArray[np.float64] = np.bincount(inv, minlength=m).astype(np.float64)
-        s: NDArray[np.float64] = np.column_stack([np.bincount(inv, rel[:, a], m) for a in range(3)])
-        ss: NDArray[np.float64] = np.column_stack(
-            [np.bincount(inv, rel[:, a] * rel[:, b], m) for a, b in _PAIRS]
-        )
+        from .compiled.cells import binned_sums, unique_inverse
+
+        # np.unique and one bincount per sum, in one pass each (compiled; the same numbers)
+        new, inv = unique_inverse(np.ascontiguousarray(keys, np.int64))
+        cnt, s, ss = binned_sums(inv, new.size, np.ascontiguousarray(rel), np.zeros(3))
         # both key lists are sorted: the new cells go in between the old, whose sums go first
         pos = np.searchsorted(self.keys, new)
         known = np.zeros(new.size, bool)
@@ -260,6 +254,11 @@ class CellSums:
     def add(self, xyz: NDArray[np.float64], passes: NDArray[np.int64]) -> None:
         """Points ``xyz`` (N, 3) in CRS units and the pass of each (-1: leave it out)."""
         keys, rel = self.frame.keys(xyz if self.scale is None else xyz * self.scale)
+        if passes.size and passes[0] >= 0 and passes.min() == passes.max() == passes[0]:
+            # one pass, as most chunks are: no selection (a copy of every key and point)
+            self.sums.setdefault(int(passes[0]), _Sums()).add(keys, rel)
+            self.counts[int(passes[0])] = self.counts.get(int(passes[0]), 0) + passes.size
+            return
         for g in np.unique(passes[passes >= 0]):
             sel = passes == g
             self.sums.setdefault(int(g), _Sums()).add(keys[sel], rel[sel])

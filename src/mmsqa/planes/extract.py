@@ -70,13 +70,16 @@ class Patch:
         return float(len(self.cells)) * self.cell_area
 
 
-def _cell_stats(p: NDArray, inv: NDArray, m: int) -> tuple[NDArray, NDArray, NDArray]:
-    cnt = np.bincount(inv, minlength=m).astype(np.float64)
-    s = np.stack([np.bincount(inv, p[:, k], m) for k in range(3)], axis=1)
+def _cell_stats(xyz: NDArray, origin: NDArray, inv: NDArray, m: int
+                ) -> tuple[NDArray, NDArray, NDArray]:  # fmt: skip
+    """Count, sums and sums of outer products (m, 3, 3) of the points ``xyz - origin`` per
+    cell (compiled: :func:`mmsqa.compiled.cells.binned_sums`)."""
+    from ..compiled.cells import binned_sums
+
+    cnt, s, six = binned_sums(inv, m, xyz, origin)
     ss = np.empty((m, 3, 3))
-    for a in range(3):
-        for b in range(a, 3):
-            ss[:, a, b] = ss[:, b, a] = np.bincount(inv, p[:, a] * p[:, b], m)
+    for k, (a, b) in enumerate(((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))):
+        ss[:, a, b] = ss[:, b, a] = six[:, k]
     return cnt, s, ss
 
 
@@ -108,7 +111,7 @@ def cell_moments(xyz: NDArray[np.float64], size: float, min_points: int) -> Cell
     flat = (key3[:, 0] + 1) * dims[1] * dims[2] + (key3[:, 1] + 1) * dims[2] + (key3[:, 2] + 1)
     ukeys, inv = occupied(flat, int(dims.prod()))
     m = ukeys.size
-    cnt, s, ss = _cell_stats(xyz - origin, inv, m)
+    cnt, s, ss = _cell_stats(xyz, origin, inv, m)
     ok = cnt >= min_points
     c = s[ok] / cnt[ok, None]
     cov = ss[ok] / cnt[ok, None, None] - c[:, :, None] * c[:, None, :]

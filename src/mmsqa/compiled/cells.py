@@ -1,0 +1,108 @@
+"""Points into cells: the distinct cell keys of a chunk and every point's cell, the sums of the
+points per cell, a chunk's keys on the swath separation's grid. What :func:`numpy.unique` (a
+sort of every key), :func:`numpy.bincount` (one pass per sum) and the grid's array steps did,
+in one pass each, with the same numbers: the sums are added point by point in the points'
+order, as ``bincount`` adds them.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from . import kernel
+
+__all__ = ["unique_inverse", "binned_sums", "grid_keys"]
+
+_GOLDEN = np.uint64(0x9E3779B97F4A7C15)  # Fibonacci hashing: the key times 2^64 / phi
+
+
+@kernel
+def unique_inverse(keys: Any) -> tuple[Any, Any]:
+    """``numpy.unique(keys, return_inverse=True)`` of int64 keys: by a hash table of the
+    distinct keys (most points fall in the cell of the point before: that is asked first),
+    then a sort of the distinct keys alone."""
+    n = keys.size
+    bits = 1
+    while (1 << bits) < 2 * n:
+        bits += 1
+    shift = np.uint64(64 - bits)
+    mask = np.int64((1 << bits) - 1)
+    table = np.full(1 << bits, -1, np.int64)  # slot -> index among the distinct keys
+    distinct = np.empty(n, np.int64)
+    inv = np.empty(n, np.int64)
+    m = 0
+    last_key, last = np.int64(0), -1
+    for k in range(n):
+        key = keys[k]
+        if last >= 0 and key == last_key:
+            inv[k] = last
+            continue
+        slot = np.int64((np.uint64(key) * _GOLDEN) >> shift)
+        while True:
+            j = table[slot]
+            if j < 0:
+                table[slot] = m
+                distinct[m] = key
+                j = m
+                m += 1
+                break
+            if distinct[j] == key:
+                break
+            slot = (slot + np.int64(1)) & mask
+        inv[k] = j
+        last_key, last = key, j
+    order = np.argsort(distinct[:m])
+    rank = np.empty(m, np.int64)
+    for r in range(m):
+        rank[order[r]] = r
+    for k in range(n):
+        inv[k] = rank[inv[k]]
+    return distinct[:m][order], inv
+
+
+@kernel
+def binned_sums(inv: Any, m: int, p: Any, origin: Any) -> tuple[Any, Any, Any]:
+    """Per cell of ``m``: the count, the sums (m, 3) and the sums of products (m, 6; xx, xy,
+    xz, yy, yz, zz) of the points ``p - origin`` (N, 3) whose cells ``inv`` gives."""
+    cnt = np.zeros(m)
+    s = np.zeros((m, 3))
+    ss = np.zeros((m, 6))
+    for k in range(inv.size):
+        c = inv[k]
+        x, y, z = p[k, 0] - origin[0], p[k, 1] - origin[1], p[k, 2] - origin[2]
+        cnt[c] += 1.0
+        s[c, 0] += x
+        s[c, 1] += y
+        s[c, 2] += z
+        ss[c, 0] += x * x
+        ss[c, 1] += x * y
+        ss[c, 2] += x * z
+        ss[c, 3] += y * y
+        ss[c, 4] += y * z
+        ss[c, 5] += z * z
+    return cnt, s, ss
+
+
+@kernel
+def grid_keys(xyz: Any, origin: Any, cell: float, size: Any, pack: int) -> tuple[Any, Any]:
+    """Every point's cell on the grid of ``cell`` [m] from ``origin`` (clipped to ``size``
+    cells along each axis), as one key ``(i pack + j) pack + k``, and the point relative to
+    its cell's corner [m]."""
+    n = xyz.shape[0]
+    keys = np.empty(n, np.int64)
+    rel = np.empty((n, 3))
+    for k in range(n):
+        key = 0
+        for a in range(3):
+            d = xyz[k, a] - origin[a]
+            i = int(np.floor(d / cell))
+            if i < 0:
+                i = 0
+            elif i > size[a] - 1:
+                i = size[a] - 1
+            rel[k, a] = d - i * cell
+            key = key * pack + i
+        keys[k] = key
+    return keys, rel
