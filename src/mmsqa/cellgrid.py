@@ -36,7 +36,7 @@ def occupied(flat: NDArray[np.int64], size: int) -> tuple[NDArray[np.int64], NDA
     if size > 8 * flat.size + 65536:
         from .compiled.cells import unique_inverse
 
-        return unique_inverse(np.ascontiguousarray(flat, np.int64))  # type: ignore[no-any-return]
+        return unique_inverse(np.ascontiguousarray(flat, np.int64))
     taken = np.bincount(flat, minlength=size) > 0
     ukeys = np.flatnonzero(taken)
     rank = np.cumsum(taken) - 1

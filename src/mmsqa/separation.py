@@ -81,7 +81,7 @@ class GridFrame:
 
         # floor((x - origin) / cell), clipped to the grid; x - origin - ijk cell (compiled)
         xyz = np.ascontiguousarray(xyz_m, np.float64)
-        return grid_keys(xyz, self.origin, self.cell, self.size, int(_PACK))  # type: ignore[no-any-return]
+        return grid_keys(xyz, self.origin, self.cell, self.size, int(_PACK))
 
 
 def grid_frame(
