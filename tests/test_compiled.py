@@ -136,3 +136,91 @@ def test_grid_keys_are_the_numpy_keys_and_clip_to_the_grid():
     assert (np.floor(d / cell) < 0).any() and (np.floor(d / cell) > size - 1).any()
     assert np.array_equal(keys, (ijk[:, 0] * pack + ijk[:, 1]) * pack + ijk[:, 2])
     assert np.array_equal(rel, d - ijk * cell)
+
+
+def _grow_numpy(order, first, nbrs, normals, centroid, cells, cnt, s, ss, cos_max, distance):
+    """The growing loop of planes.extract as it was written in Python (session 11)."""
+    from collections import deque
+
+    from mmsqa.planes.fit import fit_plane
+
+    region = [-1] * len(normals)
+    regions = []
+    for seed in order:
+        if region[seed] >= 0:
+            continue
+        rid = len(regions)
+        members = [seed]
+        region[seed] = rid
+        n_acc = cnt[cells[seed]]
+        s_acc, ss_acc = s[cells[seed]].copy(), ss[cells[seed]].copy()
+        plane = fit_plane(n_acc, s_acc, ss_acc)
+        queue = deque([seed])
+        while queue:
+            cur = queue.popleft()
+            for j in nbrs[first[cur] : first[cur + 1]]:
+                if region[j] >= 0:
+                    continue
+                if abs(normals[j] @ plane.normal) < cos_max:
+                    continue
+                if abs(plane.normal @ (centroid[j] - plane.centroid)) > distance:
+                    continue
+                region[j] = rid
+                members.append(j)
+                queue.append(j)
+                k = cells[j]
+                n_acc += cnt[k]
+                s_acc += s[k]
+                ss_acc += ss[k]
+                if len(members) % 4 == 0:
+                    plane = fit_plane(n_acc, s_acc, ss_acc)
+        regions.append(members)
+    return region, regions
+
+
+def test_grown_regions_are_those_of_the_python_loop():
+    from mmsqa.compiled.regions import grow_regions
+    from mmsqa.planes.extract import _planar_neighbours, cell_moments
+
+    rng = np.random.default_rng(14)
+    # a road with a crown (two cross slopes), a wall, a gently curved kerb and clutter
+    n = 60_000
+    x, y = rng.uniform(0, 20, n), rng.uniform(0, 12, n)
+    road = np.column_stack([x, y, 0.02 * np.abs(y - 6.0) + rng.normal(0, 0.003, n)])
+    wall = np.column_stack(
+        [rng.uniform(0, 20, n // 3), np.full(n // 3, 12.0), rng.uniform(0, 4, n // 3)]
+    )
+    wall[:, 1] += 0.002 * wall[:, 0] ** 2 / 20 + rng.normal(0, 0.003, n // 3)
+    clutter = rng.uniform([0, 0, 0], [20, 12, 3], (n // 10, 3))
+    xyz = np.vstack([road, wall, clutter])
+    cm = cell_moments(xyz, 0.5, 10)
+    planar = (cm.rms < 0.01) & cm.spread
+    cells = np.flatnonzero(cm.ok)[planar]
+    normals = np.ascontiguousarray(cm.v[planar][:, :, 0])
+    centroid = cm.centroid[planar]
+    order = np.argsort(cm.w[planar][:, 0])
+    first, nbrs = _planar_neighbours(cm.ukeys[cells], cm.dims)
+    cos_max = np.cos(np.radians(5.0))
+    args = (order, first, nbrs, normals, centroid, cells, cm.cnt, cm.s, cm.ss, cos_max, 0.05)
+    region, joined, starts = grow_regions(*args)
+    want_region, want_regions = _grow_numpy(*args)
+    assert len(want_regions) > 3 and max(len(r) for r in want_regions) > 100
+    assert region.tolist() == want_region
+    assert [
+        joined[a:b].tolist() for a, b in zip(starts[:-1], starts[1:], strict=True)
+    ] == want_regions
+
+
+def test_plane_normal_is_fit_plane():
+    from mmsqa.compiled.regions import plane_normal
+    from mmsqa.planes.fit import fit_plane
+
+    rng = np.random.default_rng(15)
+    for normal in ([0, 0, 1.0], [0, 0, -1.0], [1.0, 0, 0], [-1.0, 0, 0], [0.3, -0.5, 0.8]):
+        p = rng.normal(0, 1, (200, 3))
+        p -= np.outer(p @ normal, normal) / np.dot(normal, normal)  # onto the plane
+        p += rng.normal(0, 0.01, (200, 3)) + [5.0, -3.0, 2.0]
+        n, s, ss = 200.0, p.sum(axis=0), p.T @ p
+        centre, got = plane_normal(n, s, ss)
+        fit = fit_plane(n, s, ss)
+        assert np.array_equal(got, fit.normal) and np.array_equal(centre, fit.centroid)

@@ -456,7 +456,7 @@ def test_the_planar_neighbours_are_those_a_lookup_per_offset_finds_in_its_order(
                for dx in (-1, 0, 1) for dy in (-1, 0, 1) for dz in (-1, 0, 1) if dx or dy or dz]  # fmt: skip
     for i, k in enumerate(keys):
         want = [lookup[int(k + o)] for o in offsets if int(k + o) in lookup]
-        assert nbrs[first[i] : first[i + 1]] == want
+        assert nbrs[first[i] : first[i + 1]].tolist() == want
 
 
 def test_the_points_gathered_near_the_control_are_all_within_reach_and_no_more():

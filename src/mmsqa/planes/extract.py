@@ -15,7 +15,6 @@ their scanner-frame vectors for the adjustment.
 
 from __future__ import annotations
 
-from collections import deque
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import NamedTuple
@@ -24,6 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..cellgrid import column_max, column_min, occupied
+from ..compiled.regions import grow_regions
 from ..config import PlanesConfig
 from .fit import PlaneFit, fit_plane
 
@@ -147,51 +147,24 @@ def extract_patches(
         return []
     normals = v[planar][:, :, 0]
     centroid = c[planar]
-    order = np.argsort(w[planar][:, 0]).tolist()  # grow from the thinnest cells
+    order = np.argsort(w[planar][:, 0])  # grow from the thinnest cells
     first_nbr, nbrs = _planar_neighbours(ukeys[cells], dims)
-    region = [-1] * cells.size
     cos_max = np.cos(np.radians(cfg.max_angle))
-    regions: list[list[int]] = []  # the cells of every region grown
-    for seed in order:
-        if region[seed] >= 0:
-            continue
-        rid = len(regions)
-        members = [seed]
-        region[seed] = rid
-        n_acc = cnt[cells[seed]]
-        s_acc = s[cells[seed]].copy()
-        ss_acc = ss[cells[seed]].copy()
-        plane = fit_plane(n_acc, s_acc, ss_acc)
-        queue = deque([seed])
-        while queue:
-            cur = queue.popleft()
-            for j in nbrs[first_nbr[cur] : first_nbr[cur + 1]]:
-                if region[j] >= 0:
-                    continue
-                if abs(normals[j] @ plane.normal) < cos_max:
-                    continue
-                if abs(plane.normal @ (centroid[j] - plane.centroid)) > cfg.region_distance:
-                    continue
-                region[j] = rid
-                members.append(j)
-                queue.append(j)
-                k = cells[j]
-                n_acc += cnt[k]
-                s_acc += s[k]
-                ss_acc += ss[k]
-                if len(members) % 4 == 0:
-                    plane = fit_plane(n_acc, s_acc, ss_acc)
-        regions.append(members)
+    # the growing loop, compiled (mmsqa.compiled.regions: the same decisions, number by number)
+    region, joined, starts = grow_regions(order, first_nbr, nbrs,
+                                          np.ascontiguousarray(normals), centroid, cells, cnt, s,
+                                          ss, cos_max, cfg.region_distance)  # fmt: skip
+    regions = [joined[a:b] for a, b in zip(starts[:-1], starts[1:], strict=True)]
     patches = []
     cell_region = np.full(m, -1)
-    cell_region[cells] = np.asarray(region, np.int64)
+    cell_region[cells] = region
     point_region = cell_region[inv]
     by_region = np.argsort(point_region, kind="stable")
     first = np.searchsorted(point_region[by_region], np.arange(len(regions) + 1))
     for rid, grown in enumerate(regions):
         if len(grown) < cfg.min_cells:
             continue
-        kept = _trim(np.asarray(grown), cells, cnt, s, ss, normals, centroid, cfg)
+        kept = _trim(grown, cells, cnt, s, ss, normals, centroid, cfg)
         if len(kept) < cfg.min_cells:
             continue
         keep_cell = np.zeros(m, bool)
@@ -238,7 +211,7 @@ def extract_patches(
 
 def _planar_neighbours(
     keys: NDArray[np.int64], dims: NDArray[np.int64]
-) -> tuple[list[int], list[int]]:
+) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
     """The planar cells among the 26 neighbours of each planar cell (``keys``: their flat keys,
     ascending, on a grid of ``dims`` padded by one cell), in the order of the offsets
     (dx, dy, dz) from (-1, -1, -1) to (1, 1, 1): cell ``i``'s are
@@ -251,7 +224,7 @@ def _planar_neighbours(
     at = np.minimum(np.searchsorted(keys, wanted), keys.size - 1)
     found = keys[at] == wanted
     first = np.concatenate([[0], np.cumsum(found.sum(axis=1))])
-    return first.tolist(), at[found].tolist()  # row-major: each cell's in offset order
+    return first, at[found]  # row-major: each cell's in offset order
 
 
 #: bin edges of :class:`CellThickness` [m]
