@@ -87,7 +87,7 @@ def run(mission: Mission, out: str | Path | None = None, workers: int | None = N
         for note in input_notes(mission):  # before the work; the verdict repeats them
             log.info("input note: %s", note)
         log.info("segmenting the trajectory")
-        seg = segment(mission)
+        seg = segment(mission, executor=ex)
         write_segment_outputs(seg, mission, root / "segments")
         lap("segment")
         log.info("tie planes and control, and the adjustment, coarse to fine as the data need")

@@ -44,11 +44,14 @@ from .trajectory import TrajectoryAccuracy
 
 if TYPE_CHECKING:
     from .mission import Mission
+    from .parallel import Executor
 
 __all__ = [
     "Segment",
     "Segmentation",
     "laser_on_intervals",
+    "TimeBinsJob",
+    "time_bins",
     "pass_of",
     "control_times",
     "split_interval",
@@ -85,27 +88,64 @@ class Segmentation:
 # --- laser-on intervals ------------------------------------------------------------------------
 
 
-def laser_on_intervals(mission: Mission, laser_gap: float) -> list[tuple[float, float]]:
+@dataclass(frozen=True)
+class TimeBinsJob:
+    """One file of a mission whose point times to bin (what goes to a worker)."""
+
+    project: str  #: the mission's project file
+    file: int  #: index of the file in ``Mission.paths()``
+    laser_gap: float  #: [s] the bins are a quarter of it wide
+
+
+def _bins(mission: Mission, laser_gap: float) -> tuple[float, float, int]:
+    t0, t1 = mission.require_trajectory("the segmentation").span
+    width = laser_gap / 4.0
+    return t0, width, int(np.ceil((t1 - t0) / width)) + 1
+
+
+def time_bins(job: TimeBinsJob) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The earliest and latest point time [s] of one file in every bin of the trajectory's
+    span (inf and -inf where it has none): its part of :func:`laser_on_intervals` (a worker
+    task; streamed, the times decoded alone)."""
+    from .mission import task_mission
+
+    mission = task_mission(job.project)
+    path = mission.paths()[job.file]
+    t0, width, nbins = _bins(mission, job.laser_gap)
+    lo = np.full(nbins, np.inf)
+    hi = np.full(nbins, -np.inf)
+    with LasSource.open(path, only=("gps_time",), threads=False) as src:
+        src.require_gps_time()
+        for pts in src.chunks():
+            t = mission.point_times(src, np.asarray(pts.gps_time))
+            mission.local_trajectory.check_times(t, path)
+            b = ((t - t0) / width).astype(np.int64)
+            np.minimum.at(lo, b, t)
+            np.maximum.at(hi, b, t)
+    return lo, hi
+
+
+def laser_on_intervals(
+    mission: Mission, laser_gap: float, executor: Executor | None = None
+) -> list[tuple[float, float]]:
     """Laser-on intervals from the point times of every file (streamed, order-independent).
 
     Times are binned at a quarter of ``laser_gap``; each bin keeps its earliest and latest time,
     so the interval ends are exact. Runs of bins whose gaps are at most ``laser_gap`` form one
-    interval.
+    interval. The files are binned on ``executor`` (one file per task; in this process without
+    one): the earliest and latest of every bin over the files are the same numbers in any order.
     """
-    t0, t1 = mission.require_trajectory("the segmentation").span
-    width = laser_gap / 4.0
-    nbins = int(np.ceil((t1 - t0) / width)) + 1
-    lo = np.full(nbins, np.inf)
-    hi = np.full(nbins, -np.inf)
-    for path in progress(mission.paths(), desc="laser-on intervals", unit="file"):
-        with LasSource.open(path, only=("gps_time",)) as src:
-            src.require_gps_time()
-            for pts in src.chunks():
-                t = mission.point_times(src, np.asarray(pts.gps_time))
-                mission.local_trajectory.check_times(t, path)
-                b = ((t - t0) / width).astype(np.int64)
-                np.minimum.at(lo, b, t)
-                np.maximum.at(hi, b, t)
+    from .mission import share_mission
+
+    nbins = _bins(mission, laser_gap)[2]  # the trajectory is needed: said before any read
+    jobs = [TimeBinsJob(str(mission.path), k, laser_gap) for k in range(len(mission.paths()))]
+    if executor is None:
+        parts = [time_bins(j) for j in progress(jobs, desc="laser-on intervals", unit="file")]
+    else:
+        with share_mission(mission):
+            parts = executor.map(time_bins, jobs, progress="laser-on intervals")
+    lo = np.minimum.reduce([np.full(nbins, np.inf), *(p[0] for p in parts)])
+    hi = np.maximum.reduce([np.full(nbins, -np.inf), *(p[1] for p in parts)])
     used = np.flatnonzero(np.isfinite(lo))
     if used.size == 0:
         raise InputError(

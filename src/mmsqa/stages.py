@@ -90,9 +90,13 @@ class SegmentResult:
 
 
 def segment(
-    mission: Mission, config: SegmentConfig | None = None, edited: str | Path | None = None
+    mission: Mission,
+    config: SegmentConfig | None = None,
+    edited: str | Path | None = None,
+    executor: Executor | None = None,
 ) -> SegmentResult:
-    """Segment the trajectory (section 3.2), or take a hand-edited segments file."""
+    """Segment the trajectory (section 3.2), or take a hand-edited segments file; the files'
+    point times are read on ``executor`` (in this process without one)."""
     from .checks import check_accuracy_covers
     from .io.segments import read_segments
     from .segmentation import (
@@ -104,7 +108,7 @@ def segment(
     )
 
     cfg = config or mission.config.segment
-    intervals = laser_on_intervals(mission, cfg.laser_gap)
+    intervals = laser_on_intervals(mission, cfg.laser_gap, executor)
     check_accuracy_covers(mission, intervals)
     ctrl = control_in_reach(mission, cfg.control_radius)
     if edited is not None:
