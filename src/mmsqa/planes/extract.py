@@ -17,6 +17,7 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import NamedTuple
 
 import numpy as np
@@ -55,8 +56,9 @@ class Patch:
     sample_r: NDArray[np.float64] = field(repr=False)
     sample_index: NDArray[np.int64] = field(repr=False)
 
-    @property
+    @cached_property
     def plane(self) -> PlaneFit:
+        """The plane of its sums (fitted once: matching and selection ask for it often)."""
         return fit_plane(self.n, self.s, self.ss)
 
     cell_area: float = 1.0  #: area of one cell face [m^2]
