@@ -26,16 +26,6 @@ def test_laser_on_intervals_are_the_passes(mission, truth):
     np.testing.assert_allclose(np.array(got), np.array(want), atol=0.05)
 
 
-def test_laser_on_intervals_read_on_worker_processes_are_the_same_numbers(mission):
-    """Each file's bins come from its own task; the earliest and latest time of a bin over all
-    files do not depend on the order: the same intervals, to the bit, as read in one process."""
-    from mmsqa.parallel import LocalExecutor
-
-    assert laser_on_intervals(mission, CFG.laser_gap, LocalExecutor(2)) == laser_on_intervals(
-        mission, CFG.laser_gap
-    )
-
-
 def test_outage_boundaries_lie_within_2_s_of_the_rms_rise_and_fall(stage, truth):
     seg = stage.segmentation
     outage = next(e for e in truth["episodes"] if e["kind"] == "outage")

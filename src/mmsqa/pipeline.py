@@ -6,6 +6,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -86,23 +87,33 @@ def run(mission: Mission, out: str | Path | None = None, workers: int | None = N
         log.info("running on %s", where)
         for note in input_notes(mission):  # before the work; the verdict repeats them
             log.info("input note: %s", note)
-        log.info("segmenting the trajectory")
-        seg = segment(mission, executor=ex)
-        write_segment_outputs(seg, mission, root / "segments")
-        lap("segment")
         log.info("tie planes and control, and the adjustment, coarse to fine as the data need")
+        # the planes stage's first read bins the point times too: the laser-on intervals, and
+        # the segmentation made of them, come out of it (one read of the files, not two)
+        segmented: list[SegmentResult] = []
+
+        def segmenter(intervals: Sequence[tuple[float, float]]) -> Segmentation:
+            start = time.perf_counter()
+            log.info("segmenting the trajectory")
+            segmented.append(segment(mission, intervals=intervals))
+            seconds["segment"] += time.perf_counter() - start
+            return segmented[-1].segmentation
+
         # the patches' samples wait beside the outputs (where a cluster's workers reach them);
         # an adjustment forms its normal equations on as many local processes as the budget
         # holds then (all cores beside a cluster)
         # the swath separation's cells are gathered where the planes stage and apply read
         plan = cells_plan(mission)
-        cal = tie_and_adjust(mission, seg.segmentation, executor=ex,
+        cal = tie_and_adjust(mission, segmenter, executor=ex,
                              store=root / "planes" / ".patch-samples",
                              adjust_workers=getattr(ex, "fitting_workers", None), cells=plan)  # fmt: skip
         ties, adj = cal.tie_planes, cal.adjustment
-        lap("planes")  # the adjustments' share goes to "adjust"
-        seconds["planes"] -= cal.seconds.get("adjust", 0.0)
+        lap("planes")  # the adjustments' share goes to "adjust", the segmentation's to "segment"
+        seconds["planes"] -= cal.seconds.get("adjust", 0.0) + seconds["segment"]
         seconds["adjust"] += cal.seconds.get("adjust", 0.0)
+        seg = segmented[0]
+        write_segment_outputs(seg, mission, root / "segments")
+        lap("segment")
         # the separation as delivered now, and its cells let go (hundreds of MB on a city)
         swath = [] if plan is None else [separation_of(plan, ties.cells, "before")]
         ties = dataclasses.replace(ties, cells=())

@@ -48,7 +48,7 @@ from .parallel import Executor, check_stop
 from .planes.coarse import Agreement, agreement
 from .segmentation import Segmentation
 from .separation import CellsPlan
-from .stages import TiePlanesResult, adjust, executing, extract_tie_planes
+from .stages import Segmenter, TiePlanesResult, adjust, executing, extract_tie_planes
 
 __all__ = ["Round", "Calibrated", "tie_and_adjust", "widen_held_priors"]
 
@@ -145,7 +145,7 @@ def _covering(cfg: AdjustConfig, corrections: Corrections) -> AdjustConfig:
 
 def tie_and_adjust(
     mission: Mission,
-    segmentation: Segmentation,
+    segmentation: Segmentation | Segmenter,
     workers: int | None = None,
     executor: Executor | None = None,
     store: str | Path | None = None,
@@ -156,7 +156,9 @@ def tie_and_adjust(
     ``store``: where the patches' samples wait (:func:`mmsqa.stages.extract_tie_planes`);
     ``adjust_workers``: how many local processes may form an adjustment's normal equations now
     (all cores by default); ``cells``: gather the swath separation's cells in the first read
-    (of the points as delivered)."""
+    (of the points as delivered). ``segmentation``: the trajectory's, or a
+    :data:`mmsqa.stages.Segmenter` that makes it of the laser-on intervals the first read finds
+    (``Calibrated.tie_planes.segmentation``)."""
 
     seconds = {"planes": 0.0, "adjust": 0.0}
 
@@ -164,6 +166,7 @@ def tie_and_adjust(
         check_stop()
         n = adjust_workers() if adjust_workers is not None else None
         start = time.perf_counter()
+        assert isinstance(segmentation, Segmentation)  # the first read made it
         try:
             return adjust(mission, data, segmentation, config=config, workers=n)
         finally:
@@ -184,6 +187,7 @@ def tie_and_adjust(
                                       corrections=corrections, coarse=None if last else coarse,
                                       cells=cells if k == 0 else None)  # fmt: skip
             seconds["planes"] += time.perf_counter() - start
+            segmentation = ties.segmentation or segmentation  # made in the first read if asked
             delivered = delivered or ties.cells  # the first round reads the files as delivered
             if ties.coarse is None:
                 break

@@ -31,6 +31,7 @@ from __future__ import annotations
 import logging
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -44,14 +45,13 @@ from .trajectory import TrajectoryAccuracy
 
 if TYPE_CHECKING:
     from .mission import Mission
-    from .parallel import Executor
 
 __all__ = [
     "Segment",
     "Segmentation",
     "laser_on_intervals",
-    "TimeBinsJob",
-    "time_bins",
+    "TimeBins",
+    "StreamPasses",
     "pass_of",
     "control_times",
     "split_interval",
@@ -88,78 +88,110 @@ class Segmentation:
 # --- laser-on intervals ------------------------------------------------------------------------
 
 
-@dataclass(frozen=True)
-class TimeBinsJob:
-    """One file of a mission whose point times to bin (what goes to a worker)."""
+class TimeBins:
+    """The earliest and latest point time [s] in every bin, a quarter of the laser gap wide,
+    of the trajectory's span (inf and -inf where no point falls): what the laser-on intervals
+    are found from. Streamed chunk by chunk and file by file; the bins of two readers merge by
+    their minimum and maximum, the same numbers in any order."""
 
-    project: str  #: the mission's project file
-    file: int  #: index of the file in ``Mission.paths()``
-    laser_gap: float  #: [s] the bins are a quarter of it wide
+    def __init__(self, t0: float, laser_gap: float, nbins: int) -> None:
+        self.t0, self.laser_gap = t0, laser_gap
+        self.lo = np.full(nbins, np.inf)
+        self.hi = np.full(nbins, -np.inf)
+
+    @classmethod
+    def of(cls, mission: Mission, laser_gap: float) -> TimeBins:
+        """Empty bins over ``mission``'s trajectory (an error where it has none)."""
+        t0, t1 = mission.require_trajectory("the segmentation").span
+        return cls(t0, laser_gap, int(np.ceil((t1 - t0) / (laser_gap / 4.0))) + 1)
+
+    def add(self, t: NDArray[np.float64]) -> None:
+        """Times [s] inside the trajectory's span (checked by the reader)."""
+        b = ((t - self.t0) / (self.laser_gap / 4.0)).astype(np.int64)
+        np.minimum.at(self.lo, b, t)
+        np.maximum.at(self.hi, b, t)
+
+    def merged(self, other: TimeBins) -> TimeBins:
+        out = TimeBins(self.t0, self.laser_gap, 0)
+        out.lo, out.hi = np.minimum(self.lo, other.lo), np.maximum(self.hi, other.hi)
+        return out
+
+    @property
+    def span(self) -> tuple[float, float] | None:
+        """The earliest and latest time binned; None if none was."""
+        used = np.isfinite(self.lo)
+        return (float(self.lo[used].min()), float(self.hi[used].max())) if used.any() else None
+
+    def intervals(self, where: str | Path | None) -> list[tuple[float, float]]:
+        """Runs of bins whose gaps are at most the laser gap, as (start, end) [s]; an error
+        naming ``where`` (the project) when no point was binned."""
+        used = np.flatnonzero(np.isfinite(self.lo))
+        if used.size == 0:
+            raise InputError(
+                where, "the point clouds hold no points", "Check the [[sensors]] files"
+            )
+        lo, hi = self.lo, self.hi
+        intervals = []
+        start, last = lo[used[0]], hi[used[0]]
+        for b in used[1:]:
+            if lo[b] - last > self.laser_gap:
+                intervals.append((float(start), float(last)))
+                start = lo[b]
+            last = hi[b]
+        intervals.append((float(start), float(last)))
+        return intervals
 
 
-def _bins(mission: Mission, laser_gap: float) -> tuple[float, float, int]:
-    t0, t1 = mission.require_trajectory("the segmentation").span
-    width = laser_gap / 4.0
-    return t0, width, int(np.ceil((t1 - t0) / width)) + 1
+class StreamPasses:
+    """A file's own passes as its point times stream by: a new one wherever consecutive times
+    lie more than the laser gap apart (forward, or back: a file that holds one pass after
+    another out of time order). Within one of them every step is within the gap, so it lies in
+    one laser-on interval of the mission; the intervals' passes are these, joined where another
+    file fills a gap (:func:`mmsqa.stages.extract_tie_planes` checks)."""
+
+    def __init__(self, laser_gap: float) -> None:
+        self.laser_gap = laser_gap
+        self.last = np.nan  # the time before the next chunk's first
+        self.starts: list[float] = []  #: [s] the earliest time of each pass (1-based by order)
+
+    def of(self, t: NDArray[np.float64]) -> NDArray[np.int64]:
+        """The pass (1, 2, ...) of each time of the next chunk."""
+        if t.size == 0:
+            return np.zeros(0, np.int64)
+        step = np.diff(t, prepend=t[0] if np.isnan(self.last) else self.last)
+        new = np.abs(step) > self.laser_gap
+        if np.isnan(self.last):
+            new[0] = True
+        ids = len(self.starts) + np.cumsum(new)
+        for k in np.flatnonzero(new):
+            self.starts.append(float(t[k]))
+        # the earliest time of each pass seen in this chunk (a pass may step back in time)
+        first = int(ids[0])
+        for j in range(first, int(ids[-1]) + 1):
+            at = ids == j
+            self.starts[j - 1] = min(self.starts[j - 1], float(t[at].min()))
+        self.last = float(t[-1])
+        return ids.astype(np.int64)
 
 
-def time_bins(job: TimeBinsJob) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """The earliest and latest point time [s] of one file in every bin of the trajectory's
-    span (inf and -inf where it has none): its part of :func:`laser_on_intervals` (a worker
-    task; streamed, the times decoded alone)."""
-    from .mission import task_mission
-
-    mission = task_mission(job.project)
-    path = mission.paths()[job.file]
-    t0, width, nbins = _bins(mission, job.laser_gap)
-    lo = np.full(nbins, np.inf)
-    hi = np.full(nbins, -np.inf)
-    with LasSource.open(path, only=("gps_time",), threads=False) as src:
-        src.require_gps_time()
-        for pts in src.chunks():
-            t = mission.point_times(src, np.asarray(pts.gps_time))
-            mission.local_trajectory.check_times(t, path)
-            b = ((t - t0) / width).astype(np.int64)
-            np.minimum.at(lo, b, t)
-            np.maximum.at(hi, b, t)
-    return lo, hi
-
-
-def laser_on_intervals(
-    mission: Mission, laser_gap: float, executor: Executor | None = None
-) -> list[tuple[float, float]]:
+def laser_on_intervals(mission: Mission, laser_gap: float) -> list[tuple[float, float]]:
     """Laser-on intervals from the point times of every file (streamed, order-independent).
 
-    Times are binned at a quarter of ``laser_gap``; each bin keeps its earliest and latest time,
-    so the interval ends are exact. Runs of bins whose gaps are at most ``laser_gap`` form one
-    interval. The files are binned on ``executor`` (one file per task; in this process without
-    one): the earliest and latest of every bin over the files are the same numbers in any order.
+    Times are binned at a quarter of ``laser_gap`` (:class:`TimeBins`); each bin keeps its
+    earliest and latest time, so the interval ends are exact. Runs of bins whose gaps are at
+    most ``laser_gap`` form one interval. A run finds them in the planes stage's read of the
+    points (:func:`mmsqa.stages.extract_tie_planes`); this reads the times alone (the segment
+    command, a hand-edited segments file).
     """
-    from .mission import share_mission
-
-    nbins = _bins(mission, laser_gap)[2]  # the trajectory is needed: said before any read
-    jobs = [TimeBinsJob(str(mission.path), k, laser_gap) for k in range(len(mission.paths()))]
-    if executor is None:
-        parts = [time_bins(j) for j in progress(jobs, desc="laser-on intervals", unit="file")]
-    else:
-        with share_mission(mission):
-            parts = executor.map(time_bins, jobs, progress="laser-on intervals")
-    lo = np.minimum.reduce([np.full(nbins, np.inf), *(p[0] for p in parts)])
-    hi = np.maximum.reduce([np.full(nbins, -np.inf), *(p[1] for p in parts)])
-    used = np.flatnonzero(np.isfinite(lo))
-    if used.size == 0:
-        raise InputError(
-            mission.path, "the point clouds hold no points", "Check the [[sensors]] files"
-        )
-    intervals = []
-    start, last = lo[used[0]], hi[used[0]]
-    for b in used[1:]:
-        if lo[b] - last > laser_gap:
-            intervals.append((float(start), float(last)))
-            start = lo[b]
-        last = hi[b]
-    intervals.append((float(start), float(last)))
-    return intervals
+    bins = TimeBins.of(mission, laser_gap)  # the trajectory is needed: said before any read
+    for path in progress(mission.paths(), desc="laser-on intervals", unit="file"):
+        with LasSource.open(path, only=("gps_time",)) as src:
+            src.require_gps_time()
+            for pts in src.chunks():
+                t = mission.point_times(src, np.asarray(pts.gps_time))
+                mission.local_trajectory.check_times(t, path)
+                bins.add(t)
+    return bins.intervals(mission.path)
 
 
 def pass_of(intervals: Sequence[tuple[float, float]], t: NDArray[np.float64]) -> NDArray[np.int64]:

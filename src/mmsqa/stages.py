@@ -14,7 +14,7 @@ import dataclasses
 import logging
 import shutil
 import tempfile
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
 from functools import reduce
@@ -41,7 +41,7 @@ from .segmentation import Segmentation
 from .separation import CellsPlan, FileCells, GridFrame, SeparationResult
 
 if TYPE_CHECKING:
-    from .planes.scan import FileScan
+    from .planes.scan import FileScan, ScanJob
 
 __all__ = ["SegmentResult", "segment", "SourceFile", "TiePlanesResult", "extract_tie_planes", "adjust",
            "measure_noise", "CoarseTies",
@@ -93,10 +93,11 @@ def segment(
     mission: Mission,
     config: SegmentConfig | None = None,
     edited: str | Path | None = None,
-    executor: Executor | None = None,
+    intervals: Sequence[tuple[float, float]] | None = None,
 ) -> SegmentResult:
-    """Segment the trajectory (section 3.2), or take a hand-edited segments file; the files'
-    point times are read on ``executor`` (in this process without one)."""
+    """Segment the trajectory (section 3.2), or take a hand-edited segments file. The
+    laser-on ``intervals`` where they are known (a run finds them in the planes stage's read:
+    :func:`extract_tie_planes`); else the files' point times are read for them."""
     from .checks import check_accuracy_covers
     from .io.segments import read_segments
     from .segmentation import (
@@ -108,7 +109,9 @@ def segment(
     )
 
     cfg = config or mission.config.segment
-    intervals = laser_on_intervals(mission, cfg.laser_gap, executor)
+    if intervals is None:
+        intervals = laser_on_intervals(mission, cfg.laser_gap)
+    intervals = list(intervals)
     check_accuracy_covers(mission, intervals)
     ctrl = control_in_reach(mission, cfg.control_radius)
     if edited is not None:
@@ -158,6 +161,9 @@ class TiePlanesResult:
     #: the smooth cells of every file as delivered, for the swath separation (gathered in the
     #: same read; empty when it is off, or extracted on corrected geometry)
     cells: tuple[FileCells, ...] = ()
+    #: the segmentation it was extracted and selected with (made of this read's intervals
+    #: where it was given a :data:`Segmenter`)
+    segmentation: Segmentation | None = None
 
 
 def _sources(scans: list[FileScan], intervals: Sequence[tuple[float, float]]
@@ -215,9 +221,14 @@ class CoarseTies:
     config: PlanesConfig
 
 
+#: what makes the segmentation of the laser-on intervals that a read found (a run's segment
+#: stage: :func:`extract_tie_planes` reads the point times with the points)
+Segmenter = Callable[[Sequence[tuple[float, float]]], Segmentation]
+
+
 def extract_tie_planes(
     mission: Mission,
-    segmentation: Segmentation | None = None,
+    segmentation: Segmentation | Segmenter | None = None,
     config: PlanesConfig | None = None,
     workers: int | None = None,
     executor: Executor | None = None,
@@ -238,7 +249,12 @@ def extract_tie_planes(
     (a later round of coarse to fine); ``coarse``: also extract and match the coarse round's
     patches (:func:`mmsqa.planes.coarse.coarse_planes_config`), in the same read; ``cells``
     (:func:`cells_plan`): also gather the swath separation's cells of the points as delivered
-    (``TiePlanesResult.cells``; not with ``corrections``)."""
+    (``TiePlanesResult.cells``; not with ``corrections``).
+
+    ``segmentation``: the trajectory's (by default :func:`mmsqa.segmentation.segment_mission`
+    reads it), or a :data:`Segmenter`: then the laser-on intervals are found in this read, the
+    point times binned as the points stream by (:func:`_one_read`), and the segmentation made
+    of them is ``TiePlanesResult.segmentation``."""
     from .parallel import default_workers, process_map
     from .planes.coarse import coarse_planes_config
     from .planes.match import match_patches
@@ -248,8 +264,13 @@ def extract_tie_planes(
     from .segmentation import segment_mission
 
     cfg = config or mission.config.planes
+    segmenter = (
+        None if segmentation is None or isinstance(segmentation, Segmentation) else segmentation
+    )
     if segmentation is None:
         segmentation = segment_mission(mission)
+    known = segmentation.intervals if isinstance(segmentation, Segmentation) else ()
+    laser_gap = mission.config.segment.laser_gap if segmenter is not None else 0.0
     with executing(mission, workers, executor) as ex:
         if noise is None:
             noise = (measure_noise(mission, cfg, corrections, executor=ex)
@@ -265,11 +286,15 @@ def extract_tie_planes(
         plan = cells if corrections is None else None
         jobs = [ScanJob(str(mission.path), k, str(folder), c,
                         None if coarse is None else coarse_planes_config(c, coarse), corrections,
-                        segmentation.intervals, plan)
+                        known, plan, laser_gap)
                 for k, c in enumerate(own)]  # fmt: skip
         try:
             with share_mission(mission):
                 scans = ex.map(scan_file, jobs, progress="planes")
+                if segmenter is not None:
+                    intervals, scans = _one_read(mission, scans, jobs, ex)
+                    segmentation = segmenter(intervals)
+            assert isinstance(segmentation, Segmentation)
             files, stores = _sources(scans, segmentation.intervals)
             patches = [p for s in scans for p in s.patches]
             pair_map = process_map(workers or default_workers())  # forked: the patches stay here
@@ -304,7 +329,48 @@ def extract_tie_planes(
                            unseen, tuple(files), sum(s.points for s in scans), samples, matching, thickness,
                            tuple({"file": s.path, **s.geometry.summary()} for s in scans if s.geometry),
                            tuple(noise.values()), corrections, coarse_result,
-                           tuple(c for s in scans for c in s.cells))  # fmt: skip
+                           tuple(c for s in scans for c in s.cells), segmentation)  # fmt: skip
+
+
+def _one_read(mission: Mission, scans: list[FileScan], jobs: list[ScanJob], ex: Executor
+              ) -> tuple[list[tuple[float, float]], list[FileScan]]:  # fmt: skip
+    """The laser-on intervals from the time bins of ``scans`` (read with the points, each file
+    split at its own gaps: ``FileScan.own_starts``), and the scans as they would have been with
+    the intervals known: where a file's own passes fall in distinct intervals, in order, they
+    are those passes (its ``passes`` and, where the passes are told apart by time, its cells'
+    numbered as the intervals); a file whose own passes do not (a gap in it that another file
+    fills) is read again with the intervals. The same numbers as a read of the point times
+    first, with one read of the files."""
+    from .planes.scan import scan_file
+    from .segmentation import TimeBins, pass_of
+
+    bins = TimeBins.of(mission, mission.config.segment.laser_gap)
+    for s in scans:
+        assert s.bins is not None
+        bins = bins.merged(s.bins)
+    intervals = bins.intervals(mission.path)
+    again = []
+    for i, s in enumerate(scans):
+        number = pass_of(intervals, np.array(s.own_starts))  # the interval of each own pass
+        if number.size and not ((number > 0).all() and (np.diff(number) > 0).all()):
+            again.append(i)
+            continue
+        to = {j + 1: int(n) for j, n in enumerate(number)}
+        plan = jobs[i].cells
+        by_time = plan is not None and not plan.split  # its cells' pass is the interval then
+        cells = [dataclasses.replace(c, pass_number=to[c.pass_number]) if by_time else c
+                 for c in s.cells]  # fmt: skip
+        scans[i] = dataclasses.replace(s, passes=tuple(to[p] for p in s.passes), cells=cells,
+                                       bins=None, own_starts=())  # fmt: skip
+    if again:
+        log.info("%d file(s) have gaps that other files fill: read again with the laser-on "
+                 "intervals", len(again))  # fmt: skip
+        known = tuple(intervals)
+        redone = ex.map(scan_file, [dataclasses.replace(jobs[i], intervals=known, laser_gap=0.0)
+                                    for i in again], progress="planes (read again)")  # fmt: skip
+        for i, s in zip(again, redone, strict=True):
+            scans[i] = s
+    return intervals, scans
 
 
 # --- 3. the block adjustment ------------------------------------------------------------------

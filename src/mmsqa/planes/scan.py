@@ -22,7 +22,7 @@ from ..io.las import LasSource, xyz_of
 from ..mission import Mission
 from ..pointstream import corrected_local, correction_shift_of
 from ..scangeometry import SAMPLE, ScanGeometry
-from ..segmentation import pass_of
+from ..segmentation import StreamPasses, TimeBins, pass_of
 from ..separation import CellsPlan, CellSums, FileCells, pass_groups, require_split
 from .extract import CellThickness, Patch, Tile, TileBuffer, extract_patches
 
@@ -47,6 +47,9 @@ class ScanJob:
     intervals: tuple[tuple[float, float], ...] = ()
     #: also gather the swath separation's cells of the points as delivered (read once)
     cells: CellsPlan | None = None
+    #: [s] the laser gap, when the laser-on intervals are not known yet: the file's point
+    #: times are binned for them (``FileScan.bins``) in the same read; 0: they are not
+    laser_gap: float = 0.0
 
 
 def store_samples(patches: list[Patch], path: Path) -> None:
@@ -119,6 +122,11 @@ class FileScan:
     passes: tuple[int, ...] = ()
     #: its smooth cells for the swath separation, by pass (with ``ScanJob.cells``)
     cells: list[FileCells] = field(default_factory=list)
+    #: its point times binned for the laser-on intervals (with ``ScanJob.laser_gap``)
+    bins: TimeBins | None = None
+    #: [s] the earliest time of each of its own passes (with ``ScanJob.laser_gap``: then its
+    #: ``passes`` and its cells' are these, 1-based, until the intervals number them)
+    own_starts: tuple[float, ...] = ()
 
 
 def scan_file(job: ScanJob) -> FileScan:
@@ -144,6 +152,9 @@ def scan_file(job: ScanJob) -> FileScan:
     reach = max(cfg.control_radius, cfg.target_radius)
     offset = 0
 
+    # the intervals not known yet: the times binned for them, the file split at its own gaps
+    bins = TimeBins.of(mission, job.laser_gap) if job.laser_gap > 0 else None
+    stream = StreamPasses(job.laser_gap) if job.laser_gap > 0 else None
     swath = None if job.cells is None else CellSums(job.cells.frame)
     split = "" if job.cells is None else job.cells.split
     if split:
@@ -169,9 +180,13 @@ def scan_file(job: ScanJob) -> FileScan:
             local = corrected_local(
                 mission, sensor, batch.time, local, job.corrections, batch.scanner
             )
-        passes = pass_of(job.intervals, batch.time)
+        if bins is not None and stream is not None:
+            bins.add(batch.time)
+            passes = stream.of(batch.time)
+        else:
+            passes = pass_of(job.intervals, batch.time)
         if swath is not None:
-            by_time = passes if job.intervals else None
+            by_time = passes if job.intervals or stream is not None else None
             swath.add(xyz_of(batch.points), pass_groups(batch.points, split, by_time, k + 1))
         seen = np.unique(passes)
         intensity = np.asarray(batch.points.intensity)
@@ -214,7 +229,8 @@ def scan_file(job: ScanJob) -> FileScan:
         store_samples(coarse, sample_store(Path(job.store), k, "coarse"))
     cells = [] if swath is None or job.cells is None else swath.cells(k, sensor, job.cells.config)
     return FileScan(k, sensor, str(path), offset, patches, looks, thickness, geometry, coarse,
-                    tuple(sorted(tiles)), cells)  # fmt: skip
+                    tuple(sorted(tiles)), cells, bins,
+                    () if stream is None else tuple(stream.starts))  # fmt: skip
 
 
 def _delivered(mission: Mission, sensor: str, t: NDArray[np.float64], xyz: NDArray[np.float64],
