@@ -224,3 +224,57 @@ def test_plane_normal_is_fit_plane():
         centre, got = plane_normal(n, s, ss)
         fit = fit_plane(n, s, ss)
         assert np.array_equal(got, fit.normal) and np.array_equal(centre, fit.centroid)
+
+
+def _best_try_numpy(xyz, triples, through, reach, inlier, near):
+    """The tries of control.fit_plane_robust as they were written in numpy (session 11)."""
+
+    best, best_score = np.zeros(len(xyz), bool), 0
+    for ia, ib, ic in triples:
+        a, b, c = xyz[ia], xyz[ib], xyz[ic]
+        n = np.cross(b - a, c - a)  # what control._cross gave, to the bit (session 11's test)
+        norm = np.linalg.norm(n)
+        if norm < 1e-6:
+            continue
+        if through is not None and abs((through - a) @ n) / norm > reach:
+            continue
+        unit = n / norm
+        inl = np.abs((xyz - a) @ unit) < inlier
+        if through is not None:
+            rel = xyz - through
+            along = rel - np.outer(rel @ unit, unit)
+            score = int((inl & (np.einsum("ij,ij->i", along, along) < near**2)).sum())
+        else:
+            score = int(inl.sum())
+        if score > best_score:
+            best, best_score = inl, score
+    return best
+
+
+def test_the_best_plane_try_is_the_numpy_loops():
+    from mmsqa.compiled.ransac import best_plane_try
+
+    rng = np.random.default_rng(16)
+    ground = np.column_stack([rng.uniform(-3, 3, (2000, 2)), rng.normal(0, 0.004, 2000)])
+    kerb = np.column_stack(
+        [rng.uniform(-3, 3, 600), rng.uniform(1.0, 3, 600), 0.15 + rng.normal(0, 0.004, 600)]
+    )
+    wall = np.column_stack(
+        [
+            rng.uniform(-3, 3, 800),
+            np.full(800, 3.0) + rng.normal(0, 0.004, 800),
+            rng.uniform(0, 3, 800),
+        ]
+    )
+    xyz = np.vstack([ground, kerb, wall])
+    triples = np.array([rng.choice(len(xyz), 3, replace=False) for _ in range(60)])
+    triples[0] = [0, 0, 1]  # a degenerate try (two points the same)
+    for through, reach in (
+        (None, np.inf),
+        (np.array([0.5, 2.0, 0.15]), 0.4),
+        (np.array([0.5, -1.0, 0.0]), 0.05),
+    ):
+        want = _best_try_numpy(xyz, triples, through, reach, 0.02, 0.5)
+        at = np.full(3, np.nan) if through is None else through
+        got = best_plane_try(xyz, triples, at, reach, 0.02, 0.5)
+        assert want.any() and np.array_equal(got, want)

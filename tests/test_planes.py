@@ -421,15 +421,6 @@ def test_a_point_at_a_step_is_not_located_on_either_surface():
     assert away.seen and abs(away.separation[2]) < 0.005
 
 
-def test_the_robust_fits_cross_product_is_numpys_bit_for_bit():
-    from mmsqa.control import _cross
-
-    rng = np.random.default_rng(1)
-    for _ in range(2000):
-        u, v = rng.normal(size=3) * rng.uniform(0, 100), rng.normal(size=3)
-        assert np.array_equal(_cross(u, v), np.cross(u, v))
-
-
 @pytest.mark.parametrize("spread", [5.0, 500.0])  # a grid the points fill, one they do not
 def test_the_occupied_cells_are_numpys_unique_whichever_way_they_are_found(spread):
     from mmsqa.cellgrid import occupied

@@ -140,14 +140,6 @@ class ControlObservation:
     )
 
 
-def _cross(u: NDArray[np.float64], v: NDArray[np.float64]) -> NDArray[np.float64]:
-    """u x v of two 3-vectors: numpy's products and differences, one by one, without the cost
-    of np.cross's generality (called tens of thousands of times a run)."""
-    u0, u1, u2 = u.tolist()
-    v0, v1, v2 = v.tolist()
-    return np.array([u1 * v2 - u2 * v1, u2 * v0 - u0 * v2, u0 * v1 - u1 * v0])
-
-
 def fit_plane_robust(
     xyz: NDArray[np.float64],
     seed: int = 0,
@@ -163,30 +155,17 @@ def fit_plane_robust(
     scored by its support right at the point (within ``NEAR`` along the plane): a control point
     lies on its plane, and the wall behind a point on the ground, or the road beside a point on
     the sidewalk, may have more points in all."""
+    from .compiled.ransac import best_plane_try
+
     rng = np.random.default_rng(seed)
-    best = np.zeros(len(xyz), bool)
-    best_score = 0
-    for _ in range(tries):
-        a, b, c = xyz[rng.choice(len(xyz), 3, replace=False)]
-        n = _cross(b - a, c - a)
-        norm = np.linalg.norm(n)
-        if norm < 1e-6:
-            continue
-        if through is not None and abs((through - a) @ n) / norm > reach:
-            continue
-        unit = n / norm
-        inl = np.abs((xyz - a) @ unit) < inlier
-        if through is not None:
-            # the surface the point is on, not the larger one beside it (the road beside a point
-            # on the sidewalk, the wall behind a point on the ground): score the support right
-            # at the point, within NEAR of it along the plane
-            rel = xyz - through
-            along = rel - np.outer(rel @ unit, unit)
-            score = int((inl & (np.einsum("ij,ij->i", along, along) < NEAR**2)).sum())
-        else:
-            score = int(inl.sum())
-        if score > best_score:
-            best, best_score = inl, score
+    triples = np.array([rng.choice(len(xyz), 3, replace=False) for _ in range(tries)], np.int64)
+    # the surface the point is on, not the larger one beside it (the road beside a point on
+    # the sidewalk, the wall behind a point on the ground): with ``through``, a try scores its
+    # support right at the point, within NEAR of it along the plane (compiled: every try
+    # against every point in one loop)
+    at = np.full(3, np.nan) if through is None else np.asarray(through, np.float64)
+    best = best_plane_try(np.ascontiguousarray(xyz, np.float64), triples.reshape(-1, 3), at,
+                          float(reach), float(inlier), NEAR)  # fmt: skip
     if best.sum() < 3:
         return fit_plane(len(xyz), xyz.sum(0), xyz.T @ xyz), np.zeros(len(xyz), bool)
     for _ in range(2):  # refine on the inliers
