@@ -111,3 +111,22 @@ def test_a_file_whose_gap_another_file_fills_is_read_again(small_mission, tmp_pa
     seg = segment_mission(mission)
     assert made == [list(seg.intervals)]
     _same_tie_planes(got, extract_tie_planes(mission, seg, workers=2))
+
+
+def test_an_accuracy_file_short_of_the_points_is_refused_at_the_first_chunk_it_misses(copy):
+    """Without a read of the times first, the planes stage's read checks every chunk: the
+    same error as the segment stage's, naming the file whose points it does not cover."""
+    from mmsqa.errors import InputError
+    from mmsqa.io.smrmsg import read_smrmsg, write_smrmsg
+    from mmsqa.stages import extract_tie_planes
+    from mmsqa.trajectory import TrajectoryAccuracy
+
+    acc = read_smrmsg(copy / "trajectory.smrmsg")
+    keep = slice(0, len(acc.time) // 10)
+    write_smrmsg(
+        copy / "trajectory.smrmsg", TrajectoryAccuracy(acc.time[keep], acc.position_rms[keep])
+    )
+    mission = load_mission(copy)
+    with pytest.raises(InputError, match=r"trajectory.smrmsg: the accuracy file covers .* but "
+                                         r"the lasers are on from .* \(in pass\d\d_S\d.laz\)"):  # fmt: skip
+        extract_tie_planes(mission, _segmenter(mission, []), workers=1)

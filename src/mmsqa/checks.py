@@ -10,7 +10,7 @@ import numpy as np
 from .errors import InputError
 from .mission import Mission
 
-__all__ = ["check_accuracy_covers", "input_notes", "CONTROL_REACH"]
+__all__ = ["check_accuracy_covers", "check_accuracy_covers_times", "input_notes", "CONTROL_REACH"]
 
 CONTROL_REACH = 100.0  #: [m] control further than this from every trajectory epoch is listed
 
@@ -18,17 +18,24 @@ CONTROL_REACH = 100.0  #: [m] control further than this from every trajectory ep
 def check_accuracy_covers(mission: Mission, intervals: list[tuple[float, float]]) -> None:
     """The accuracy file must cover every laser-on interval (held values at its ends would be
     taken for the trajectory's accuracy there); a gap of up to two of its records is allowed."""
+    if intervals:
+        check_accuracy_covers_times(mission, intervals[0][0], intervals[-1][1])
+
+
+def check_accuracy_covers_times(mission: Mission, a: float, b: float, where: str = "") -> None:
+    """:func:`check_accuracy_covers` for the point times from ``a`` to ``b`` [s] (those of one
+    chunk of the file ``where``, as the planes stage's first read sees them: it fails at the
+    first chunk the accuracy file does not cover, before the laser-on intervals are known)."""
     acc = mission.accuracy
-    if acc is None or not intervals:
+    if acc is None:
         return
     step = float(np.median(np.diff(acc.time)))
     t0, t1 = float(acc.time[0]), float(acc.time[-1])
-    a, b = intervals[0][0], intervals[-1][1]
     if a < t0 - 2 * step or b > t1 + 2 * step:
         raise InputError(
             acc.source or mission.path,
             f"the accuracy file covers {t0:.1f} to {t1:.1f} s (GPS seconds of week), but the lasers are on from "
-            f"{a:.1f} to {b:.1f} s",
+            f"{a:.1f} to {b:.1f} s{f' (in {where})' if where else ''}",
             "Give the accuracy file (SMRMSG) of this trajectory's processing, which covers the whole mission",
         )
 

@@ -15,6 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..adjustment.corrections import Corrections
+from ..checks import check_accuracy_covers_times
 from ..config import PlanesConfig
 from ..control import ControlObservation, NearControl, gather_near, locate_control
 from ..georeference import scanner_vectors
@@ -181,6 +182,9 @@ def scan_file(job: ScanJob) -> FileScan:
                 mission, sensor, batch.time, local, job.corrections, batch.scanner
             )
         if bins is not None and stream is not None:
+            if n:  # the accuracy file must cover the lasers' times: said at the first chunk
+                check_accuracy_covers_times(mission, float(batch.time.min()),
+                                            float(batch.time.max()), Path(path).name)  # fmt: skip
             bins.add(batch.time)
             passes = stream.of(batch.time)
         else:
