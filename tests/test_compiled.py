@@ -278,3 +278,26 @@ def test_the_best_plane_try_is_the_numpy_loops():
         at = np.full(3, np.nan) if through is None else through
         got = best_plane_try(xyz, triples, at, reach, 0.02, 0.5)
         assert want.any() and np.array_equal(got, want)
+
+
+def test_shared_cells_count_as_the_box_and_the_tree_do():
+    from scipy.spatial import cKDTree
+
+    from mmsqa.compiled.overlap import shared_cells
+
+    rng = np.random.default_rng(17)
+    reach = 0.75 * 0.5
+    for k in range(40):
+        small = rng.uniform(0, 10, (rng.integers(1, 300), 2))
+        big = rng.uniform(3 + k % 7, 15, (rng.integers(1, 900), 2))
+        big[0] = small[0] + [reach, 0.0]  # exactly at the reach: not within (strict)
+        inside = np.all(
+            (small >= big.min(axis=0) - reach) & (small <= big.max(axis=0) + reach), axis=1
+        )
+        hits = (
+            cKDTree(big).query(small[inside], distance_upper_bound=reach)[0] if inside.any() else []
+        )
+        want = int(np.isfinite(hits).sum())
+        assert shared_cells(small, big, reach, 10**9) == (int(inside.sum()), want)
+        n, shared = shared_cells(small, big, reach, 0)  # too many pairs: the caller's tree
+        assert n == inside.sum() and shared == (-1 if n else 0)

@@ -24,6 +24,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
+from ..compiled.overlap import shared_cells
 from ..config import PlanesConfig
 from .extract import Patch
 from .fit import PlaneFit, fit_plane, plane_basis
@@ -112,16 +113,23 @@ def _overlap(a: Patch, b: Patch, plane: PlaneFit, cell: float) -> tuple[float, f
     small, big = (pa, pb) if len(pa) <= len(pb) else (pb, pa)
     reach = 0.75 * cell
     # only the cells inside the other's box (grown by the reach) can share: most candidate
-    # pairs are neighbours that share none, and those need no tree
-    inside = np.all((small >= big.min(axis=0) - reach) & (small <= big.max(axis=0) + reach), axis=1)
-    if not inside.any():
+    # pairs are neighbours that share none, and those need no tree; the few pairs of cells of
+    # most others are compared one by one (compiled: mmsqa.compiled.overlap)
+    n, shared = shared_cells(small, big, reach, COMPILED_PAIRS)
+    if n == 0:
         return 0.0, 0.0
-    shared = _within(small[inside], big, reach)
+    if shared < 0:
+        inside = np.all(
+            (small >= big.min(axis=0) - reach) & (small <= big.max(axis=0) + reach), axis=1
+        )
+        shared = _within(small[inside], big, reach)
     return shared * cell * cell, shared / len(small)
 
 
 #: point pairs up to which :func:`_within` compares every pair rather than build a tree
 BRUTE_PAIRS = 20_000
+#: ... and up to which the compiled comparison does (a pair costs nanoseconds there)
+COMPILED_PAIRS = 500_000
 
 
 def _within(small: NDArray[np.float64], big: NDArray[np.float64], reach: float) -> int:

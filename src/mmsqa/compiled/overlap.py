@@ -1,0 +1,44 @@
+"""The in-plane overlap of two patches (:func:`mmsqa.planes.match._overlap`), compiled: which
+of the smaller patch's cells lie inside the other's box grown by the reach, and how many of
+those have a cell of the other within the reach, every pair compared (the same squared
+distances ``dx dx + dy dy`` and strict comparisons as the numpy code: the same counts).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from . import kernel
+
+__all__ = ["shared_cells"]
+
+
+@kernel
+def shared_cells(small: Any, big: Any, reach: float, brute_pairs: int) -> tuple[int, int]:
+    """(cells of ``small`` (k, 2) inside ``big``'s box grown by ``reach``, how many of them
+    have a cell of ``big`` (m, 2) closer than ``reach``); the count is -1 where the inside
+    cells and ``big`` make more than ``brute_pairs`` pairs (a tree is faster: the caller's)."""
+    lo0, lo1 = big[:, 0].min() - reach, big[:, 1].min() - reach
+    hi0, hi1 = big[:, 0].max() + reach, big[:, 1].max() + reach
+    inside = np.empty(small.shape[0], np.bool_)
+    n = 0
+    for i in range(small.shape[0]):
+        x, y = small[i, 0], small[i, 1]
+        inside[i] = x >= lo0 and y >= lo1 and x <= hi0 and y <= hi1
+        n += inside[i]
+    if n == 0 or n * big.shape[0] > brute_pairs:
+        return n, -1 if n else 0
+    limit = reach * reach
+    shared = 0
+    for i in range(small.shape[0]):
+        if not inside[i]:
+            continue
+        for j in range(big.shape[0]):
+            dx = small[i, 0] - big[j, 0]
+            dy = small[i, 1] - big[j, 1]
+            if dx * dx + dy * dy < limit:
+                shared += 1
+                break
+    return n, shared
