@@ -4,8 +4,10 @@ the arithmetic (each step a pass over memory and a temporary array).
 The rule every kernel here keeps: the same floating-point operations, in the same order, as the
 numpy expressions it replaces, so that the numbers are the same to the bit (numba neither
 reorders nor fuses operations unless asked: no ``fastmath``, hence no fused multiply-add; the
-transcendental functions are the C library's, as numpy's are here). The tests hold each kernel
-against its numpy form. Compiled on first use into the package's ``__pycache__`` (``cache``:
+transcendental functions are the C library's, as numpy's are here). Where numpy's number comes
+from BLAS, which sums in an order of its own, the kernel's docstring says what may differ (the
+robust plane tries' distances, in the last bit). The tests hold each kernel against its numpy
+form. Compiled on first use into the package's ``__pycache__`` (``cache``:
 once per machine, not per process; ``NUMBA_CACHE_DIR`` moves it), with numpy's arithmetic
 errors (a division by zero gives inf or nan, as in numpy, instead of raising) and without the
 GIL (threads may run them side by side).
