@@ -80,6 +80,9 @@ def test_near_poses_rotate_without_matrices_to_the_bit():
     # rotated first (no matrix formed), then formed: both as einsum of the whole matrices
     assert np.array_equal(near.rotate(v), np.einsum("nij,nj->ni", whole, v))
     assert np.array_equal(near.rotation, whole) and np.array_equal(near.position, position)
+    # the position asked for alone (no matrix formed) is the same as the formed pose's
+    alone = traj.pose_near(t)
+    assert np.array_equal(alone.position, position) and alone._pose is None
     assert np.array_equal(near.rotate(v), np.einsum("nij,nj->ni", whole, v))
 
 
@@ -298,6 +301,7 @@ def test_shared_cells_count_as_the_box_and_the_tree_do():
             cKDTree(big).query(small[inside], distance_upper_bound=reach)[0] if inside.any() else []
         )
         want = int(np.isfinite(hits).sum())
-        assert shared_cells(small, big, reach, 10**9) == (int(inside.sum()), want)
-        n, shared = shared_cells(small, big, reach, 0)  # too many pairs: the caller's tree
-        assert n == inside.sum() and shared == (-1 if n else 0)
+        got, n, shared = shared_cells(small, big, reach, 10**9)
+        assert np.array_equal(got, inside) and (n, shared) == (int(inside.sum()), want)
+        got, n, shared = shared_cells(small, big, reach, 0)  # too many pairs: the caller's tree
+        assert np.array_equal(got, inside) and n == inside.sum() and shared == (-1 if n else 0)

@@ -184,12 +184,14 @@ class NearPoses:
     """Poses at times ``t`` as :meth:`LocalTrajectory.pose_near` gives them, formed only as far
     as they are used: :meth:`rotate` turns vectors without storing a matrix (a million
     rotations are 72 MB written and read again), ``position`` and ``rotation`` are worked out
-    when first asked for."""
+    when first asked for (the position alone where only it is: the correction shift's ``x - p``
+    with attitude corrections)."""
 
     def __init__(self, trajectory: LocalTrajectory, t: NDArray[np.float64]) -> None:
         self.trajectory = trajectory
         self.t = t
         self._pose: Pose | None = None
+        self._position: NDArray[np.float64] | None = None
 
     def _formed(self) -> Pose:
         if self._pose is None:
@@ -204,7 +206,11 @@ class NearPoses:
 
     @property
     def position(self) -> NDArray[np.float64]:
-        return self._formed().position
+        if self._pose is not None:
+            return self._pose.position
+        if self._position is None:  # the same numbers as near_poses gives (tested)
+            self._position = self.trajectory._position(*self.trajectory._locate(self.t))
+        return self._position
 
     @property
     def rotation(self) -> NDArray[np.float64]:

@@ -16,10 +16,11 @@ __all__ = ["shared_cells"]
 
 
 @kernel
-def shared_cells(small: Any, big: Any, reach: float, brute_pairs: int) -> tuple[int, int]:
-    """(cells of ``small`` (k, 2) inside ``big``'s box grown by ``reach``, how many of them
-    have a cell of ``big`` (m, 2) closer than ``reach``); the count is -1 where the inside
-    cells and ``big`` make more than ``brute_pairs`` pairs (a tree is faster: the caller's)."""
+def shared_cells(small: Any, big: Any, reach: float, brute_pairs: int) -> tuple[Any, int, int]:
+    """(which cells of ``small`` (k, 2) lie inside ``big``'s box grown by ``reach``, how many,
+    how many of them have a cell of ``big`` (m, 2) closer than ``reach``); the last is -1
+    where the inside cells and ``big`` make more than ``brute_pairs`` pairs (a tree is faster:
+    the caller's, on the inside cells)."""
     lo0, lo1 = big[:, 0].min() - reach, big[:, 1].min() - reach
     hi0, hi1 = big[:, 0].max() + reach, big[:, 1].max() + reach
     inside = np.empty(small.shape[0], np.bool_)
@@ -29,7 +30,7 @@ def shared_cells(small: Any, big: Any, reach: float, brute_pairs: int) -> tuple[
         inside[i] = x >= lo0 and y >= lo1 and x <= hi0 and y <= hi1
         n += inside[i]
     if n == 0 or n * big.shape[0] > brute_pairs:
-        return n, -1 if n else 0
+        return inside, n, -1 if n else 0
     limit = reach * reach
     shared = 0
     for i in range(small.shape[0]):
@@ -41,4 +42,4 @@ def shared_cells(small: Any, big: Any, reach: float, brute_pairs: int) -> tuple[
             if dx * dx + dy * dy < limit:
                 shared += 1
                 break
-    return n, shared
+    return inside, n, shared

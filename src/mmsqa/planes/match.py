@@ -115,13 +115,10 @@ def _overlap(a: Patch, b: Patch, plane: PlaneFit, cell: float) -> tuple[float, f
     # only the cells inside the other's box (grown by the reach) can share: most candidate
     # pairs are neighbours that share none, and those need no tree; the few pairs of cells of
     # most others are compared one by one (compiled: mmsqa.compiled.overlap)
-    n, shared = shared_cells(small, big, reach, COMPILED_PAIRS)
+    inside, n, shared = shared_cells(small, big, reach, COMPILED_PAIRS)
     if n == 0:
         return 0.0, 0.0
     if shared < 0:
-        inside = np.all(
-            (small >= big.min(axis=0) - reach) & (small <= big.max(axis=0) + reach), axis=1
-        )
         shared = _within(small[inside], big, reach)
     return shared * cell * cell, shared / len(small)
 
