@@ -128,6 +128,27 @@ def test_the_beams_of_a_multi_beam_sensor_are_found_and_a_profile_scanner_has_on
     assert beams_in(_cone_vectors([0.0], tilt_deg=1.0)).tolist() == [0.0]
 
 
+def test_the_peaks_of_a_histogram_are_scipys():
+    """scangeometry.find_peaks (written to keep scipy.signal out of the workers) gives what
+    scipy.signal.find_peaks gives with the same distance and prominence: on histograms with
+    flat tops, ties and peaks closer than the distance."""
+    from scipy.signal import find_peaks as scipy_peaks
+
+    from mmsqa.scangeometry import find_peaks
+
+    rng = np.random.default_rng(5)
+    for trial in range(300):
+        n = int(rng.integers(3, 400))
+        x = rng.poisson(rng.uniform(1, 60), n).astype(float)
+        if trial % 3 == 0:  # flat tops and plateaus
+            x = np.repeat(x[: n // 4 + 1], 4)[:n]
+        distance, prominence = int(rng.integers(1, 30)), float(rng.uniform(0.0, 20.0))
+        expected, _ = scipy_peaks(x, distance=distance, prominence=prominence)
+        got = find_peaks(x.astype(np.int64) if trial % 2 else x, distance, prominence)
+        assert got.tolist() == expected.tolist(), (trial, distance, prominence)
+    assert find_peaks(np.array([1.0, 2.0]), 1, 0.0).tolist() == []
+
+
 @pytest.mark.parametrize("tilt", [0.0, 0.3])
 def test_the_cones_of_a_multi_beam_sensor_show_a_mounting_turned_under_them(tilt):
     from mmsqa.georeference import SensorCalibration

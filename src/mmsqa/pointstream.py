@@ -43,7 +43,8 @@ class PointBatch:
 
     sensor: str
     path: Path
-    points: laspy.ScaleAwarePointRecord  #: the chunk as read (every dimension)
+    #: the chunk as read (every dimension, or those ``stream_points`` was asked for)
+    points: laspy.ScaleAwarePointRecord
     time: NDArray[np.float64]  #: (N,) trajectory seconds
     local: NDArray[np.float64]  #: (N, 3) [m], local ENU
     trajectory: LocalTrajectory = field(repr=False)
@@ -78,6 +79,7 @@ def stream_points(
     chunk_size: int = DEFAULT_CHUNK,
     workers: int | None = None,
     scanner: bool = True,
+    only: tuple[str, ...] = (),
 ) -> Iterator[PointBatch]:
     """Yield :class:`PointBatch` chunks of one file, the points of ``sensor`` (all but those of
     other scanner channels when it has one); never holds more than one chunk.
@@ -85,10 +87,17 @@ def stream_points(
     ``workers``: threads for the per-point work and LAZ decompression (all cores by default; 1 in
     worker processes that each stream their own files). ``scanner``: work out every point's
     scanner vector with the batch; False: on demand (:meth:`PointBatch.scanner_at`).
+    ``only``: the dimensions to decompress besides x, y, z and the GPS time (all by default;
+    :meth:`mmsqa.io.las.LasSource.open`), for a stage that needs few of them.
     """
     workers = workers or os.cpu_count() or 1
     channel = mission.channel(sensor)
-    with LasSource.open(path, threads=workers > 1) as src, ThreadPoolExecutor(workers) as pool:
+    if only:
+        only = ("z", "gps_time", *only)
+    with (
+        LasSource.open(path, only=only, threads=workers > 1) as src,
+        ThreadPoolExecutor(workers) as pool,
+    ):
         src.require_gps_time()
         if channel is not None:
             src.require_scanner_channel(sensor)

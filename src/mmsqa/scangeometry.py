@@ -58,6 +58,48 @@ def out_of_plane(r: NDArray[np.float64]) -> NDArray[np.float64]:
     return np.arctan2(r[:, 0], np.hypot(r[:, 1], r[:, 2]))
 
 
+def find_peaks(x: NDArray[np.float64], distance: int, prominence: float) -> NDArray[np.int64]:
+    """The peaks of ``x`` at least ``distance`` samples apart (the higher kept) that stand out by
+    ``prominence`` or more: what ``scipy.signal.find_peaks(x, distance=, prominence=)`` gives,
+    its steps as it takes them (tested against it); written here because importing
+    scipy.signal takes about a second in every worker process."""
+    x = np.asarray(x, np.float64)  # as scipy takes it: ties sort as there
+    peaks = []  # local maxima; a flat top's middle sample
+    i, last = 1, x.size - 1
+    while i < last:
+        if x[i - 1] < x[i]:
+            ahead = i + 1
+            while ahead < last and x[ahead] == x[i]:
+                ahead += 1
+            if x[ahead] < x[i]:
+                peaks.append((i + ahead - 1) // 2)
+                i = ahead
+        i += 1
+    at = np.array(peaks, np.int64)
+    keep = np.ones(at.size, bool)  # the highest first, its neighbours within distance dropped
+    for j in np.argsort(x[at])[::-1]:
+        if not keep[j]:
+            continue
+        k = j - 1
+        while k >= 0 and at[j] - at[k] < distance:
+            keep[k], k = False, k - 1
+        k = j + 1
+        while k < at.size and at[k] - at[j] < distance:
+            keep[k], k = False, k + 1
+    at = at[keep]
+    out = []  # the prominence: above the higher of the lowest points before a higher sample
+    for p in at:
+        i, low_left = p, x[p]
+        while i >= 0 and x[i] <= x[p]:
+            low_left, i = min(low_left, x[i]), i - 1
+        i, low_right = p, x[p]
+        while i <= last and x[i] <= x[p]:
+            low_right, i = min(low_right, x[i]), i + 1
+        if x[p] - max(low_left, low_right) >= prominence:
+            out.append(p)
+    return np.array(out, np.int64)
+
+
 def find_beams(alpha: NDArray[np.float64], theta: NDArray[np.float64]) -> NDArray[np.float64]:
     """The elevations [rad] of a multi-beam sensor's beams in the out-of-plane angles ``alpha``
     at scan angles ``theta`` [rad]; ``[0]`` for a profile scanner (or angles that form no
@@ -65,8 +107,6 @@ def find_beams(alpha: NDArray[np.float64], theta: NDArray[np.float64]) -> NDArra
     follows ``c1 cos(theta) + c2 sin(theta)``: the shift of each sector's histogram against the
     fullest one's (their cross-correlation, within half the beams' spacing) gives that sinusoid,
     which is taken off before the peaks are sought."""
-    from scipy.signal import find_peaks
-
     step, sectors = 0.02, 12
     edges = np.arange(-45.0, 45.0 + step / 2, step)
     deg = np.degrees(alpha)
@@ -74,7 +114,7 @@ def find_beams(alpha: NDArray[np.float64], theta: NDArray[np.float64]) -> NDArra
     hist = np.array([np.histogram(deg[k == j], bins=edges)[0] for j in range(sectors)], float)
     ref = int(hist.sum(axis=1).argmax())
     # half the beams' spacing (as the fullest sector shows it) bounds a shift without aliasing
-    top, _ = find_peaks(
+    top = find_peaks(
         hist[ref], distance=int(BEAM_SPACING / step), prominence=max(5.0, 0.02 * hist[ref].max())
     )
     spacing = float(np.median(np.diff(top))) * step if len(top) >= 2 else 2 * BEAM_SPACING
@@ -95,7 +135,7 @@ def find_beams(alpha: NDArray[np.float64], theta: NDArray[np.float64]) -> NDArra
         c = np.linalg.lstsq(a * w[:, None], np.array(lags) * w, rcond=None)[0]
         deg = deg - (c[1] * np.cos(theta) + c[2] * np.sin(theta))
     h, _ = np.histogram(deg, bins=edges)
-    peaks, _ = find_peaks(h, distance=int(BEAM_SPACING / step), prominence=max(5.0, 0.02 * h.max()))
+    peaks = find_peaks(h, distance=int(BEAM_SPACING / step), prominence=max(5.0, 0.02 * h.max()))
     if len(peaks) < 2:
         return np.zeros(1)
     centres = 0.5 * (edges[peaks] + edges[peaks + 1])

@@ -137,6 +137,10 @@ def extent(paths: Iterable[str | Path]) -> tuple[NDArray[np.float64], NDArray[np
     return np.min(mins, axis=0), np.max(maxs, axis=0)
 
 
+#: the dimensions of the LAS 1.4 LAZ layer that x and y are in (always decompressed)
+_XY_LAYER = frozenset({"x", "y", "return_number", "number_of_returns", "scanner_channel"})
+
+
 @dataclass
 class LasSource:
     """One LAS/LAZ file opened for chunked reading. Use as a context manager."""
@@ -147,8 +151,10 @@ class LasSource:
 
     @classmethod
     def open(cls, path: str | Path, only: tuple[str, ...] = (), threads: bool = True) -> LasSource:
-        """Open ``path``; ``only`` names LAZ layers to decompress (e.g. ``("gps_time",)``), which
-        makes reading a few dimensions of a LAS 1.4 LAZ file much faster. Others read as zero.
+        """Open ``path``; ``only`` names the dimensions to decompress besides x and y (e.g.
+        ``("gps_time",)``; their LAZ layers: x, y, the return numbers and the scanner channel
+        are one), which makes reading a few dimensions of a LAS 1.4 LAZ file much faster.
+        Others read as zero.
         ``threads``: decompress LAZ on all cores (off inside worker processes)."""
         path = Path(path)
         if not path.is_file():
@@ -160,7 +166,9 @@ class LasSource:
             if only:
                 selection = laspy.DecompressionSelection.XY_RETURNS_CHANNEL
                 for name in only:
-                    selection |= laspy.DecompressionSelection[name.upper()]
+                    if name not in _XY_LAYER:  # those come with x and y
+                        layers = laspy.DecompressionSelection.__members__
+                        selection |= layers.get(name.upper(), layers["ALL_EXTRA_BYTES"])
             backend = laspy.LazBackend.LazrsParallel if threads else laspy.LazBackend.Lazrs
             reader = laspy.open(path, laz_backend=backend, decompression_selection=selection)
         except READ_ERRORS as exc:

@@ -171,7 +171,9 @@ def scan_file(job: ScanJob) -> FileScan:
     # points near control, every SAMPLE-th for the scan geometry): worked out for those alone.
     # A corrected round needs them all, to correct the points and to take the samples back
     everyone = job.corrections is not None
-    for batch in stream_points(mission, sensor, path, workers=1, scanner=everyone):
+    # what the scan reads of the points: x, y, z, time, intensity (the targets), the split
+    only = ("intensity", split) if split else ("intensity",)
+    for batch in stream_points(mission, sensor, path, workers=1, scanner=everyone, only=only):
         n = len(batch.time)
         index = np.arange(offset, offset + n)
         offset += n
