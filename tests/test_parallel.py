@@ -236,3 +236,45 @@ def _trajectory_id(project: str) -> int:
     m = task_mission(project)
     assert "local_trajectory" in vars(m)  # computed before the fork, not in the worker
     return id(m.local_trajectory)
+
+
+def test_closures_called_on_forked_processes_come_back_in_order():
+    from mmsqa.parallel import call_forked
+
+    values = [3.0, 1.0, 4.0, 1.5]
+    thunks = [lambda v=v: (v, math.sqrt(v)) for v in values]  # closures: never pickled
+    assert call_forked(thunks, 2) == [(v, math.sqrt(v)) for v in values]
+    assert call_forked(thunks[:1], 2) == [(3.0, math.sqrt(3.0))]
+
+
+def test_background_outputs_are_there_after_the_join_and_their_error_comes_back(tmp_path):
+    import os
+
+    from mmsqa.errors import OutputError
+    from mmsqa.parallel import Background
+
+    def write(name):
+        (tmp_path / name).write_text(str(os.getpid()))
+
+    with Background() as side:
+        side.start("a table", lambda: write("a.txt"))
+        side.start("a figure", lambda: write("b.txt"))
+    # written by other processes than this one, and both there once the block is left
+    pids = {(tmp_path / n).read_text() for n in ("a.txt", "b.txt")}
+    assert len(pids) == 2 and str(os.getpid()) not in pids
+
+    def fail():
+        raise OutputError(f"{tmp_path / 'c.txt'}: the disk is full")
+
+    side = Background()
+    side.start("a failing output", fail)
+    side.start("a good one", lambda: write("d.txt"))
+    with pytest.raises(OutputError, match="the disk is full"):
+        side.join()
+    assert (tmp_path / "d.txt").exists()  # the others finish
+
+    inline = Background(enabled=False)  # one process: done at once, here
+    inline.start("a table", lambda: write("e.txt"))
+    assert (tmp_path / "e.txt").read_text() == str(os.getpid())
+    with pytest.raises(OutputError):
+        inline.start("a failing output", fail)

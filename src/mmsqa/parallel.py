@@ -31,6 +31,8 @@ log = logging.getLogger(__name__)
 
 __all__ = [
     "map_processes",
+    "call_forked",
+    "Background",
     "default_workers",
     "request_stop",
     "check_stop",
@@ -212,6 +214,113 @@ def process_map(workers: int) -> Callable[[Callable[[T], R], Sequence[T]], list[
         return map_processes(fn, items, workers)
 
     return forked
+
+
+#: the closures of the call whose forked processes run them (only an index goes out)
+_THUNKS: Sequence[Callable[[], object]] = ()
+
+
+def _call_thunk(i: int) -> object:
+    return _THUNKS[i]()
+
+
+def call_forked(thunks: Sequence[Callable[[], R]], workers: int) -> list[R]:
+    """``[f() for f in thunks]`` on ``workers`` forked processes, which inherit the closures
+    (figures drawn side by side: nothing but the result is pickled); here, one after another,
+    with one worker or where processes cannot be forked."""
+    global _THUNKS
+    forked = process_map(workers)
+    if forked is None or len(thunks) < 2:
+        return [f() for f in thunks]
+    _THUNKS = thunks
+    try:
+        return forked(_call_thunk, range(len(thunks)))  # type: ignore[arg-type]
+    finally:
+        _THUNKS = ()
+
+
+class Background:
+    """Work that only writes files (a stage's side outputs: tables, figures), done in forked
+    processes while this one goes on (:meth:`start`); :meth:`join` waits for them and raises
+    the first one's error here. With ``enabled`` False, or where processes cannot be forked,
+    :meth:`start` does the work at once (a single-process run stays one process)."""
+
+    def __init__(self, enabled: bool = True) -> None:
+        self.enabled = enabled and "fork" in multiprocessing.get_all_start_methods()
+        self._running: list[tuple[str, multiprocessing.process.BaseProcess, object]] = []
+
+    def start(self, what: str, fn: Callable[[], object]) -> None:
+        """Run ``fn`` (``what`` it writes, for messages) in a forked process."""
+        if not self.enabled:
+            fn()
+            return
+        ctx = multiprocessing.get_context("fork")
+        receive, send = ctx.Pipe(duplex=False)
+        proc = ctx.Process(target=_background, args=(fn, send, os.getpid()), daemon=True)
+        proc.start()
+        send.close()
+        self._running.append((what, proc, receive))
+
+    def join(self) -> None:
+        """Wait for every process started; the first error of one is raised here."""
+        import pickle
+
+        running, self._running = self._running, []
+        failed: BaseException | None = None
+        for what, proc, receive in running:
+            try:  # before the join: a message larger than the pipe holds waits for its reader
+                message = receive.recv()  # type: ignore[attr-defined]
+            except EOFError:  # the process ended and sent nothing: it succeeded, or was killed
+                message = None
+            receive.close()  # type: ignore[attr-defined]
+            proc.join()
+            if proc.exitcode == 0 or failed is not None:
+                continue
+            try:
+                failed = pickle.loads(message) if message else None
+            except Exception:  # an error that does not unpickle: its text
+                failed = None
+            if not isinstance(failed, BaseException):
+                failed = RuntimeError(f"writing {what} failed in a background process "
+                                      f"(exit code {proc.exitcode}): {message!r}")  # fmt: skip
+        if failed is not None:
+            raise failed
+
+    def __enter__(self) -> Background:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if exc[0] is None:
+            self.join()
+        else:  # an error here already: wait for the others, keep this one
+            try:
+                self.join()
+            except BaseException:
+                log.exception("a background output failed as well")
+
+
+def _background(fn: Callable[[], object], send: object, parent: int) -> None:
+    """The forked process of :meth:`Background.start`: ``fn()``, BLAS on one thread (the
+    workers have the cores), its error sent back pickled."""
+    import pickle
+
+    from threadpoolctl import threadpool_limits
+
+    _die_with_parent(parent)
+    code = 0
+    try:
+        with threadpool_limits(limits=1, user_api="blas"):
+            fn()
+    except BaseException as exc:
+        code = 1
+        try:
+            send.send(pickle.dumps(exc))  # type: ignore[attr-defined]
+        except Exception:
+            send.send(repr(exc).encode())  # type: ignore[attr-defined]
+    send.close()  # type: ignore[attr-defined]
+    for handler in logging.getLogger().handlers:  # os._exit flushes nothing
+        handler.flush()
+    os._exit(code)
 
 
 #: peak memory of one worker process on the per-file stages (plane extraction: 563 MB measured on

@@ -12,7 +12,7 @@ from pathlib import Path
 
 from .adjustment.result import AdjustmentResult
 from .mission import Mission
-from .parallel import Executor, check_stop
+from .parallel import Background, Executor, check_stop, default_workers
 from .provenance import write_record
 from .report.summary import QaSummary
 from .rounds import Round, tie_and_adjust
@@ -82,7 +82,13 @@ def run(mission: Mission, out: str | Path | None = None, workers: int | None = N
         seconds[stage] = seconds.get(stage, 0.0) + now - clock
         clock = now
 
-    with executing(mission, workers, executor) as ex, output_lock(root):
+    # the stages' side outputs (tables, figures) are written by forked processes while this
+    # one goes on to apply the corrections (with more than one worker); all there at the end
+    with (
+        executing(mission, workers, executor) as ex,
+        output_lock(root),
+        Background(enabled=getattr(ex, "workers", 1) > 1) as side,
+    ):
         where = ex.describe()
         log.info("running on %s", where)
         for note in input_notes(mission):  # before the work; the verdict repeats them
@@ -112,15 +118,23 @@ def run(mission: Mission, out: str | Path | None = None, workers: int | None = N
         seconds["planes"] -= cal.seconds.get("adjust", 0.0) + seconds["segment"]
         seconds["adjust"] += cal.seconds.get("adjust", 0.0)
         seg = segmented[0]
-        write_segment_outputs(seg, mission, root / "segments")
+        side.start("the segmentation's outputs",
+                   lambda: write_segment_outputs(seg, mission, root / "segments"))  # fmt: skip
         lap("segment")
         # the separation as delivered now, and its cells let go (hundreds of MB on a city)
         swath = [] if plan is None else [separation_of(plan, ties.cells, "before")]
         ties = dataclasses.replace(ties, cells=())
         lap("separation")
-        write_planes_outputs(ties, mission, seg.segmentation, root / "planes")
+        planes_ties = ties
+
+        def planes_and_adjustment() -> None:
+            write_planes_outputs(planes_ties, mission, seg.segmentation, root / "planes")
+            write_adjustment(adj, mission, seg.segmentation, root / "adjust", warn=False)
+
+        side.start("the tie planes' and the adjustment's outputs", planes_and_adjustment)
+        for w in adj.warnings:
+            log.info("adjustment warning: %s", w)
         lap("planes")
-        write_adjustment(adj, mission, seg.segmentation, root / "adjust")
         check_stop()
         # the verdict before the corrections are applied: an untrustworthy run corrects nothing
         verdict = summarize(mission, adj, tie_planes=ties, rounds=cal.rounds).verdict
@@ -146,9 +160,11 @@ def run(mission: Mission, out: str | Path | None = None, workers: int | None = N
             )
         lap("separation")
         check_stop()
+        side.join()  # every side output is there before the report and the run's record
         log.info("writing the report")
         summary = write_report(root / "report", mission, seg, adj, applied, ties,
-                               input_checksums(mission), cal.rounds, tuple(swath))  # fmt: skip
+                               input_checksums(mission), cal.rounds, tuple(swath),
+                               min(getattr(ex, "workers", 1), default_workers()))  # fmt: skip
         lap("report")
         total = sum(seconds.values())
         timing = {**{k: round(v, 3) for k, v in seconds.items()}, "total": round(total, 3),
@@ -195,8 +211,8 @@ def _remove_stale_corrections(mission: Mission, folder: Path) -> None:
 
 
 def write_adjustment(result: AdjustmentResult, mission: Mission, segmentation: Segmentation,
-                     folder: Path) -> None:  # fmt: skip
-    """The adjustment's outputs and its record, and its warnings in the log."""
+                     folder: Path, warn: bool = True) -> None:  # fmt: skip
+    """The adjustment's outputs and its record, and (``warn``) its warnings in the log."""
     from .report.adjustment import write_adjust_outputs
 
     write_adjust_outputs(result, folder, segmentation)
@@ -204,5 +220,5 @@ def write_adjustment(result: AdjustmentResult, mission: Mission, segmentation: S
                  workers=result.workers, sigma0=result.sigma0, iterations=len(result.iterations),
                  converged=result.converged, removed=len(result.removed),
                  warnings=len(result.warnings))  # fmt: skip
-    for w in result.warnings:
+    for w in result.warnings if warn else ():
         log.info("adjustment warning: %s", w)

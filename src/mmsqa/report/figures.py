@@ -15,7 +15,8 @@ from ..trajectory import TrajectoryAccuracy
 if TYPE_CHECKING:
     from ..mission import Mission
 
-__all__ = ["segmentation_pngs", "segment_title", "figure_pages", "INTERVALS_PER_FIGURE"]
+__all__ = ["segmentation_pngs", "segmentation_png", "segmentation_pages", "drawn_segmentation_pngs",
+           "segment_title", "figure_pages", "INTERVALS_PER_FIGURE"]  # fmt: skip
 
 INTERVALS_PER_FIGURE = 8
 
@@ -45,8 +46,18 @@ def segmentation_pngs(
     intervals. The same segmentation and accuracy, with equal rows, give the same figures: the
     last ones are kept (the segments folder and the report show them both, and drawing them
     takes seconds)."""
-    import matplotlib.pyplot as plt
+    kept = drawn_segmentation_pngs(seg, accuracy, rows, title)
+    if kept is not None:
+        return kept
+    pages = [segmentation_png(seg, accuracy, rows, page, title)
+             for page in segmentation_pages(seg)]  # fmt: skip
+    _LAST[:] = [(seg, accuracy, [dict(r) for r in rows], title, tuple(pages))]
+    return pages
 
+
+def drawn_segmentation_pngs(seg: Segmentation, accuracy: TrajectoryAccuracy | None,
+                            rows: Sequence[Mapping[str, Any]], title: str = "") -> list[bytes] | None:  # fmt: skip
+    """The figures :func:`segmentation_pngs` drew last, if they were of these; else None."""
     for last_seg, last_accuracy, last_rows, last_title, last_pages in _LAST:
         if (
             last_seg is seg
@@ -54,17 +65,26 @@ def segmentation_pngs(
             and (last_rows, last_title) == (list(rows), title)
         ):
             return list(last_pages)
+    return None
+
+
+def segmentation_pages(seg: Segmentation) -> list[range]:
+    """The laser-on intervals (0-based indices) of each page of the segmentation figures."""
     n = len(seg.intervals)
-    pages = []
-    for first in range(0, n, INTERVALS_PER_FIGURE):
-        page = range(first, min(first + INTERVALS_PER_FIGURE, n))
-        fig = segmentation_figure(seg, accuracy, rows, page, title)
-        buf = io.BytesIO()
-        fig.savefig(buf, format="png", dpi=110)
-        plt.close(fig)
-        pages.append(buf.getvalue())
-    _LAST[:] = [(seg, accuracy, [dict(r) for r in rows], title, tuple(pages))]
-    return pages
+    return [range(first, min(first + INTERVALS_PER_FIGURE, n))
+            for first in range(0, n, INTERVALS_PER_FIGURE)]  # fmt: skip
+
+
+def segmentation_png(seg: Segmentation, accuracy: TrajectoryAccuracy | None,
+                     rows: Sequence[Mapping[str, Any]], page: range, title: str = "") -> bytes:  # fmt: skip
+    """One page of the segmentation figures (:func:`segmentation_figure`) as PNG bytes."""
+    import matplotlib.pyplot as plt
+
+    fig = segmentation_figure(seg, accuracy, rows, page, title)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110)
+    plt.close(fig)
+    return buf.getvalue()
 
 
 #: the last figures drawn and what they were drawn from (one entry)

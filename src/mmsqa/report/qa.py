@@ -14,7 +14,7 @@ from __future__ import annotations
 import base64
 import html
 import json
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -24,9 +24,10 @@ from ..adjustment.result import AdjustmentResult
 from ..io.atomic import atomic_write_text
 from ..io.serialize import write_csv, write_json
 from ..mission import Mission
+from ..parallel import call_forked
 from ..separation import SeparationResult
 from . import qa_figures
-from .figures import segment_title, segmentation_pngs
+from .figures import drawn_segmentation_pngs, segment_title, segmentation_pages, segmentation_png
 from .gis import write_geopackage
 from .separation import band_labels, separation_figure, write_separation_outputs
 from .summary import QaSummary, summarize
@@ -122,11 +123,11 @@ def verdict_html(verdict: dict[str, Any]) -> str:
 def write_report(folder: Path, mission: Mission, segment: SegmentResult, adjustment: AdjustmentResult,
                  applied: ApplyResult | None = None, tie_planes: TiePlanesResult | None = None,
                  inputs: tuple[dict[str, Any], ...] = (), rounds: Sequence[Round] = (),
-                 separation: Sequence[SeparationResult] = ()) -> QaSummary:  # fmt: skip
+                 separation: Sequence[SeparationResult] = (), workers: int = 1) -> QaSummary:  # fmt: skip
     """Write ``report.html``, ``summary.json``, ``check-accuracy.csv``, ``set-aside.csv``,
     ``pass-pairs.csv``, ``qa.gpkg`` (:mod:`mmsqa.report.gis`) and, with the swath
     ``separation`` measured, its GeoTIFFs and ``separation.csv`` into ``folder``; return the
-    summary."""
+    summary. The figures and the GeoPackage are drawn on ``workers`` forked processes."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     swath = write_separation_outputs(folder, mission, separation, mission.config.separation)
@@ -145,9 +146,38 @@ def write_report(folder: Path, mission: Mission, segment: SegmentResult, adjustm
     )
     doc = summary.as_dict()
     write_json(folder / "summary.json", doc)
-    write_geopackage(folder, mission, segment, adjustment, summary.set_aside)
-    atomic_write_text(folder / "report.html", _html(mission, segment, adjustment, doc, separation))
+    figures = _Figures()
+    page = _html(mission, segment, adjustment, doc, separation, figures)
+    geopackage = lambda: write_geopackage(folder, mission, segment, adjustment, summary.set_aside)  # noqa: E731
+    drawn = call_forked([geopackage, *figures.draws], workers)
+    atomic_write_text(folder / "report.html", figures.put(page, drawn[1:]))
     return summary
+
+
+class _Figures:
+    """The report's figures, drawn once the page around them is laid out (side by side on
+    forked processes): :meth:`add` leaves a mark in the page, :meth:`put` the images there."""
+
+    def __init__(self) -> None:
+        self.draws: list[Callable[[], Any]] = []  # each gives PNG bytes, or a list of them
+        self.alts: list[str] = []
+
+    def add(self, draw: Callable[[], bytes], alt: str) -> str:
+        self.draws.append(draw)
+        self.alts.append(alt)
+        return f"\0figure {len(self.draws) - 1}\0"
+
+    def put(self, page: str, drawn: Sequence[Any]) -> str:
+        for k, (png, alt) in enumerate(zip(drawn, self.alts, strict=True)):
+            page = page.replace(f"\0figure {k}\0", _img(png, alt))
+        return page
+
+
+class _Drawn(_Figures):
+    """Figures drawn where the page asks for them (a page laid out alone)."""
+
+    def add(self, draw: Callable[[], bytes], alt: str) -> str:
+        return _img(draw(), alt)
 
 
 def _finite(v: Any) -> bool:
@@ -194,7 +224,9 @@ def _html(
     res: AdjustmentResult,
     summary: dict[str, Any],
     separation: Sequence[SeparationResult] = (),
+    figures: _Figures | None = None,
 ) -> str:
+    figs = figures if figures is not None else _Drawn()
     seps, corr, pairs = res.separations, res.corrections, summary["pass_pairs"]
     st = summary["separations"]
     parts = [f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>mmsqa QA report: "
@@ -245,10 +277,12 @@ def _html(
     parts.append("<h2>Trajectory segmentation (Figures 2–3)</h2>")
     parts.append(f"<p>{len(segment.segmentation.segments)} segments in {len(segment.segmentation.intervals)} laser-on "
                  "intervals, split where the position RMS jumps; the strip shows where control is in reach.</p>")  # fmt: skip
-    for png in segmentation_pngs(
-        segment.segmentation, mission.accuracy, segment.rows, segment_title(mission)
-    ):
-        parts.append(_img(png, "segmentation"))
+    seg_args = (segment.segmentation, mission.accuracy, segment.rows)
+    kept = drawn_segmentation_pngs(*seg_args, segment_title(mission))
+    for k, page in enumerate(segmentation_pages(segment.segmentation)):
+        draw = (lambda k=k: kept[k]) if kept is not None else (
+            lambda page=page: segmentation_png(*seg_args, page, segment_title(mission)))  # fmt: skip
+        parts.append(figs.add(draw, "segmentation"))
     # --- corrections over time
     parts.append("<h2>Estimated trajectory corrections (Figure 4)</h2>")
     if a.get("attitude"):
@@ -259,13 +293,20 @@ def _html(
                             ["attitude estimated from [s]", "to [s]", "length [s]",
                              "largest roll/pitch RMS [deg]", "largest heading RMS [deg]"]))  # fmt: skip
     parts.append(
-        _img(qa_figures.position_corrections(corr, segment.segmentation), "position corrections")
+        figs.add(
+            lambda: qa_figures.position_corrections(corr, segment.segmentation),
+            "position corrections",
+        )
     )
     # --- separation
     if seps:
         parts.append("<h2>Separation to control (Figures 5–6)</h2>")
-        parts.append(_img(qa_figures.separation_over_time(seps), "separation over time"))
-        parts.append(_img(qa_figures.separation_histograms(seps), "separation histograms"))
+        parts.append(
+            figs.add(lambda: qa_figures.separation_over_time(seps), "separation over time")
+        )
+        parts.append(
+            figs.add(lambda: qa_figures.separation_histograms(seps), "separation histograms")
+        )
     # --- check points
     parts.append("<h2>Independent check points (ASPRS Edition 2)</h2>")
     parts.append("<p>Check points never enter the adjustment. Accuracy after the ASPRS Positional Accuracy "
@@ -299,11 +340,11 @@ def _html(
     # --- pass pairs
     if pairs:
         parts.append("<h2>Pass to pass and sensor to sensor</h2>")
-        parts.append(_img(qa_figures.pass_pairs(pairs), "pass pairs"))
+        parts.append(figs.add(lambda: qa_figures.pass_pairs(pairs), "pass pairs"))
         parts.append(_table([[f"{r['group']} {r['pair']}", r["tie_planes"], _fmt(r["rms_before_m"], 1000),
                               _fmt(r["rms_after_m"], 1000)] for r in pairs],
                             ["pair", "tie planes", "RMS before [mm]", "RMS after [mm]"]))  # fmt: skip
-    parts += _swath_section(summary["swath_separation"], separation)
+    parts += _swath_section(summary["swath_separation"], separation, figs)
     # --- calibration
     parts.append("<h2>Calibration corrections and their precision</h2>")
     rows = []
@@ -347,7 +388,7 @@ def _html(
         parts.append("<p>None.</p>")
     # --- map
     parts.append("<h2>Map of the residuals</h2>")
-    parts.append(_img(qa_figures.residual_map(res, mission), "residual map"))
+    parts.append(figs.add(lambda: qa_figures.residual_map(res, mission), "residual map"))
     if summary["inputs"]:
         parts.append("<h2>Inputs</h2>")
         parts.append(_table([[html.escape(r["what"]), f"<code>{html.escape(r['path'])}</code>", f"{r['bytes']:,}",
@@ -369,7 +410,8 @@ def _html(
     return "\n".join(_kept_with_headings(parts))
 
 
-def _swath_section(swath: dict[str, Any], results: Sequence[SeparationResult]) -> list[str]:
+def _swath_section(swath: dict[str, Any], results: Sequence[SeparationResult],
+                   figs: _Figures) -> list[str]:  # fmt: skip
     """The swath separation: the images in their bands and the RMS per pair and surface."""
     if not swath:
         return []
@@ -382,7 +424,9 @@ def _swath_section(swath: dict[str, Any], results: Sequence[SeparationResult]) -
              f"{', '.join(band_labels(swath['bands_m']))}. GeoTIFFs in the project CRS: "
              f"{', '.join(f'<code>{n}</code>' for n in swath['images'])}.</p>"]  # fmt: skip
     if results:
-        parts.append(_img(separation_figure(results, swath["bands_m"]), "swath separation"))
+        parts.append(
+            figs.add(lambda: separation_figure(results, swath["bands_m"]), "swath separation")
+        )
     if any(r.when == "after" for r in results) or not results:
         parts.append(_table([[f"{r['group']} {r['pair']}", r["surface"], r["cells_before"], _fmt(r["rms_before_m"], 1000),
                               r["cells_after"], _fmt(r["rms_after_m"], 1000), _fmt(r["max_abs_after_m"], 1000)]

@@ -99,7 +99,7 @@ def write_strips_report(folder: Path, mission: Mission, swath: Sequence[Separati
 
 
 def _html(mission: Mission, doc: dict[str, Any], swath: Sequence[SeparationResult]) -> str:
-    from .qa import CSS, _fmt, _swath_section, _table, verdict_html
+    from .qa import CSS, _Drawn, _fmt, _swath_section, _table, verdict_html
 
     name = html.escape(mission.config.project.name)
     parts = [f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>mmsqa QA report: {name}</title>"
@@ -109,7 +109,7 @@ def _html(mission: Mission, doc: dict[str, Any], swath: Sequence[SeparationResul
              f"<code>{html.escape(str(mission.path))}</code>.</p>",
              "<h2>What was checked, and what could not be</h2><ul>"
              + "".join(f"<li>{html.escape(t)}</li>" for t in doc["not_checked"]) + "</ul>"]  # fmt: skip
-    parts += _swath_section(doc["swath_separation"], swath)
+    parts += _swath_section(doc["swath_separation"], swath, _Drawn())
     parts.append("<h2>Check points as delivered (ASPRS Edition 2)</h2>")
     rows = []
     for role, d in (("check", doc["accuracy"]), ("control", doc["control_accuracy"])):
