@@ -305,3 +305,35 @@ def test_shared_cells_count_as_the_box_and_the_tree_do():
         assert np.array_equal(got, inside) and (n, shared) == (int(inside.sum()), want)
         got, n, shared = shared_cells(small, big, reach, 0)  # too many pairs: the caller's tree
         assert np.array_equal(got, inside) and n == inside.sum() and shared == (-1 if n else 0)
+
+
+def test_symmetric_eigh_is_numpys_to_rounding():
+    """compiled.eigen.symmetric_eigh against numpy.linalg.eigh on thin cells in every
+    orientation (the swath separation's), random, degenerate, diagonal and zero matrices: the
+    same eigenvalues to 1e-14 of the largest (the thin cells' smallest to 1e-9 of itself), the
+    same eigenvectors up to their sign where the eigenvalues are apart, and A = V W V^T."""
+    from mmsqa.compiled.eigen import symmetric_eigh
+
+    rng = np.random.default_rng(1)
+    m = 20_000
+    q, _ = np.linalg.qr(rng.normal(size=(m, 3, 3)))
+    spread = np.array([0.15, 0.12, 0.002]) ** 2 * rng.uniform(0.2, 1, (m, 3))
+    cov = np.einsum("mij,mj,mkj->mik", q, spread, q)  # thin cells, any orientation
+    thin = slice(0, m)
+    extra = rng.normal(size=(500, 3, 3))
+    cov = np.concatenate([cov, extra @ extra.transpose(0, 2, 1),  # random
+                          np.broadcast_to(np.eye(3) * 0.01, (5, 3, 3)),  # degenerate
+                          np.broadcast_to(np.diag([3.0, 1.0, 2.0]), (1, 3, 3)),  # diagonal
+                          np.zeros((1, 3, 3))])  # fmt: skip
+    w, v = symmetric_eigh(cov)
+    w0, v0 = np.linalg.eigh(cov)
+    largest = np.abs(w0).max(axis=1)
+    assert (np.abs(w - w0).max(axis=1) <= 1e-14 * largest + 1e-300).all()
+    assert (np.abs(w[thin, 0] - w0[thin, 0]) <= 1e-9 * w0[thin, 0]).all()
+    back = np.einsum("mij,mj,mkj->mik", v, w, v)
+    assert (np.abs(back - cov).max(axis=(1, 2)) <= 1e-14 * largest + 1e-300).all()
+    assert np.abs(np.einsum("mji,mjk->mik", v, v) - np.eye(3)).max() < 1e-14
+    apart = np.arange(m)  # the thin cells' normals: their own vector, up to its sign
+    assert (np.abs(np.einsum("mi,mi->m", v[apart, :, 0], v0[apart, :, 0])) > 1 - 1e-13).all()
+    assert w[-2].tolist() == [1.0, 2.0, 3.0] and w[-1].tolist() == [0.0, 0.0, 0.0]
+    assert symmetric_eigh(np.zeros((0, 3, 3)))[0].shape == (0, 3)
