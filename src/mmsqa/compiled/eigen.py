@@ -43,6 +43,14 @@ def _rotation(app: float, aqq: float, apq: float) -> tuple[float, float, float]:
 
 
 @kernel
+def _turn(e: Any, p: int, q: int, c: float, s: float) -> None:
+    """The columns ``p`` and ``q`` of ``e`` turned by the rotation: ``E' = E J``."""
+    for r in range(3):
+        ep, eq = e[r, p], e[r, q]
+        e[r, p], e[r, q] = c * ep - s * eq, s * ep + c * eq
+
+
+@kernel
 def symmetric_eigh(cov: Any) -> tuple[Any, Any]:
     """Eigenvalues ``w`` (M, 3) ascending and eigenvectors ``v`` (M, 3, 3) (column ``k`` the
     ``k``-th) of the symmetric matrices ``cov`` (M, 3, 3), as ``numpy.linalg.eigh`` returns
@@ -65,23 +73,17 @@ def symmetric_eigh(cov: Any) -> tuple[Any, Any]:
             if s != 0.0:
                 a00, a11 = a00 - t * a01, a11 + t * a01
                 a01, a02, a12 = 0.0, c * a02 - s * a12, s * a02 + c * a12
-                for r in range(3):
-                    ep, eq = e[r, 0], e[r, 1]
-                    e[r, 0], e[r, 1] = c * ep - s * eq, s * ep + c * eq
+                _turn(e, 0, 1, c, s)
             t2, c, s2 = _rotation(a00, a22, a02)
             if s2 != 0.0:
                 a00, a22 = a00 - t2 * a02, a22 + t2 * a02
                 a02, a01, a12 = 0.0, c * a01 - s2 * a12, s2 * a01 + c * a12
-                for r in range(3):
-                    ep, eq = e[r, 0], e[r, 2]
-                    e[r, 0], e[r, 2] = c * ep - s2 * eq, s2 * ep + c * eq
+                _turn(e, 0, 2, c, s2)
             t3, c, s3 = _rotation(a11, a22, a12)
             if s3 != 0.0:
                 a11, a22 = a11 - t3 * a12, a22 + t3 * a12
                 a12, a01, a02 = 0.0, c * a01 - s3 * a02, s3 * a01 + c * a02
-                for r in range(3):
-                    ep, eq = e[r, 1], e[r, 2]
-                    e[r, 1], e[r, 2] = c * ep - s3 * eq, s3 * ep + c * eq
+                _turn(e, 1, 2, c, s3)
             if s == 0.0 and s2 == 0.0 and s3 == 0.0:
                 break
         d[0], d[1], d[2] = a00, a11, a22
