@@ -103,13 +103,22 @@ def candidate_pairs(patches: list[Patch], pad: float) -> NDArray[np.int64]:
         pairs.append(np.column_stack([ii[keep], jj[keep]]))
     if not pairs:
         return np.zeros((0, 2), np.int64)
-    return np.unique(np.sort(np.vstack(pairs), axis=1), axis=0)
+    both = np.sort(np.vstack(pairs), axis=1)
+    # unique rows in (i, j) order: as one key i n + j (a sort of integers, not of rows)
+    key = np.unique(both[:, 0] * len(patches) + both[:, 1])
+    return np.column_stack([key // len(patches), key % len(patches)])
 
 
-def _overlap(a: Patch, b: Patch, plane: PlaneFit, cell: float) -> tuple[float, float]:
-    """In-plane overlap of two patches: area [m^2] and fraction of the smaller one."""
-    basis = np.column_stack(plane_basis(plane.normal))
-    pa, pb = a.cells @ basis, b.cells @ basis
+def _overlap(a: Patch, b: Patch, plane: PlaneFit, cell: float,
+             own: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None
+             ) -> tuple[float, float]:  # fmt: skip
+    """In-plane overlap of two patches: area [m^2] and fraction of the smaller one. ``own``:
+    the basis of ``plane`` (3, 2) and ``a``'s cells in it, where they are known already."""
+    if own is None:
+        basis = np.column_stack(plane_basis(plane.normal))
+        own = basis, a.cells @ basis
+    basis, pa = own
+    pb = b.cells @ basis
     small, big = (pa, pb) if len(pa) <= len(pb) else (pb, pa)
     reach = 0.75 * cell
     # only the cells inside the other's box (grown by the reach) can share: most candidate
@@ -182,15 +191,28 @@ def _corresponding(patches: list[Patch], planes: list[PlaneFit], pairs: NDArray[
     """The candidate ``pairs`` whose patches correspond (the module's tests), in their order."""
     cos_max = np.cos(np.radians(cfg.match_angle))
     good = []
-    for i, j in pairs:
-        pi, pj = planes[i], planes[j]
-        if abs(pi.normal @ pj.normal) < cos_max:
-            continue
-        if abs(pi.normal @ (pj.centroid - pi.centroid)) > cfg.match_distance:
-            continue
-        if abs(pj.normal @ (pi.centroid - pj.centroid)) > cfg.match_distance:
-            continue
-        area, fraction = _overlap(patches[i], patches[j], pi, cfg.cell_size)
+    if len(pairs) == 0:
+        return good
+    # the angle and the distances of all pairs at once (each dot product summed in order, as
+    # a 3-vector's is: the same numbers), the overlap of those that pass, one by one
+    normal = np.array([p.normal for p in planes])
+    centroid = np.array([p.centroid for p in planes])
+    i, j = pairs[:, 0], pairs[:, 1]
+
+    def dot(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
+        return a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1] + a[:, 2] * b[:, 2]
+
+    near = ~(  # as the tests were written one by one (a NaN passes them)
+        (np.abs(dot(normal[i], normal[j])) < cos_max)
+        | (np.abs(dot(normal[i], centroid[j] - centroid[i])) > cfg.match_distance)
+        | (np.abs(dot(normal[j], centroid[i] - centroid[j])) > cfg.match_distance)
+    )
+    own: dict[int, tuple[NDArray[np.float64], NDArray[np.float64]]] = {}  # by first patch
+    for i, j in pairs[near]:
+        if i not in own:  # its plane's basis and its cells in it: the same for all its pairs
+            basis = np.column_stack(plane_basis(planes[i].normal))
+            own = {i: (basis, patches[i].cells @ basis)}  # the pairs come sorted by i
+        area, fraction = _overlap(patches[i], patches[j], planes[i], cfg.cell_size, own[i])
         if area >= cfg.match_overlap and fraction >= cfg.match_overlap_fraction:
             good.append((int(i), int(j)))
     return good
