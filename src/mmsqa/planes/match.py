@@ -190,7 +190,7 @@ def _corresponding(patches: list[Patch], planes: list[PlaneFit], pairs: NDArray[
                    cfg: PlanesConfig) -> list[tuple[int, int]]:  # fmt: skip
     """The candidate ``pairs`` whose patches correspond (the module's tests), in their order."""
     cos_max = np.cos(np.radians(cfg.match_angle))
-    good = []
+    good: list[tuple[int, int]] = []
     if len(pairs) == 0:
         return good
     # the angle and the distances of all pairs at once (each dot product summed in order, as
