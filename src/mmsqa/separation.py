@@ -393,12 +393,13 @@ def separations(cells: Sequence[FileCells], frame: GridFrame, cfg: SeparationCon
     columns: dict[str, list[tuple[NDArray[np.int64], NDArray[np.float64]]]] = {
         c: [] for c in CLASSES
     }
+    owned = [_Owned.of(c) for c in cells]  # once per file, not per pair
     for i, a in enumerate(cells):
-        for b in cells[i + 1 :]:
+        for j, b in enumerate(cells[i + 1 :], i + 1):
             name = _pair_name(a, b)
             if name is None:
                 continue
-            ia, ib = _owners(a, b)
+            ia, ib = _owners(owned[i], owned[j])
             if ia.size == 0:
                 continue
             na, nb = a.normal[ia], b.normal[ib]
@@ -424,18 +425,33 @@ def separations(cells: Sequence[FileCells], frame: GridFrame, cfg: SeparationCon
                             density)  # fmt: skip
 
 
-def _owners(a: FileCells, b: FileCells) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+class _Owned(NamedTuple):
+    """The cells of one file that own their surface: their indices, keys, and the key step to
+    the neighbour along the axis nearest each one's normal (:func:`_owners`)."""
+
+    index: NDArray[np.int64]
+    keys: NDArray[np.int64]
+    step: NDArray[np.int64]
+
+    @classmethod
+    def of(cls, c: FileCells) -> _Owned:
+        index = np.flatnonzero(c.owned)
+        axis = np.argmax(np.abs(c.normal[index]), axis=1)
+        return cls(index, c.keys[index], np.array([_PACK * _PACK, _PACK, 1], np.int64)[axis])
+
+
+def _owners(a: FileCells | _Owned, b: FileCells | _Owned) -> tuple[NDArray[np.int64], NDArray[np.int64]]:  # fmt: skip
     """Cells of ``a`` and ``b`` that own one surface: the same cell, or its neighbour along the
-    axis nearest ``a``'s normal (a separation can carry a surface across a cell boundary)."""
-    ia = np.flatnonzero(a.owned)
-    ib_all = np.flatnonzero(b.owned)
-    bk = b.keys[ib_all]
+    axis nearest ``a``'s normal (a separation can carry a surface across a cell boundary).
+    ``a`` and ``b`` as :class:`_Owned` where those are known already (a file in many pairs)."""
+    a = a if isinstance(a, _Owned) else _Owned.of(a)
+    b = b if isinstance(b, _Owned) else _Owned.of(b)
+    ia, ib_all, bk = a.index, b.index, b.keys
     if ia.size == 0 or bk.size == 0:
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
-    step = np.array([_PACK * _PACK, _PACK, 1], np.int64)[np.argmax(np.abs(a.normal[ia]), axis=1)]
     found = np.full(ia.size, -1, np.int64)
     for off in (0, -1, 1):
-        want = a.keys[ia] + off * step
+        want = a.keys + off * a.step
         at = np.clip(np.searchsorted(bk, want), 0, bk.size - 1)
         hit = (bk[at] == want) & (found < 0)
         found[hit] = ib_all[at[hit]]
