@@ -429,15 +429,15 @@ class _Owned(NamedTuple):
     """The cells of one file that own their surface: their indices, keys, and the key step to
     the neighbour along the axis nearest each one's normal (:func:`_owners`)."""
 
-    index: NDArray[np.int64]
+    rows: NDArray[np.int64]
     keys: NDArray[np.int64]
     step: NDArray[np.int64]
 
     @classmethod
     def of(cls, c: FileCells) -> _Owned:
-        index = np.flatnonzero(c.owned)
-        axis = np.argmax(np.abs(c.normal[index]), axis=1)
-        return cls(index, c.keys[index], np.array([_PACK * _PACK, _PACK, 1], np.int64)[axis])
+        rows = np.flatnonzero(c.owned)
+        axis = np.argmax(np.abs(c.normal[rows]), axis=1)
+        return cls(rows, c.keys[rows], np.array([_PACK * _PACK, _PACK, 1], np.int64)[axis])
 
 
 def _owners(a: FileCells | _Owned, b: FileCells | _Owned) -> tuple[NDArray[np.int64], NDArray[np.int64]]:  # fmt: skip
@@ -446,7 +446,7 @@ def _owners(a: FileCells | _Owned, b: FileCells | _Owned) -> tuple[NDArray[np.in
     ``a`` and ``b`` as :class:`_Owned` where those are known already (a file in many pairs)."""
     a = a if isinstance(a, _Owned) else _Owned.of(a)
     b = b if isinstance(b, _Owned) else _Owned.of(b)
-    ia, ib_all, bk = a.index, b.index, b.keys
+    ia, ib_all, bk = a.rows, b.rows, b.keys
     if ia.size == 0 or bk.size == 0:
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
     found = np.full(ia.size, -1, np.int64)
