@@ -337,3 +337,29 @@ def test_symmetric_eigh_is_numpys_to_rounding():
     assert (np.abs(np.einsum("mi,mi->m", v[apart, :, 0], v0[apart, :, 0])) > 1 - 1e-13).all()
     assert w[-2].tolist() == [1.0, 2.0, 3.0] and w[-1].tolist() == [0.0, 0.0, 0.0]
     assert symmetric_eigh(np.zeros((0, 3, 3)))[0].shape == (0, 3)
+
+
+def test_cell_keys_grouped_order_and_column_sums_are_numpys():
+    """The plane extraction's cell keys, its points region by region and its patches' sums:
+    compiled.cells against the numpy steps they replaced, to the bit."""
+    from mmsqa.compiled.cells import cell_keys, column_sums, grouped_order
+
+    rng = np.random.default_rng(8)
+    xyz = rng.uniform(0, 1, (50_000, 3)) * [40.0, 30.0, 8.0] + [4.5e5, 5.4e6, 12.0]
+    origin, size = xyz.min(axis=0), 0.35
+    key3 = np.floor((xyz - origin) / size).astype(np.int64)
+    dims = key3.max(axis=0) + 3
+    flat = (key3[:, 0] + 1) * dims[1] * dims[2] + (key3[:, 1] + 1) * dims[2] + (key3[:, 2] + 1)
+    got, got_dims = cell_keys(xyz, origin, size)
+    assert got_dims.tolist() == dims.tolist() and np.array_equal(got, flat)
+
+    for count in (0, 1, 7, 300):
+        group = rng.integers(-1, count, 20_000) if count else np.full(20_000, -1)
+        order, first = grouped_order(group, count)
+        expected = np.argsort(group, kind="stable")
+        assert np.array_equal(order, expected)
+        assert np.array_equal(first, np.searchsorted(group[expected], np.arange(count + 1)))
+
+    for n in (0, 1, 5, 12_345):
+        part = xyz[rng.permutation(len(xyz))[:n]]
+        assert np.array_equal(column_sums(part), part.sum(axis=0))

@@ -13,7 +13,14 @@ import numpy as np
 
 from . import kernel
 
-__all__ = ["unique_inverse", "binned_sums", "grid_keys"]
+__all__ = [
+    "unique_inverse",
+    "binned_sums",
+    "grid_keys",
+    "cell_keys",
+    "grouped_order",
+    "column_sums",
+]
 
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)  # Fibonacci hashing: the key times 2^64 / phi
 
@@ -106,3 +113,59 @@ def grid_keys(xyz: Any, origin: Any, cell: float, size: Any, pack: int) -> tuple
             key = key * pack + i
         keys[k] = key
     return keys, rel
+
+
+@kernel
+def cell_keys(xyz: Any, origin: Any, size: float) -> tuple[Any, Any]:
+    """The flat key of every point's cubic cell of ``size`` on a grid from ``origin`` padded by
+    one cell on each side, and the grid's size ``dims`` (3,): what
+    ``k = floor((xyz - origin) / size)``, ``dims = k.max(axis=0) + 3`` and
+    ``(k0 + 1) dims1 dims2 + (k1 + 1) dims2 + (k2 + 1)`` give (the same operations)."""
+    n = xyz.shape[0]
+    dims = np.zeros(3, np.int64)
+    for i in range(n):
+        for j in range(3):
+            k = np.int64(np.floor((xyz[i, j] - origin[j]) / size))
+            if i == 0 or k > dims[j]:
+                dims[j] = k
+    dims += 3
+    flat = np.empty(n, np.int64)
+    for i in range(n):
+        k0 = np.int64(np.floor((xyz[i, 0] - origin[0]) / size))
+        k1 = np.int64(np.floor((xyz[i, 1] - origin[1]) / size))
+        k2 = np.int64(np.floor((xyz[i, 2] - origin[2]) / size))
+        flat[i] = (k0 + 1) * dims[1] * dims[2] + (k1 + 1) * dims[2] + (k2 + 1)
+    return flat, dims
+
+
+@kernel
+def grouped_order(group: Any, count: int) -> tuple[Any, Any]:
+    """The points ordered by ``group`` (values -1 .. count - 1), in their order within a group
+    (``argsort(group, kind="stable")``, by counting), and where each group 0 .. count - 1
+    starts in that order and where the last ends (``count + 1``; the -1s come first)."""
+    first = np.zeros(count + 2, np.int64)  # first[g + 1]: where group g starts (g = -1 ...)
+    for g in group:
+        first[g + 2] += 1
+    for g in range(1, count + 2):
+        first[g] += first[g - 1]
+    order = np.empty(group.size, np.int64)
+    at = first[:-1].copy()
+    for i in range(group.size):
+        g = group[i] + 1
+        order[at[g]] = i
+        at[g] += 1
+    return order, first[1:]
+
+
+@kernel
+def column_sums(a: Any) -> Any:
+    """``a.sum(axis=0)`` of an (N, 3) array: row by row, in order, as numpy adds along the
+    long axis of a C-ordered array (its inner loop runs over the three columns)."""
+    s0 = s1 = s2 = 0.0
+    for i in range(a.shape[0]):
+        s0 += a[i, 0]
+        s1 += a[i, 1]
+        s2 += a[i, 2]
+    out = np.empty(3)
+    out[0], out[1], out[2] = s0, s1, s2
+    return out

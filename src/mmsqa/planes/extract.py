@@ -23,7 +23,8 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from ..cellgrid import column_max, column_min, occupied
+from ..cellgrid import column_min, occupied
+from ..compiled.cells import cell_keys, column_sums, grouped_order
 from ..compiled.regions import grow_regions
 from ..config import PlanesConfig
 from .fit import PlaneFit, fit_plane
@@ -108,9 +109,7 @@ class CellMoments(NamedTuple):
 def cell_moments(xyz: NDArray[np.float64], size: float, min_points: int) -> CellMoments:
     """Bin ``xyz`` (N, 3) [m] into cells of ``size`` and fit each cell's plane."""
     origin = column_min(xyz)
-    key3 = np.floor((xyz - origin) / size).astype(np.int64)
-    dims = column_max(key3) + 3
-    flat = (key3[:, 0] + 1) * dims[1] * dims[2] + (key3[:, 1] + 1) * dims[2] + (key3[:, 2] + 1)
+    flat, dims = cell_keys(xyz, origin, size)  # compiled, the same keys as numpy's steps gave
     ukeys, inv = occupied(flat, int(dims.prod()))
     m = ukeys.size
     cnt, s, ss = _cell_stats(xyz, origin, inv, m)
@@ -160,9 +159,8 @@ def extract_patches(
     patches = []
     cell_region = np.full(m, -1)
     cell_region[cells] = region
-    point_region = cell_region[inv]
-    by_region = np.argsort(point_region, kind="stable")
-    first = np.searchsorted(point_region[by_region], np.arange(len(regions) + 1))
+    # the points region by region, in their order (a stable sort by counting, compiled)
+    by_region, first = grouped_order(cell_region[inv], len(regions))
     for rid, grown in enumerate(regions):
         if len(grown) < cfg.min_cells:
             continue
@@ -177,7 +175,7 @@ def extract_patches(
             continue
         pts = xyz[sel]
         n_pts = float(sel.size)
-        sum_ = pts.sum(axis=0)
+        sum_ = column_sums(pts)  # pts.sum(axis=0), its numbers, compiled
         fit = fit_plane(n_pts, sum_, pts.T @ pts)
         if fit.thickness > cfg.max_thickness:
             continue
@@ -196,7 +194,7 @@ def extract_patches(
         patch = Patch(
             file=file_index,
             n=int(keep.size),
-            s=kp.sum(axis=0),
+            s=column_sums(kp),
             ss=kp.T @ kp,
             cells=centroid[kept] + origin,
             t_min=float(t[keep].min()),
