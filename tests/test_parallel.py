@@ -258,10 +258,14 @@ def test_background_outputs_are_there_after_the_join_and_their_error_comes_back(
 
     with Background() as side:
         side.start("a table", lambda: write("a.txt"))
-        side.start("a figure", lambda: write("b.txt"))
-    # written by other processes than this one, and both there once the block is left
+        figure = side.start("a figure", lambda: (write("b.txt"), [tmp_path / "b.txt"])[1])
+        with pytest.raises(RuntimeError, match="not done yet"):
+            figure.result()
+    # written by other processes than this one, and both there once the block is left; what
+    # the work returns comes back
     pids = {(tmp_path / n).read_text() for n in ("a.txt", "b.txt")}
     assert len(pids) == 2 and str(os.getpid()) not in pids
+    assert figure.result() == [tmp_path / "b.txt"]
 
     def fail():
         raise OutputError(f"{tmp_path / 'c.txt'}: the disk is full")
@@ -274,7 +278,7 @@ def test_background_outputs_are_there_after_the_join_and_their_error_comes_back(
     assert (tmp_path / "d.txt").exists()  # the others finish
 
     inline = Background(enabled=False)  # one process: done at once, here
-    inline.start("a table", lambda: write("e.txt"))
+    assert inline.start("a table", lambda: (write("e.txt"), 7)[1]).result() == 7
     assert (tmp_path / "e.txt").read_text() == str(os.getpid())
     with pytest.raises(OutputError):
         inline.start("a failing output", fail)

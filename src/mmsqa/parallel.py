@@ -23,7 +23,7 @@ import signal
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from contextlib import contextmanager
-from typing import Protocol, TypeVar
+from typing import Any, Generic, Protocol, TypeVar
 
 from .errors import ConfigError
 
@@ -33,6 +33,7 @@ __all__ = [
     "map_processes",
     "call_forked",
     "Background",
+    "Pending",
     "default_workers",
     "request_stop",
     "check_stop",
@@ -239,27 +240,49 @@ def call_forked(thunks: Sequence[Callable[[], R]], workers: int) -> list[R]:
         _THUNKS = ()
 
 
+class Pending(Generic[R]):
+    """What :meth:`Background.start` hands back: the work's result once it is joined."""
+
+    def __init__(self, what: str) -> None:
+        self.what = what
+        self._done = False
+        self._value: R | None = None
+
+    def _set(self, value: R) -> None:
+        self._done, self._value = True, value
+
+    def result(self) -> R:
+        """The value the work returned (after :meth:`Background.join`)."""
+        if not self._done:
+            raise RuntimeError(f"{self.what}: not done yet (join the background first)")
+        return self._value  # type: ignore[return-value]
+
+
 class Background:
     """Work that only writes files (a stage's side outputs: tables, figures), done in forked
-    processes while this one goes on (:meth:`start`); :meth:`join` waits for them and raises
-    the first one's error here. With ``enabled`` False, or where processes cannot be forked,
-    :meth:`start` does the work at once (a single-process run stays one process)."""
+    processes while this one goes on (:meth:`start`); :meth:`join` waits for them, hands their
+    results to their :class:`Pending` and raises the first one's error here. With ``enabled``
+    False, or where processes cannot be forked, :meth:`start` does the work at once (a
+    single-process run stays one process)."""
 
     def __init__(self, enabled: bool = True) -> None:
         self.enabled = enabled and "fork" in multiprocessing.get_all_start_methods()
-        self._running: list[tuple[str, multiprocessing.process.BaseProcess, object]] = []
+        self._running: list[tuple[Pending[Any], multiprocessing.process.BaseProcess, object]] = []
 
-    def start(self, what: str, fn: Callable[[], object]) -> None:
-        """Run ``fn`` (``what`` it writes, for messages) in a forked process."""
+    def start(self, what: str, fn: Callable[[], R]) -> Pending[R]:
+        """Run ``fn`` (``what`` it writes, for messages) in a forked process; its return
+        value comes back pickled."""
+        pending: Pending[R] = Pending(what)
         if not self.enabled:
-            fn()
-            return
+            pending._set(fn())
+            return pending
         ctx = multiprocessing.get_context("fork")
         receive, send = ctx.Pipe(duplex=False)
         proc = ctx.Process(target=_background, args=(fn, send, os.getpid()), daemon=True)
         proc.start()
         send.close()
-        self._running.append((what, proc, receive))
+        self._running.append((pending, proc, receive))
+        return pending
 
     def join(self) -> None:
         """Wait for every process started; the first error of one is raised here."""
@@ -267,22 +290,25 @@ class Background:
 
         running, self._running = self._running, []
         failed: BaseException | None = None
-        for what, proc, receive in running:
+        for pending, proc, receive in running:
             try:  # before the join: a message larger than the pipe holds waits for its reader
                 message = receive.recv()  # type: ignore[attr-defined]
-            except EOFError:  # the process ended and sent nothing: it succeeded, or was killed
+            except EOFError:  # the process ended and sent nothing: it was killed
                 message = None
             receive.close()  # type: ignore[attr-defined]
             proc.join()
-            if proc.exitcode == 0 or failed is not None:
-                continue
             try:
-                failed = pickle.loads(message) if message else None
+                outcome = pickle.loads(message) if message else None
             except Exception:  # an error that does not unpickle: its text
-                failed = None
-            if not isinstance(failed, BaseException):
-                failed = RuntimeError(f"writing {what} failed in a background process "
-                                      f"(exit code {proc.exitcode}): {message!r}")  # fmt: skip
+                outcome = None
+            if proc.exitcode == 0 and isinstance(outcome, tuple):
+                pending._set(outcome[1])
+                continue
+            if failed is None:
+                failed = outcome[1] if isinstance(outcome, tuple) else None
+                if not isinstance(failed, BaseException):
+                    failed = RuntimeError(f"writing {pending.what} failed in a background process "
+                                          f"(exit code {proc.exitcode}): {message!r}")  # fmt: skip
         if failed is not None:
             raise failed
 
@@ -301,7 +327,7 @@ class Background:
 
 def _background(fn: Callable[[], object], send: object, parent: int) -> None:
     """The forked process of :meth:`Background.start`: ``fn()``, BLAS on one thread (the
-    workers have the cores), its error sent back pickled."""
+    workers have the cores); ("done", its value) or ("failed", its error) sent back pickled."""
     import pickle
 
     from threadpoolctl import threadpool_limits
@@ -310,13 +336,14 @@ def _background(fn: Callable[[], object], send: object, parent: int) -> None:
     code = 0
     try:
         with threadpool_limits(limits=1, user_api="blas"):
-            fn()
+            outcome: tuple[str, object] = ("done", fn())
     except BaseException as exc:
-        code = 1
-        try:
-            send.send(pickle.dumps(exc))  # type: ignore[attr-defined]
-        except Exception:
-            send.send(repr(exc).encode())  # type: ignore[attr-defined]
+        code, outcome = 1, ("failed", exc)
+    try:
+        message = pickle.dumps(outcome)
+    except Exception as exc:  # a value or an error that does not pickle: its text
+        code, message = 1, repr(outcome[1] if code else exc).encode()
+    send.send(message)  # type: ignore[attr-defined]
     send.close()  # type: ignore[attr-defined]
     for handler in logging.getLogger().handlers:  # os._exit flushes nothing
         handler.flush()

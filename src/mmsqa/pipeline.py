@@ -67,6 +67,7 @@ def run(mission: Mission, out: str | Path | None = None, workers: int | None = N
     mission.require_trajectory("the adjustment (mmsqa run does the QA of strips without one)")
     from .checks import input_notes
     from .io.lock import output_lock
+    from .report.figures import keep_segmentation_pngs, segment_title
     from .report.planes import write_planes_outputs
     from .report.qa import write_report
     from .report.segments import write_segment_outputs
@@ -118,8 +119,8 @@ def run(mission: Mission, out: str | Path | None = None, workers: int | None = N
         seconds["planes"] -= cal.seconds.get("adjust", 0.0) + seconds["segment"]
         seconds["adjust"] += cal.seconds.get("adjust", 0.0)
         seg = segmented[0]
-        side.start("the segmentation's outputs",
-                   lambda: write_segment_outputs(seg, mission, root / "segments"))  # fmt: skip
+        seg_figures = side.start("the segmentation's outputs",
+                                 lambda: write_segment_outputs(seg, mission, root / "segments"))  # fmt: skip
         lap("segment")
         # the separation as delivered now, and its cells let go (hundreds of MB on a city)
         swath = [] if plan is None else [separation_of(plan, ties.cells, "before")]
@@ -161,6 +162,9 @@ def run(mission: Mission, out: str | Path | None = None, workers: int | None = N
         lap("separation")
         check_stop()
         side.join()  # every side output is there before the report and the run's record
+        # the report shows the segmentation's figures as the segments folder has them
+        keep_segmentation_pngs(seg.segmentation, mission.accuracy, seg.rows, segment_title(mission),
+                               [p.read_bytes() for p in seg_figures.result()])  # fmt: skip
         log.info("writing the report")
         summary = write_report(root / "report", mission, seg, adj, applied, ties,
                                input_checksums(mission), cal.rounds, tuple(swath),

@@ -16,6 +16,7 @@ if TYPE_CHECKING:
     from ..mission import Mission
 
 __all__ = ["segmentation_pngs", "segmentation_png", "segmentation_pages", "drawn_segmentation_pngs",
+           "keep_segmentation_pngs",
            "segment_title", "figure_pages", "INTERVALS_PER_FIGURE"]  # fmt: skip
 
 INTERVALS_PER_FIGURE = 8
@@ -51,8 +52,15 @@ def segmentation_pngs(
         return kept
     pages = [segmentation_png(seg, accuracy, rows, page, title)
              for page in segmentation_pages(seg)]  # fmt: skip
-    _LAST[:] = [(seg, accuracy, [dict(r) for r in rows], title, tuple(pages))]
+    keep_segmentation_pngs(seg, accuracy, rows, title, pages)
     return pages
+
+
+def keep_segmentation_pngs(seg: Segmentation, accuracy: TrajectoryAccuracy | None,
+                           rows: Sequence[Mapping[str, Any]], title: str, pages: Sequence[bytes]) -> None:  # fmt: skip
+    """Remember ``pages`` as the figures of these (drawn elsewhere: the files another process
+    wrote), for :func:`segmentation_pngs` and :func:`drawn_segmentation_pngs` to hand out."""
+    _LAST[:] = [(seg, accuracy, [dict(r) for r in rows], title, tuple(pages))]
 
 
 def drawn_segmentation_pngs(seg: Segmentation, accuracy: TrajectoryAccuracy | None,
