@@ -230,6 +230,8 @@ def scan_file(job: ScanJob) -> FileScan:
                 mission, sensor, p.sample_t, p.sample_xyz, p.sample_r, job.corrections
             )
         looks = [_delivered_look(mission, sensor, o, job.corrections) for o in looks]
+    for p in patches + coarse:  # each plane fitted here (cached with the patch): the main
+        p.plane  # noqa: B018  process matches tens of thousands of patches
     if job.store:
         store_samples(patches, sample_store(Path(job.store), k))
         store_samples(coarse, sample_store(Path(job.store), k, "coarse"))
