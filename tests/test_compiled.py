@@ -363,3 +363,43 @@ def test_cell_keys_grouped_order_and_column_sums_are_numpys():
     for n in (0, 1, 5, 12_345):
         part = xyz[rng.permutation(len(xyz))[:n]]
         assert np.array_equal(column_sums(part), part.sum(axis=0))
+
+
+def _grid_pairs(lo, hi, files, grid=10.0):
+    """The candidate pairs as the matching found them before box_pairs: a hash grid of 10 m,
+    every pair of boxes in one grid cell tested."""
+    cells = {}
+    for i in range(len(lo)):
+        for gx in range(int(np.floor(lo[i, 0] / grid)), int(np.floor(hi[i, 0] / grid)) + 1):
+            for gy in range(int(np.floor(lo[i, 1] / grid)), int(np.floor(hi[i, 1] / grid)) + 1):
+                cells.setdefault((gx, gy), []).append(i)
+    pairs = [np.zeros((0, 2), np.int64)]
+    for members in cells.values():
+        m = np.array(members)
+        a, b = np.triu_indices(m.size, 1)
+        ii, jj = m[a], m[b]
+        keep = (
+            (files[ii] != files[jj])
+            & np.all(lo[ii] <= hi[jj], axis=1)
+            & np.all(lo[jj] <= hi[ii], axis=1)
+        )
+        pairs.append(np.column_stack([ii[keep], jj[keep]]))
+    return np.unique(np.sort(np.vstack(pairs), axis=1), axis=0)
+
+
+def test_box_pairs_are_the_grids_pairs():
+    """compiled.overlap.box_pairs (a sweep along x) finds the pairs the hash grid found: boxes
+    of different files that meet, touching ones included, in the same order."""
+    from mmsqa.compiled.overlap import box_pairs
+
+    rng = np.random.default_rng(4)
+    n = 3000
+    lo = rng.uniform(0, 1, (n, 3)) * [2000.0, 60.0, 20.0] - [0.0, 30.0, 0.0]
+    hi = lo + rng.uniform(0.2, 25.0, (n, 3))
+    lo[50:100] = lo[:50]  # boxes that touch at a face
+    lo[50:100, 0] = hi[:50, 0]
+    hi[50:100] = lo[50:100] + 3.0
+    files = rng.integers(0, 6, n)
+    got = box_pairs(lo, hi, files)
+    assert len(got) > 1000 and np.array_equal(got, _grid_pairs(lo, hi, files))
+    assert box_pairs(lo[:1], hi[:1], files[:1]).shape == (0, 2)

@@ -12,7 +12,7 @@ import numpy as np
 
 from . import kernel
 
-__all__ = ["shared_cells"]
+__all__ = ["shared_cells", "box_pairs"]
 
 
 @kernel
@@ -43,3 +43,31 @@ def shared_cells(small: Any, big: Any, reach: float, brute_pairs: int) -> tuple[
                 shared += 1
                 break
     return inside, n, shared
+
+
+@kernel
+def box_pairs(lo: Any, hi: Any, files: Any) -> Any:
+    """Every pair (i, j), i < j, of boxes ``lo``, ``hi`` (n, 3) of different ``files`` that
+    meet (``lo <= hi`` of the other on every axis, as the numpy code compares them), sorted: a
+    sweep along x over the boxes in the order of their ``lo`` x."""
+    n = lo.shape[0]
+    order = np.argsort(lo[:, 0], kind="mergesort")
+    found = []
+    for a in range(n):
+        i = order[a]
+        for b in range(a + 1, n):
+            j = order[b]
+            if lo[j, 0] > hi[i, 0]:
+                break  # this box and all after it begin beyond i's end
+            if files[i] == files[j]:
+                continue
+            if (lo[i, 1] <= hi[j, 1] and lo[j, 1] <= hi[i, 1] and lo[i, 2] <= hi[j, 2]
+                    and lo[j, 2] <= hi[i, 2] and lo[i, 0] <= hi[j, 0]):  # fmt: skip
+                found.append((min(i, j), max(i, j)))
+    out = np.empty((len(found), 2), np.int64)
+    for k in range(len(found)):
+        out[k, 0], out[k, 1] = found[k]
+    if out.shape[0] > 1:  # sorted by (i, j), as np.unique sorts rows
+        key = out[:, 0] * n + out[:, 1]
+        out = out[np.argsort(key)]
+    return out

@@ -24,14 +24,12 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
-from ..compiled.overlap import shared_cells
+from ..compiled.overlap import box_pairs, shared_cells
 from ..config import PlanesConfig
 from .extract import Patch
 from .fit import PlaneFit, fit_plane, plane_basis
 
 __all__ = ["TiePlane", "match_patches", "candidate_pairs"]
-
-GRID = 10.0  #: [m] hash grid for candidate pairs
 
 
 @dataclass(eq=False)
@@ -72,41 +70,19 @@ def common_plane(patches: Sequence[Patch]) -> PlaneFit:
     )
 
 
-def _bbox(p: Patch, pad: float) -> tuple[NDArray, NDArray]:
-    return p.cells.min(axis=0) - pad, p.cells.max(axis=0) + pad
-
-
 def candidate_pairs(patches: list[Patch], pad: float) -> NDArray[np.int64]:
-    """Pairs (i, j), i < j, of patches of different files whose padded boxes intersect."""
-    lo = np.array([_bbox(p, pad)[0] for p in patches])
-    hi = np.array([_bbox(p, pad)[1] for p in patches])
-    files = np.array([p.file for p in patches])
-    cells: dict[tuple[int, int], list[int]] = {}
-    for i in range(len(patches)):
-        for gx in range(int(np.floor(lo[i, 0] / GRID)), int(np.floor(hi[i, 0] / GRID)) + 1):
-            for gy in range(int(np.floor(lo[i, 1] / GRID)), int(np.floor(hi[i, 1] / GRID)) + 1):
-                cells.setdefault((gx, gy), []).append(i)
-    pairs = []
-    for members in cells.values():
-        m = np.array(members)
-        if m.size < 2:
-            continue
-        a, b = np.triu_indices(m.size, 1)
-        ii, jj = m[a], m[b]
-        # filtered per grid cell: many passes over one place make many pairs, most of them not
-        # kept, and the unfiltered ones of all cells at once were the stage's peak of memory
-        keep = (
-            (files[ii] != files[jj])
-            & np.all(lo[ii] <= hi[jj], axis=1)
-            & np.all(lo[jj] <= hi[ii], axis=1)
-        )
-        pairs.append(np.column_stack([ii[keep], jj[keep]]))
-    if not pairs:
+    """Pairs (i, j), i < j, of patches of different files whose padded boxes intersect, sorted
+    (compiled: a sweep along x, :func:`mmsqa.compiled.overlap.box_pairs`)."""
+    if not patches:
         return np.zeros((0, 2), np.int64)
-    both = np.sort(np.vstack(pairs), axis=1)
-    # unique rows in (i, j) order: as one key i n + j (a sort of integers, not of rows)
-    key = np.unique(both[:, 0] * len(patches) + both[:, 1])
-    return np.column_stack([key // len(patches), key % len(patches)])
+    # every patch's box at once: its cells' least and greatest coordinates, padded (a patch
+    # has cells: min_cells of them at least)
+    cells = np.concatenate([p.cells for p in patches])
+    start = np.cumsum([0] + [len(p.cells) for p in patches[:-1]])
+    lo = np.minimum.reduceat(cells, start, axis=0) - pad
+    hi = np.maximum.reduceat(cells, start, axis=0) + pad
+    files = np.array([p.file for p in patches], np.int64)
+    return box_pairs(lo, hi, files)
 
 
 def _overlap(a: Patch, b: Patch, plane: PlaneFit, cell: float,
