@@ -103,16 +103,24 @@ def pass_pair_residuals(
     every tie plane and every two files that see it, the difference of their patches' mean
     offsets from the plane; its RMS per pass pair and per sensor pair [m]."""
     acc: dict[tuple[str, str], dict[str, list[float]]] = {}
+    passes, sensors = [int(p) for p in file_pass], [str(s) for s in file_sensor]
+    named: dict[tuple[int, int], list[tuple[str, str]]] = {}  # the groups of a file pair
+
+    def groups(f1: int, f2: int) -> list[tuple[str, str]]:
+        if (f1, f2) not in named:
+            p1, p2 = sorted((passes[f1], passes[f2]))
+            s1, s2 = sorted((sensors[f1], sensors[f2]))
+            named[f1, f2] = [("pass pair", f"{p1}-{p2}")] if p1 != p2 else []
+            named[f1, f2].append(("sensor pair", f"{s1}-{s2}"))
+        return named[f1, f2]
+
     for when in WHEN:
         for tie in ties:
             means = tie.file_means(when)
             for f1, f2 in combinations(sorted(means), 2):
                 d = means[f1] - means[f2]
-                p1, p2 = sorted((int(file_pass[f1]), int(file_pass[f2])))
-                s1, s2 = sorted((str(file_sensor[f1]), str(file_sensor[f2])))
-                if p1 != p2:
-                    acc.setdefault(("pass pair", f"{p1}-{p2}"), {}).setdefault(when, []).append(d)
-                acc.setdefault(("sensor pair", f"{s1}-{s2}"), {}).setdefault(when, []).append(d)
+                for group in groups(f1, f2):
+                    acc.setdefault(group, {}).setdefault(when, []).append(d)
     rows: list[dict[str, object]] = []
     for (group, key), diffs in sorted(acc.items()):
         rows.append({"group": group, "pair": key, "tie_planes": len(diffs.get("after", [])),
