@@ -119,8 +119,8 @@ def pass_pair_residuals(
             means = tie.file_means(when)
             for f1, f2 in combinations(sorted(means), 2):
                 d = means[f1] - means[f2]
-                for group in groups(f1, f2):
-                    acc.setdefault(group, {}).setdefault(when, []).append(d)
+                for pair_group in groups(f1, f2):
+                    acc.setdefault(pair_group, {}).setdefault(when, []).append(d)
     rows: list[dict[str, object]] = []
     for (group, key), diffs in sorted(acc.items()):
         rows.append({"group": group, "pair": key, "tie_planes": len(diffs.get("after", [])),
