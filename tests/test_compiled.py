@@ -403,3 +403,56 @@ def test_box_pairs_are_the_grids_pairs():
     got = box_pairs(lo, hi, files)
     assert len(got) > 1000 and np.array_equal(got, _grid_pairs(lo, hi, files))
     assert box_pairs(lo[:1], hi[:1], files[:1]).shape == (0, 2)
+
+
+def _numpy_pair_separations(a_rows, a_keys, a_step, a_normal, a_centroid, b_rows, b_keys,
+                            b_normal, b_centroid, cos_max, up, side):  # fmt: skip
+    """The numpy steps the swath separation took before compiled.swath (kept as the test's
+    reference): the owners by a search per offset, then gathers and einsum."""
+    found = np.full(a_rows.size, -1, np.int64)
+    for off in (0, -1, 1):
+        want = a_keys + off * a_step
+        at = np.clip(np.searchsorted(b_keys, want), 0, b_keys.size - 1)
+        hit = (b_keys[at] == want) & (found < 0)
+        found[hit] = b_rows[at[hit]]
+    keep = found >= 0
+    ia, ib = a_rows[keep], found[keep]
+    na, nb = a_normal[ia], b_normal[ib]
+    agree = np.einsum("ij,ij->i", na, nb) >= cos_max
+    ia, ib, n = ia[agree], ib[agree], na[agree] + nb[agree]
+    n /= np.linalg.norm(n, axis=1)[:, None]
+    d = np.einsum("ij,ij->i", b_centroid[ib] - a_centroid[ia], n)
+    kind = np.where(np.abs(n[:, 2]) >= up, 0, np.where(np.abs(n[:, 2]) <= side, 1, 2))
+    return ia, d, kind
+
+
+def test_pair_separations_are_the_numpy_steps():
+    """compiled.swath.pair_separations against the numpy steps: the same cells and classes,
+    the distances to the last bits (the dot products' order)."""
+    from mmsqa.compiled.swath import pair_separations
+
+    rng = np.random.default_rng(6)
+    pack, n = 1 << 20, 40_000
+    ijk = rng.integers(0, 60, (n, 3))
+    keys = np.unique(ijk[:, 0] * pack * pack + ijk[:, 1] * pack + ijk[:, 2])
+    m = keys.size
+
+    def cells(tilt):
+        normal = np.tile([0.0, 0.0, 1.0], (m, 1)) + rng.normal(0, tilt, (m, 3))
+        normal[: m // 3] = [1.0, 0.0, 0.0] + rng.normal(0, tilt, (m // 3, 3))  # facades
+        normal /= np.linalg.norm(normal, axis=1)[:, None]
+        return normal, rng.uniform(0, 0.5, (m, 3))
+
+    (na, ca), (nb, cb) = cells(0.02), cells(0.05)
+    a_rows = np.sort(rng.choice(m, m // 2, replace=False))
+    b_rows = np.sort(rng.choice(m, m // 2, replace=False))
+    step = np.array([pack * pack, pack, 1])[np.argmax(np.abs(na[a_rows]), axis=1)]
+    args = (a_rows, keys[a_rows], step, na, ca, b_rows, keys[b_rows], nb, cb,
+            np.cos(np.radians(5.0)), np.cos(np.radians(30.0)), np.sin(np.radians(30.0)))  # fmt: skip
+    rows, d, kind = pair_separations(*args)
+    rows0, d0, kind0 = _numpy_pair_separations(*args)
+    assert rows.size > 1000 and np.array_equal(rows, rows0) and np.array_equal(kind, kind0)
+    assert np.abs(d - d0).max() <= 4 * np.spacing(0.5)
+    assert set(kind.tolist()) >= {0, 1}
+    empty = pair_separations(*args[:5], b_rows[:0], keys[:0], nb, cb, *args[9:])
+    assert [a.size for a in empty] == [0, 0, 0]

@@ -393,21 +393,20 @@ def separations(cells: Sequence[FileCells], frame: GridFrame, cfg: SeparationCon
     columns: dict[str, list[tuple[NDArray[np.int64], NDArray[np.float64]]]] = {
         c: [] for c in CLASSES
     }
+    from .compiled.swath import pair_separations
+
     owned = [_Owned.of(c) for c in cells]  # once per file, not per pair
     for i, a in enumerate(cells):
         for j, b in enumerate(cells[i + 1 :], i + 1):
             name = _pair_name(a, b)
             if name is None:
                 continue
-            ia, ib = _owners(owned[i], owned[j])
-            if ia.size == 0:
-                continue
-            na, nb = a.normal[ia], b.normal[ib]
-            agree = np.einsum("ij,ij->i", na, nb) >= cos_max
-            ia, ib, n = ia[agree], ib[agree], na[agree] + nb[agree]
-            n /= np.linalg.norm(n, axis=1)[:, None]
-            d = np.einsum("ij,ij->i", b.centroid[ib] - a.centroid[ia], n)
-            kind = np.where(np.abs(n[:, 2]) >= up, 0, np.where(np.abs(n[:, 2]) <= side, 1, 2))
+            # the owners of one surface in both, their normals' agreement and the distance
+            # between their planes, cell by cell (compiled)
+            oa, ob = owned[i], owned[j]
+            ia, d, kind = pair_separations(oa.rows, oa.keys, oa.step, a.normal, a.centroid,
+                                           ob.rows, ob.keys, b.normal, b.centroid,
+                                           cos_max, up, side)  # fmt: skip
             for k, surface in enumerate(CLASSES):
                 sel = kind == k
                 if sel.any():
@@ -427,7 +426,8 @@ def separations(cells: Sequence[FileCells], frame: GridFrame, cfg: SeparationCon
 
 class _Owned(NamedTuple):
     """The cells of one file that own their surface: their indices, keys, and the key step to
-    the neighbour along the axis nearest each one's normal (:func:`_owners`)."""
+    the neighbour along the axis nearest each one's normal (a separation can carry a surface
+    across a cell boundary: the other file's cell there owns it then)."""
 
     rows: NDArray[np.int64]
     keys: NDArray[np.int64]
@@ -438,25 +438,6 @@ class _Owned(NamedTuple):
         rows = np.flatnonzero(c.owned)
         axis = np.argmax(np.abs(c.normal[rows]), axis=1)
         return cls(rows, c.keys[rows], np.array([_PACK * _PACK, _PACK, 1], np.int64)[axis])
-
-
-def _owners(a: FileCells | _Owned, b: FileCells | _Owned) -> tuple[NDArray[np.int64], NDArray[np.int64]]:  # fmt: skip
-    """Cells of ``a`` and ``b`` that own one surface: the same cell, or its neighbour along the
-    axis nearest ``a``'s normal (a separation can carry a surface across a cell boundary).
-    ``a`` and ``b`` as :class:`_Owned` where those are known already (a file in many pairs)."""
-    a = a if isinstance(a, _Owned) else _Owned.of(a)
-    b = b if isinstance(b, _Owned) else _Owned.of(b)
-    ia, ib_all, bk = a.rows, b.rows, b.keys
-    if ia.size == 0 or bk.size == 0:
-        return np.zeros(0, np.int64), np.zeros(0, np.int64)
-    found = np.full(ia.size, -1, np.int64)
-    for off in (0, -1, 1):
-        want = a.keys + off * a.step
-        at = np.clip(np.searchsorted(bk, want), 0, bk.size - 1)
-        hit = (bk[at] == want) & (found < 0)
-        found[hit] = ib_all[at[hit]]
-    keep = found >= 0
-    return ia[keep], found[keep]
 
 
 def _images(columns: dict[str, list[tuple[NDArray[np.int64], NDArray[np.float64]]]],
