@@ -193,8 +193,10 @@ def scan_file(job: ScanJob) -> FileScan:
             passes = pass_of(job.intervals, batch.time)
         if swath is not None:
             by_time = passes if job.intervals or stream is not None else None
-            swath.add(xyz_of(batch.points), pass_groups(batch.points, split, by_time, k + 1))
-        seen = np.unique(passes)
+            xyz = batch.xyz if batch.xyz is not None else xyz_of(batch.points)
+            swath.add(xyz, pass_groups(batch.points, split, by_time, k + 1))
+        # one pass in the chunk, as most are: no sort of its every point
+        seen = passes[:1] if passes.size and passes.min() == passes.max() else np.unique(passes)
         intensity = np.asarray(batch.points.intensity)
         for p in seen:
             sel = slice(None) if seen.size == 1 else np.flatnonzero(passes == p)
