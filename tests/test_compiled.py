@@ -363,6 +363,15 @@ def test_cell_keys_grouped_order_and_column_sums_are_numpys():
     for n in (0, 1, 5, 12_345):
         part = xyz[rng.permutation(len(xyz))[:n]]
         assert np.array_equal(column_sums(part), part.sum(axis=0))
+        if n:  # apply's chunk centre: the mean is the sum over the count
+            assert np.array_equal(column_sums(part) / n, part.mean(axis=0))
+
+
+def test_row_norms_are_numpys():
+    from mmsqa.compiled.cells import row_norms
+
+    a = np.random.default_rng(2).normal(0, 0.05, (100_000, 3))
+    assert np.array_equal(row_norms(a), np.linalg.norm(a, axis=1))
 
 
 def _grid_pairs(lo, hi, files, grid=10.0):

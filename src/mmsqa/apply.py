@@ -81,6 +81,7 @@ def apply_file(
     intervals, or ``cells.split``), for the sensors of the mission's files."""
     from concurrent.futures import ThreadPoolExecutor
 
+    from .compiled.cells import column_sums, row_norms
     from .pointstream import correction_shift_of, georeferenced
 
     path, target = Path(path), Path(target)
@@ -124,8 +125,10 @@ def apply_file(
                     batch = georeferenced(mission, sensor, src, pts[mask], pool)
                 shift = correction_shift_of(mission, sensor, batch.time, batch.local, corrections,
                                             batch.scanner)  # fmt: skip
-                d[sel] = shift @ crs_jacobian(mission, batch.local.mean(axis=0)).T
-                length[sel] = np.linalg.norm(shift, axis=1)
+                # the chunk's mean and the shifts' lengths compiled (numpy's sums, its bits)
+                centre = column_sums(batch.local) / len(batch.local)  # local.mean(axis=0)
+                d[sel] = shift @ crs_jacobian(mission, centre).T
+                length[sel] = row_norms(shift)
                 taken[sel] = True
                 own[sensor] = (sel, batch.time)
             for k, dim in enumerate(("X", "Y", "Z")):

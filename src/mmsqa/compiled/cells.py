@@ -1,5 +1,6 @@
 """Points into cells: the distinct cell keys of a chunk and every point's cell, the sums of the
-points per cell, a chunk's keys on the swath separation's grid. What :func:`numpy.unique` (a
+points per cell, a chunk's keys on the swath separation's grid (and the few per-point sums the
+plane extraction and apply take of whole arrays: column sums, row lengths). What :func:`numpy.unique` (a
 sort of every key), :func:`numpy.bincount` (one pass per sum) and the grid's array steps did,
 in one pass each, with the same numbers: the sums are added point by point in the points'
 order, as ``bincount`` adds them.
@@ -20,6 +21,7 @@ __all__ = [
     "cell_keys",
     "grouped_order",
     "column_sums",
+    "row_norms",
 ]
 
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)  # Fibonacci hashing: the key times 2^64 / phi
@@ -168,4 +170,14 @@ def column_sums(a: Any) -> Any:
         s2 += a[i, 2]
     out = np.empty(3)
     out[0], out[1], out[2] = s0, s1, s2
+    return out
+
+
+@kernel
+def row_norms(a: Any) -> Any:
+    """``np.linalg.norm(a, axis=1)`` of an (N, 3) array: each row's squares added in order, as
+    numpy adds three numbers."""
+    out = np.empty(a.shape[0])
+    for i in range(a.shape[0]):
+        out[i] = np.sqrt(a[i, 0] * a[i, 0] + a[i, 1] * a[i, 1] + a[i, 2] * a[i, 2])
     return out
