@@ -397,23 +397,22 @@ def solve(
     max_iterations: int,
     tolerance: float,
 ) -> tuple[NDArray[np.float64], Normals, list[Iteration], bool]:
-    """Gauss-Newton from ``theta`` until no parameter moves by more than ``tolerance`` of its
-    a-priori sigma. Returns the parameters, the normal equations at them, the iterations and
-    whether it converged."""
+    """Gauss-Newton from ``theta`` until no parameter would move by more than ``tolerance`` of
+    its a-priori sigma. Returns the parameters, the normal equations at them, the iterations
+    and whether it converged. Converged, the parameters are those whose step is below the
+    tolerance (that step not taken): their normal equations are at hand, not formed again."""
     history: list[Iteration] = []
-    converged = False
     theta = theta.copy()
     for it in range(1, max_iterations + 1):
-        ne = normal_equations(prob, theta)
+        ne = normal_equations(prob, theta, data=True)
         step = -Factor(ne.matrix).solve(ne.rhs)
-        theta += step
         size = float(np.max(np.abs(step) / prob.layout.sigma)) if step.size else 0.0
         history.append(Iteration(it, ne.cost, size))
         log.info("iteration %d: cost %.6g, largest step %.3g sigma", it, ne.cost, size)
         if size < tolerance:
-            converged = True
-            break
-    return theta, normal_equations(prob, theta, data=True), history, converged
+            return theta, ne, history, True
+        theta += step
+    return theta, normal_equations(prob, theta, data=True), history, False
 
 
 def evaluate(prob: Problem, theta: NDArray[np.float64]) -> Normals:
