@@ -24,7 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..cellgrid import column_min, occupied
-from ..compiled.cells import cell_keys, column_sums, grouped_order
+from ..compiled.cells import cell_keys, column_sums, grouped_order, unique_inverse
 from ..compiled.regions import grow_regions
 from ..config import PlanesConfig
 from .fit import PlaneFit, fit_plane
@@ -298,9 +298,10 @@ class TileBuffer:
         """Add a chunk; yield (xyz, t, r, index) of every tile that is complete now."""
         tile = np.floor(xyz[:, :2] / self.cfg.tile_size).astype(np.int64)
         key = tile[:, 0] * 1_000_003 + tile[:, 1]
-        order = np.argsort(key, kind="stable")
-        uk, start = np.unique(key[order], return_index=True)
-        bounds = [*start, len(order)]
+        # the points tile by tile, the tiles in key order, the points in theirs (a stable sort
+        # by key: compiled, by a hash table of the keys and counting)
+        uk, inv = unique_inverse(key)
+        order, bounds = grouped_order(inv, uk.size)
         for i in range(len(uk)):
             sel = order[bounds[i] : bounds[i + 1]]
             k = (int(tile[sel[0], 0]), int(tile[sel[0], 1]))
