@@ -318,11 +318,13 @@ class Background:
     def __exit__(self, *exc: object) -> None:
         if exc[0] is None:
             self.join()
-        else:  # an error here already: wait for the others, keep this one
+        else:  # an error here already (or a stop): wait for the others, raise this one
             try:
                 self.join()
-            except BaseException:
-                log.exception("a background output failed as well")
+            except KeyboardInterrupt:  # stopped with the run: its outputs were removed
+                pass
+            except Exception as failed:
+                log.warning("a background output failed as well: %s", failed)
 
 
 def _background(fn: Callable[[], object], send: object, parent: int) -> None:
