@@ -92,6 +92,9 @@ def run(mission: Mission, out: str | Path | None = None, workers: int | None = N
     ):
         where = ex.describe()
         log.info("running on %s", where)
+        # the inputs' checksums as the run found them, taken beside the work (they read every
+        # input once more: gigabytes on a day's mission)
+        checksums = side.start("the inputs' checksums", lambda: input_checksums(mission))
         for note in input_notes(mission):  # before the work; the verdict repeats them
             log.info("input note: %s", note)
         log.info("tie planes and control, and the adjustment, coarse to fine as the data need")
@@ -167,7 +170,7 @@ def run(mission: Mission, out: str | Path | None = None, workers: int | None = N
                                [p.read_bytes() for p in seg_figures.result()])  # fmt: skip
         log.info("writing the report")
         summary = write_report(root / "report", mission, seg, adj, applied, ties,
-                               input_checksums(mission), cal.rounds, tuple(swath),
+                               checksums.result(), cal.rounds, tuple(swath),
                                min(getattr(ex, "workers", 1), default_workers()))  # fmt: skip
         lap("report")
         total = sum(seconds.values())
