@@ -178,8 +178,12 @@ def test_outputs_are_those_recorded(run):
     a tight tolerance here (BLAS kernels differ between machines). Recorded before the stages
     became verbs with frozen results (the refactor left every number as it was), and again when
     the check statistics became ASPRS Edition 2's (the 2014 figures left the summary; every other
-    number, the coordinates and the corrections unchanged). A change that means to alter the
-    results records a new reference: ``python tests/fingerprint.py RUN > tests/data/...``."""
+    number, the coordinates and the corrections unchanged), and again when the adjustment came
+    to stop at the parameters whose step is below the tolerance (one corrected point of 1.5
+    million moved by one unit of its grid, the corrections by 4.5e-10 m at most) and the swath
+    separation's cell planes came from compiled Jacobi rotations (its statistics in the last
+    bits; the separation was not recorded before). A change that means to alter the results
+    records a new reference: ``python tests/fingerprint.py RUN > tests/data/...``."""
     from fingerprint import differences, fingerprint
 
     ref = json.loads((Path(__file__).parent / "data" / "reference-small-seed7.json").read_text())

@@ -159,7 +159,7 @@ class _Figures:
     forked processes): :meth:`add` leaves a mark in the page, :meth:`put` the images there."""
 
     def __init__(self) -> None:
-        self.draws: list[Callable[[], Any]] = []  # each gives PNG bytes, or a list of them
+        self.draws: list[Callable[[], Any]] = []  # each gives PNG bytes
         self.alts: list[str] = []
 
     def add(self, draw: Callable[[], bytes], alt: str) -> str:
