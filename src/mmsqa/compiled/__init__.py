@@ -6,8 +6,10 @@ numpy expressions it replaces, so that the numbers are the same to the bit (numb
 reorders nor fuses operations unless asked: no ``fastmath``, hence no fused multiply-add; the
 transcendental functions are the C library's, as numpy's are here). Where numpy's number comes
 from BLAS, which sums in an order of its own, the kernel's docstring says what may differ (the
-robust plane tries' distances, in the last bit). The tests hold each kernel against its numpy
-form. Compiled on first use into the package's ``__pycache__`` (``cache``:
+robust plane tries' distances, in the last bit); so do the two kernels that compute another way
+on purpose, the swath separation's (``eigen``: Jacobi rotations for LAPACK's eigen-solver;
+``swath``: its dot products in the order of the axes), whose last bits differ. The tests hold
+each kernel against its numpy form. Compiled on first use into the package's ``__pycache__`` (``cache``:
 once per machine, not per process; ``NUMBA_CACHE_DIR`` moves it), with numpy's arithmetic
 errors (a division by zero gives inf or nan, as in numpy, instead of raising) and without the
 GIL (threads may run them side by side).
