@@ -147,7 +147,7 @@ def _cmd_planes(args: argparse.Namespace) -> int:
 def _cmd_adjust(args: argparse.Namespace) -> int:
     from .adjustment.data import AdjustmentData
     from .mission import load_mission
-    from .pipeline import output_folder, write_adjustment
+    from .pipeline import log_adjustment_warnings, output_folder, write_adjustment
     from .report.planes import write_planes_outputs
     from .stages import adjust, extract_tie_planes
 
@@ -165,6 +165,7 @@ def _cmd_adjust(args: argparse.Namespace) -> int:
     folder = output_folder(mission, "adjust", args.out)
     with output_lock(folder):
         write_adjustment(result, mission, seg, folder)
+    log_adjustment_warnings(result)
     s = result.summary()
     state = "converged" if s.converged else "did NOT converge"
     print(f"adjustment {state} in {s.iterations} iterations ({s.rounds} rounds): sigma0 {s.sigma0:.3f}, "

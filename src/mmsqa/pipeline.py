@@ -31,7 +31,8 @@ from .stages import (
 )
 from .strips import StripsResult
 
-__all__ = ["RunResult", "run", "run_without_trajectory", "output_folder", "write_adjustment"]
+__all__ = ["RunResult", "run", "run_without_trajectory", "output_folder", "write_adjustment",
+           "log_adjustment_warnings"]  # fmt: skip
 
 log = logging.getLogger(__name__)
 
@@ -129,15 +130,13 @@ def run(mission: Mission, out: str | Path | None = None, workers: int | None = N
         swath = [] if plan is None else [separation_of(plan, ties.cells, "before")]
         ties = dataclasses.replace(ties, cells=())
         lap("separation")
-        planes_ties = ties
 
         def planes_and_adjustment() -> None:
-            write_planes_outputs(planes_ties, mission, seg.segmentation, root / "planes")
-            write_adjustment(adj, mission, seg.segmentation, root / "adjust", warn=False)
+            write_planes_outputs(ties, mission, seg.segmentation, root / "planes")
+            write_adjustment(adj, mission, seg.segmentation, root / "adjust")
 
         side.start("the tie planes' and the adjustment's outputs", planes_and_adjustment)
-        for w in adj.warnings:
-            log.info("adjustment warning: %s", w)
+        log_adjustment_warnings(adj)  # here, not in the process that writes the outputs
         lap("planes")
         check_stop()
         # the verdict before the corrections are applied: an untrustworthy run corrects nothing
@@ -218,8 +217,8 @@ def _remove_stale_corrections(mission: Mission, folder: Path) -> None:
 
 
 def write_adjustment(result: AdjustmentResult, mission: Mission, segmentation: Segmentation,
-                     folder: Path, warn: bool = True) -> None:  # fmt: skip
-    """The adjustment's outputs and its record, and (``warn``) its warnings in the log."""
+                     folder: Path) -> None:  # fmt: skip
+    """The adjustment's outputs and its record."""
     from .report.adjustment import write_adjust_outputs
 
     write_adjust_outputs(result, folder, segmentation)
@@ -227,5 +226,9 @@ def write_adjustment(result: AdjustmentResult, mission: Mission, segmentation: S
                  workers=result.workers, sigma0=result.sigma0, iterations=len(result.iterations),
                  converged=result.converged, removed=len(result.removed),
                  warnings=len(result.warnings))  # fmt: skip
-    for w in result.warnings if warn else ():
+
+
+def log_adjustment_warnings(result: AdjustmentResult) -> None:
+    """The adjustment's warnings in the log."""
+    for w in result.warnings:
         log.info("adjustment warning: %s", w)
