@@ -47,12 +47,11 @@ class PointBatch:
     points: laspy.ScaleAwarePointRecord
     time: NDArray[np.float64]  #: (N,) trajectory seconds
     local: NDArray[np.float64]  #: (N, 3) [m], local ENU
+    xyz: NDArray[np.float64] = field(repr=False)  #: (N, 3) as read, in the file's CRS units
     trajectory: LocalTrajectory = field(repr=False)
     calibration: SensorCalibration = field(repr=False)  #: the sensor's nominal calibration
     #: (N, 3) [m] the scanner-frame vectors of all, where they were worked out with the batch
     vectors: NDArray[np.float64] | None = field(default=None, repr=False)
-    #: (N, 3) the coordinates as read, in the file's CRS units (``xyz_of(points)``)
-    xyz: NDArray[np.float64] | None = field(default=None, repr=False)
 
     @property
     def scanner(self) -> NDArray[np.float64]:
@@ -137,7 +136,7 @@ def georeferenced(mission: Mission, sensor: str, src: LasSource, points: laspy.S
     ]
     for job in jobs:
         job.result()
-    return PointBatch(sensor, src.path, points, t, local, traj, calib, vectors, xyz)
+    return PointBatch(sensor, src.path, points, t, local, xyz, traj, calib, vectors)
 
 
 def correction_shift_of(mission: Mission, sensor: str, t: NDArray[np.float64], local: NDArray[np.float64],

@@ -19,7 +19,7 @@ from ..checks import check_accuracy_covers_times
 from ..config import PlanesConfig
 from ..control import ControlObservation, NearControl, gather_near, locate_control
 from ..georeference import scanner_vectors
-from ..io.las import LasSource, xyz_of
+from ..io.las import LasSource
 from ..mission import Mission
 from ..pointstream import corrected_local, correction_shift_of
 from ..scangeometry import SAMPLE, ScanGeometry
@@ -193,8 +193,7 @@ def scan_file(job: ScanJob) -> FileScan:
             passes = pass_of(job.intervals, batch.time)
         if swath is not None:
             by_time = passes if job.intervals or stream is not None else None
-            xyz = batch.xyz if batch.xyz is not None else xyz_of(batch.points)
-            swath.add(xyz, pass_groups(batch.points, split, by_time, k + 1))
+            swath.add(batch.xyz, pass_groups(batch.points, split, by_time, k + 1))
         # one pass in the chunk, as most are: no sort of its every point
         seen = passes[:1] if passes.size and passes.min() == passes.max() else np.unique(passes)
         intensity = np.asarray(batch.points.intensity)
