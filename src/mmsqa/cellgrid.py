@@ -1,6 +1,6 @@
 """Points binned into integer cells: which cells a set of cell keys occupies (counted on the
-dense grid where that is compact, else sorted), and the bounds of tall narrow arrays column by
-column. Shared by the planes' cells (:mod:`mmsqa.planes.extract`), the swath separation's
+dense grid where that is compact, else by a hash table), and the bounds of tall narrow arrays
+column by column. Shared by the planes' cells (:mod:`mmsqa.planes.extract`), the swath separation's
 (:mod:`mmsqa.separation`) and the grid around the control (:mod:`mmsqa.control`).
 """
 
