@@ -22,6 +22,29 @@ from mmsqa.pipeline import run as run_mission
 pytestmark = pytest.mark.slow
 
 
+def _running_in_group(pgid: int) -> list[int]:
+    """The processes of process group ``pgid`` that have not exited. A killed run's workers
+    that died are zombies until the machine's init reaps them, which is its own business (this
+    sandbox's init takes 1 to 2 s, with the session-12 code as with this): exited, not left
+    running. Where /proc cannot tell, any process of the group counts (``killpg(pgid, 0)``)."""
+    if not Path("/proc/self/stat").exists():
+        try:
+            os.killpg(pgid, 0)
+        except ProcessLookupError:
+            return []
+        return [pgid]
+    running = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except (OSError, IndexError):  # gone while we looked
+            continue
+        state, group = fields[0], int(fields[2])  # after the name: state, ppid, pgrp
+        if group == pgid and state not in ("Z", "X"):
+            running.append(int(stat.parent.name))
+    return running
+
+
 def _digest(paths) -> dict:
     return {p: hashlib.sha256(Path(p).read_bytes()).hexdigest() for p in paths}
 
@@ -123,9 +146,7 @@ def test_a_killed_run_leaves_no_worker_and_the_next_run_succeeds(small_mission, 
     proc.wait(timeout=30)
     gone = False
     for _ in range(40):  # 2 s
-        try:
-            os.killpg(proc.pid, 0)  # anyone left in the run's process group?
-        except ProcessLookupError:
+        if not _running_in_group(proc.pid):  # anyone left running in the run's process group?
             gone = True
             break
         time.sleep(0.05)
