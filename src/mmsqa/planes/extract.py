@@ -322,5 +322,5 @@ class TileBuffer:
         parts = self.parts.pop(k)
         self.last.pop(k)
         self.count.pop(k)
-        xyz, t, r, index = (np.concatenate([p[i] for p in parts]) for i in range(4))
-        return xyz, t, r, index
+        return (np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts]),
+                np.concatenate([p[2] for p in parts]), np.concatenate([p[3] for p in parts]))  # fmt: skip

@@ -159,7 +159,7 @@ def derived_config(cfg: PlanesConfig, noise: float) -> PlanesConfig:
     is when ``cfg.from_data`` is off or the noise could not be measured."""
     if not cfg.from_data or not np.isfinite(noise) or noise <= 0:
         return cfg
-    lengths = {k: max(getattr(cfg, k), f * noise) for k, f in FACTORS.items()}
+    lengths: dict[str, Any] = {k: max(getattr(cfg, k), f * noise) for k, f in FACTORS.items()}
     a = np.degrees(noise * np.sqrt(12.0) / (cfg.cell_size * np.sqrt(cfg.min_cell_points)))
     max_angle = max(cfg.max_angle, float(ANGLE_FACTOR * a))
     return dataclasses.replace(
