@@ -1,5 +1,6 @@
 import math
 
+import numpy as np
 import pytest
 
 from mmsqa.parallel import default_workers, map_processes
@@ -231,11 +232,25 @@ def test_workers_share_the_stage_mission(mission, tmp_path):
 
 
 def _trajectory_id(project: str) -> int:
+    from mmsqa.compiled import _first
     from mmsqa.mission import task_mission
 
     m = task_mission(project)
-    assert "local_trajectory" in vars(m)  # computed before the fork, not in the worker
+    # computed before the fork, not in the worker: the trajectory in the local frame, the
+    # control's local coordinates, the point CRS's transformers, numba's code generator
+    assert "local_trajectory" in vars(m)
+    assert "_control_local" in vars(m)
+    assert {"_forward", "_backward"} <= set(vars(m.point_crs))
+    assert _first.signatures  # its kernel loaded: numba set up
     return id(m.local_trajectory)
+
+
+def test_control_local_is_a_copy_of_the_coordinates_computed_once(mission):
+    first = mission.control_local()
+    first += 100.0  # a caller's change stays its own
+    again = mission.control_local()
+    assert np.abs(again - first).min() > 99.0
+    assert again is not mission.control_local()
 
 
 def test_closures_called_on_forked_processes_come_back_in_order():

@@ -155,6 +155,10 @@ class PointCrs:
         dst = self.crs if self.has_vertical else self.crs.to_3d()
         return self._transformer(self.geocentric, dst)
 
+    def transformers(self) -> tuple[pyproj.Transformer, pyproj.Transformer]:
+        """To ECEF and back, built now (once: each is kept)."""
+        return self._forward, self._backward
+
     def _transformer(self, src: pyproj.CRS, dst: pyproj.CRS) -> pyproj.Transformer:
         try:
             return pyproj.Transformer.from_crs(src, dst, always_xy=True, allow_ballpark=False)

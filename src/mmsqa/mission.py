@@ -109,7 +109,12 @@ class Mission:
         return replace(self, config=config)
 
     def control_local(self) -> NDArray[np.float64]:
-        """(N, 3) control coordinates in the local frame [m] (empty without control)."""
+        """(N, 3) control coordinates in the local frame [m] (empty without control; a copy
+        of those computed once)."""
+        return self._control_local.copy()
+
+    @cached_property
+    def _control_local(self) -> NDArray[np.float64]:
         if self.control is None or len(self.control) == 0:
             return np.zeros((0, 3))
         xyz = self.control.xyz
@@ -379,6 +384,10 @@ def share_mission(mission: Mission) -> Iterator[None]:
     global _SHARED
     if mission.trajectory is not None:
         mission.local_trajectory  # noqa: B018 -- computed before the workers fork
+    # so are the control's local coordinates and the point CRS's transformers (a tenth of a
+    # second each to build, in every worker)
+    mission.control_local()
+    mission.point_crs.transformers()
     before, _SHARED = _SHARED, mission
     try:
         yield

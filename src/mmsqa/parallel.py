@@ -133,6 +133,15 @@ def _die_with_parent(parent: int) -> None:
 PR_SET_PDEATHSIG = 1  #: prctl option (linux/prctl.h)
 
 
+def before_fork() -> None:
+    """Set up here, once, what every forked process would otherwise set up for itself:
+    numba's code generator (:func:`mmsqa.compiled.load_runtime`, a third of a second a
+    process; a run forks some thirty)."""
+    from .compiled import load_runtime
+
+    load_runtime()
+
+
 def default_workers() -> int:
     """All cores this process may use."""
     try:
@@ -175,6 +184,8 @@ def map_processes(
     # script, and the workers start no thread pools of their own (LAZ decompression single-threaded)
     methods = multiprocessing.get_all_start_methods()
     ctx = multiprocessing.get_context("fork" if "fork" in methods else "spawn")
+    if "fork" in methods:
+        before_fork()
     saved = {k: os.environ.get(k) for k in _ONE_THREAD}
     os.environ.update(_ONE_THREAD)  # one process per core: no thread pools inside them
     try:
@@ -276,6 +287,7 @@ class Background:
         if not self.enabled:
             pending._set(fn())
             return pending
+        before_fork()
         ctx = multiprocessing.get_context("fork")
         receive, send = ctx.Pipe(duplex=False)
         proc = ctx.Process(target=_background, args=(fn, send, os.getpid()), daemon=True)

@@ -22,7 +22,7 @@ from typing import Any, TypeVar
 
 import numba
 
-__all__ = ["kernel"]
+__all__ = ["kernel", "load_runtime"]
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -30,3 +30,15 @@ F = TypeVar("F", bound=Callable[..., Any])
 def kernel(fn: F) -> F:
     """``fn`` compiled as this package's kernels are (module docstring)."""
     return numba.njit(cache=True, nogil=True, error_model="numpy")(fn)  # type: ignore[return-value]
+
+
+@kernel
+def _first(x: float) -> float:
+    return x
+
+
+def load_runtime() -> None:
+    """Set numba's code generator up in this process: the first kernel a process loads (from
+    the cache) costs a third of a second, each one after it a few milliseconds. A process that
+    forks workers does it once for all of them (:mod:`mmsqa.parallel`)."""
+    _first(0.0)
