@@ -86,6 +86,49 @@ def test_near_poses_rotate_without_matrices_to_the_bit():
     assert np.array_equal(near.rotate(v), np.einsum("nij,nj->ni", whole, v))
 
 
+def test_locate_from_the_interval_before_is_the_binary_search():
+    from mmsqa.compiled.trajectory import locate, locate_from
+
+    traj = _trajectory(n=50)
+    time = traj.time
+    rng = np.random.default_rng(2)
+    # in time order (the hint right), shuffled (mostly wrong), on the records, beyond both ends
+    t = np.concatenate([np.sort(rng.uniform(time[0] - 1, time[-1] + 1, 500)), time,
+                        rng.uniform(time[0] - 1, time[-1] + 1, 500)])  # fmt: skip
+    i = 0
+    for x in t:
+        got = locate_from(time, x, i)
+        assert got == locate(time, x)
+        i = got[0]
+    for hint in (0, 1, time.size - 3, time.size - 2, time.size - 1):  # every edge of the hint
+        assert locate_from(time, time[-1] + 5.0, hint) == locate(time, time[-1] + 5.0)
+        assert locate_from(time, time[0] - 5.0, hint) == locate(time, time[0] - 5.0)
+
+
+def test_plain_shift_is_the_correction_shift_from_the_scanner_vectors():
+    """The shift of boresight, lever-arm and position corrections in one pass: the numpy path's
+    formula (vectors recovered, then equation 2 minus 1 at the near poses), its 3 x 3 products
+    summed in the order of the axes (numpy's BLAS sums in its own): within 1e-13 m of the
+    numpy numbers (shifts of centimetres, the difference of two mounts' vectors of up to a
+    hundred metres: a few units in their last place)."""
+    from mmsqa.georeference import SensorCorrection, correction_shift
+
+    traj = _trajectory()
+    t, x = _points(traj)
+    calib = SensorCalibration("S", [0.3, -0.2, -1.1], np.radians([1.0, -2.0, 91.0]))
+    corr = SensorCorrection([0.02, -0.01, 0.015], np.radians([0.05, -0.03, 0.04]))
+    dp = np.random.default_rng(6).normal(0, 0.05, (len(t), 3))
+    r = scanner_vectors(traj, calib, t, x)
+    want = correction_shift(r, x, traj.pose_near(t), calib, corr, dp)
+    mount = euler_zyx(corr.boresight) @ calib.matrix
+    got = traj.plain_shift(t, x, calib.lever_arm, calib.matrix, corr.lever_arm, mount, dp)
+    assert np.abs(got - want).max() < 1e-13
+    assert np.abs(want).max() > 0.01  # centimetres moved
+    empty = traj.plain_shift(np.zeros(0), np.zeros((0, 3)), calib.lever_arm, calib.matrix,
+                             corr.lever_arm, mount, np.zeros((0, 3)))  # fmt: skip
+    assert empty.shape == (0, 3)
+
+
 def test_the_kernels_take_no_points():
     traj = _trajectory()
     empty = np.zeros((0, 3))

@@ -115,16 +115,16 @@ def apply_file(
                 channel = mission.channel(sensor)
                 if channel is None:
                     sel: NDArray[np.bool_] | slice = slice(None)
-                    batch = georeferenced(mission, sensor, src, pts, pool)
+                    batch = georeferenced(mission, sensor, src, pts, pool, scanner=False)
                 else:
                     src.require_scanner_channel(sensor)
                     mask = np.asarray(pts.scanner_channel) == channel
                     if not mask.any():
                         continue
                     sel = mask
-                    batch = georeferenced(mission, sensor, src, pts[mask], pool)
-                shift = correction_shift_of(mission, sensor, batch.time, batch.local, corrections,
-                                            batch.scanner)  # fmt: skip
+                    batch = georeferenced(mission, sensor, src, pts[mask], pool, scanner=False)
+                # the scanner vectors recovered with the shift, in one pass where they can be
+                shift = correction_shift_of(mission, sensor, batch.time, batch.local, corrections)
                 # the chunk's mean and the shifts' lengths compiled (numpy's sums, its bits)
                 centre = column_sums(batch.local) / len(batch.local)  # local.mean(axis=0)
                 d[sel] = shift @ crs_jacobian(mission, centre).T

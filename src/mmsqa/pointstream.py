@@ -143,15 +143,24 @@ def correction_shift_of(mission: Mission, sensor: str, t: NDArray[np.float64], l
                         corrections: Corrections, scanner: NDArray[np.float64] | None = None) -> NDArray[np.float64]:  # fmt: skip
     """How far ``corrections`` move the points ``local`` (N, 3) [m] of ``sensor`` at times ``t``
     (:func:`mmsqa.georeference.correction_shift`; their scanner vectors recovered from them
-    first, unless given)."""
+    first, unless given). Without scanner vectors, where the corrections are the calibration's
+    boresight and lever arm and the trajectory's position (no scanner, attitude or latency
+    correction), in one compiled pass (:meth:`mmsqa.trajectory.LocalTrajectory.plain_shift`:
+    the same formula, the last bits of its 3 x 3 products its own)."""
     from .georeference import correction_shift
+    from .rotation import euler_zyx
 
     traj = mission.local_trajectory
     calib = mission.calibration[sensor]
+    corr = corrections.sensor_correction(sensor)
+    plain = corr.range_offset == 0.0 and corr.scan_scale == 0.0 and corr.latency == 0.0
+    if scanner is None and plain and not corrections.attitude.any():
+        mount = euler_zyx(corr.boresight) @ calib.matrix  # as georeference._model forms it
+        return traj.plain_shift(t, local, calib.lever_arm, calib.matrix, corr.lever_arm, mount,
+                                corrections.position_at(t))  # fmt: skip
     if scanner is None:
         scanner = np.empty_like(local)
         scanner_vectors(traj, calib, t, local, out=scanner)
-    corr = corrections.sensor_correction(sensor)
     moving = traj.point_velocity(t, local) if corr.latency != 0.0 else None
     return correction_shift(scanner, local, traj.pose_near(t), calib, corr,
                             corrections.position_at(t), corrections.attitude_at(t), moving)  # fmt: skip

@@ -356,6 +356,24 @@ class LocalTrajectory:
                      np.asarray(mount, np.float64), out)  # fmt: skip
         return out
 
+    def plain_shift(self, t: ArrayLike, x: ArrayLike, lever: NDArray[np.float64],
+                    matrix: NDArray[np.float64], da: NDArray[np.float64], mount: NDArray[np.float64],
+                    dp: ArrayLike) -> NDArray[np.float64]:  # fmt: skip
+        """How far a lever-arm change ``da`` (3,), a corrected ``mount`` (3, 3) in place of
+        the nominal ``matrix`` and the position corrections ``dp`` (M, 3) at times ``t`` move
+        the local points ``x`` (M, 3) of a sensor mounted at ``lever`` (3,) (compiled:
+        :func:`mmsqa.compiled.trajectory.plain_shift`); ``t`` is not checked."""
+        from .compiled.trajectory import plain_shift
+
+        t = np.ascontiguousarray(t, dtype=np.float64)
+        out = np.empty((t.size, 3))
+        plain_shift(self.time, self.position, self._dpos, self._rows, self._increments,  # type: ignore[attr-defined]
+                    self._angles, t, np.ascontiguousarray(x, dtype=np.float64),  # type: ignore[attr-defined]
+                    np.asarray(lever, np.float64), np.asarray(matrix, np.float64),
+                    np.asarray(da, np.float64), np.asarray(mount, np.float64),
+                    np.ascontiguousarray(dp, dtype=np.float64), out)  # fmt: skip
+        return out
+
     def _slerp(self, i: NDArray[np.int64], f: NDArray[np.float64]) -> NDArray[np.float64]:
         """R_i exp(f w_i) as matrices (M, 3, 3), through quaternions: q = q_i (x) dq."""
         theta = self._angles[i]  # type: ignore[attr-defined]

@@ -12,7 +12,7 @@ import numpy as np
 
 from . import kernel
 
-__all__ = ["locate", "body_vectors", "near_poses", "rotate_near"]
+__all__ = ["locate", "locate_from", "body_vectors", "near_poses", "rotate_near", "plain_shift"]
 
 
 @kernel
@@ -29,6 +29,45 @@ def locate(time: Any, t: float) -> tuple[int, float]:
 
 
 @kernel
+def locate_from(time: Any, t: float, i: int) -> tuple[int, float]:
+    """:func:`locate`, asking first whether ``t`` falls in the interval ``i`` or the next one
+    (a chunk's points come in time order: the interval of the point before), before the binary
+    search: the same interval and fraction."""
+    last = time.size - 2
+    for j in (i, i + 1):
+        if 0 <= j <= last and (j == 0 or time[j] <= t) and (j == last or t < time[j + 1]):
+            t0 = time[j]
+            return j, (t - t0) / (time[j + 1] - t0)
+    return locate(time, t)
+
+
+@kernel
+def _body(position: Any, dpos: Any, rows: Any, increments: Any, angles: Any, i: int, f: float,
+          x: Any, k: int, lever: Any) -> tuple[float, float, float]:  # fmt: skip
+    """``R(t)^T (x_k - p(t)) - lever`` at the fraction ``f`` of the records' interval ``i``
+    (:func:`body_vectors`)."""
+    d0 = x[k, 0] - position[i, 0] - f * dpos[i, 0]
+    d1 = x[k, 1] - position[i, 1] - f * dpos[i, 1]
+    d2 = x[k, 2] - position[i, 2] - f * dpos[i, 2]
+    u0 = rows[i, 0] * d0 + rows[i, 3] * d1 + rows[i, 6] * d2
+    u1 = rows[i, 1] * d0 + rows[i, 4] * d1 + rows[i, 7] * d2
+    u2 = rows[i, 2] * d0 + rows[i, 5] * d1 + rows[i, 8] * d2
+    w0, w1, w2 = increments[i, 0], increments[i, 1], increments[i, 2]
+    theta = angles[i]
+    phi = f * theta
+    if theta < 1e-6:
+        a, b = f, 0.5 * f * f
+    else:
+        a, b = np.sin(phi) / theta, (1.0 - np.cos(phi)) / (theta * theta)
+    c0, c1, c2 = w1 * u2 - w2 * u1, w2 * u0 - w0 * u2, w0 * u1 - w1 * u0
+    e0, e1, e2 = w1 * c2 - w2 * c1, w2 * c0 - w0 * c2, w0 * c1 - w1 * c0
+    v0 = u0 - a * c0 + b * e0 - lever[0]
+    v1 = u1 - a * c1 + b * e1 - lever[1]
+    v2 = u2 - a * c2 + b * e2 - lever[2]
+    return v0, v1, v2
+
+
+@kernel
 def body_vectors(time: Any, position: Any, dpos: Any, rows: Any, increments: Any, angles: Any,
                  t: Any, x: Any, lever: Any, mount: Any, out: Any) -> None:  # fmt: skip
     """``mount^T (R(t)^T (x - p(t)) - lever)`` of every point into ``out`` (N, 3): the
@@ -36,26 +75,10 @@ def body_vectors(time: Any, position: Any, dpos: Any, rows: Any, increments: Any
     inverted. ``R(t) = R_i exp(f K_i)`` is applied by Rodrigues' formula to ``R_i^T (x - p)``
     (``rows``: the records' rotations as (M, 9), ``increments`` and ``angles`` their rotation
     vectors to the next record)."""
+    i = 0
     for k in range(t.size):
-        i, f = locate(time, t[k])
-        d0 = x[k, 0] - position[i, 0] - f * dpos[i, 0]
-        d1 = x[k, 1] - position[i, 1] - f * dpos[i, 1]
-        d2 = x[k, 2] - position[i, 2] - f * dpos[i, 2]
-        u0 = rows[i, 0] * d0 + rows[i, 3] * d1 + rows[i, 6] * d2
-        u1 = rows[i, 1] * d0 + rows[i, 4] * d1 + rows[i, 7] * d2
-        u2 = rows[i, 2] * d0 + rows[i, 5] * d1 + rows[i, 8] * d2
-        w0, w1, w2 = increments[i, 0], increments[i, 1], increments[i, 2]
-        theta = angles[i]
-        phi = f * theta
-        if theta < 1e-6:
-            a, b = f, 0.5 * f * f
-        else:
-            a, b = np.sin(phi) / theta, (1.0 - np.cos(phi)) / (theta * theta)
-        c0, c1, c2 = w1 * u2 - w2 * u1, w2 * u0 - w0 * u2, w0 * u1 - w1 * u0
-        e0, e1, e2 = w1 * c2 - w2 * c1, w2 * c0 - w0 * c2, w0 * c1 - w1 * c0
-        v0 = u0 - a * c0 + b * e0 - lever[0]
-        v1 = u1 - a * c1 + b * e1 - lever[1]
-        v2 = u2 - a * c2 + b * e2 - lever[2]
+        i, f = locate_from(time, t[k], i)
+        v0, v1, v2 = _body(position, dpos, rows, increments, angles, i, f, x, k, lever)
         for j in range(3):
             out[k, j] = v0 * mount[0, j] + v1 * mount[1, j] + v2 * mount[2, j]
 
@@ -65,8 +88,9 @@ def near_poses(time: Any, position: Any, dpos: Any, rows: Any, t: Any, p_out: An
                ) -> None:  # fmt: skip
     """Positions (linear) and rotation matrices interpolated element by element
     (``r0 + f (r1 - r0)``, as (N, 9)) at the times ``t``."""
+    i = 0
     for k in range(t.size):
-        i, f = locate(time, t[k])
+        i, f = locate_from(time, t[k], i)
         for j in range(3):
             p_out[k, j] = position[i, j] + f * dpos[i, j]
         for e in range(9):
@@ -80,10 +104,53 @@ def rotate_near(time: Any, rows: Any, t: Any, v: Any, out: Any) -> None:
     time, never stored. Summed as numpy's ``einsum("nij,nj->ni")`` sums three terms,
     ``(r0 v0 + r2 v2) + r1 v1``: the same bits as the matrices of ``near_poses`` through einsum
     (any order is within a unit in the last place)."""
+    i = 0
     for k in range(t.size):
-        i, f = locate(time, t[k])
+        i, f = locate_from(time, t[k], i)
         for a in range(3):
             r0 = rows[i, 3 * a] + f * (rows[i + 1, 3 * a] - rows[i, 3 * a])
             r1 = rows[i, 3 * a + 1] + f * (rows[i + 1, 3 * a + 1] - rows[i, 3 * a + 1])
             r2 = rows[i, 3 * a + 2] + f * (rows[i + 1, 3 * a + 2] - rows[i, 3 * a + 2])
             out[k, a] = (r0 * v[k, 0] + r2 * v[k, 2]) + r1 * v[k, 1]
+
+
+@kernel
+def plain_shift(time: Any, position: Any, dpos: Any, rows: Any, increments: Any, angles: Any,
+                t: Any, x: Any, lever: Any, matrix: Any, da: Any, mount: Any, dp: Any, out: Any
+                ) -> None:  # fmt: skip
+    """How far a sensor's corrections move the points ``x`` (N, 3) at times ``t`` into ``out``
+    (N, 3), where they are a lever-arm change ``da``, a corrected ``mount`` (the boresight's
+    rotation times the nominal ``matrix``) and the trajectory's position correction ``dp``
+    (N, 3) at the points' times: :func:`mmsqa.georeference.correction_shift` without scanner
+    or attitude corrections or a latency, ``dp + R (da + mount r - matrix r)``, in one pass and
+    none of its (N, 3) steps stored. ``r`` as :func:`body_vectors` recovers it (``lever``, the
+    nominal lever arm), ``R`` as :func:`rotate_near` forms it, in their order of operations;
+    the 3 x 3 products summed in the order of the axes (numpy leaves those to BLAS: the last
+    bits may differ)."""
+    i = 0
+    for k in range(t.size):
+        i, f = locate_from(time, t[k], i)
+        v0, v1, v2 = _body(position, dpos, rows, increments, angles, i, f, x, k, lever)
+        r0 = v0 * matrix[0, 0] + v1 * matrix[1, 0] + v2 * matrix[2, 0]
+        r1 = v0 * matrix[0, 1] + v1 * matrix[1, 1] + v2 * matrix[2, 1]
+        r2 = v0 * matrix[0, 2] + v1 * matrix[1, 2] + v2 * matrix[2, 2]
+        s0 = (
+            da[0]
+            + (r0 * mount[0, 0] + r1 * mount[0, 1] + r2 * mount[0, 2])
+            - (r0 * matrix[0, 0] + r1 * matrix[0, 1] + r2 * matrix[0, 2])
+        )
+        s1 = (
+            da[1]
+            + (r0 * mount[1, 0] + r1 * mount[1, 1] + r2 * mount[1, 2])
+            - (r0 * matrix[1, 0] + r1 * matrix[1, 1] + r2 * matrix[1, 2])
+        )
+        s2 = (
+            da[2]
+            + (r0 * mount[2, 0] + r1 * mount[2, 1] + r2 * mount[2, 2])
+            - (r0 * matrix[2, 0] + r1 * matrix[2, 1] + r2 * matrix[2, 2])
+        )
+        for j in range(3):
+            q0 = rows[i, 3 * j] + f * (rows[i + 1, 3 * j] - rows[i, 3 * j])
+            q1 = rows[i, 3 * j + 1] + f * (rows[i + 1, 3 * j + 1] - rows[i, 3 * j + 1])
+            q2 = rows[i, 3 * j + 2] + f * (rows[i + 1, 3 * j + 2] - rows[i, 3 * j + 2])
+            out[k, j] = (dp[k, j] + ((q0 * s0 + q2 * s2) + q1 * s1)) + 0.0
