@@ -349,6 +349,25 @@ def test_apply_refuses_to_overwrite_an_input(mission, run):
         apply_file(mission, run.adjustment.corrections, path, path)
 
 
+def test_the_cells_apply_gathers_are_those_of_the_corrected_file_read_back(mission, run, tmp_path):
+    """Apply gathers the corrected points' cells from the integers it writes, scaled as laspy
+    scales them: the same cells, to the bit, as the corrected file streamed again."""
+    from mmsqa.apply import apply_file
+    from mmsqa.separation import file_cells
+    from mmsqa.stages import cells_plan
+
+    plan = cells_plan(mission)
+    assert plan is not None and not plan.split
+    sensor, path = mission.all_files()[0]
+    done = apply_file(mission, run.adjustment.corrections, path, tmp_path / path.name,
+                      sensors=[sensor], cells=plan)  # fmt: skip
+    again = file_cells(tmp_path / path.name, 0, sensor, 1, plan.frame, plan.config)
+    assert done.rms_shift > 0.01  # centimetres moved
+    assert len(done.cells) == len(again) == 1 and done.cells[0].keys.size > 100
+    for name in ("keys", "count", "centroid", "normal", "rms", "owned"):
+        assert np.array_equal(getattr(done.cells[0], name), getattr(again[0], name)), name
+
+
 def test_cli_apply_checks_its_file_arguments(small_mission, run, capsys):
     from mmsqa.cli import main
 

@@ -30,7 +30,7 @@ from numpy.typing import NDArray
 
 from .adjustment.corrections import Corrections
 from .errors import OutputError
-from .io.las import LasSink, LasSource, xyz_of
+from .io.las import LasSink, LasSource
 from .mission import Mission
 from .rotation import euler_zyx
 from .segmentation import pass_of
@@ -131,13 +131,17 @@ def apply_file(
                 length[sel] = row_norms(shift)
                 taken[sel] = True
                 own[sensor] = (sel, batch.time)
+            written = np.empty((len(pts), 3)) if swath else None
             for k, dim in enumerate(("X", "Y", "Z")):
                 # the stored integer plus the shift on the file's grid (scale and offset kept)
                 raw = np.asarray(pts[dim], dtype=np.int64)
-                pts[dim] = np.round(raw + d[:, k] / pts.scales[k]).astype(np.int64)
+                stored = np.round(raw + d[:, k] / pts.scales[k]).astype(np.int64)
+                pts[dim] = stored
+                if written is not None:  # as laspy scales them (xyz_of of the points written)
+                    written[:, k] = stored * pts.scales[k] + pts.offsets[k]
             sink.write(pts)
-            if swath and cells is not None:
-                xyz = xyz_of(pts)  # as written: the stored integers on the file's grid
+            if swath and cells is not None and written is not None:
+                xyz = written  # as written: the stored integers on the file's grid
                 for sensor, (sel, t) in own.items():
                     if sensor in swath:
                         part = pts[sel] if isinstance(sel, np.ndarray) else pts
