@@ -129,6 +129,33 @@ def test_plain_shift_is_the_correction_shift_from_the_scanner_vectors():
     assert empty.shape == (0, 3)
 
 
+def test_turned_derivatives_are_einsums_numbers():
+    from mmsqa.compiled.partials import turned_derivatives
+    from mmsqa.rotation import euler_zyx_derivatives
+
+    rng = np.random.default_rng(12)
+    rot = euler_zyx(rng.normal(0, 1, (5000, 3)))
+    d = euler_zyx_derivatives(np.radians([0.05, -0.03, 0.04]))
+    v = rng.normal(0, 30, (5000, 3))
+    out = np.empty((5000, 3, 3))
+    turned_derivatives(rot, d, v, out)
+    assert np.array_equal(out, np.einsum("nij,kjl,nl->nik", rot, d, v))
+    # a rotation that is a view (every other one), as the adjustment's selections are not
+    turned_derivatives(rot[::2], d, v[::2], out[:2500])
+    assert np.array_equal(out[:2500], np.einsum("nij,kjl,nl->nik", rot[::2], d, v[::2]))
+
+
+def test_unique_inverse_of_a_flattened_table_is_numpys():
+    """The adjustment's parameter columns of a plane's points (M, K) flattened: np.unique of the
+    table, its distinct columns and every entry's index among them."""
+    from mmsqa.compiled.cells import unique_inverse
+
+    cols = np.random.default_rng(13).integers(0, 40, (300, 17))
+    uniq, inv = np.unique(cols, return_inverse=True)
+    got_u, got_i = unique_inverse(np.ascontiguousarray(cols).ravel())
+    assert np.array_equal(got_u, uniq) and np.array_equal(got_i, inv.ravel())
+
+
 def test_the_kernels_take_no_points():
     traj = _trajectory()
     empty = np.zeros((0, 3))

@@ -322,6 +322,8 @@ def georeference_partials(
     with ``attitude=False`` the attitude derivatives are not computed (an empty array): the
     adjustment does not estimate them unless asked to, and they are a third of the work. The
     latency's derivative is ``point_velocity`` (held constant: module docstring)."""
+    from .compiled.partials import turned_derivatives
+
     r = np.asarray(r, dtype=np.float64)
     m = _model(len(r), pose, sensor, correction, dp, dtheta)
     corr, rot = m.corr, m.rotation
@@ -336,7 +338,9 @@ def georeference_partials(
     else:
         d_x_att = np.zeros((0, 3, 3))
     bs = v_s @ sensor.matrix.T  # B S(r), body frame before dB
-    boresight = np.einsum("nij,kjl,nl->nik", rot, euler_zyx_derivatives(corr.boresight), bs)
+    # einsum("nij,kjl,nl->nik", rot, dB/db, bs), compiled (the same numbers)
+    boresight = np.empty((len(r), 3, 3))
+    turned_derivatives(rot, euler_zyx_derivatives(corr.boresight), bs, boresight)
     full = rot @ m.mount  # (N, 3, 3): scanner -> local
     d_rho = turned / rho[:, None]
     d_k = (1.0 + corr.range_offset / rho)[:, None] * theta[:, None] * (turned @ _GX.T)

@@ -36,6 +36,7 @@ import scipy.sparse as sp
 from numpy.typing import NDArray
 from threadpoolctl import threadpool_limits
 
+from ..compiled.cells import unique_inverse
 from ..georeference import SensorCalibration
 from ..planes.fit import fit_plane, plane_basis
 from ..trajectory import Pose
@@ -231,7 +232,7 @@ def _plane_normals(
     own = prob.noise_sigma or prob.point_sigma
     w = 1.0 / own**2
     grow = n0[0] * jac[:, 0] + n0[1] * jac[:, 1] + n0[2] * jac[:, 2]  # d f / d theta
-    uniq, inv = np.unique(cols, return_inverse=True)
+    uniq, inv = unique_inverse(np.ascontiguousarray(cols).ravel())  # np.unique's, compiled
     a = np.zeros((m, uniq.size))
     a[np.arange(m)[:, None], inv.reshape(m, -1)] = grow
     ha = np.column_stack([h, a, f])  # every product below is a block of ha^T W ha
@@ -333,7 +334,7 @@ def _target_normals(
     x, cols, jac = point_rows(prob.layout, theta, tl.points, prob.calibration)
     centre = tl.centre + (x - tl.delivered).mean(axis=0)
     r = centre - tl.survey
-    uniq, inv = np.unique(cols, return_inverse=True)
+    uniq, inv = unique_inverse(np.ascontiguousarray(cols).ravel())  # np.unique's, compiled
     jc = np.zeros((3, uniq.size))
     m = len(x)
     for k in range(cols.shape[1]):
