@@ -156,6 +156,38 @@ def test_unique_inverse_of_a_flattened_table_is_numpys():
     assert np.array_equal(got_u, uniq) and np.array_equal(got_i, inv.ravel())
 
 
+def _near_control_numpy(control, reach, local):
+    """control._near_control as it was written in numpy (session 12)."""
+    ij = np.floor(local[:, :2] / reach).astype(np.int64)
+    lo, hi = ij.min(axis=0), ij.max(axis=0)
+    shape = hi - lo + 1
+    if shape.prod() > 4 * len(local) + 65536:
+        return np.arange(len(local))
+    marked = np.zeros(shape, bool)
+    for c in np.floor(control[:, :2] / reach).astype(np.int64) - lo:
+        a, b = np.maximum(c - 1, 0), np.minimum(c + 2, shape)
+        if np.all(a < b):
+            marked[a[0] : b[0], a[1] : b[1]] = True
+    return np.flatnonzero(marked[ij[:, 0] - lo[0], ij[:, 1] - lo[1]])
+
+
+def test_the_points_near_control_are_those_of_the_numpy_grid():
+    from mmsqa.control import _near_control
+
+    rng = np.random.default_rng(14)
+    local = np.column_stack([rng.uniform(-80, 120, 50_000), rng.uniform(-30, 20, 50_000),
+                             rng.normal(0, 2, 50_000)])  # fmt: skip
+    # inside the chunk, on its edges, beyond it (no square of the grid), on square boundaries
+    control = np.array([[10.0, 0.0, 0.0], [-80.0, -30.0, 1.0], [500.0, 0.0, 0.0],
+                        [119.99, 19.99, 0.0], [3.0, 3.0, 0.0], [-1e-9, 0.6, 0.0]])  # fmt: skip
+    for reach in (0.6, 1.0, 3.0):
+        got = _near_control(control, reach, local)
+        assert got.size > 50 and np.array_equal(got, _near_control_numpy(control, reach, local))
+    scattered = np.vstack([local[:10], [[1e6, 1e6, 0.0]]])  # a grid too large: every point
+    assert np.array_equal(_near_control(control, 0.6, scattered), np.arange(11))
+    assert np.array_equal(_near_control_numpy(control, 0.6, scattered), np.arange(11))
+
+
 def test_the_kernels_take_no_points():
     traj = _trajectory()
     empty = np.zeros((0, 3))

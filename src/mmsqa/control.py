@@ -28,7 +28,6 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.special import log_ndtr
 
-from .cellgrid import column_max, column_min
 from .config import PlanesConfig
 from .planes.fit import PlaneFit, fit_plane, plane_basis
 
@@ -101,19 +100,13 @@ def _near_control(control: NDArray, reach: float, local: NDArray) -> NDArray[np.
     point's (its own and the eight beside it): all that can lie within ``reach`` of one, found
     on a grid over the chunk before the tree is asked about the few (a chunk holds a million
     points, a control point's reach a few hundred)."""
+    from .compiled.cells import near_squares
+
     if len(local) == 0 or len(control) == 0:
         return np.zeros(0, np.int64)
-    ij = np.floor(local[:, :2] / reach).astype(np.int64)
-    lo, hi = column_min(ij), column_max(ij)
-    shape = hi - lo + 1
-    if shape.prod() > 4 * len(local) + 65536:  # scattered points: the tree alone
-        return np.arange(len(local))
-    marked = np.zeros(shape, bool)
-    for c in np.floor(control[:, :2] / reach).astype(np.int64) - lo:
-        a, b = np.maximum(c - 1, 0), np.minimum(c + 2, shape)
-        if np.all(a < b):
-            marked[a[0] : b[0], a[1] : b[1]] = True
-    return np.flatnonzero(marked[ij[:, 0] - lo[0], ij[:, 1] - lo[1]])
+    near, gridded = near_squares(np.asarray(local, np.float64), np.asarray(control, np.float64),
+                                 float(reach))  # fmt: skip
+    return near if gridded else np.arange(len(local))  # scattered points: the tree alone
 
 
 @dataclass

@@ -22,6 +22,7 @@ __all__ = [
     "grouped_order",
     "column_sums",
     "row_norms",
+    "near_squares",
 ]
 
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)  # Fibonacci hashing: the key times 2^64 / phi
@@ -181,3 +182,43 @@ def row_norms(a: Any) -> Any:
     for i in range(a.shape[0]):
         out[i] = np.sqrt(a[i, 0] * a[i, 0] + a[i, 1] * a[i, 1] + a[i, 2] * a[i, 2])
     return out
+
+
+@kernel
+def near_squares(local: Any, control: Any, reach: float) -> Any:
+    """The indices of the points ``local`` (N, 3) in the squares of side ``reach`` around each
+    ``control`` point's (N, 3: its own and the eight beside it), in order: the grid of
+    :func:`mmsqa.control._near_control` (``floor(x / reach)``), in two passes over the points
+    and no array of them; and False where that grid would be larger than ``4 N + 65536``
+    squares (scattered points: no indices then)."""
+    n = local.shape[0]
+    lo0, lo1, hi0, hi1 = 0, 0, 0, 0
+    for k in range(n):
+        i, j = int(np.floor(local[k, 0] / reach)), int(np.floor(local[k, 1] / reach))
+        if k == 0 or i < lo0:
+            lo0 = i
+        if k == 0 or j < lo1:
+            lo1 = j
+        if k == 0 or i > hi0:
+            hi0 = i
+        if k == 0 or j > hi1:
+            hi1 = j
+    s0, s1 = hi0 - lo0 + 1, hi1 - lo1 + 1
+    if s0 * s1 > 4 * n + 65536:
+        return np.zeros(0, np.int64), False
+    marked = np.zeros((s0, s1), np.bool_)
+    for c in range(control.shape[0]):
+        c0 = int(np.floor(control[c, 0] / reach)) - lo0
+        c1 = int(np.floor(control[c, 1] / reach)) - lo1
+        a0, b0, a1, b1 = max(c0 - 1, 0), min(c0 + 2, s0), max(c1 - 1, 0), min(c1 + 2, s1)
+        for i in range(a0, b0):
+            for j in range(a1, b1):
+                marked[i, j] = True
+    out = np.empty(n, np.int64)
+    m = 0
+    for k in range(n):
+        i, j = int(np.floor(local[k, 0] / reach)) - lo0, int(np.floor(local[k, 1] / reach)) - lo1
+        if marked[i, j]:
+            out[m] = k
+            m += 1
+    return out[:m], True
