@@ -188,6 +188,17 @@ def test_the_points_near_control_are_those_of_the_numpy_grid():
     assert np.array_equal(_near_control_numpy(control, 0.6, scattered), np.arange(11))
 
 
+def test_tile_keys_are_the_numpy_formula():
+    from mmsqa.compiled.cells import tile_keys
+
+    rng = np.random.default_rng(15)
+    xyz = rng.uniform(-500, 500, (20_000, 3))
+    xyz[:5, :2] = [[0.0, 0.0], [-1e-12, 25.0], [50.0, -50.0], [-25.0, 1e-300], [24.999999, 0]]
+    for size in (25.0, 7.3):
+        tile = np.floor(xyz[:, :2] / size).astype(np.int64)
+        assert np.array_equal(tile_keys(xyz, size, 1_000_003), tile[:, 0] * 1_000_003 + tile[:, 1])
+
+
 def test_the_kernels_take_no_points():
     traj = _trajectory()
     empty = np.zeros((0, 3))

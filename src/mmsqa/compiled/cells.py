@@ -23,6 +23,7 @@ __all__ = [
     "column_sums",
     "row_norms",
     "near_squares",
+    "tile_keys",
 ]
 
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)  # Fibonacci hashing: the key times 2^64 / phi
@@ -222,3 +223,15 @@ def near_squares(local: Any, control: Any, reach: float) -> Any:
             out[m] = k
             m += 1
     return out[:m], True
+
+
+@kernel
+def tile_keys(xyz: Any, size: float, stride: int) -> Any:
+    """The key of every point's square tile of ``size``: ``i stride + j`` with ``i, j`` its
+    ``floor(x / size)``, ``floor(y / size)`` (the extraction's tiles; the same operations)."""
+    out = np.empty(xyz.shape[0], np.int64)
+    for k in range(xyz.shape[0]):
+        i = np.int64(np.floor(xyz[k, 0] / size))
+        j = np.int64(np.floor(xyz[k, 1] / size))
+        out[k] = i * stride + j
+    return out

@@ -24,7 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..cellgrid import column_min, occupied
-from ..compiled.cells import cell_keys, column_sums, grouped_order, unique_inverse
+from ..compiled.cells import cell_keys, column_sums, grouped_order, tile_keys, unique_inverse
 from ..compiled.regions import grow_regions
 from ..config import PlanesConfig
 from .fit import PlaneFit, fit_plane
@@ -296,15 +296,17 @@ class TileBuffer:
 
     def add(self, xyz: NDArray, t: NDArray, r: NDArray, index: NDArray) -> Iterator[Tile]:
         """Add a chunk; yield (xyz, t, r, index) of every tile that is complete now."""
-        tile = np.floor(xyz[:, :2] / self.cfg.tile_size).astype(np.int64)
-        key = tile[:, 0] * 1_000_003 + tile[:, 1]
+        size = self.cfg.tile_size
+        # floor(x / size) * 1_000_003 + floor(y / size), compiled (the same numbers)
+        key = tile_keys(np.asarray(xyz, np.float64), size, 1_000_003)
         # the points tile by tile, the tiles in key order, the points in theirs (a stable sort
         # by key: compiled, by a hash table of the keys and counting)
         uk, inv = unique_inverse(key)
         order, bounds = grouped_order(inv, uk.size)
         for i in range(len(uk)):
             sel = order[bounds[i] : bounds[i + 1]]
-            k = (int(tile[sel[0], 0]), int(tile[sel[0], 1]))
+            first = xyz[sel[0]]  # the tile's indices, from its first point
+            k = (int(np.floor(first[0] / size)), int(np.floor(first[1] / size)))
             self.parts.setdefault(k, []).append((xyz[sel], t[sel], r[sel], index[sel]))
             self.last[k] = float(t[sel].max())
             self.count[k] = self.count.get(k, 0) + sel.size
