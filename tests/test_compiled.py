@@ -199,6 +199,27 @@ def test_tile_keys_are_the_numpy_formula():
         assert np.array_equal(tile_keys(xyz, size, 1_000_003), tile[:, 0] * 1_000_003 + tile[:, 1])
 
 
+def test_xyz_of_is_laspys_scaled_coordinates():
+    """The stored integers times the scales plus the offsets, as laspy's x, y, z give them (a
+    record's fields are strided views), for a slice of a record too."""
+    import laspy
+
+    from mmsqa.io.las import xyz_of
+
+    header = laspy.LasHeader(point_format=6, version="1.4")
+    header.scales = np.array([0.001, 0.0025, 0.0001])
+    header.offsets = np.array([691_000.0, 5_336_000.5, -12.25])
+    las = laspy.LasData(header)
+    rng = np.random.default_rng(16)
+    n = 10_000
+    for dim in ("X", "Y", "Z"):
+        las[dim] = rng.integers(-(2**31), 2**31 - 1, n, dtype=np.int64)
+    pts = las.points
+    for part in (pts, pts[3:5000:7]):
+        want = np.column_stack([np.asarray(part.x), np.asarray(part.y), np.asarray(part.z)])
+        assert np.array_equal(xyz_of(part), want)
+
+
 def test_the_kernels_take_no_points():
     traj = _trajectory()
     empty = np.zeros((0, 3))

@@ -122,8 +122,12 @@ def read_las_crs(header: laspy.LasHeader, path: Path) -> PointCrs | None:
 
 
 def xyz_of(points: laspy.ScaleAwarePointRecord) -> NDArray[np.float64]:
-    """Scaled coordinates (N, 3) in the file's CRS units."""
-    return np.column_stack([np.asarray(points.x), np.asarray(points.y), np.asarray(points.z)])
+    """Scaled coordinates (N, 3) in the file's CRS units: laspy's ``x``, ``y``, ``z`` in one
+    compiled pass (the same numbers)."""
+    from ..compiled.las import scaled_xyz
+
+    return scaled_xyz(np.asarray(points.X), np.asarray(points.Y), np.asarray(points.Z),
+                      np.asarray(points.scales, np.float64), np.asarray(points.offsets, np.float64))  # fmt: skip
 
 
 def extent(paths: Iterable[str | Path]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
