@@ -220,6 +220,22 @@ def test_xyz_of_is_laspys_scaled_coordinates():
         assert np.array_equal(xyz_of(part), want)
 
 
+def test_shifted_integers_are_numpys_rounding_and_laspys_scaling():
+    from mmsqa.compiled.las import shifted_integers
+
+    rng = np.random.default_rng(17)
+    raw = rng.integers(-(2**31), 2**31 - 1, 50_000).astype(np.int32)
+    scale, offset = 0.25, 691_000.5  # a binary scale: exact halves below
+    d = rng.normal(0, 0.05, raw.size)
+    d[:1000] = (np.arange(1000) - 500 + 0.5) * scale  # ties: half to even, as np.round
+    stored, scaled = np.empty(raw.size, np.int64), np.empty(raw.size)
+    shifted_integers(raw, d, scale, offset, stored, scaled)
+    want = np.round(raw.astype(np.int64) + d / scale).astype(np.int64)
+    assert np.array_equal(stored, want) and np.array_equal(scaled, want * scale + offset)
+    ties = raw[:1000].astype(np.int64) + d[:1000] / scale
+    assert np.all(ties % 1.0 == 0.5) and np.all(stored[:1000] % 2 == 0)  # each to the even one
+
+
 def test_the_kernels_take_no_points():
     traj = _trajectory()
     empty = np.zeros((0, 3))

@@ -82,6 +82,7 @@ def apply_file(
     from concurrent.futures import ThreadPoolExecutor
 
     from .compiled.cells import column_sums, row_norms
+    from .compiled.las import shifted_integers
     from .pointstream import correction_shift_of, georeferenced
 
     path, target = Path(path), Path(target)
@@ -131,17 +132,16 @@ def apply_file(
                 length[sel] = row_norms(shift)
                 taken[sel] = True
                 own[sensor] = (sel, batch.time)
-            written = np.empty((len(pts), 3)) if swath else None
+            # the stored integer plus the shift on the file's grid (scale and offset kept), and
+            # the coordinate it gives as laspy scales it (xyz_of of the points written)
+            written, stored = np.empty((3, len(pts))), np.empty(len(pts), np.int64)
             for k, dim in enumerate(("X", "Y", "Z")):
-                # the stored integer plus the shift on the file's grid (scale and offset kept)
-                raw = np.asarray(pts[dim], dtype=np.int64)
-                stored = np.round(raw + d[:, k] / pts.scales[k]).astype(np.int64)
+                shifted_integers(np.asarray(pts[dim]), np.ascontiguousarray(d[:, k]),
+                                 float(pts.scales[k]), float(pts.offsets[k]), stored, written[k])  # fmt: skip
                 pts[dim] = stored
-                if written is not None:  # as laspy scales them (xyz_of of the points written)
-                    written[:, k] = stored * pts.scales[k] + pts.offsets[k]
             sink.write(pts)
-            if swath and cells is not None and written is not None:
-                xyz = written  # as written: the stored integers on the file's grid
+            if swath and cells is not None:
+                xyz = written.T  # as written: the stored integers on the file's grid
                 for sensor, (sel, t) in own.items():
                     if sensor in swath:
                         part = pts[sel] if isinstance(sel, np.ndarray) else pts

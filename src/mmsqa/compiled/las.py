@@ -1,5 +1,6 @@
 """A LAS chunk's coordinates as laspy scales them (``X * scale + offset`` per axis), the three
-axes in one pass into one (N, 3) array (:func:`mmsqa.io.las.xyz_of`; the same numbers)."""
+axes in one pass into one (N, 3) array (:func:`mmsqa.io.las.xyz_of`), and apply's shifted
+integers with the coordinates they scale to (the same numbers as the numpy steps)."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ import numpy as np
 
 from . import kernel
 
-__all__ = ["scaled_xyz"]
+__all__ = ["scaled_xyz", "shifted_integers"]
 
 
 @kernel
@@ -22,3 +23,15 @@ def scaled_xyz(x: Any, y: Any, z: Any, scales: Any, offsets: Any) -> Any:
         out[k, 1] = y[k] * scales[1] + offsets[1]
         out[k, 2] = z[k] * scales[2] + offsets[2]
     return out
+
+
+@kernel
+def shifted_integers(raw: Any, d: Any, scale: float, offset: float, stored: Any, scaled: Any
+                     ) -> None:  # fmt: skip
+    """The stored integers ``raw`` (N,) moved by ``d`` (N,) [CRS units] on the grid of
+    ``scale``: ``round(raw + d / scale)`` (half to even, as np.round) into ``stored`` (N,),
+    and the coordinate each gives, ``stored * scale + offset``, into ``scaled`` (N,)."""
+    for k in range(raw.size):
+        v = np.int64(np.round(np.int64(raw[k]) + d[k] / scale))
+        stored[k] = v
+        scaled[k] = v * scale + offset
