@@ -291,11 +291,46 @@ def test_grid_keys_are_the_numpy_keys_and_clip_to_the_grid():
     assert np.array_equal(rel, d - ijk * cell)
 
 
+def _fit_plane_numpy(n, s, ss):
+    """planes.fit.fit_plane as it was written in numpy (session 13)."""
+    from mmsqa.planes.fit import PlaneFit
+
+    c = s / n
+    cov = ss / n - np.outer(c, c)
+    w, v = np.linalg.eigh(cov)
+    normal = v[:, 0]
+    if normal[2] < -1e-9 or (abs(normal[2]) <= 1e-9 and normal[0] < 0):
+        normal = -normal
+    return PlaneFit(c, normal, w)
+
+
+def test_fit_plane_is_the_numpy_fit():
+    """Compiled, the plane of the sums has numpy's numbers: numba's eigh is LAPACK's as numpy's
+    is. Thin and thick planes at any orientation, vertical and horizontal ones (the sign
+    convention's branches), sums of integers."""
+    from mmsqa.planes.fit import fit_plane
+
+    rng = np.random.default_rng(18)
+    cases = []
+    for k in range(3000):
+        spread = [5.0, 3.0, 10.0 ** rng.uniform(-4, 0)]
+        p = rng.normal(size=(int(rng.integers(3, 200)), 3)) * spread
+        p = p @ euler_zyx(rng.uniform(-np.pi, np.pi, 3)).T if k % 3 else p  # some level
+        p = p[:, [0, 2, 1]] if k % 7 == 0 else p  # some vertical
+        p = p + rng.normal(0, 300, 3)
+        cases.append((float(len(p)), p.sum(0), p.T @ p))
+    cases.append((4, np.array([4.0, 8, 12]), np.full((3, 3), 50.0)))  # integers, an int count
+    for n, s, ss in cases:
+        got, want = fit_plane(n, s, ss), _fit_plane_numpy(n, s, ss)
+        for name in ("centroid", "normal", "eigenvalues"):
+            assert np.array_equal(getattr(got, name), getattr(want, name)), name
+
+
 def _grow_numpy(order, first, nbrs, normals, centroid, cells, cnt, s, ss, cos_max, distance):
     """The growing loop of planes.extract as it was written in Python (session 11)."""
     from collections import deque
 
-    from mmsqa.planes.fit import fit_plane
+    fit_plane = _fit_plane_numpy
 
     region = [-1] * len(normals)
     regions = []

@@ -16,21 +16,29 @@ import numpy as np
 
 from . import kernel
 
-__all__ = ["plane_normal", "grow_regions"]
+__all__ = ["plane_fit", "plane_normal", "grow_regions"]
 
 
 @kernel
-def plane_normal(n: float, s: Any, ss: Any) -> tuple[Any, Any]:
-    """The centroid (3,) and unit normal (3,) of the plane of the sums (as ``fit_plane``)."""
+def plane_fit(n: float, s: Any, ss: Any) -> tuple[Any, Any, Any]:
+    """The centroid (3,), unit normal (3,) and eigenvalues (3,) ascending of the plane of the
+    count, sum (3,) and sum of outer products (3, 3) of points: ``fit_plane``'s steps."""
     c = s / n
     cov = np.empty((3, 3))
     for a in range(3):
         for b in range(3):
             cov[a, b] = ss[a, b] / n - c[a] * c[b]
-    _, v = np.linalg.eigh(cov)
+    w, v = np.linalg.eigh(cov)
     normal = v[:, 0].copy()
     if normal[2] < -1e-9 or (abs(normal[2]) <= 1e-9 and normal[0] < 0):
         normal = -normal
+    return c, normal, w
+
+
+@kernel
+def plane_normal(n: float, s: Any, ss: Any) -> tuple[Any, Any]:
+    """The centroid (3,) and unit normal (3,) of the plane of the sums (as ``fit_plane``)."""
+    c, normal, _ = plane_fit(n, s, ss)
     return c, normal
 
 

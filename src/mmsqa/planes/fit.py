@@ -33,13 +33,14 @@ class PlaneFit:
 
 
 def fit_plane(n: float, s: NDArray, ss: NDArray) -> PlaneFit:
-    """Plane from the count, sum (3,) and sum of outer products (3, 3) of points."""
-    c = s / n
-    cov = ss / n - np.outer(c, c)
-    w, v = np.linalg.eigh(cov)
-    normal = v[:, 0]
-    if normal[2] < -1e-9 or (abs(normal[2]) <= 1e-9 and normal[0] < 0):
-        normal = -normal  # a sign convention so that equal planes have equal normals
+    """Plane from the count, sum (3,) and sum of outer products (3, 3) of points: the centroid
+    ``s / n``, the covariance ``ss / n - c c^T`` and its eigenvector of the smallest eigenvalue,
+    with a sign convention so that equal planes have equal normals (upward, else east).
+    Compiled (:func:`mmsqa.compiled.regions.plane_fit`: numba's ``eigh`` is LAPACK's, as
+    numpy's is; the same numbers, a quarter of numpy's call overhead)."""
+    from ..compiled.regions import plane_fit
+
+    c, normal, w = plane_fit(float(n), np.asarray(s, np.float64), np.asarray(ss, np.float64))
     return PlaneFit(c, normal, w)
 
 
