@@ -6,7 +6,8 @@ numpy expressions it replaces, so that the numbers are the same to the bit (numb
 reorders nor fuses operations unless asked: no ``fastmath``, hence no fused multiply-add; the
 transcendental functions are the C library's, as numpy's are here). Where numpy's number comes
 from BLAS, which sums in an order of its own, the kernel's docstring says what may differ (the
-robust plane tries' distances, in the last bit); so do the two kernels that compute another way
+robust plane tries' distances, in the last bit; apply's shift, ``trajectory.plain_shift``, its
+3 x 3 products summed in the order of the axes); so do the two kernels that compute another way
 on purpose, the swath separation's (``eigen``: Jacobi rotations for LAPACK's eigen-solver;
 ``swath``: its dot products in the order of the axes), whose last bits differ. The tests hold
 each kernel against its numpy form. Compiled on first use into the package's ``__pycache__`` (``cache``:

@@ -187,11 +187,11 @@ def row_norms(a: Any) -> Any:
 
 @kernel
 def near_squares(local: Any, control: Any, reach: float) -> Any:
-    """The indices of the points ``local`` (N, 3) in the squares of side ``reach`` around each
-    ``control`` point's (N, 3: its own and the eight beside it), in order: the grid of
+    """The indices of the points ``local`` (N, 3), in order, that lie in the square of side
+    ``reach`` of a ``control`` point (C, 3) or in one of the eight beside it, on the grid of
     :func:`mmsqa.control._near_control` (``floor(x / reach)``), in two passes over the points
-    and no array of them; and False where that grid would be larger than ``4 N + 65536``
-    squares (scattered points: no indices then)."""
+    and no array of them; with True, or False where that grid would be larger than
+    ``4 N + 65536`` squares (scattered points: no indices then)."""
     n = local.shape[0]
     lo0, lo1, hi0, hi1 = 0, 0, 0, 0
     for k in range(n):

@@ -1,7 +1,9 @@
 """The trajectory's interpolation point by point (:class:`mmsqa.trajectory.LocalTrajectory`):
 where each time falls between the records, the body-frame vectors of points, the poses near a
-time. The formulas and their order are those of the numpy code they replaced (the docstrings
-of ``LocalTrajectory.to_body`` and ``pose_near``); the arrays are the trajectory's cached ones.
+time, and apply's correction shift made of them. The formulas and their order are those of the
+numpy code they replaced (the docstrings of ``LocalTrajectory.to_body`` and ``pose_near``; the
+shift's 3 x 3 products, which numpy leaves to BLAS, in the order of the axes: see
+:func:`plain_shift`); the arrays are the trajectory's cached ones.
 """
 
 from __future__ import annotations

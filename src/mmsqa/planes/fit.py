@@ -37,7 +37,7 @@ def fit_plane(n: float, s: NDArray, ss: NDArray) -> PlaneFit:
     ``s / n``, the covariance ``ss / n - c c^T`` and its eigenvector of the smallest eigenvalue,
     with a sign convention so that equal planes have equal normals (upward, else east).
     Compiled (:func:`mmsqa.compiled.regions.plane_fit`: numba's ``eigh`` is LAPACK's, as
-    numpy's is; the same numbers, a quarter of numpy's call overhead)."""
+    numpy's is; the same numbers, in a quarter of the time a call)."""
     from ..compiled.regions import plane_fit
 
     c, normal, w = plane_fit(float(n), np.asarray(s, np.float64), np.asarray(ss, np.float64))
