@@ -101,6 +101,16 @@ def near_poses(time: Any, position: Any, dpos: Any, rows: Any, t: Any, p_out: An
 
 
 @kernel
+def _near_turned(rows: Any, i: int, f: float, a: int, v0: float, v1: float, v2: float) -> float:
+    """Component ``a`` of ``R v`` with ``R`` interpolated element by element at the fraction
+    ``f`` of the records' interval ``i`` (:func:`rotate_near`)."""
+    r0 = rows[i, 3 * a] + f * (rows[i + 1, 3 * a] - rows[i, 3 * a])
+    r1 = rows[i, 3 * a + 1] + f * (rows[i + 1, 3 * a + 1] - rows[i, 3 * a + 1])
+    r2 = rows[i, 3 * a + 2] + f * (rows[i + 1, 3 * a + 2] - rows[i, 3 * a + 2])
+    return (r0 * v0 + r2 * v2) + r1 * v1
+
+
+@kernel
 def rotate_near(time: Any, rows: Any, t: Any, v: Any, out: Any) -> None:
     """``R v`` of every vector ``v`` (N, 3) with ``R`` the rotation of :func:`near_poses` at its
     time, never stored. Summed as numpy's ``einsum("nij,nj->ni")`` sums three terms,
@@ -110,10 +120,7 @@ def rotate_near(time: Any, rows: Any, t: Any, v: Any, out: Any) -> None:
     for k in range(t.size):
         i, f = locate_from(time, t[k], i)
         for a in range(3):
-            r0 = rows[i, 3 * a] + f * (rows[i + 1, 3 * a] - rows[i, 3 * a])
-            r1 = rows[i, 3 * a + 1] + f * (rows[i + 1, 3 * a + 1] - rows[i, 3 * a + 1])
-            r2 = rows[i, 3 * a + 2] + f * (rows[i + 1, 3 * a + 2] - rows[i, 3 * a + 2])
-            out[k, a] = (r0 * v[k, 0] + r2 * v[k, 2]) + r1 * v[k, 1]
+            out[k, a] = _near_turned(rows, i, f, a, v[k, 0], v[k, 1], v[k, 2])
 
 
 @kernel
@@ -152,7 +159,4 @@ def plain_shift(time: Any, position: Any, dpos: Any, rows: Any, increments: Any,
             - (r0 * matrix[2, 0] + r1 * matrix[2, 1] + r2 * matrix[2, 2])
         )
         for j in range(3):
-            q0 = rows[i, 3 * j] + f * (rows[i + 1, 3 * j] - rows[i, 3 * j])
-            q1 = rows[i, 3 * j + 1] + f * (rows[i + 1, 3 * j + 1] - rows[i, 3 * j + 1])
-            q2 = rows[i, 3 * j + 2] + f * (rows[i + 1, 3 * j + 2] - rows[i, 3 * j + 2])
-            out[k, j] = (dp[k, j] + ((q0 * s0 + q2 * s2) + q1 * s1)) + 0.0
+            out[k, j] = (dp[k, j] + _near_turned(rows, i, f, j, s0, s1, s2)) + 0.0
