@@ -386,7 +386,7 @@ def share_mission(mission: Mission) -> Iterator[None]:
         mission.local_trajectory  # noqa: B018 -- computed before the workers fork
     # so are the control's local coordinates and the point CRS's transformers (a tenth of a
     # second each to build, in every worker)
-    mission.control_local()
+    mission._control_local  # noqa: B018
     mission.point_crs.transformers()
     before, _SHARED = _SHARED, mission
     try:
