@@ -368,6 +368,39 @@ def test_the_cells_apply_gathers_are_those_of_the_corrected_file_read_back(missi
         assert np.array_equal(getattr(done.cells[0], name), getattr(again[0], name)), name
 
 
+def test_apply_reads_a_files_decoded_copy_to_the_same_bytes(mission, run, tmp_path):
+    """Apply read from a file's decoded copy writes the bytes it writes from the LAZ, and what
+    it reads is the copy's: a copy whose X is one unit more gives X one unit more, the rest the
+    same (but for a unit where the millimetre moved rounds the shift the other way). The run's
+    own copies are gone when it ends."""
+    from mmsqa.apply import apply_file
+    from mmsqa.io.decoded import read_records
+    from mmsqa.io.las import LasSource
+    from mmsqa.stages import DECODED_FOLDER
+
+    assert not (run.folder / DECODED_FOLDER).exists()
+    sensor, path = mission.all_files()[0]
+    copy = mission.decoded_copy(tmp_path / "decoded", path)
+    with LasSource.open(path, decoded=copy, keep=True) as src:
+        for _ in src.chunks():
+            pass
+    corr = run.adjustment.corrections
+    from_copy, from_laz = tmp_path / "copy" / path.name, tmp_path / "laz" / path.name
+    apply_file(mission, corr, path, from_copy, sensors=[sensor], decoded=copy)
+    apply_file(mission, corr, path, from_laz, sensors=[sensor])
+    assert from_copy.read_bytes() == from_laz.read_bytes()
+    with LasSource.open(path) as src, open(copy, "rb") as fh:
+        records = read_records(fh, src.header, 0, src.point_count)
+    records.X = np.asarray(records.X) + 1
+    copy.write_bytes(records.array.tobytes())
+    apply_file(mission, corr, path, from_copy, sensors=[sensor], decoded=copy)
+    a, b = laspy.read(from_copy), laspy.read(from_laz)
+    moved = [np.asarray(a[d], np.int64) - np.asarray(b[d], np.int64) for d in "XYZ"]
+    assert (moved[0] == 1).mean() > 0.99 and all(np.abs(m).max() <= 1 for m in moved[1:])
+    assert np.abs(moved[0] - 1).max() <= 1 and (moved[1] == 0).mean() > 0.99
+    assert np.array_equal(a.gps_time, b.gps_time) and np.array_equal(a.intensity, b.intensity)
+
+
 def test_cli_apply_checks_its_file_arguments(small_mission, run, capsys):
     from mmsqa.cli import main
 

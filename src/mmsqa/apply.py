@@ -72,13 +72,16 @@ def apply_file(
     sensors: Sequence[str] = (),
     cells: CellsPlan | None = None,
     intervals: Sequence[tuple[float, float]] = (),
+    decoded: Path | None = None,
 ) -> AppliedFile:
     """Write ``target``: the points of ``path`` with the corrections applied, each scanner's
     with its own where the file holds several (told apart by their channels; the points of a
     channel no sensor takes are copied as they are). ``sensors``: whose points the file holds
     (by default the project's sensors that name it). With ``cells``, the corrected points' cells
     for the swath separation are gathered on the side, by pass (``intervals``, the laser-on
-    intervals, or ``cells.split``), for the sensors of the mission's files."""
+    intervals, or ``cells.split``), for the sensors of the mission's files. ``decoded``: the
+    file's decoded copy (:mod:`mmsqa.io.decoded`), which the points are read from where it is
+    complete (nothing decoded)."""
     from concurrent.futures import ThreadPoolExecutor
 
     from .compiled.cells import column_sums, row_norms
@@ -100,7 +103,7 @@ def apply_file(
     index = {s: mine.index((s, path)) for s in sensors if (s, path) in mine}
     swath = {} if cells is None else {s: CellSums(cells.frame) for s in index}
     with (
-        LasSource.open(path, threads=workers > 1) as src,
+        LasSource.open(path, threads=workers > 1, decoded=decoded) as src,
         LasSink(target, src.header, protect=inputs, threads=workers > 1) as sink,
         ThreadPoolExecutor(workers) as pool,
     ):

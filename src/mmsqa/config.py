@@ -516,6 +516,14 @@ class ExecutionSection:
     memory: str = _doc(
         "memory budget of a local run (4GB, 512MB); empty: as many workers as cores", default=""
     )
+    decoded_copy: bool = _doc(
+        "a run keeps the LAZ files' points decoded once on the output folder's disk (about 7"
+        " times the LAZ: 30 bytes a point of format 6; removed when the run ends), and its later"
+        " reads of a file (a corrected round, applying the corrections) decode nothing; false,"
+        " on a cluster, or where that disk cannot hold them beside the corrected files: every"
+        " read decodes",
+        default=True,
+    )
 
 
 @dataclass(frozen=True)

@@ -128,6 +128,13 @@ class Mission:
         """Every point-cloud file once, in the order of :meth:`all_files`."""
         return list(dict.fromkeys(p for _, p in self.all_files()))
 
+    def decoded_copy(self, folder: str | Path, path: str | Path) -> Path:
+        """Where the decoded copy of the point-cloud file ``path`` goes in ``folder``
+        (:func:`mmsqa.io.decoded.copy_of`)."""
+        from .io.decoded import copy_of
+
+        return copy_of(folder, self.paths().index(Path(path)), path)
+
     def sensors_of(self, path: Path) -> list[str]:
         """The sensors whose points ``path`` holds."""
         return [s for s, p in self.all_files() if p == path]

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+import shutil
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -25,6 +26,7 @@ from .stages import (
     apply_corrections,
     cells_plan,
     corrected_paths,
+    decoded_copies,
     executing,
     segment,
     separation_of,
@@ -89,6 +91,7 @@ def run(mission: Mission, out: str | Path | None = None, workers: int | None = N
     with (
         executing(mission, workers, executor) as ex,
         output_lock(root),
+        decoded_copies(mission, root, ex) as decoded,
         Background(enabled=getattr(ex, "workers", 1) > 1) as side,
     ):
         where = ex.describe()
@@ -117,7 +120,8 @@ def run(mission: Mission, out: str | Path | None = None, workers: int | None = N
         plan = cells_plan(mission)
         cal = tie_and_adjust(mission, segmenter, executor=ex,
                              store=root / "planes" / ".patch-samples",
-                             adjust_workers=getattr(ex, "fitting_workers", None), cells=plan)  # fmt: skip
+                             adjust_workers=getattr(ex, "fitting_workers", None), cells=plan,
+                             decoded=decoded)  # fmt: skip
         ties, adj = cal.tie_planes, cal.adjustment
         lap("planes")  # the adjustments' share goes to "adjust", the segmentation's to "segment"
         seconds["planes"] -= cal.seconds.get("adjust", 0.0) + seconds["segment"]
@@ -151,7 +155,9 @@ def run(mission: Mission, out: str | Path | None = None, workers: int | None = N
         else:
             log.info("applying the corrections")
             applied = apply_corrections(mission, adj.corrections, root / "corrected", executor=ex,
-                                        cells=plan, segmentation=seg.segmentation)  # fmt: skip
+                                        cells=plan, segmentation=seg.segmentation, decoded=decoded)  # fmt: skip
+        if decoded is not None:  # the last read of the files: their copies' room given back now
+            shutil.rmtree(decoded, ignore_errors=True)
         lap("apply")
         check_stop()
         log.info("measuring the swath separation")

@@ -81,6 +81,8 @@ def stream_points(
     workers: int | None = None,
     scanner: bool = True,
     only: tuple[str, ...] = (),
+    decoded: Path | None = None,
+    keep: bool = False,
 ) -> Iterator[PointBatch]:
     """Yield :class:`PointBatch` chunks of one file, the points of ``sensor`` (all but those of
     other scanner channels when it has one); never holds more than one chunk.
@@ -89,14 +91,16 @@ def stream_points(
     worker processes that each stream their own files). ``scanner``: work out every point's
     scanner vector with the batch; False: on demand (:meth:`PointBatch.scanner_at`).
     ``only``: the dimensions to decompress besides x, y, z and the GPS time (all by default;
-    :meth:`mmsqa.io.las.LasSource.open`), for a stage that needs few of them.
+    :meth:`mmsqa.io.las.LasSource.open`), for a stage that needs few of them. ``decoded``,
+    ``keep``: the file's decoded copy, read from where it is complete, else (``keep``) written
+    as the file is read (:meth:`mmsqa.io.las.LasSource.open`).
     """
     workers = workers or os.cpu_count() or 1
     channel = mission.channel(sensor)
     if only:
         only = ("z", "gps_time", *only)
     with (
-        LasSource.open(path, only=only, threads=workers > 1) as src,
+        LasSource.open(path, only=only, threads=workers > 1, decoded=decoded, keep=keep) as src,
         ThreadPoolExecutor(workers) as pool,
     ):
         src.require_gps_time()

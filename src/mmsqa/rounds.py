@@ -151,6 +151,7 @@ def tie_and_adjust(
     store: str | Path | None = None,
     adjust_workers: Callable[[], int] | None = None,
     cells: CellsPlan | None = None,
+    decoded: Path | None = None,
 ) -> Calibrated:
     """Tie planes and the adjustment, coarse to fine as the data need (the module's steps).
     ``store``: where the patches' samples wait (:func:`mmsqa.stages.extract_tie_planes`);
@@ -158,7 +159,8 @@ def tie_and_adjust(
     (all cores by default); ``cells``: gather the swath separation's cells in the first read
     (of the points as delivered). ``segmentation``: the trajectory's, or a
     :data:`mmsqa.stages.Segmenter` that makes it of the laser-on intervals the first read finds
-    (``Calibrated.tie_planes.segmentation``)."""
+    (``Calibrated.tie_planes.segmentation``). ``decoded``: the folder of the files' decoded
+    copies (:func:`mmsqa.stages.decoded_folder`), written in the first read, read after it."""
 
     seconds = {"planes": 0.0, "adjust": 0.0}
 
@@ -185,7 +187,7 @@ def tie_and_adjust(
             start = time.perf_counter()
             ties = extract_tie_planes(mission, segmentation, executor=ex, store=store,
                                       corrections=corrections, coarse=None if last else coarse,
-                                      cells=cells if k == 0 else None)  # fmt: skip
+                                      cells=cells if k == 0 else None, decoded=decoded)  # fmt: skip
             seconds["planes"] += time.perf_counter() - start
             segmentation = ties.segmentation or segmentation  # made in the first read if asked
             delivered = delivered or ties.cells  # the first round reads the files as delivered

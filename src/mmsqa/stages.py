@@ -45,7 +45,8 @@ if TYPE_CHECKING:
 
 __all__ = ["SegmentResult", "segment", "SourceFile", "TiePlanesResult", "extract_tie_planes", "adjust",
            "measure_noise", "CoarseTies",
-           "AppliedFile", "ApplyResult", "apply_corrections", "executor_for",
+           "AppliedFile", "ApplyResult", "apply_corrections", "executor_for", "decoded_folder",
+           "decoded_copies",
            "swath_separation"]  # fmt: skip
 
 log = logging.getLogger(__name__)
@@ -237,6 +238,7 @@ def extract_tie_planes(
     corrections: Corrections | None = None,
     coarse: CoarseConfig | None = None,
     cells: CellsPlan | None = None,
+    decoded: Path | None = None,
 ) -> TiePlanesResult:
     """Extract planes per sensor and pass, match them into tie planes, select them, locate the
     control (section 3.1). The files are scanned on ``executor`` (by default as the project's
@@ -249,7 +251,9 @@ def extract_tie_planes(
     (a later round of coarse to fine); ``coarse``: also extract and match the coarse round's
     patches (:func:`mmsqa.planes.coarse.coarse_planes_config`), in the same read; ``cells``
     (:func:`cells_plan`): also gather the swath separation's cells of the points as delivered
-    (``TiePlanesResult.cells``; not with ``corrections``).
+    (``TiePlanesResult.cells``; not with ``corrections``). ``decoded``: the folder of the
+    files' decoded copies (:func:`decoded_folder`): each file is read from its copy, or its copy
+    written as it is read.
 
     ``segmentation``: the trajectory's (by default :func:`mmsqa.segmentation.segment_mission`
     reads it), or a :data:`Segmenter`: then the laser-on intervals are found in this read, the
@@ -286,7 +290,7 @@ def extract_tie_planes(
         plan = cells if corrections is None else None
         jobs = [ScanJob(str(mission.path), k, str(folder), c,
                         None if coarse is None else coarse_planes_config(c, coarse), corrections,
-                        known, plan, laser_gap)
+                        known, plan, laser_gap, "" if decoded is None else str(decoded))
                 for k, c in enumerate(own)]  # fmt: skip
         try:
             with share_mission(mission):
@@ -425,13 +429,15 @@ def apply_corrections(
     executor: Executor | None = None,
     cells: CellsPlan | None = None,
     segmentation: Segmentation | None = None,
+    decoded: Path | None = None,
 ) -> ApplyResult:
     """Write the corrected point clouds (one per input file, same name, into ``folder``/lidar),
     the corrected trajectory (``folder``/trajectory.sbet) and the corrected calibration
     (``folder``/calibration.toml). ``files``: (sensor, path) pairs, all of the mission's by
     default. With ``cells``, the corrected points' cells for the swath separation are gathered
     as they are written (``AppliedFile.cells``; passes by ``segmentation``'s laser-on intervals
-    unless ``cells.split`` says otherwise)."""
+    unless ``cells.split`` says otherwise). ``decoded``: the folder of the files' decoded
+    copies (:func:`decoded_folder`), which they are read from where complete."""
     from .apply import apply_trajectory
 
     folder = Path(folder)
@@ -445,7 +451,8 @@ def apply_corrections(
     _check_free_space(folder, list(chosen))
     intervals = () if segmentation is None else tuple(segmentation.intervals)
     jobs = [(str(mission.path), corrections, str(p), str(corrected_path(folder, p)), tuple(s), cells,
-             intervals) for p, s in chosen.items()]  # fmt: skip
+             intervals, "" if decoded is None else str(mission.decoded_copy(decoded, p)))
+            for p, s in chosen.items()]  # fmt: skip
     with share_mission(mission), executing(mission, workers, executor) as ex:
         done = ex.map(_apply_job, jobs, progress="apply")
     traj = apply_trajectory(mission, corrections, folder / TRAJECTORY_FILE)
@@ -492,12 +499,63 @@ def _check_free_space(folder: Path, inputs: list[Path]) -> None:
 
 
 def _apply_job(job: tuple[str, Corrections, str, str, tuple[str, ...], CellsPlan | None,
-                          tuple[tuple[float, float], ...]]) -> AppliedFile:  # fmt: skip
+                          tuple[tuple[float, float], ...], str]) -> AppliedFile:  # fmt: skip
     from .apply import apply_file
 
-    project, corrections, path, target, sensors, cells, intervals = job
+    project, corrections, path, target, sensors, cells, intervals, decoded = job
     return apply_file(task_mission(project), corrections, Path(path), Path(target), 1, sensors,
-                      cells, intervals)  # fmt: skip
+                      cells, intervals, Path(decoded) if decoded else None)  # fmt: skip
+
+
+#: the folder of a run's decoded copies, in its output folder (removed when the run ends)
+DECODED_FOLDER = ".decoded-points"
+#: [bytes] free space a run's decoded copies leave on their disk, beyond the corrected files
+DECODED_HEADROOM = 2**30
+
+
+@contextmanager
+def decoded_copies(mission: Mission, root: Path, executor: Executor) -> Iterator[Path | None]:
+    """:func:`decoded_folder` for the block, removed after it (an error or a stop included)."""
+    folder = decoded_folder(mission, root, executor)
+    try:
+        yield folder
+    finally:
+        if folder is not None:
+            shutil.rmtree(folder, ignore_errors=True)
+
+
+def decoded_folder(mission: Mission, root: Path, executor: Executor) -> Path | None:
+    """Where a run keeps its LAZ files' decoded copies (:mod:`mmsqa.io.decoded`): ``root``'s
+    DECODED_FOLDER, emptied of an earlier run's. None (every read decodes): [execution]
+    decoded_copy is off, the files are read on a cluster (whose workers would fetch the
+    copies over the network), or the disk cannot hold the copies beside the corrected files
+    with DECODED_HEADROOM to spare (logged)."""
+    from .io.decoded import copy_size
+    from .io.las import LasSource
+    from .parallel import LocalExecutor
+
+    folder = Path(root) / DECODED_FOLDER
+    shutil.rmtree(folder, ignore_errors=True)  # a crashed run's: never taken for this one's
+    if not mission.config.execution.decoded_copy or not isinstance(executor, LocalExecutor):
+        return None
+    need, outputs = 0, 0
+    for p in mission.paths():
+        with LasSource.open(p, threads=False) as src:
+            if src.header.are_points_compressed:
+                need += copy_size(src.header)
+        outputs += int(FREE_MARGIN * p.stat().st_size)
+    if need == 0:
+        return None
+    Path(root).mkdir(parents=True, exist_ok=True)
+    free = shutil.disk_usage(root).free
+    if free < need + outputs + DECODED_HEADROOM:
+        log.info("every read decodes the LAZ files: their decoded copies would take %s MB and "
+                 "%s has %s MB free beside the corrected files", f"{need / 2**20:,.0f}", root,
+                 f"{(free - outputs) / 2**20:,.0f}")  # fmt: skip
+        return None
+    log.info("the files' decoded points are kept in %s for the later reads (%s MB, removed at "
+             "the end of the run)", folder, f"{need / 2**20:,.0f}")  # fmt: skip
+    return folder
 
 
 # --- 5. swath separation ----------------------------------------------------------------------

@@ -14,6 +14,7 @@ from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
+from typing import BinaryIO
 
 import laspy
 import numpy as np
@@ -152,22 +153,35 @@ class LasSource:
     path: Path
     header: laspy.LasHeader
     _reader: laspy.LasReader
+    #: the file's decoded copy, open, when the points are read from it (:mod:`mmsqa.io.decoded`)
+    _copy: BinaryIO | None = None
+    #: where the decoded copy goes as the file is read through (``keep``), none yet
+    _keep: Path | None = None
+    _next: int = 0  #: the copy's next point to read (``read``)
 
     @classmethod
-    def open(cls, path: str | Path, only: tuple[str, ...] = (), threads: bool = True) -> LasSource:
+    def open(cls, path: str | Path, only: tuple[str, ...] = (), threads: bool = True,
+             decoded: Path | None = None, keep: bool = False) -> LasSource:  # fmt: skip
         """Open ``path``; ``only`` names the dimensions to decompress besides x and y (e.g.
         ``("gps_time",)``; their LAZ layers: x, y, the return numbers and the scanner channel
         are one), which makes reading a few dimensions of a LAS 1.4 LAZ file much faster.
         Others read as zero.
-        ``threads``: decompress LAZ on all cores (off inside worker processes)."""
+        ``threads``: decompress LAZ on all cores (off inside worker processes).
+        ``decoded``: the file's decoded copy (:mod:`mmsqa.io.decoded`): where it is complete,
+        the points are read from it (every dimension) and nothing is decoded; where it is not,
+        with ``keep``, every dimension is decoded and :meth:`chunks` writes the copy as it
+        reads the file through."""
+        from .decoded import is_complete
+
         path = Path(path)
         if not path.is_file():
             raise InputError(
                 path, "the point-cloud file does not exist", "Check the [[sensors]] files"
             )
+        keep = keep and decoded is not None
         try:
             selection = laspy.DecompressionSelection.all()
-            if only:
+            if only and not keep:
                 selection = laspy.DecompressionSelection.XY_RETURNS_CHANNEL
                 for name in only:
                     if name not in _XY_LAYER:  # those come with x and y
@@ -181,7 +195,11 @@ class LasSource:
                 f"is not a readable LAS/LAZ file ({exc})",
                 "The file is damaged or truncated; copy or export it again",
             ) from None
-        return cls(path, reader.header, reader)
+        if decoded is not None and is_complete(decoded, reader.header):  # the header is the file's
+            return cls(path, reader.header, reader, open(decoded, "rb"))
+        # an uncompressed file is read as fast as its copy would be: none is made of it
+        keep = keep and bool(reader.header.are_points_compressed)
+        return cls(path, reader.header, reader, None, decoded if keep else None)
 
     def __enter__(self) -> LasSource:
         return self
@@ -191,6 +209,13 @@ class LasSource:
 
     def close(self) -> None:
         self._reader.close()
+        if self._copy is not None:
+            self._copy.close()
+
+    @property
+    def from_copy(self) -> bool:
+        """Are the points read from the file's decoded copy (nothing decoded)."""
+        return self._copy is not None
 
     @property
     def point_count(self) -> int:
@@ -219,17 +244,43 @@ class LasSource:
         return crs
 
     def chunks(self, size: int = DEFAULT_CHUNK) -> Iterator[laspy.ScaleAwarePointRecord]:
-        """Yield the points in chunks of at most ``size``; NaN-free by construction (integers)."""
+        """Yield the points in chunks of at most ``size``; NaN-free by construction (integers).
+        From the decoded copy where there is one; else decoded, and written into the copy that
+        ``keep`` asked for (it takes its name when the last chunk was read)."""
+        from .decoded import DecodedWriter, read_records
+
+        if self._copy is not None:
+            try:
+                for start in range(0, self.point_count, size):
+                    yield read_records(self._copy, self.header, start, size)
+            except OSError as exc:  # the copy is scratch of this run: lost, it is an error
+                raise InputError(self.path, f"its decoded copy cannot be read ({exc})",
+                                 "Run again; [execution] decoded_copy = false decodes every read") from None  # fmt: skip
+            return
+        writer = None if self._keep is None else DecodedWriter(self._keep, self.header)
         try:
-            yield from self._reader.chunk_iterator(size)
+            for points in self._reader.chunk_iterator(size):
+                if writer is not None:
+                    writer.add(points)
+                yield points
+            if writer is not None:
+                writer.finish()
         except READ_ERRORS as exc:
             raise InputError(
                 self.path, f"is damaged or truncated ({exc})", "Export the file again"
             ) from None
+        finally:
+            if writer is not None:
+                writer.discard()  # nothing left once finished: only a copy cut short goes
 
     def window(self, start: int, count: int) -> laspy.ScaleAwarePointRecord:
         """``count`` points (fewer at the end) from point ``start`` on; a LAZ file decompresses
         only from the start of the chunk that holds it."""
+        from .decoded import read_records
+
+        if self._copy is not None:
+            self._next = min(start, self.point_count) + count
+            return read_records(self._copy, self.header, start, count)
         try:
             self._reader.seek(min(start, self.point_count))
             return self._reader.read_points(count)
@@ -240,6 +291,12 @@ class LasSource:
 
     def read(self, count: int) -> laspy.ScaleAwarePointRecord:
         """The next ``count`` points (fewer at the end)."""
+        from .decoded import read_records
+
+        if self._copy is not None:
+            points = read_records(self._copy, self.header, self._next, count)
+            self._next += len(points)
+            return points
         try:
             return self._reader.read_points(count)
         except READ_ERRORS as exc:

@@ -51,6 +51,9 @@ class ScanJob:
     #: [s] the laser gap, when the laser-on intervals are not known yet: the file's point
     #: times are binned for them (``FileScan.bins``) in the same read; 0: they are not
     laser_gap: float = 0.0
+    #: the folder of the files' decoded copies (:mod:`mmsqa.io.decoded`): the file is read
+    #: from its copy, or its copy written as it is read; empty: the file is decoded
+    decoded: str = ""
 
 
 def store_samples(patches: list[Patch], path: Path) -> None:
@@ -173,7 +176,12 @@ def scan_file(job: ScanJob) -> FileScan:
     everyone = job.corrections is not None
     # what the scan reads of the points: x, y, z, time, intensity (the targets), the split
     only = ("intensity", split) if split else ("intensity",)
-    for batch in stream_points(mission, sensor, path, workers=1, scanner=everyone, only=only):
+    # the copy is written by the first of the file's sensors (a file of several scanners is
+    # scanned once for each); with it, every dimension is decoded
+    copy = mission.decoded_copy(job.decoded, path) if job.decoded else None
+    keep = [p for _, p in mission.all_files()].index(path) == k
+    for batch in stream_points(mission, sensor, path, workers=1, scanner=everyone, only=only,
+                               decoded=copy, keep=keep):  # fmt: skip
         n = len(batch.time)
         index = np.arange(offset, offset + n)
         offset += n
