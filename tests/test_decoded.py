@@ -149,6 +149,7 @@ def test_the_scan_gives_the_same_from_the_copy_it_writes(mission, tmp_path):
         assert mission.decoded_copy(folder, path).is_file()
         again = scan_file(ScanJob(str(mission.path), 0, decoded=str(folder)))
     assert len(plain.patches) > 20 and any(o.seen for o in plain.control)
+
     def sums(scan):  # each patch's point count and sums: what its plane is fitted to
         return [(p.n, p.s.tolist(), p.ss.tolist(), p.sample_t.tolist()) for p in scan.patches]
 
