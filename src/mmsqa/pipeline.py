@@ -13,7 +13,7 @@ from pathlib import Path
 
 from .adjustment.result import AdjustmentResult
 from .mission import Mission
-from .parallel import Background, Executor, Pending, check_stop, default_workers
+from .parallel import Background, Executor, check_stop, default_workers
 from .provenance import write_record
 from .report.summary import QaSummary
 from .rounds import Round, tie_and_adjust
@@ -118,35 +118,22 @@ def run(mission: Mission, out: str | Path | None = None, workers: int | None = N
         # holds then (all cores beside a cluster)
         # the swath separation's cells are gathered where the planes stage and apply read
         plan = cells_plan(mission)
-        # the separation as delivered needs only the first read's cells: measured beside the
-        # adjustment (whose solving leaves a core idle), its cells let go here after it
-        before: list[Pending[SeparationResult]] = []
-
-        def first_read(ties: TiePlanesResult) -> None:
-            if plan is None or not ties.cells:
-                return
-            cells = ties.cells
-            start = time.perf_counter()  # the time it takes here (all of it, in line)
-            before.append(side.start("the swath separation as delivered",
-                                     lambda: separation_of(plan, cells, "before")))  # fmt: skip
-            seconds["separation"] += time.perf_counter() - start
-
         cal = tie_and_adjust(mission, segmenter, executor=ex,
                              store=root / "planes" / ".patch-samples",
                              adjust_workers=getattr(ex, "fitting_workers", None), cells=plan,
-                             decoded=decoded, read=first_read)  # fmt: skip
+                             decoded=decoded)  # fmt: skip
         ties, adj = cal.tie_planes, cal.adjustment
         lap("planes")  # the adjustments' share goes to "adjust", the segmentation's to "segment"
-        seconds["planes"] -= (
-            cal.seconds.get("adjust", 0.0) + seconds["segment"] + seconds["separation"]
-        )
+        seconds["planes"] -= cal.seconds.get("adjust", 0.0) + seconds["segment"]
         seconds["adjust"] += cal.seconds.get("adjust", 0.0)
         seg = segmented[0]
         seg_figures = side.start("the segmentation's outputs",
                                  lambda: write_segment_outputs(seg, mission, root / "segments"))  # fmt: skip
         lap("segment")
-        # the cells let go (hundreds of MB on a city): the separation as delivered has them
+        # the separation as delivered now, and its cells let go (hundreds of MB on a city)
+        swath = [] if plan is None else [separation_of(plan, ties.cells, "before")]
         ties = dataclasses.replace(ties, cells=())
+        lap("separation")
 
         def planes_and_adjustment() -> None:
             write_planes_outputs(ties, mission, seg.segmentation, root / "planes")
@@ -175,16 +162,14 @@ def run(mission: Mission, out: str | Path | None = None, workers: int | None = N
         check_stop()
         log.info("measuring the swath separation")
         # the corrected points' cells were gathered where apply wrote them
-        after = []
         if plan is not None and applied is not None:
-            after.append(separation_of(plan, [c for f in applied.files for c in f.cells], "after"))
+            swath.append(separation_of(plan, [c for f in applied.files for c in f.cells], "after"))
             applied = dataclasses.replace(
                 applied, files=tuple(dataclasses.replace(f, cells=()) for f in applied.files)
             )
         lap("separation")
         check_stop()
         side.join()  # every side output is there before the report and the run's record
-        swath = [p.result() for p in before] + after
         # the report shows the segmentation's figures as the segments folder has them
         keep_segmentation_pngs(seg.segmentation, mission.accuracy, seg.rows, segment_title(mission),
                                [p.read_bytes() for p in seg_figures.result()])  # fmt: skip

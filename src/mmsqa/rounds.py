@@ -152,7 +152,6 @@ def tie_and_adjust(
     adjust_workers: Callable[[], int] | None = None,
     cells: CellsPlan | None = None,
     decoded: Path | None = None,
-    read: Callable[[TiePlanesResult], None] | None = None,
 ) -> Calibrated:
     """Tie planes and the adjustment, coarse to fine as the data need (the module's steps).
     ``store``: where the patches' samples wait (:func:`mmsqa.stages.extract_tie_planes`);
@@ -161,9 +160,7 @@ def tie_and_adjust(
     (of the points as delivered). ``segmentation``: the trajectory's, or a
     :data:`mmsqa.stages.Segmenter` that makes it of the laser-on intervals the first read finds
     (``Calibrated.tie_planes.segmentation``). ``decoded``: the folder of the files' decoded
-    copies (:func:`mmsqa.stages.decoded_folder`), written in the first read, read after it.
-    ``read``: called with the first read's tie planes as soon as they are there (the run
-    starts what needs only them, the swath separation as delivered, beside the adjustment)."""
+    copies (:func:`mmsqa.stages.decoded_folder`), written in the first read, read after it."""
 
     seconds = {"planes": 0.0, "adjust": 0.0}
 
@@ -193,8 +190,6 @@ def tie_and_adjust(
                                       cells=cells if k == 0 else None, decoded=decoded)  # fmt: skip
             seconds["planes"] += time.perf_counter() - start
             segmentation = ties.segmentation or segmentation  # made in the first read if asked
-            if k == 0 and read is not None:
-                read(ties)
             delivered = delivered or ties.cells  # the first round reads the files as delivered
             if ties.coarse is None:
                 break
