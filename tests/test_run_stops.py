@@ -174,8 +174,11 @@ def test_a_second_run_into_a_folder_in_use_refuses_at_once(mission, tmp_path):
     leftover = out / "corrected" / ".pass01_S1.laz.abc123.part"
     leftover.write_bytes(b"half")
     (out / "planes" / ".patch-samples").mkdir(parents=True)
+    (out / ".decoded-points").mkdir()
+    (out / ".decoded-points" / "00000-1-2.points").write_bytes(b"a killed run's copy")
     with output_lock(out):
         assert not leftover.exists() and not (out / "planes" / ".patch-samples").exists()
+        assert not (out / ".decoded-points").exists()
         started = time.time()
         with pytest.raises(
             OutputError, match=r"another mmsqa run is writing into this folder \(pid \d+, started"

@@ -31,6 +31,7 @@ from .config import AdjustConfig, CoarseConfig, PlanesConfig, SegmentConfig, Sep
 from .control import ControlObservation
 from .errors import OutputError
 from .io.calibration import write_calibration
+from .io.decoded import DECODED_FOLDER
 from .mission import Mission, share_mission, task_mission
 from .parallel import Executor, closing, make_executor
 from .planes.extract import CellThickness
@@ -507,8 +508,6 @@ def _apply_job(job: tuple[str, Corrections, str, str, tuple[str, ...], CellsPlan
                       cells, intervals, Path(decoded) if decoded else None)  # fmt: skip
 
 
-#: the folder of a run's decoded copies, in its output folder (removed when the run ends)
-DECODED_FOLDER = ".decoded-points"
 #: [bytes] free space a run's decoded copies leave on their disk, beyond the corrected files
 DECODED_HEADROOM = 2**30
 

@@ -23,7 +23,11 @@ from typing import BinaryIO
 import laspy
 import numpy as np
 
-__all__ = ["copy_of", "copy_size", "is_complete", "DecodedWriter", "read_records"]
+__all__ = ["copy_of", "copy_size", "is_complete", "DecodedWriter", "read_records", "DECODED_FOLDER"]
+
+#: the folder of a run's decoded copies, in its output folder (removed when the run ends, and
+#: by the next run into the folder when a run was killed: :func:`mmsqa.io.lock.output_lock`)
+DECODED_FOLDER = ".decoded-points"
 
 
 def copy_of(folder: str | Path, index: int, source: str | Path) -> Path:

@@ -1,6 +1,7 @@
 """One run at a time in an output folder: an advisory lock (``flock``) that the kernel releases
 when its holder ends, however it ends (a SIGKILL included). The run that takes the lock sweeps
-what a killed run left: temporary ``.part`` files and the planes stage's sample store."""
+what a killed run left: temporary ``.part`` files, the planes stage's sample store and the
+decoded copies of the point clouds."""
 
 from __future__ import annotations
 
@@ -15,6 +16,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 from ..errors import OutputError
+from .decoded import DECODED_FOLDER
 
 __all__ = ["output_lock", "LOCK_NAME"]
 
@@ -46,14 +48,15 @@ def output_lock(folder: str | Path) -> Iterator[None]:
 
 
 def _sweep(folder: Path) -> None:
-    """What a killed run left behind: temporary files and the sample store."""
+    """What a killed run left behind: temporary files, the sample store and the decoded copies
+    of the point clouds (:mod:`mmsqa.io.decoded`: gigabytes)."""
     stale = [p for p in folder.rglob("*.part") if p.is_file() and p.name.startswith(".")]
     for p in stale:
         p.unlink(missing_ok=True)
-    store = folder / "planes" / ".patch-samples"
-    if store.exists():
-        shutil.rmtree(store, ignore_errors=True)
-        stale.append(store)
+    for store in (folder / "planes" / ".patch-samples", folder / DECODED_FOLDER):
+        if store.exists():
+            shutil.rmtree(store, ignore_errors=True)
+            stale.append(store)
     if stale:
         log.info(
             "removed %d leftovers of an earlier run that did not end in %s", len(stale), folder
