@@ -54,6 +54,7 @@ def test_outputs_of_a_run(run):
     assert "execution" in record["config"]
     # the adjustment forms its normal equations on as many processes as the executor fits
     assert record["executor"].startswith("local, 1 worker")
+    assert record["decoded_once"] is True  # each file decoded once, its copy read by apply
     assert tomllib.loads((f / "adjust" / "adjust-run.toml").read_text())["workers"] == 1
     # how long each stage took, with the throughput of the whole
     took = record["seconds"]

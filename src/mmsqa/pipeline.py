@@ -181,8 +181,9 @@ def run(mission: Mission, out: str | Path | None = None, workers: int | None = N
         total = sum(seconds.values())
         timing = {**{k: round(v, 3) for k, v in seconds.items()}, "total": round(total, 3),
                   "points": ties.points, "points_per_second": round(ties.points / total) if total else 0}  # fmt: skip
+        # whether each file was decoded once (its copy kept for apply) or at every read
         write_record(root / "report" / "run.toml", mission.config, project=str(mission.path),
-                     executor=where, seconds=timing)  # fmt: skip
+                     executor=where, seconds=timing, decoded_once=decoded is not None)  # fmt: skip
     log.info("stage times: %s", describe_seconds(seconds, ties.points))
     return RunResult(seg, ties, adj, applied, summary, root, cal.rounds, seconds, tuple(swath))
 
