@@ -134,6 +134,31 @@ def test_the_copies_folder_is_off_when_asked_on_a_small_disk_and_never_an_old_on
     assert "every read decodes the LAZ files: their decoded copies would take" in caplog.text
 
 
+def test_a_folder_held_in_memory_is_told_by_its_mount():
+    from mmsqa.io.decoded import in_memory
+
+    mounts = ("/dev/vda / ext4 rw,relatime 0 0\n"
+              "tmpfs /dev/shm tmpfs rw,relatime 0 0\n"
+              "tmpfs /mnt/my\\040ram tmpfs rw 0 0\n"
+              "/dev/vdb /dev/shm/disk ext4 rw 0 0\n")  # fmt: skip
+    assert in_memory("/dev/shm/run", mounts)
+    assert in_memory("/mnt/my ram/out", mounts)  # a space, as the table writes it
+    assert not in_memory("/work/out", mounts)
+    assert not in_memory("/dev/shmother/out", mounts)  # a name that only begins like it
+    assert not in_memory("/dev/shm/disk/out", mounts)  # a disk mounted below it
+
+
+def test_no_copies_on_a_file_system_held_in_memory(mission, tmp_path, monkeypatch, caplog):
+    import mmsqa.io.decoded
+    from mmsqa.parallel import LocalExecutor
+    from mmsqa.stages import decoded_folder
+
+    monkeypatch.setattr(mmsqa.io.decoded, "in_memory", lambda folder, mounts=None: True)
+    with caplog.at_level(logging.INFO, logger="mmsqa.stages"):
+        assert decoded_folder(mission, tmp_path, LocalExecutor(1)) is None
+    assert "is held in memory, and their decoded copies would take" in caplog.text
+
+
 @pytest.mark.slow
 def test_the_scan_gives_the_same_from_the_copy_it_writes(mission, tmp_path):
     """The planes stage's scan writes the file's copy as it reads it, and gives the same

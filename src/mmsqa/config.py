@@ -520,8 +520,8 @@ class ExecutionSection:
         "a run keeps the LAZ files' points decoded once on the output folder's disk (about 7"
         " times the LAZ: 30 bytes a point of format 6; removed when the run ends), and its later"
         " reads of a file (a corrected round, applying the corrections) decode nothing; false,"
-        " on a cluster, or where that disk cannot hold them beside the corrected files: every"
-        " read decodes",
+        " on a cluster, on a file system held in memory (tmpfs), or where that disk cannot hold"
+        " them beside the corrected files: every read decodes",
         default=True,
     )
 

@@ -527,9 +527,10 @@ def decoded_folder(mission: Mission, root: Path, executor: Executor) -> Path | N
     """Where a run keeps its LAZ files' decoded copies (:mod:`mmsqa.io.decoded`): ``root``'s
     DECODED_FOLDER, emptied of an earlier run's. None (every read decodes): [execution]
     decoded_copy is off, the files are read on a cluster (whose workers would fetch the
-    copies over the network), or the disk cannot hold the copies beside the corrected files
-    with DECODED_HEADROOM to spare (logged)."""
-    from .io.decoded import copy_size
+    copies over the network), the output folder is on a file system held in memory (tmpfs:
+    the copies would hold the mission in memory), or its disk cannot hold the copies beside
+    the corrected files with DECODED_HEADROOM to spare (both logged)."""
+    from .io.decoded import copy_size, in_memory
     from .io.las import LasSource
     from .parallel import LocalExecutor
 
@@ -546,6 +547,10 @@ def decoded_folder(mission: Mission, root: Path, executor: Executor) -> Path | N
     if need == 0:
         return None
     Path(root).mkdir(parents=True, exist_ok=True)
+    if in_memory(root):
+        log.info("every read decodes the LAZ files: %s is held in memory, and their decoded "
+                 "copies would take %s MB of it", root, f"{need / 2**20:,.0f}")  # fmt: skip
+        return None
     free = shutil.disk_usage(root).free
     if free < need + outputs + DECODED_HEADROOM:
         log.info("every read decodes the LAZ files: their decoded copies would take %s MB and "

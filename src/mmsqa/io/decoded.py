@@ -23,7 +23,8 @@ from typing import BinaryIO
 import laspy
 import numpy as np
 
-__all__ = ["copy_of", "copy_size", "is_complete", "DecodedWriter", "read_records", "DECODED_FOLDER"]
+__all__ = ["copy_of", "copy_size", "is_complete", "in_memory", "DecodedWriter", "read_records",
+           "DECODED_FOLDER"]  # fmt: skip
 
 #: the folder of a run's decoded copies, in its output folder (removed when the run ends, and
 #: by the next run into the folder when a run was killed: :func:`mmsqa.io.lock.output_lock`)
@@ -36,6 +37,32 @@ def copy_of(folder: str | Path, index: int, source: str | Path) -> Path:
     changed since is never taken for it."""
     st = Path(source).stat()
     return Path(folder) / f"{index:05d}-{st.st_size}-{st.st_mtime_ns}.points"
+
+
+#: file systems whose files are held in memory: copies there would hold the mission in memory
+MEMORY_FILE_SYSTEMS = frozenset({"tmpfs", "ramfs"})
+
+
+def in_memory(folder: str | Path, mounts: str | None = None) -> bool:
+    """Is ``folder`` on a file system held in memory (``MEMORY_FILE_SYSTEMS``), as the mount
+    table (``/proc/mounts``, or ``mounts``: its text) says of the longest mount point above it.
+    False where there is no mount table (not Linux)."""
+    if mounts is None:
+        try:
+            mounts = Path("/proc/mounts").read_text()
+        except OSError:
+            return False
+    target = os.path.realpath(folder)
+    best, kind = "", ""
+    for line in mounts.splitlines():
+        parts = line.split()
+        if len(parts) < 3:
+            continue
+        point = parts[1].replace("\\040", " ")  # the table writes a space as \040
+        inside = target == point or target.startswith(point.rstrip("/") + "/")
+        if inside and len(point) >= len(best):
+            best, kind = point, parts[2]
+    return kind in MEMORY_FILE_SYSTEMS
 
 
 def copy_size(header: laspy.LasHeader) -> int:
