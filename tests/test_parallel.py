@@ -297,3 +297,25 @@ def test_background_outputs_are_there_after_the_join_and_their_error_comes_back(
     assert (tmp_path / "e.txt").read_text() == str(os.getpid())
     with pytest.raises(OutputError):
         inline.start("a failing output", fail)
+
+
+def test_a_task_alone_takes_every_core_and_gives_the_same(mission):
+    """A stage of one file runs it in the main process, which then decodes (lazrs' threaded
+    codec) and works out its blocks of points on every core the workers would have had; tasks
+    in forked workers take one thread. The scan gives the same patches and looks either way."""
+    from mmsqa.mission import share_mission
+    from mmsqa.parallel import LocalExecutor
+    from mmsqa.planes.scan import ScanJob, scan_file
+    from mmsqa.stages import _threads_for
+
+    assert LocalExecutor(2).threads_for(1) == 2 and LocalExecutor(2).threads_for(3) == 1
+    assert LocalExecutor(1).threads_for(1) == 1
+    assert _threads_for(object(), 1) == 1  # a cluster's tasks: one thread each
+    with share_mission(mission):
+        one = scan_file(ScanJob(str(mission.path), 0))
+        two = scan_file(ScanJob(str(mission.path), 0, threads=2))
+    assert len(one.patches) > 20
+    assert [(p.n, p.s.tolist(), p.sample_t.tolist()) for p in two.patches] == [
+        (p.n, p.s.tolist(), p.sample_t.tolist()) for p in one.patches
+    ]
+    assert [repr(o.centroid) for o in two.control] == [repr(o.centroid) for o in one.control]

@@ -439,6 +439,13 @@ class LocalExecutor:
                         "runs in it, and the budget may be exceeded", held / 2**30, self.memory / 2**30)  # fmt: skip
         return max(1, min(self.workers, fit))
 
+    def threads_for(self, tasks: int) -> int:
+        """Threads for each of ``tasks`` per-file tasks: one task runs in this process
+        (:func:`map_processes`), which then decodes and encodes LAZ and works out its blocks of
+        points on all the cores the workers would have had; tasks in forked workers take one
+        (lazrs' threaded codec deadlocks after a fork)."""
+        return self.fitting_workers() if tasks == 1 else 1
+
     def _beside(self, held: int) -> int:
         """How many workers the budget holds beside ``held`` bytes of the main process."""
         assert self.memory is not None, "only a budgeted executor asks"

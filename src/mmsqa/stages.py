@@ -289,9 +289,10 @@ def extract_tie_planes(
         )
         own = [per_sensor.get(sensor, cfg) for sensor, _ in mission.all_files()]
         plan = cells if corrections is None else None
+        threads = _threads_for(ex, len(own))
         jobs = [ScanJob(str(mission.path), k, str(folder), c,
                         None if coarse is None else coarse_planes_config(c, coarse), corrections,
-                        known, plan, laser_gap, "" if decoded is None else str(decoded))
+                        known, plan, laser_gap, "" if decoded is None else str(decoded), threads)
                 for k, c in enumerate(own)]  # fmt: skip
         try:
             with share_mission(mission):
@@ -451,10 +452,11 @@ def apply_corrections(
         raise OutputError(f"{folder}: two input files share a name; give them distinct names")
     _check_free_space(folder, list(chosen))
     intervals = () if segmentation is None else tuple(segmentation.intervals)
-    jobs = [(str(mission.path), corrections, str(p), str(corrected_path(folder, p)), tuple(s), cells,
-             intervals, "" if decoded is None else str(mission.decoded_copy(decoded, p)))
-            for p, s in chosen.items()]  # fmt: skip
     with share_mission(mission), executing(mission, workers, executor) as ex:
+        threads = _threads_for(ex, len(chosen))
+        jobs = [(str(mission.path), corrections, str(p), str(corrected_path(folder, p)), tuple(s),
+                 cells, intervals, "" if decoded is None else str(mission.decoded_copy(decoded, p)),
+                 threads) for p, s in chosen.items()]  # fmt: skip
         done = ex.map(_apply_job, jobs, progress="apply")
     traj = apply_trajectory(mission, corrections, folder / TRAJECTORY_FILE)
     write_calibration(folder / CALIBRATION_FILE, corrections.calibrated(mission.calibration),
@@ -500,12 +502,20 @@ def _check_free_space(folder: Path, inputs: list[Path]) -> None:
 
 
 def _apply_job(job: tuple[str, Corrections, str, str, tuple[str, ...], CellsPlan | None,
-                          tuple[tuple[float, float], ...], str]) -> AppliedFile:  # fmt: skip
+                          tuple[tuple[float, float], ...], str, int]) -> AppliedFile:  # fmt: skip
     from .apply import apply_file
 
-    project, corrections, path, target, sensors, cells, intervals, decoded = job
-    return apply_file(task_mission(project), corrections, Path(path), Path(target), 1, sensors,
-                      cells, intervals, Path(decoded) if decoded else None)  # fmt: skip
+    project, corrections, path, target, sensors, cells, intervals, decoded, threads = job
+    return apply_file(task_mission(project), corrections, Path(path), Path(target), threads,
+                      sensors, cells, intervals, Path(decoded) if decoded else None)  # fmt: skip
+
+
+def _threads_for(executor: Executor, tasks: int) -> int:
+    """Threads for each of ``tasks`` per-file tasks on ``executor``: all its cores for a task
+    that runs alone in this process (a mission of one file), else one
+    (:meth:`mmsqa.parallel.LocalExecutor.threads_for`; one on a cluster)."""
+    threads_for = getattr(executor, "threads_for", None)
+    return int(threads_for(tasks)) if threads_for is not None else 1
 
 
 #: [bytes] free space a run's decoded copies leave on their disk, beyond the corrected files

@@ -54,6 +54,9 @@ class ScanJob:
     #: the folder of the files' decoded copies (:mod:`mmsqa.io.decoded`): the file is read
     #: from its copy, or its copy written as it is read; empty: the file is decoded
     decoded: str = ""
+    #: threads for decoding and the blocks of points (more than one only for a task that runs
+    #: in the main process: :meth:`mmsqa.parallel.LocalExecutor.threads_for`)
+    threads: int = 1
 
 
 def store_samples(patches: list[Patch], path: Path) -> None:
@@ -180,7 +183,7 @@ def scan_file(job: ScanJob) -> FileScan:
     # scanned once for each); with it, every dimension is decoded
     copy = mission.decoded_copy(job.decoded, path) if job.decoded else None
     keep = [p for _, p in mission.all_files()].index(path) == k
-    for batch in stream_points(mission, sensor, path, workers=1, scanner=everyone, only=only,
+    for batch in stream_points(mission, sensor, path, workers=job.threads, scanner=everyone, only=only,
                                decoded=copy, keep=keep):  # fmt: skip
         n = len(batch.time)
         index = np.arange(offset, offset + n)
