@@ -247,15 +247,11 @@ class LasSource:
         """Yield the points in chunks of at most ``size``; NaN-free by construction (integers).
         From the decoded copy where there is one; else decoded, and written into the copy that
         ``keep`` asked for (it takes its name when the last chunk was read)."""
-        from .decoded import DecodedWriter, read_records
+        from .decoded import DecodedWriter
 
         if self._copy is not None:
-            try:
-                for start in range(0, self.point_count, size):
-                    yield read_records(self._copy, self.header, start, size)
-            except OSError as exc:  # the copy is scratch of this run: lost, it is an error
-                raise InputError(self.path, f"its decoded copy cannot be read ({exc})",
-                                 "Run again; [execution] decoded_copy = false decodes every read") from None  # fmt: skip
+            for start in range(0, self.point_count, size):
+                yield self._from_copy(start, size)
             return
         writer = None if self._keep is None else DecodedWriter(self._keep, self.header)
         try:
@@ -276,11 +272,8 @@ class LasSource:
     def window(self, start: int, count: int) -> laspy.ScaleAwarePointRecord:
         """``count`` points (fewer at the end) from point ``start`` on; a LAZ file decompresses
         only from the start of the chunk that holds it."""
-        from .decoded import read_records
-
         if self._copy is not None:
-            self._next = min(start, self.point_count) + count
-            return read_records(self._copy, self.header, start, count)
+            return self._from_copy(start, count)
         try:
             self._reader.seek(min(start, self.point_count))
             return self._reader.read_points(count)
@@ -291,18 +284,28 @@ class LasSource:
 
     def read(self, count: int) -> laspy.ScaleAwarePointRecord:
         """The next ``count`` points (fewer at the end)."""
-        from .decoded import read_records
-
         if self._copy is not None:
-            points = read_records(self._copy, self.header, self._next, count)
-            self._next += len(points)
-            return points
+            return self._from_copy(self._next, count)
         try:
             return self._reader.read_points(count)
         except READ_ERRORS as exc:
             raise InputError(
                 self.path, f"is damaged or truncated ({exc})", "Export the file again"
             ) from None
+
+    def _from_copy(self, start: int, count: int) -> laspy.ScaleAwarePointRecord:
+        """``count`` records from ``start`` on, read from the decoded copy (:meth:`read` goes on
+        after them); a copy lost meanwhile is an error (it is scratch of this run)."""
+        from .decoded import read_records
+
+        assert self._copy is not None, "only with a decoded copy"
+        try:
+            points = read_records(self._copy, self.header, start, count)
+        except OSError as exc:
+            raise InputError(self.path, f"its decoded copy cannot be read ({exc})",
+                             "Run again; [execution] decoded_copy = false decodes every read") from None  # fmt: skip
+        self._next = min(start, self.point_count) + len(points)
+        return points
 
     def require_scanner_channel(self, sensor: str) -> None:
         """An error when the points have no scanner channel for ``sensor`` to be taken by."""
