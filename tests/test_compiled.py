@@ -650,3 +650,48 @@ def test_pair_separations_are_the_numpy_steps():
     assert set(kind.tolist()) >= {0, 1}
     empty = pair_separations(*args[:5], b_rows[:0], keys[:0], nb, cb, *args[9:])
     assert [a.size for a in empty] == [0, 0, 0]
+
+
+def _nearest_rect_numpy(o, d, c, nrm, u, v, half, max_range):
+    """The simulator's numpy steps before the kernel (mmsqa.simulate.scene, session 14)."""
+    n = len(o)
+    denom = d @ nrm.T
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = ((c * nrm).sum(1)[None, :] - o @ nrm.T) / denom
+    ou = o @ u.T - (c * u).sum(1)[None, :]
+    ov = o @ v.T - (c * v).sum(1)[None, :]
+    qu = ou + t * (d @ u.T)
+    qv = ov + t * (d @ v.T)
+    ok = (t > 0.05) & (t < max_range) & (np.abs(qu) <= half[:, 0]) & (np.abs(qv) <= half[:, 1])
+    t = np.where(ok, t, np.inf)
+    k = np.argmin(t, axis=1)
+    return t[np.arange(n), k], k
+
+
+def test_the_nearest_rectangle_hit_is_the_numpy_steps():
+    """Rays against rectangles (some parallel to a ray: a division by zero; some hit twice at
+    one distance): the same distances to the bit and the first of equal ones, as argmin."""
+    from mmsqa.compiled.raycast import nearest_rect_hits
+
+    rng = np.random.default_rng(11)
+    n, r = 3000, 60
+    o = rng.uniform(-20, 20, (n, 3))
+    d = rng.normal(size=(n, 3))
+    d /= np.linalg.norm(d, axis=1)[:, None]
+    d[:50] = [1.0, 0.0, 0.0]  # parallel to the rectangles whose normal is z
+    nrm = rng.normal(size=(r, 3))
+    nrm /= np.linalg.norm(nrm, axis=1)[:, None]
+    nrm[:10] = [0.0, 0.0, 1.0]
+    u = np.cross(nrm, [0.3, 0.5, 0.8])
+    u /= np.linalg.norm(u, axis=1)[:, None]
+    v = np.cross(nrm, u)
+    c = rng.uniform(-20, 20, (r, 3))
+    c[11], nrm[11], u[11], v[11] = c[10], nrm[10], u[10], v[10]  # a rectangle twice
+    half = rng.uniform(1, 15, (r, 2))
+    want_t, want_k = _nearest_rect_numpy(o, d, c, nrm, u, v, half, 40.0)
+    t, k = nearest_rect_hits(d @ nrm.T, o @ nrm.T, o @ u.T, o @ v.T, d @ u.T, d @ v.T,
+                             (c * nrm).sum(1), (c * u).sum(1), (c * v).sum(1),
+                             np.ascontiguousarray(half[:, 0]), np.ascontiguousarray(half[:, 1]), 40.0)  # fmt: skip
+    hit = np.isfinite(want_t)
+    assert 0.2 < hit.mean() < 0.99 and (want_k == 10).any()
+    assert np.array_equal(t, want_t) and np.array_equal(k, want_k)

@@ -208,23 +208,15 @@ class Scene:
         brefl = np.zeros(n)
         if len(idx) == 0:
             return best, bid, brefl
+        from ..compiled.raycast import nearest_rect_hits
+
         c, nrm, u, v = self.rc[idx], self.rn[idx], self.ru[idx], self.rv[idx]
-        denom = d @ nrm.T  # (N, R)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t = ((c * nrm).sum(1)[None, :] - o @ nrm.T) / denom
-        ou = o @ u.T - (c * u).sum(1)[None, :]
-        ov = o @ v.T - (c * v).sum(1)[None, :]
-        qu = ou + t * (d @ u.T)
-        qv = ov + t * (d @ v.T)
-        ok = (
-            (t > 0.05)
-            & (t < max_range)
-            & (np.abs(qu) <= self.rhalf[idx, 0])
-            & (np.abs(qv) <= self.rhalf[idx, 1])
-        )
-        t = np.where(ok, t, np.inf)
-        k = np.argmin(t, axis=1)
-        best = t[np.arange(n), k]
+        # the (N, R) products by BLAS, as before; the distances, the tests and the nearest hit
+        # in one compiled pass (the same operations: the same hits to the bit)
+        best, k = nearest_rect_hits(d @ nrm.T, o @ nrm.T, o @ u.T, o @ v.T, d @ u.T, d @ v.T,
+                                    (c * nrm).sum(1), (c * u).sum(1), (c * v).sum(1),
+                                    np.ascontiguousarray(self.rhalf[idx, 0]),
+                                    np.ascontiguousarray(self.rhalf[idx, 1]), float(max_range))  # fmt: skip
         hit = np.isfinite(best)
         bid = np.where(hit, self.rid[idx][k], -1).astype(np.int32)
         brefl = np.where(hit, self.rrefl[idx][k], 0.0)
