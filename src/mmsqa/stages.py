@@ -490,11 +490,16 @@ def corrected_paths(mission: Mission, folder: Path) -> list[Path]:
 FREE_MARGIN = 1.1
 
 
+def _corrected_room(inputs: Sequence[Path]) -> int:
+    """[bytes] what the corrected files of ``inputs`` take, about: their size, with the margin."""
+    return int(FREE_MARGIN * sum(p.stat().st_size for p in inputs))
+
+
 def _check_free_space(folder: Path, inputs: list[Path]) -> None:
     """Refuse before writing when the folder's disk cannot hold the corrected files (about the
     inputs' size: the same points, compressed alike)."""
     folder.mkdir(parents=True, exist_ok=True)
-    need = int(FREE_MARGIN * sum(p.stat().st_size for p in inputs))
+    need = _corrected_room(inputs)
     free = shutil.disk_usage(folder).free
     if free < need:
         raise OutputError(f"{folder}: the corrected files need about {need / 2**20:,.0f} MB and the disk has "
@@ -548,12 +553,12 @@ def decoded_folder(mission: Mission, root: Path, executor: Executor) -> Path | N
     shutil.rmtree(folder, ignore_errors=True)  # a crashed run's: never taken for this one's
     if not mission.config.execution.decoded_copy or not isinstance(executor, LocalExecutor):
         return None
-    need, outputs = 0, 0
+    need = 0
     for p in mission.paths():
         with LasSource.open(p, threads=False) as src:
             if src.header.are_points_compressed:
                 need += copy_size(src.header)
-        outputs += int(FREE_MARGIN * p.stat().st_size)
+    outputs = _corrected_room(mission.paths())
     if need == 0:
         return None
     Path(root).mkdir(parents=True, exist_ok=True)
