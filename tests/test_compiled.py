@@ -695,3 +695,78 @@ def test_the_nearest_rectangle_hit_is_the_numpy_steps():
     hit = np.isfinite(want_t)
     assert 0.2 < hit.mean() < 0.99 and (want_k == 10).any()
     assert np.array_equal(t, want_t) and np.array_equal(k, want_k)
+
+
+def _target_scenes(count):
+    """Bright points in a target and dark ones around it, over grids of candidate centres:
+    targets large and small, clear margins or none (sums of size 1e-36 to 1e3)."""
+    for seed in range(count):
+        rng = np.random.default_rng(seed)
+        r, gap = rng.uniform(0.03, 0.2), rng.choice([0.0, 0.02, 0.06])
+        bright = rng.uniform(-r, r, (rng.integers(1, 60), 2))
+        bright = bright[np.hypot(*bright.T) < r - gap]
+        dark = rng.uniform(-1.6 * r - 0.05, 1.6 * r + 0.05, (rng.integers(0, 1500), 2))
+        dark = dark[np.hypot(*dark.T) > r + gap]
+        step = 1.2 * r / rng.integers(8, 30)  # 81 to 961 candidates
+        axes = [np.arange(-0.6 * r, 0.6 * r + 0.5 * step, step)] * 2
+        cells = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 2)
+        yield (
+            r,
+            np.ascontiguousarray(bright),
+            np.ascontiguousarray(dark),
+            cells,
+            rng.uniform(0, 1.5),
+        )
+
+
+def test_a_targets_likelihood_is_the_numpy_sum_with_the_far_terms_left_out():
+    """The compiled likelihood over candidate centres, discs and squares: SciPy's own log_ndtr
+    (the same bits at the probe values and beyond), and the sums to the bit, though most far
+    terms are not worked out; the bound they are left out by holds for SciPy's numbers."""
+    from scipy.special import log_ndtr
+
+    from mmsqa import control
+    from mmsqa.compiled import likelihood
+
+    address = likelihood.log_ndtr_address()
+    assert address != 0  # this SciPy exports it: the compiled path is the one tested
+    x = np.linspace(-60.0, 45.0, 200_001)
+    assert np.array_equal(likelihood._each(address, x).view(np.int64), log_ndtr(x).view(np.int64))
+    far = np.linspace(likelihood._FAR, 40.0, 100_001)
+    bound = 1.01 * np.exp(-0.5 * far**2) / (far * np.sqrt(2.0 * np.pi))
+    assert np.all(np.abs(log_ndtr(far)) <= bound)
+    sizes, sigma = [], control.EDGE_SIGMA
+    for r, bright, dark, cells, angle in _target_scenes(30):
+        inside = log_ndtr((r - control._distances(bright, cells)) / sigma)
+        outside = log_ndtr((control._distances(dark, cells) - r) / sigma)
+        want = control._added(inside, outside, len(cells))
+        got = likelihood.disc_loglik(address, bright, dark, cells, r, sigma)
+        assert np.array_equal(got.view(np.int64), want.view(np.int64))
+        inside = log_ndtr(control._square_margin(bright, cells, r, angle) / sigma)
+        outside = log_ndtr(-control._square_margin(dark, cells, r, angle) / sigma)
+        want_sq = control._added(inside, outside, len(cells))
+        got_sq = likelihood.square_loglik(address, bright, dark, cells, r, float(np.cos(angle)),
+                                          float(np.sin(angle)), sigma)  # fmt: skip
+        assert np.array_equal(got_sq.view(np.int64), want_sq.view(np.int64))
+        sizes += [np.abs(want).min(), np.abs(want).max()]
+    assert min(sizes) < 1e-20 and max(sizes) > 100.0  # tiny sums and large ones were met
+
+
+def test_a_scipy_without_the_exported_log_ndtr_takes_the_numpy_steps(monkeypatch):
+    """Where SciPy does not export log_ndtr (the address 0), the centre's likelihood is the
+    numpy steps', the same numbers."""
+    from mmsqa import control
+    from mmsqa.compiled import likelihood
+
+    r, bright, dark, cells, angle = next(_target_scenes(1))
+    fast = (
+        control._disc_loglik(bright, dark, cells, r),
+        control._square_loglik(bright, dark, cells, r, angle),
+    )
+    monkeypatch.setattr(likelihood, "log_ndtr_address", lambda: 0)
+    slow = (
+        control._disc_loglik(bright, dark, cells, r),
+        control._square_loglik(bright, dark, cells, r, angle),
+    )
+    for a, b in zip(fast, slow, strict=True):
+        assert np.array_equal(a.view(np.int64), b.view(np.int64))

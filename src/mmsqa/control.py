@@ -246,10 +246,39 @@ def _disc_centre(
     for step in (COARSE_STEP, FINE_STEP):
         axes = [np.arange(a, b + 0.5 * step, step) for a, b in zip(lo, hi, strict=True)]
         cells = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 2)
-        inside = log_ndtr((radius - _distances(b2, cells)) / EDGE_SIGMA)
-        outside = log_ndtr((_distances(d2, cells) - radius) / EDGE_SIGMA)
-        c, cov, lo, hi = _posterior(_added(inside, outside, len(cells)), cells, step)
+        c, cov, lo, hi = _posterior(_disc_loglik(b2, d2, cells, radius), cells, step)
     return start + basis @ c, cov
+
+
+def _disc_loglik(bright: NDArray, dark: NDArray, cells: NDArray, radius: float) -> NDArray:
+    """The log-likelihood of every candidate centre ``cells`` (M, 2) of a disc of ``radius``
+    from the ``bright`` points inside it and the ``dark`` ones outside (P, 2), in the plane
+    (compiled: :mod:`mmsqa.compiled.likelihood`, the numpy steps' numbers)."""
+    from .compiled.likelihood import disc_loglik, log_ndtr_address
+
+    if address := log_ndtr_address():
+        return disc_loglik(address, _rows(bright), _rows(dark), _rows(cells), float(radius),
+                           EDGE_SIGMA)  # fmt: skip
+    inside = log_ndtr((radius - _distances(bright, cells)) / EDGE_SIGMA)
+    outside = log_ndtr((_distances(dark, cells) - radius) / EDGE_SIGMA)
+    return _added(inside, outside, len(cells))
+
+
+def _square_loglik(bright: NDArray, dark: NDArray, cells: NDArray, half: float,
+                   angle: float) -> NDArray:  # fmt: skip
+    """As :func:`_disc_loglik` for a square of half side ``half`` turned by ``angle`` [rad]."""
+    from .compiled.likelihood import log_ndtr_address, square_loglik
+
+    if address := log_ndtr_address():
+        return square_loglik(address, _rows(bright), _rows(dark), _rows(cells), float(half),
+                             float(np.cos(angle)), float(np.sin(angle)), EDGE_SIGMA)  # fmt: skip
+    inside = log_ndtr(_square_margin(bright, cells, half, angle) / EDGE_SIGMA)
+    outside = log_ndtr(-_square_margin(dark, cells, half, angle) / EDGE_SIGMA)
+    return _added(inside, outside, len(cells))
+
+
+def _rows(a: NDArray) -> NDArray[np.float64]:
+    return np.ascontiguousarray(a, np.float64)
 
 
 def _distances(points: NDArray, cells: NDArray) -> NDArray:
@@ -300,9 +329,7 @@ def _square_centre(
         cells = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 2)
         best: tuple[float, float, NDArray] | None = None
         for angle in angles:
-            inside = log_ndtr(_square_margin(b2, cells, half, angle) / EDGE_SIGMA)
-            outside = log_ndtr(-_square_margin(d2, cells, half, angle) / EDGE_SIGMA)
-            loglik = _added(inside, outside, len(cells))
+            loglik = _square_loglik(b2, d2, cells, half, angle)
             if best is None or loglik.max() > best[0]:
                 best = (float(loglik.max()), float(angle), loglik)
         assert best is not None

@@ -9,7 +9,8 @@ from BLAS, which sums in an order of its own, the kernel's docstring says what m
 robust plane tries' distances, in the last bit; apply's shift, ``trajectory.plain_shift``, its
 3 x 3 products summed in the order of the axes); so do the two kernels that compute another way
 on purpose, the swath separation's (``eigen``: Jacobi rotations for LAPACK's eigen-solver;
-``swath``: its dot products in the order of the axes), whose last bits differ. The tests hold
+``swath``: its dot products in the order of the axes), whose last bits differ; ``likelihood`` calls SciPy's own ``log_ndtr``, the function its ufunc
+calls. The tests hold
 each kernel against its numpy form. Compiled on first use into the package's ``__pycache__`` (``cache``:
 once per machine, not per process; ``NUMBA_CACHE_DIR`` moves it), with numpy's arithmetic
 errors (a division by zero gives inf or nan, as in numpy, instead of raising) and without the
