@@ -221,7 +221,7 @@ def _plane_normals(
     equations (its parameter indices, reduced matrix and vector, and unreduced matrix).
     ``rows``: the points, parameter indices and derivatives of all of its points."""
     idx = np.flatnonzero(g.active)
-    x, cols, jac = (a[idx] for a in rows)
+    x, cols, jac = (np.take(a, idx, axis=0) for a in rows)  # a[idx], gathered faster
     m = len(x)
     fit = fit_plane(m, x.sum(axis=0), x.T @ x)
     n0, c0 = fit.normal, fit.centroid
@@ -285,7 +285,7 @@ def _block_normals(
     x, cols, jac = point_rows(prob.layout, theta, pts, prob.calibration)
     # only the columns some point uses: the groups held fixed (attitude by default) drop out
     used = np.flatnonzero((cols < prob.layout.size).any(axis=0))
-    cols, jac = cols[:, used], jac[:, :, used]
+    cols, jac = np.take(cols, used, axis=1), np.take(jac, used, axis=2)  # [:, used], faster
     out, parts = [], []
     for j, k in enumerate(members):
         g = prob.planes[k]
