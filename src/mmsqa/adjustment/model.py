@@ -66,6 +66,14 @@ DATUM_SIGMA = (
 )
 N_SENSOR = len(SENSOR_PARAMS)
 assert N_SENSOR == SENSOR_VECTOR_SIZE
+# point_rows puts a sensor's derivatives in place in this order, all at once
+assert (BORESIGHT, LEVER_ARM, RANGE_OFFSET, SCAN_SCALE, LATENCY) == (
+    slice(0, 3),
+    slice(3, 6),
+    6,
+    7,
+    8,
+)
 K = N_SENSOR + 2 * 3 * (DEGREE + 1)
 
 
@@ -345,21 +353,22 @@ def point_rows(
         sel = np.flatnonzero(pts.sensor == s)
         if sel.size == 0:
             continue
-        pose = Pose(pts.pose.position[sel], pts.pose.rotation[sel])
+        # the sensor's rows gathered by take (numpy's fancy indexing of (N, 3) rows is 4x slower)
+        pose = Pose(*(np.take(a, sel, axis=0) for a in (pts.pose.position, pts.pose.rotation)))
         corr = layout.sensor_correction(theta, s)
         late = layout.sensor_index[s, LATENCY] < layout.size
-        part = georeference_partials(pts.r[sel], pose, calibration[name], corr, dp[sel], dth[sel],
+        part = georeference_partials(np.take(pts.r, sel, axis=0), pose, calibration[name], corr,
+                                     np.take(dp, sel, axis=0), np.take(dth, sel, axis=0),
                                      attitude=derivatives and layout.attitude >= 0,
                                      point_velocity=pts.point_velocity(sel, calibration[name]) if late else None)  # fmt: skip
         x[sel] = part.point
         if not derivatives:
             continue
         cols[sel, :N_SENSOR] = layout.sensor_index[s]
-        jac[sel, :, BORESIGHT] = part.boresight
-        jac[sel, :, LEVER_ARM] = part.lever_arm
-        jac[sel, :, RANGE_OFFSET] = part.range_offset
-        jac[sel, :, SCAN_SCALE] = part.scan_scale
-        jac[sel, :, LATENCY] = part.latency
+        # the sensor's derivatives in the order of SENSOR_PARAMS, put in place at once
+        jac[sel, :, :N_SENSOR] = np.concatenate(
+            [part.boresight, part.lever_arm, part.range_offset[:, :, None],
+             part.scan_scale[:, :, None], part.latency[:, :, None]], axis=2)  # fmt: skip
         if layout.attitude >= 0:
             base = N_SENSOR + 3 * (DEGREE + 1)
             for j in range(DEGREE + 1):
