@@ -319,3 +319,21 @@ def test_a_task_alone_takes_every_core_and_gives_the_same(mission):
         (p.n, p.s.tolist(), p.sample_t.tolist()) for p in one.patches
     ]
     assert [repr(o.centroid) for o in two.control] == [repr(o.centroid) for o in one.control]
+
+
+def test_one_worker_works_out_the_blocks_in_the_calling_thread():
+    """With one worker the per-point blocks run in the thread that reads (a fresh thread would
+    set PROJ up again for itself, 90 ms a file); an error comes back through the result, as a
+    pool's does; with more workers they run on a pool."""
+    import threading
+
+    from mmsqa.pointstream import block_pool
+
+    here = threading.get_ident()
+    with block_pool(1) as pool:
+        assert pool.submit(threading.get_ident).result() == here
+        failed = pool.submit(lambda: 1 / 0)
+        with pytest.raises(ZeroDivisionError):
+            failed.result()
+    with block_pool(2) as pool:
+        assert pool.submit(threading.get_ident).result() != here

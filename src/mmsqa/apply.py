@@ -82,11 +82,10 @@ def apply_file(
     intervals, or ``cells.split``), for the sensors of the mission's files. ``decoded``: the
     file's decoded copy (:mod:`mmsqa.io.decoded`), which the points are read from where it is
     complete (nothing decoded)."""
-    from concurrent.futures import ThreadPoolExecutor
 
     from .compiled.cells import column_sums, row_norms
     from .compiled.las import shifted_integers
-    from .pointstream import correction_shift_of, georeferenced
+    from .pointstream import block_pool, correction_shift_of, georeferenced
 
     path, target = Path(path), Path(target)
     inputs = tuple(mission.paths())
@@ -105,7 +104,7 @@ def apply_file(
     with (
         LasSource.open(path, threads=workers > 1, decoded=decoded) as src,
         LasSink(target, src.header, protect=inputs, threads=workers > 1) as sink,
-        ThreadPoolExecutor(workers) as pool,
+        block_pool(workers) as pool,
     ):
         src.require_gps_time()
         if cells is not None and cells.split:

@@ -2,16 +2,17 @@
 georeferencing back to scanner-frame vectors with the nominal calibration.
 
 The per-point work runs in blocks of ``BLOCK`` points (small enough to stay in the processor's
-caches) on a pool of threads. numpy releases the GIL only inside its array loops, so the threads
-gain little (about 4% on 2 cores); the parallelism that pays is one process per file
-(:mod:`mmsqa.parallel`).
+caches) on a pool of threads (:func:`block_pool`), or in the calling thread where there is one
+worker: a fresh thread sets PROJ up again for itself (90 ms, for every file read), and one thread
+gains nothing. numpy releases the GIL only inside its array loops, so the threads gain little
+(about 4% on 2 cores); the parallelism that pays is one process per file (:mod:`mmsqa.parallel`).
 """
 
 from __future__ import annotations
 
 import os
-from collections.abc import Iterator
-from concurrent.futures import ThreadPoolExecutor
+from collections.abc import Callable, Iterator
+from concurrent.futures import Executor, Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -32,9 +33,29 @@ __all__ = [
     "BLOCK",
     "corrected_local",
     "correction_shift_of",
+    "block_pool",
 ]
 
 BLOCK = 65536
+
+
+class _InThisThread(Executor):
+    """An executor that runs each task at once, in the thread that submits it."""
+
+    def submit(self, fn: Callable[..., object], /, *args: object, **kwargs: object) -> Future:
+        done: Future = Future()
+        try:
+            done.set_result(fn(*args, **kwargs))
+        except Exception as exc:  # handed back by result(), as a pool's would (a stop goes on up)
+            done.set_exception(exc)
+        return done
+
+
+def block_pool(workers: int) -> Executor:
+    """Threads for the per-point blocks: a pool of ``workers``, or with one the calling thread
+    (the PROJ transformers it has set up already serve it; a pool's fresh thread would set them
+    up again, 90 ms a file)."""
+    return ThreadPoolExecutor(workers) if workers > 1 else _InThisThread()
 
 
 @dataclass(frozen=True)
@@ -101,7 +122,7 @@ def stream_points(
         only = ("z", "gps_time", *only)
     with (
         LasSource.open(path, only=only, threads=workers > 1, decoded=decoded, keep=keep) as src,
-        ThreadPoolExecutor(workers) as pool,
+        block_pool(workers) as pool,
     ):
         src.require_gps_time()
         if channel is not None:
@@ -115,7 +136,7 @@ def stream_points(
 
 
 def georeferenced(mission: Mission, sensor: str, src: LasSource, points: laspy.ScaleAwarePointRecord,
-                  pool: ThreadPoolExecutor, scanner: bool = True) -> PointBatch:  # fmt: skip
+                  pool: Executor, scanner: bool = True) -> PointBatch:  # fmt: skip
     """``points`` of ``src``, all of ``sensor``: their times, local coordinates and (with
     ``scanner``) scanner-frame vectors, worked out in blocks on ``pool``."""
     calib = mission.calibration[sensor]
