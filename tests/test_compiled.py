@@ -770,3 +770,19 @@ def test_a_scipy_without_the_exported_log_ndtr_takes_the_numpy_steps(monkeypatch
     )
     for a, b in zip(fast, slow, strict=True):
         assert np.array_equal(a.view(np.int64), b.view(np.int64))
+
+
+def test_a_means_derivatives_are_add_ats_sums():
+    """The derivatives of a target's centre (a mean of its points) by each parameter: the
+    compiled pass gives np.add.at's numbers, column after column, the points in their order
+    (many points share a parameter, and one point's columns another's)."""
+    from mmsqa.compiled.partials import mean_columns
+
+    rng = np.random.default_rng(5)
+    m, k, size = 45, 22, 30
+    inv = rng.integers(0, size, (m, k))
+    jac = rng.normal(size=(m, 3, k)) * 10.0 ** rng.integers(-6, 3, (m, 3, k))
+    want = np.zeros((3, size))
+    for j in range(k):
+        np.add.at(want, (slice(None), inv[:, j]), jac[:, :, j].T / m)
+    assert np.array_equal(mean_columns(inv, jac, size).view(np.int64), want.view(np.int64))

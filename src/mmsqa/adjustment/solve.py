@@ -37,6 +37,7 @@ from numpy.typing import NDArray
 from threadpoolctl import threadpool_limits
 
 from ..compiled.cells import unique_inverse
+from ..compiled.partials import mean_columns
 from ..georeference import SensorCalibration
 from ..planes.fit import fit_plane, plane_basis
 from ..trajectory import Pose
@@ -335,10 +336,11 @@ def _target_normals(
     centre = tl.centre + (x - tl.delivered).mean(axis=0)
     r = centre - tl.survey
     uniq, inv = unique_inverse(np.ascontiguousarray(cols).ravel())  # np.unique's, compiled
-    jc = np.zeros((3, uniq.size))
     m = len(x)
-    for k in range(cols.shape[1]):
-        np.add.at(jc, (slice(None), inv.reshape(m, -1)[:, k]), jac[:, :, k].T / m)  # type: ignore[arg-type]
+    # d centre / d theta: np.add.at of each column's derivatives / m in turn, compiled
+    jc = mean_columns(
+        np.ascontiguousarray(inv.reshape(m, -1)), np.ascontiguousarray(jac), uniq.size
+    )
     jw, rw = tl.whiten @ jc, tl.whiten @ r
     block = jw.T @ jw
     return float(rw @ rw), 3, r, (uniq, block, jw.T @ rw, block)

@@ -6,9 +6,11 @@ from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
+
 from . import kernel
 
-__all__ = ["turned_derivatives"]
+__all__ = ["turned_derivatives", "mean_columns"]
 
 
 @kernel
@@ -24,3 +26,19 @@ def turned_derivatives(rot: Any, d: Any, v: Any, out: Any) -> None:
                     for m in range(3):
                         acc += rot[n, i, j] * d[k, j, m] * v[n, m]
                 out[n, i, k] = acc
+
+
+@kernel
+def mean_columns(inv: Any, jac: Any, size: int) -> Any:
+    """The derivatives of a mean of ``m`` points by each of ``size`` parameters: (3, size),
+    from every point's parameter index ``inv`` (m, K) and derivatives ``jac`` (m, 3, K),
+    ``np.add.at(out, (slice(None), inv[:, k]), jac[:, :, k].T / m)`` for k = 0, 1, ... in turn
+    (each element's terms added in that order, the points' in theirs: add.at's numbers)."""
+    m = inv.shape[0]
+    out = np.zeros((3, size))
+    for k in range(inv.shape[1]):
+        for p in range(m):
+            c = inv[p, k]
+            for a in range(3):
+                out[a, c] += jac[p, a, k] / m
+    return out
