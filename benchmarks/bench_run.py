@@ -4,7 +4,8 @@ For each of two set-ups, single-process (one worker, the LAZ codec on one thread
 (one worker per core, or as many as ``--memory`` allows; the codec on all cores), it prints the
 total time of the run (segment, planes, adjust, apply, report), its points per second, the time
 of plain laspy LAZ read plus write of the same files in the same set-up (in chunks, to a
-temporary folder), the ratio of the two, and the peak memory of the run with its workers
+temporary folder), measured just before the run and again just after it (this machine's speed
+drifts by a third within minutes), the ratio of the run to their mean, and the peak memory of the run with its workers
 together (summed proportional set size, sampled; see common.PeakMemory), each phase in a fresh
 process.
 
@@ -97,17 +98,24 @@ def main() -> None:
         setups = setups[:1] if args.only == "single" else setups[1:]
     for label, workers, memory in setups:
         extra = ["--workers", str(workers), "--memory", memory]
-        floor = run_phase(__file__, "floor", mission, *extra)
+        before = run_phase(__file__, "floor", mission, *extra)
         ours = run_phase(__file__, "run", mission, *extra)
+        after = run_phase(__file__, "floor", mission, *extra)
+        # the floor on either side of the run: its mean is what the ratio is taken to
+        floor = {**before, "seconds": 0.5 * (before["seconds"] + after["seconds"]),
+                 "peak_rss_mb": max(before["peak_rss_mb"], after["peak_rss_mb"])}  # fmt: skip
         budget = f" (budget {memory})" if memory else ""
         print(f"--- {label}: {ours['workers']} worker(s){budget}")
         print(f"points               {ours['points']:,}")
         print(f"plain read + write   {floor['seconds']:7.1f} s   {floor['points'] / floor['seconds'] / 1e6:6.2f} M points/s   "
-              f"peak {floor['peak_rss_mb']:6.0f} MB")  # fmt: skip
+              f"peak {floor['peak_rss_mb']:6.0f} MB (mean of {before['seconds']:.1f} s before the run, "
+              f"{after['seconds']:.1f} s after)")  # fmt: skip
         print(f"mmsqa run            {ours['seconds']:7.1f} s   {ours['points'] / ours['seconds'] / 1e6:6.2f} M points/s   "
               f"peak {ours['peak_total_mb']:6.0f} MB in all (PSS of main + workers; RSS {ours['peak_rss_mb']:.0f} MB "
               f"main, {ours['peak_worker_mb']:.0f} MB largest child, shared pages counted in each)")  # fmt: skip
-        print(f"ratio                {ours['seconds'] / floor['seconds']:7.2f} times the floor")
+        lo, hi = sorted(ours["seconds"] / f["seconds"] for f in (before, after))
+        print(f"ratio                {ours['seconds'] / floor['seconds']:7.2f} times the floor "
+              f"({lo:.2f} to {hi:.2f} against either)")  # fmt: skip
         print("stages               " + ", ".join(f"{k} {v:.1f} s ({v / floor['seconds']:.2f})"
                                                   for k, v in ours["stages"].items()))  # fmt: skip
         print(
