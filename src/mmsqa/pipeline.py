@@ -13,7 +13,7 @@ from pathlib import Path
 
 from .adjustment.result import AdjustmentResult
 from .mission import Mission
-from .parallel import Background, Executor, check_stop, default_workers
+from .parallel import Background, Executor, Pending, check_stop, default_workers
 from .provenance import write_record
 from .report.summary import QaSummary
 from .rounds import Round, tie_and_adjust
@@ -105,11 +105,17 @@ def run(mission: Mission, out: str | Path | None = None, workers: int | None = N
         # the planes stage's first read bins the point times too: the laser-on intervals, and
         # the segmentation made of them, come out of it (one read of the files, not two)
         segmented: list[SegmentResult] = []
+        seg_figures: list[Pending[list[Path]]] = []
 
         def segmenter(intervals: Sequence[tuple[float, float]]) -> Segmentation:
             start = time.perf_counter()
             log.info("segmenting the trajectory")
             segmented.append(segment(mission, intervals=intervals))
+            if not seg_figures:  # the first segmentation's outputs, drawn beside matching and
+                # the adjustment (where a core is often idle), not beside apply (where none is)
+                first = segmented[0]
+                seg_figures.append(side.start("the segmentation's outputs",
+                                              lambda: write_segment_outputs(first, mission, root / "segments")))  # fmt: skip
             seconds["segment"] += time.perf_counter() - start
             return segmented[-1].segmentation
 
@@ -127,8 +133,6 @@ def run(mission: Mission, out: str | Path | None = None, workers: int | None = N
         seconds["planes"] -= cal.seconds.get("adjust", 0.0) + seconds["segment"]
         seconds["adjust"] += cal.seconds.get("adjust", 0.0)
         seg = segmented[0]
-        seg_figures = side.start("the segmentation's outputs",
-                                 lambda: write_segment_outputs(seg, mission, root / "segments"))  # fmt: skip
         lap("segment")
         # the separation as delivered now, and its cells let go (hundreds of MB on a city)
         swath = [] if plan is None else [separation_of(plan, ties.cells, "before")]
@@ -172,7 +176,7 @@ def run(mission: Mission, out: str | Path | None = None, workers: int | None = N
         side.join()  # every side output is there before the report and the run's record
         # the report shows the segmentation's figures as the segments folder has them
         keep_segmentation_pngs(seg.segmentation, mission.accuracy, seg.rows, segment_title(mission),
-                               [p.read_bytes() for p in seg_figures.result()])  # fmt: skip
+                               [p.read_bytes() for p in seg_figures[0].result()])  # fmt: skip
         log.info("writing the report")
         summary = write_report(root / "report", mission, seg, adj, applied, ties,
                                checksums.result(), cal.rounds, tuple(swath),
