@@ -58,12 +58,14 @@ def log_ndtr_address() -> int:
         from scipy.special import cython_special, log_ndtr
 
         capsule = cython_special.__pyx_capi__[_EXPORT]
-        name = ctypes.pythonapi.PyCapsule_GetName
-        name.restype, name.argtypes = ctypes.c_char_p, [ctypes.py_object]
+        # prototypes of its own: setting ``ctypes.pythonapi``'s would change them for everyone
+        api = ctypes.pythonapi
+        name = ctypes.PYFUNCTYPE(ctypes.c_char_p, ctypes.py_object)(("PyCapsule_GetName", api))
         if name(capsule) != _SIGNATURE:
             return 0
-        pointer = ctypes.pythonapi.PyCapsule_GetPointer
-        pointer.restype, pointer.argtypes = ctypes.c_void_p, [ctypes.py_object, ctypes.c_char_p]
+        pointer = ctypes.PYFUNCTYPE(ctypes.c_void_p, ctypes.py_object, ctypes.c_char_p)(
+            ("PyCapsule_GetPointer", api)
+        )
         address = int(pointer(capsule, _SIGNATURE) or 0)
     except (ImportError, AttributeError, KeyError, ValueError, TypeError):
         return 0
