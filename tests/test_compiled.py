@@ -559,6 +559,27 @@ def test_row_norms_are_numpys():
     assert np.array_equal(row_norms(a), np.linalg.norm(a, axis=1))
 
 
+def test_the_cubic_at_the_points_is_the_designs_product_to_rounding():
+    """The local frame's polynomial point by point: the design's monomials and products, but
+    summed in an order of its own (so to rounding, not to the bit); written into ``out``, also
+    through a strided view (the x, y, z columns of a chunk)."""
+    from mmsqa.compiled.polynomial import cubic_local
+    from mmsqa.frames import _cubic_design
+
+    rng = np.random.default_rng(8)
+    xyz = np.column_stack([691850 + rng.uniform(-150, 150, 50_000),
+                           5336170 + rng.uniform(-50, 50, 50_000), rng.uniform(540, 600, 50_000)])  # fmt: skip
+    centre, half = np.array([691850.0, 5336170.0, 570.0]), np.array([150.0, 50.0, 30.0])
+    coef = rng.normal(0, 1, (20, 3)) * np.array([300.0, 300.0, 30.0])  # metres, as the fits
+    u, v, w = ((xyz[:, k] - centre[k]) / half[k] for k in range(3))
+    expected = _cubic_design(u, v, w).T @ coef
+    out = np.full_like(xyz, np.nan)
+    cubic_local(xyz[:, 0], xyz[:, 1], xyz[:, 2], centre, half, coef, out)
+    scale = np.abs(coef).sum(axis=0)  # the largest a sum of the terms can be
+    assert np.all(np.abs(out - expected) <= 1e-15 * 8 * scale)
+    assert not np.array_equal(out, expected)  # it is not the products themselves
+
+
 def _grid_pairs(lo, hi, files, grid=10.0):
     """The candidate pairs as the matching found them before box_pairs: a hash grid of 10 m,
     every pair of boxes in one grid cell tested."""

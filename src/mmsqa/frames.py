@@ -82,14 +82,10 @@ def _unit_factor(crs: pyproj.CRS) -> float:
 FIT_TOLERANCE = 1e-7
 
 
-_BLOCK = 65536
-
-
-def _cubic_design(
-    u: NDArray, v: NDArray, w: NDArray, out: NDArray | None = None
-) -> NDArray[np.float64]:
-    """Monomials u^a v^b (a + b <= 3), each times 1 and w, as rows: (20, N), into ``out``."""
-    d = np.empty((20, u.size)) if out is None else out
+def _cubic_design(u: NDArray, v: NDArray, w: NDArray) -> NDArray[np.float64]:
+    """Monomials u^a v^b (a + b <= 3), each times 1 and w, as rows: (20, N) (the anchors' design;
+    :func:`mmsqa.compiled.polynomial.cubic_local` evaluates the fit at the points)."""
+    d = np.empty((20, u.size))
     d[0] = 1.0
     d[1], d[2] = u, v
     np.multiply(u, u, out=d[3])
@@ -192,21 +188,28 @@ class PointCrs:
         return out
 
     def to_local(
-        self, frame: LocalFrame, x: ArrayLike, y: ArrayLike, z: ArrayLike
-    ) -> NDArray[np.float64]:
-        """Point-CRS coordinates -> local frame (N, 3) [m], fast and exact to ``FIT_TOLERANCE``.
+        self, frame: LocalFrame, x: ArrayLike, y: ArrayLike, z: ArrayLike,
+        out: NDArray[np.float64] | None = None,
+    ) -> NDArray[np.float64]:  # fmt: skip
+        """Point-CRS coordinates -> local frame (N, 3) [m], fast and exact to ``FIT_TOLERANCE``;
+        into ``out`` (N, 3) where given.
 
         The transform is smooth, and exactly linear in the height for a fixed horizontal
         position; over the extent of one chunk of points it is a cubic polynomial in the
         horizontal coordinates (times 1 and h) to far below a micrometre. The polynomial is fitted
         to exact pyproj results at anchor points over the chunk's bounding box and checked against
         pyproj at sample points of the chunk; if the check fails, or the chunk is small, every
-        point goes through pyproj.
+        point goes through pyproj. The polynomial is evaluated point by point, compiled
+        (:mod:`mmsqa.compiled.polynomial`).
         """
+        from .compiled.polynomial import cubic_local
+
         x, y, z = (np.asarray(a, dtype=np.float64) for a in (x, y, z))
+        out = np.empty((x.size, 3)) if out is None else out
         exact = lambda a, b, c: frame.from_ecef(self.to_ecef(a, b, c))  # noqa: E731
         if x.size < 5000:
-            return exact(x, y, z)
+            out[:] = exact(x, y, z)
+            return out
         lo = np.array([x.min(), y.min(), z.min()])
         hi = np.array([x.max(), y.max(), z.max()])
         centre, half = 0.5 * (lo + hi), np.maximum(0.5 * (hi - lo), 1.0)
@@ -215,17 +218,13 @@ class PointCrs:
         anchors = centre + np.column_stack([au, av, aw]) * half
         coef, *_ = np.linalg.lstsq(_cubic_design(au, av, aw).T, exact(*anchors.T), rcond=None)
         pick = np.linspace(0, x.size - 1, 64).astype(np.int64)
-        u, v, w = ((a - c) / h for a, c, h in zip((x, y, z), centre, half, strict=True))
-        fitted = _cubic_design(u[pick], v[pick], w[pick]).T @ coef
-        if np.abs(fitted - exact(x[pick], y[pick], z[pick])).max() > FIT_TOLERANCE:
-            return exact(x, y, z)
-        out = np.empty((x.size, 3))
-        design = np.empty((20, min(x.size, _BLOCK)))  # reused: no fresh pages per block
-        for a in range(0, x.size, _BLOCK):
-            b = min(a + _BLOCK, x.size)
-            d = _cubic_design(u[a:b], v[a:b], w[a:b], design[:, : b - a])
-            for j in range(3):  # vector-matrix products: fast whatever BLAS threading does
-                out[a:b, j] = coef[:, j] @ d
+        xp, yp, zp = x[pick], y[pick], z[pick]
+        fitted = np.empty((pick.size, 3))
+        cubic_local(xp, yp, zp, centre, half, coef, fitted)
+        if np.abs(fitted - exact(xp, yp, zp)).max() > FIT_TOLERANCE:
+            out[:] = exact(x, y, z)
+            return out
+        cubic_local(x, y, z, centre, half, coef, out)
         return out
 
     def describe(self) -> str:

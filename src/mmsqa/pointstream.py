@@ -205,6 +205,6 @@ def _block(mission: Mission, traj: LocalTrajectory, calib: SensorCalibration, t:
            xyz: NDArray[np.float64], local: NDArray[np.float64], scanner: NDArray[np.float64] | None) -> None:  # fmt: skip
     """One block: CRS -> local frame, then back to scanner-frame vectors (results in place;
     ``scanner`` None: the local frame only)."""
-    local[:] = mission.point_crs.to_local(mission.frame, xyz[:, 0], xyz[:, 1], xyz[:, 2])
+    mission.point_crs.to_local(mission.frame, xyz[:, 0], xyz[:, 1], xyz[:, 2], out=local)
     if scanner is not None:
         scanner_vectors(traj, calib, t, local, out=scanner)

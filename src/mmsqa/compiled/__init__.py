@@ -7,7 +7,8 @@ reorders nor fuses operations unless asked: no ``fastmath``, hence no fused mult
 transcendental functions are the C library's, as numpy's are here). Where numpy's number comes
 from BLAS, which sums in an order of its own, the kernel's docstring says what may differ (the
 robust plane tries' distances, in the last bit; apply's shift, ``trajectory.plain_shift``, its
-3 x 3 products summed in the order of the axes); so do the two kernels that compute another way
+3 x 3 products summed in the order of the axes; the local frame's polynomial, ``polynomial``, its
+twenty terms in four partial sums); so do the two kernels that compute another way
 on purpose, the swath separation's (``eigen``: Jacobi rotations for LAPACK's eigen-solver;
 ``swath``: its dot products in the order of the axes), whose last bits differ; ``likelihood`` calls SciPy's own ``log_ndtr``, the function its ufunc
 calls. The tests hold
