@@ -175,9 +175,11 @@ def test_separation_settings_that_cannot_work_are_refused(small_mission, tmp_pat
         load_project(project)
 
 
-def test_cell_sums_added_chunk_by_chunk_are_those_of_merging_by_sorting():
+@pytest.mark.parametrize("room", [16384, 8])  # the hash table's room: ample, then grown often
+def test_cell_sums_added_chunk_by_chunk_are_those_of_merging_by_sorting(monkeypatch, room):
     from mmsqa.separation import _PAIRS, _Sums
 
+    monkeypatch.setattr(_Sums, "START", room)
     rng = np.random.default_rng(5)
     sums = _Sums()
     keys_all, cnt, s, ss = np.zeros(0, np.int64), np.zeros(0), np.zeros((0, 3)), np.zeros((0, 6))

@@ -31,7 +31,7 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -107,39 +107,87 @@ def grid_frame(
     )
 
 
-@dataclass
 class _Sums:
-    """Per occupied cell: count, sums and sums of outer products (xx, xy, xz, yy, yz, zz)."""
+    """Per occupied cell: count, sums and sums of outer products (xx, xy, xz, yy, yz, zz) of the
+    points relative to the cell's corner, added chunk by chunk: a chunk's points are summed per
+    cell on their own, in their order, and then added to what the chunks before gave (old +
+    part: the numbers of merging the chunks' sums by sorting their keys). The cells are found by
+    a hash table kept from chunk to chunk (:func:`mmsqa.compiled.cells.chunk_cells`); ``keys``,
+    ``cnt``, ``s`` and ``ss`` give them sorted by key."""
 
-    keys: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, np.int64))
-    cnt: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
-    s: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 3)))
-    ss: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 6)))
+    START = 16384  #: room for this many cells at first (doubled as they come)
 
-    def add(self, keys: NDArray[np.int64], rel: NDArray[np.float64]) -> None:
-        from .compiled.cells import binned_sums, unique_inverse
+    def __init__(self) -> None:
+        self._m = 0  # cells so far
+        self._chunks = 0
+        self._sorted: tuple[NDArray[Any], ...] | None = None
+        self._ids = np.zeros(0, np.int64)  # each cell's key
+        self._stamp = np.zeros(0, np.int64)  # the chunk that last touched it
+        self._local = np.zeros(0, np.int64)  # its index among that chunk's cells
+        self._touched = np.zeros(0, np.int64)  # the chunk's cells, by that index
+        self._cnt, self._s, self._ss = np.zeros(0), np.zeros((0, 3)), np.zeros((0, 6))
+        self._pc, self._ps, self._pss = np.zeros(0), np.zeros((0, 3)), np.zeros((0, 6))  # a chunk's
+        self._room(self.START)
 
-        # np.unique and one bincount per sum, in one pass each (compiled; the same numbers)
-        new, inv = unique_inverse(np.ascontiguousarray(keys, np.int64))
-        cnt, s, ss = binned_sums(inv, new.size, np.ascontiguousarray(rel), np.zeros(3))
-        # both key lists are sorted: the new cells go in between the old, whose sums go first
-        pos = np.searchsorted(self.keys, new)
-        known = np.zeros(new.size, bool)
-        inside = pos < self.keys.size
-        known[inside] = self.keys[pos[inside]] == new[inside]
-        fresh = new[~known]
-        merged = np.insert(self.keys, pos[~known], fresh)
-        was = np.arange(self.keys.size) + np.searchsorted(fresh, self.keys)
-        now = np.searchsorted(merged, new)
+    def _room(self, size: int) -> None:
+        """Room for ``size`` cells (the first ``_m`` kept), and the hash table rebuilt."""
+        from .compiled.cells import rehash
 
-        def summed(old: NDArray[np.float64], part: NDArray[np.float64]) -> NDArray[np.float64]:
-            out = np.zeros((merged.size, *old.shape[1:]))
-            out[was] = old
-            out[now] += part  # the new keys are distinct: one addition each, old + part
+        m = self._m
+
+        def grown(old: NDArray[Any], fill: float) -> NDArray[Any]:
+            out = np.full((size, *old.shape[1:]), fill, old.dtype)
+            out[:m] = old[:m]
             return out
 
-        self.cnt, self.s, self.ss = summed(self.cnt, cnt), summed(self.s, s), summed(self.ss, ss)
-        self.keys = merged
+        self._ids, self._stamp = grown(self._ids, 0), grown(self._stamp, -1)
+        self._local, self._touched = grown(self._local, 0), grown(self._touched, 0)
+        self._cnt, self._s = grown(self._cnt, 0.0), grown(self._s, 0.0)
+        self._ss = grown(self._ss, 0.0)
+        self._pc, self._ps = grown(self._pc, 0.0), grown(self._ps, 0.0)
+        self._pss = grown(self._pss, 0.0)
+        self._table = np.full(2 * size, -1, np.int64)  # at most half full
+        rehash(self._ids, m, self._table)
+
+    def add(self, keys: NDArray[np.int64], rel: NDArray[np.float64]) -> None:
+        from .compiled.cells import add_parts, chunk_cells
+
+        keys, rel = np.ascontiguousarray(keys, np.int64), np.ascontiguousarray(rel)
+        chunk, self._chunks = self._chunks, self._chunks + 1
+        t, done = 0, 0
+        while True:  # the chunk's own sums per cell, in one pass (compiled)
+            t, self._m, done = chunk_cells(keys, rel, done, t, self._table, self._ids, self._m,
+                                           self._stamp, self._local, self._touched, chunk,
+                                           self._pc, self._ps, self._pss)  # fmt: skip
+            if done == keys.size:
+                break
+            self._room(2 * self._ids.size)
+        add_parts(self._touched, t, self._pc, self._ps, self._pss, self._cnt, self._s, self._ss)
+        self._sorted = None
+
+    def _by_key(self) -> tuple[NDArray[Any], ...]:
+        if self._sorted is None:
+            m = self._m
+            order = np.argsort(self._ids[:m])
+            self._sorted = tuple(np.take(a[:m], order, axis=0)
+                                 for a in (self._ids, self._cnt, self._s, self._ss))  # fmt: skip
+        return self._sorted
+
+    @property
+    def keys(self) -> NDArray[np.int64]:
+        return self._by_key()[0]
+
+    @property
+    def cnt(self) -> NDArray[np.float64]:
+        return self._by_key()[1]
+
+    @property
+    def s(self) -> NDArray[np.float64]:
+        return self._by_key()[2]
+
+    @property
+    def ss(self) -> NDArray[np.float64]:
+        return self._by_key()[3]
 
 
 _PAIRS = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))

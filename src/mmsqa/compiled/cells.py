@@ -16,6 +16,9 @@ from . import kernel
 
 __all__ = [
     "unique_inverse",
+    "chunk_cells",
+    "add_parts",
+    "rehash",
     "binned_sums",
     "grid_keys",
     "cell_keys",
@@ -71,6 +74,96 @@ def unique_inverse(keys: Any) -> tuple[Any, Any]:
     for k in range(n):
         inv[k] = rank[inv[k]]
     return distinct[:m][order], inv
+
+
+@kernel
+def chunk_cells(keys: Any, rel: Any, start: int, t: int, table: Any, ids: Any, m: int,
+                stamp: Any, local: Any, touched: Any, chunk: int, pc: Any, ps: Any, pss: Any,
+                ) -> tuple[int, int, int]:  # fmt: skip
+    """A chunk's points (their cells' ``keys`` and positions ``rel`` (N, 3) in them) from point
+    ``start`` on, among the distinct keys of the chunks before, by a hash table kept from chunk
+    to chunk (:class:`mmsqa.separation._Sums`): ``table`` (a power of two slots, at most half
+    of them taken: -1 or an id), ``ids`` (each id's key; ``m`` of them so far), and per id the
+    ``chunk`` that last touched it (``stamp``) and its index among that chunk's cells
+    (``local``; ``touched`` holds their ids, ``t`` of them so far). By that index, the chunk's
+    own count ``pc``, sums ``ps`` and sums of products ``pss`` (xx, xy, xz, yy, yz, zz) of its
+    points, added point by point in their order (:func:`binned_sums`). Returns ``t``, ``m``
+    and the points done: all of them, unless ``ids`` ran out of room (the caller grows the
+    arrays, :func:`rehash`, and goes on from there)."""
+    n = keys.size
+    bits = 0
+    while (1 << bits) < table.size:
+        bits += 1
+    shift = np.uint64(64 - bits)
+    mask = np.int64(table.size - 1)
+    last_key, c = np.int64(0), -1
+    for k in range(start, n):
+        key = keys[k]
+        if c < 0 or key != last_key:  # most points fall in the cell of the point before
+            slot = np.int64((np.uint64(key) * _GOLDEN) >> shift)
+            while True:
+                j = table[slot]
+                if j < 0:
+                    if m == ids.size:  # no room for another cell
+                        return t, m, k
+                    table[slot] = m
+                    ids[m] = key
+                    j = m
+                    m += 1
+                    break
+                if ids[j] == key:
+                    break
+                slot = (slot + np.int64(1)) & mask
+            if stamp[j] != chunk:  # the chunk's first point in the cell
+                stamp[j] = chunk
+                local[j] = t
+                touched[t] = j
+                pc[t] = 0.0
+                ps[t, :] = 0.0
+                pss[t, :] = 0.0
+                t += 1
+            last_key, c = key, local[j]
+        x, y, z = rel[k, 0], rel[k, 1], rel[k, 2]
+        pc[c] += 1.0
+        ps[c, 0] += x
+        ps[c, 1] += y
+        ps[c, 2] += z
+        pss[c, 0] += x * x
+        pss[c, 1] += x * y
+        pss[c, 2] += x * z
+        pss[c, 3] += y * y
+        pss[c, 4] += y * z
+        pss[c, 5] += z * z
+    return t, m, n
+
+
+@kernel
+def add_parts(touched: Any, t: int, pc: Any, ps: Any, pss: Any, cnt: Any, s: Any, ss: Any) -> None:
+    """The chunk's sums of its ``t`` cells (:func:`chunk_cells`) added to the cells' sums so far:
+    old + part, one addition each."""
+    for i in range(t):
+        j = touched[i]
+        cnt[j] += pc[i]
+        for a in range(3):
+            s[j, a] += ps[i, a]
+        for a in range(6):
+            ss[j, a] += pss[i, a]
+
+
+@kernel
+def rehash(ids: Any, m: int, table: Any) -> None:
+    """The hash ``table`` (all -1, a power of two slots) of the first ``m`` ``ids`` (distinct
+    keys), as :func:`chunk_cells` finds them."""
+    bits = 0
+    while (1 << bits) < table.size:
+        bits += 1
+    shift = np.uint64(64 - bits)
+    mask = np.int64(table.size - 1)
+    for j in range(m):
+        slot = np.int64((np.uint64(ids[j]) * _GOLDEN) >> shift)
+        while table[slot] >= 0:
+            slot = (slot + np.int64(1)) & mask
+        table[slot] = j
 
 
 @kernel
