@@ -33,17 +33,38 @@ _GOLDEN = np.uint64(0x9E3779B97F4A7C15)  # Fibonacci hashing: the key times 2^64
 
 
 @kernel
+def _shift(table: Any) -> Any:
+    """64 minus the bits of a slot of ``table`` (a power of two slots): a key's hash is its
+    product with ``_GOLDEN`` shifted right by this."""
+    bits = 0
+    while (1 << bits) < table.size:
+        bits += 1
+    return np.uint64(64 - bits)
+
+
+@kernel
+def _slot(key: Any, table: Any, ids: Any, shift: Any) -> Any:
+    """The slot of ``key`` in the hash ``table`` (a power of two slots: -1 or an index into
+    ``ids``, the distinct keys; ``shift``: :func:`_shift`): where it is, else the free slot
+    where it goes."""
+    mask = np.int64(table.size - 1)
+    slot = np.int64((np.uint64(key) * _GOLDEN) >> shift)
+    while table[slot] >= 0 and ids[table[slot]] != key:  # taken by another key: the next one
+        slot = (slot + np.int64(1)) & mask
+    return slot
+
+
+@kernel
 def unique_inverse(keys: Any) -> tuple[Any, Any]:
     """``numpy.unique(keys, return_inverse=True)`` of int64 keys: by a hash table of the
     distinct keys (most points fall in the cell of the point before: that is asked first),
     then a sort of the distinct keys alone."""
     n = keys.size
-    bits = 1
-    while (1 << bits) < 2 * n:
-        bits += 1
-    shift = np.uint64(64 - bits)
-    mask = np.int64((1 << bits) - 1)
-    table = np.full(1 << bits, -1, np.int64)  # slot -> index among the distinct keys
+    size = 1
+    while size < 2 * n:
+        size *= 2
+    table = np.full(max(size, 2), -1, np.int64)  # slot -> index among the distinct keys
+    shift = _shift(table)
     distinct = np.empty(n, np.int64)
     inv = np.empty(n, np.int64)
     m = 0
@@ -53,18 +74,13 @@ def unique_inverse(keys: Any) -> tuple[Any, Any]:
         if last >= 0 and key == last_key:
             inv[k] = last
             continue
-        slot = np.int64((np.uint64(key) * _GOLDEN) >> shift)
-        while True:
-            j = table[slot]
-            if j < 0:
-                table[slot] = m
-                distinct[m] = key
-                j = m
-                m += 1
-                break
-            if distinct[j] == key:
-                break
-            slot = (slot + np.int64(1)) & mask
+        slot = _slot(key, table, distinct, shift)
+        j = table[slot]
+        if j < 0:
+            table[slot] = m
+            distinct[m] = key
+            j = m
+            m += 1
         inv[k] = j
         last_key, last = key, j
     order = np.argsort(distinct[:m])
@@ -91,29 +107,20 @@ def chunk_cells(keys: Any, rel: Any, start: int, t: int, table: Any, ids: Any, m
     and the points done: all of them, unless ``ids`` ran out of room (the caller grows the
     arrays, :func:`rehash`, and goes on from there)."""
     n = keys.size
-    bits = 0
-    while (1 << bits) < table.size:
-        bits += 1
-    shift = np.uint64(64 - bits)
-    mask = np.int64(table.size - 1)
+    shift = _shift(table)
     last_key, c = np.int64(0), -1
     for k in range(start, n):
         key = keys[k]
         if c < 0 or key != last_key:  # most points fall in the cell of the point before
-            slot = np.int64((np.uint64(key) * _GOLDEN) >> shift)
-            while True:
-                j = table[slot]
-                if j < 0:
-                    if m == ids.size:  # no room for another cell
-                        return t, m, k
-                    table[slot] = m
-                    ids[m] = key
-                    j = m
-                    m += 1
-                    break
-                if ids[j] == key:
-                    break
-                slot = (slot + np.int64(1)) & mask
+            slot = _slot(key, table, ids, shift)
+            j = table[slot]
+            if j < 0:
+                if m == ids.size:  # no room for another cell
+                    return t, m, k
+                table[slot] = m
+                ids[m] = key
+                j = m
+                m += 1
             if stamp[j] != chunk:  # the chunk's first point in the cell
                 stamp[j] = chunk
                 local[j] = t
@@ -154,16 +161,9 @@ def add_parts(touched: Any, t: int, pc: Any, ps: Any, pss: Any, cnt: Any, s: Any
 def rehash(ids: Any, m: int, table: Any) -> None:
     """The hash ``table`` (all -1, a power of two slots) of the first ``m`` ``ids`` (distinct
     keys), as :func:`chunk_cells` finds them."""
-    bits = 0
-    while (1 << bits) < table.size:
-        bits += 1
-    shift = np.uint64(64 - bits)
-    mask = np.int64(table.size - 1)
+    shift = _shift(table)
     for j in range(m):
-        slot = np.int64((np.uint64(ids[j]) * _GOLDEN) >> shift)
-        while table[slot] >= 0:
-            slot = (slot + np.int64(1)) & mask
-        table[slot] = j
+        table[_slot(ids[j], table, ids, shift)] = j
 
 
 @kernel
