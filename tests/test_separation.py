@@ -77,6 +77,22 @@ def test_known_shifts_between_two_passes_are_the_separations_on_ground_and_facad
     assert 0.8 * 10 * 5 / CFG.cell**2 < facade.cells <= 10 * 6 / CFG.cell**2
 
 
+def test_pairs_measured_on_threads_are_those_measured_one_after_another(tmp_path):
+    crs = pyproj.CRS("EPSG:25832")
+    rng = np.random.default_rng(9)
+    paths = [_write(tmp_path / f"{k}.las", _street(rng, dz=0.01 * k, dx=0.005 * k), crs)
+             for k in range(4)]  # six pass pairs: more than the threads run ahead  # fmt: skip
+    mins = np.min([laspy.read(p).header.mins for p in paths], axis=0)
+    maxs = np.max([laspy.read(p).header.maxs for p in paths], axis=0)
+    frame = grid_frame(mins, maxs, CFG, crs, 1.0)
+    cells = [c for k, p in enumerate(paths) for c in file_cells(p, k, "S1", k + 1, frame, CFG)]
+    one, two = (separations(cells, frame, CFG, "before", threads) for threads in (1, 2))
+    assert len({p.pair for p in one.pairs}) == 6
+    assert one.pairs == two.pairs
+    for k, image in one.images.images.items():
+        assert np.array_equal(image, two.images.images[k], equal_nan=True)
+
+
 def test_a_bush_is_no_smooth_surface(tmp_path):
     res, frame = _measure(tmp_path, pyproj.CRS("EPSG:25832"))
     img = res.images.images["ground"]

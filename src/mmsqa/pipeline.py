@@ -135,7 +135,8 @@ def run(mission: Mission, out: str | Path | None = None, workers: int | None = N
         seg = segmented[0]
         lap("segment")
         # the separation as delivered now, and its cells let go (hundreds of MB on a city)
-        swath = [] if plan is None else [separation_of(plan, ties.cells, "before")]
+        cores = min(getattr(ex, "workers", 1), default_workers())  # this process's threads
+        swath = [] if plan is None else [separation_of(plan, ties.cells, "before", cores)]
         ties = dataclasses.replace(ties, cells=())
         lap("separation")
 
@@ -167,7 +168,8 @@ def run(mission: Mission, out: str | Path | None = None, workers: int | None = N
         log.info("measuring the swath separation")
         # the corrected points' cells were gathered where apply wrote them
         if plan is not None and applied is not None:
-            swath.append(separation_of(plan, [c for f in applied.files for c in f.cells], "after"))
+            swath.append(separation_of(plan, [c for f in applied.files for c in f.cells], "after",
+                                       cores))  # fmt: skip
             applied = dataclasses.replace(
                 applied, files=tuple(dataclasses.replace(f, cells=()) for f in applied.files)
             )
@@ -180,7 +182,7 @@ def run(mission: Mission, out: str | Path | None = None, workers: int | None = N
         log.info("writing the report")
         summary = write_report(root / "report", mission, seg, adj, applied, ties,
                                checksums.result(), cal.rounds, tuple(swath),
-                               min(getattr(ex, "workers", 1), default_workers()))  # fmt: skip
+                               cores)  # fmt: skip
         lap("report")
         total = sum(seconds.values())
         timing = {**{k: round(v, 3) for k, v in seconds.items()}, "total": round(total, 3),

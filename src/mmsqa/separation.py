@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -431,9 +431,9 @@ def _pair_name(a: FileCells, b: FileCells) -> tuple[str, str] | None:
 
 
 def separations(cells: Sequence[FileCells], frame: GridFrame, cfg: SeparationConfig,
-                when: str) -> SeparationResult:  # fmt: skip
+                when: str, threads: int = 1) -> SeparationResult:  # fmt: skip
     """The separations of every pair of files that share smooth cells, their statistics per
-    pass pair and sensor pair and surface, and the images."""
+    pass pair and sensor pair and surface, and the images; the pairs on ``threads`` threads."""
     cos_max = math.cos(math.radians(cfg.max_angle))
     up = math.cos(math.radians(cfg.ground_angle))
     side = math.sin(math.radians(cfg.ground_angle))
@@ -444,22 +444,24 @@ def separations(cells: Sequence[FileCells], frame: GridFrame, cfg: SeparationCon
     from .compiled.swath import pair_separations
 
     owned = [_Owned.of(c) for c in cells]  # once per file, not per pair
-    for i, a in enumerate(cells):
-        for j, b in enumerate(cells[i + 1 :], i + 1):
-            name = _pair_name(a, b)
-            if name is None:
-                continue
-            # the owners of one surface in both, their normals' agreement and the distance
-            # between their planes, cell by cell (compiled)
-            oa, ob = owned[i], owned[j]
-            ia, d, kind = pair_separations(oa.rows, oa.keys, oa.step, a.normal, a.centroid,
-                                           ob.rows, ob.keys, b.normal, b.centroid,
-                                           cos_max, up, side)  # fmt: skip
-            for k, surface in enumerate(CLASSES):
-                sel = kind == k
-                if sel.any():
-                    found.setdefault((*name, surface), []).append(d[sel])
-                    columns[surface].append((a.keys[ia[sel]] // _PACK, np.abs(d[sel])))
+    file_pairs = [(i, j, name) for i, a in enumerate(cells) for j, b in enumerate(cells[i + 1 :], i + 1)
+                  if (name := _pair_name(a, b)) is not None]  # fmt: skip
+
+    def of_pair(p: tuple[int, int, tuple[str, str]]) -> tuple[NDArray[Any], ...]:
+        # the owners of one surface in both, their normals' agreement and the distance between
+        # their planes, cell by cell (compiled, without the GIL: pairs side by side on threads)
+        (i, j, _), a, b = p, cells[p[0]], cells[p[1]]
+        oa, ob = owned[i], owned[j]
+        return pair_separations(oa.rows, oa.keys, oa.step, a.normal, a.centroid,
+                                ob.rows, ob.keys, b.normal, b.centroid, cos_max, up, side)  # fmt: skip
+
+    measured = _in_order(of_pair, file_pairs, threads)
+    for (i, _, name), (ia, d, kind) in zip(file_pairs, measured, strict=True):
+        for k, surface in enumerate(CLASSES):
+            sel = kind == k
+            if sel.any():
+                found.setdefault((*name, surface), []).append(d[sel])
+                columns[surface].append((cells[i].keys[ia[sel]] // _PACK, np.abs(d[sel])))
     pairs = []
     for (group, pair, surface), parts in sorted(found.items()):
         d = np.concatenate(parts)
@@ -470,6 +472,25 @@ def separations(cells: Sequence[FileCells], frame: GridFrame, cfg: SeparationCon
     return SeparationResult(when, tuple(pairs), _images(columns, frame),
                             len({c.file for c in cells}), sum(c.points for c in cells), passes,
                             density)  # fmt: skip
+
+
+def _in_order(fn: Callable[[Any], Any], items: Sequence[Any], threads: int) -> Iterator[Any]:
+    """``fn(item)`` of each of ``items``, in order, on ``threads`` threads (here with one), at
+    most a few ahead of the one handed on (the results wait in memory)."""
+    if threads <= 1 or len(items) < 2:
+        yield from map(fn, items)
+        return
+    from collections import deque
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(threads) as pool:
+        ahead: deque[Any] = deque()
+        for item in items:
+            ahead.append(pool.submit(fn, item))
+            if len(ahead) > 2 * threads:
+                yield ahead.popleft().result()
+        while ahead:
+            yield ahead.popleft().result()
 
 
 class _Owned(NamedTuple):

@@ -599,15 +599,17 @@ def cells_plan(mission: Mission, config: SeparationConfig | None = None) -> Cell
     return CellsPlan(frame, cfg, _split(mission, cfg))
 
 
-def separation_of(plan: CellsPlan, cells: Sequence[FileCells], when: str) -> SeparationResult:
-    """The swath separation of one state ("before", "after") from the files' smooth cells."""
+def separation_of(plan: CellsPlan, cells: Sequence[FileCells], when: str, threads: int = 1
+                  ) -> SeparationResult:  # fmt: skip
+    """The swath separation of one state ("before", "after") from the files' smooth cells, its
+    pairs of files on ``threads`` threads."""
     from .separation import separations
 
     cells = sorted(cells, key=lambda c: (c.file, c.pass_number))
     if plan.split and all(c.pass_number == 0 for c in cells):  # the files do not set it
         log.info("no file sets %s: one pass per file", plan.split)
         cells = [dataclasses.replace(c, pass_number=c.file + 1) for c in cells]
-    return separations(cells, plan.frame, plan.config, when)
+    return separations(cells, plan.frame, plan.config, when, threads)
 
 
 def swath_separation(
