@@ -337,3 +337,29 @@ def test_one_worker_works_out_the_blocks_in_the_calling_thread():
             failed.result()
     with block_pool(2) as pool:
         assert pool.submit(threading.get_ident).result() != here
+
+
+_SET_UP: list[str] = []
+
+
+def _set_up_here(_: int) -> int:
+    """In a worker: how much set-up it inherited (forked before the set-up ran)."""
+    return len(_SET_UP)
+
+
+def test_set_up_beside_the_workers_runs_once_here_while_they_work(caplog):
+    """:func:`while_workers_run`: done once, in this process, after the workers are forked (they
+    do not inherit it); an error in it is logged, not raised."""
+    import logging
+
+    from mmsqa.parallel import while_workers_run
+
+    _SET_UP.clear()
+    while_workers_run(lambda: _SET_UP.append("imported"))
+    while_workers_run(lambda: 1 / 0)
+    with caplog.at_level(logging.DEBUG, logger="mmsqa.parallel"):
+        assert map_processes(_set_up_here, range(4), workers=2) == [0, 0, 0, 0]
+    assert _SET_UP == ["imported"]
+    assert "set-up beside the workers failed: division by zero" in caplog.text
+    assert map_processes(_set_up_here, range(4), workers=2) == [1, 1, 1, 1]  # inherited now
+    assert _SET_UP == ["imported"]  # once

@@ -35,6 +35,7 @@ __all__ = [
     "Background",
     "Pending",
     "default_workers",
+    "while_workers_run",
     "request_stop",
     "check_stop",
     "clear_stop",
@@ -142,6 +143,28 @@ def before_fork() -> None:
     load_runtime()
 
 
+#: set-up this process does the next time it waits for forked workers (:func:`while_workers_run`)
+_WHILE_WAITING: list[Callable[[], object]] = []
+
+
+def while_workers_run(fn: Callable[[], object]) -> None:
+    """Run ``fn`` once in this process, the next time its forked workers work and it only waits
+    for them: set-up that every process forked later inherits instead of doing it itself
+    (matplotlib's import for the processes that draw), where it takes a little of a busy
+    core's time rather than adding its own to the run's. An error in it is logged and left to
+    surface where the set-up is needed."""
+    _WHILE_WAITING.append(fn)
+
+
+def _while_waiting() -> None:
+    while _WHILE_WAITING:
+        fn = _WHILE_WAITING.pop(0)
+        try:
+            fn()
+        except Exception as exc:  # the work that needs it says what is wrong
+            log.debug("set-up beside the workers failed: %s", exc)
+
+
 def default_workers() -> int:
     """All cores this process may use."""
     try:
@@ -194,6 +217,7 @@ def map_processes(
                                        initargs=(os.getpid(),))  # fmt: skip
             try:
                 futures = [pool.submit(_single_threaded, fn, item) for item in items]
+                _while_waiting()  # the workers are forked: what this process sets up now is its own
                 pending = set(futures)
                 while pending and not _STOP:
                     done, pending = wait(pending, timeout=POLL, return_when=FIRST_COMPLETED)
