@@ -347,19 +347,29 @@ def _set_up_here(_: int) -> int:
     return len(_SET_UP)
 
 
-def test_set_up_beside_the_workers_runs_once_here_while_they_work(caplog):
+def test_work_beside_the_workers_runs_once_here_while_they_work(caplog):
     """:func:`while_workers_run`: done once, in this process, after the workers are forked (they
-    do not inherit it); an error in it is logged, not raised."""
+    do not inherit it); its value and its error come back from ``result()``; without workers
+    to wait for, ``result()`` does it; cancelled, it is not done."""
     import logging
 
     from mmsqa.parallel import while_workers_run
 
     _SET_UP.clear()
-    while_workers_run(lambda: _SET_UP.append("imported"))
-    while_workers_run(lambda: 1 / 0)
+    imported = while_workers_run(lambda: _SET_UP.append("imported") or "value")
+    failing = while_workers_run(lambda: 1 / 0)
     with caplog.at_level(logging.DEBUG, logger="mmsqa.parallel"):
         assert map_processes(_set_up_here, range(4), workers=2) == [0, 0, 0, 0]
-    assert _SET_UP == ["imported"]
-    assert "set-up beside the workers failed: division by zero" in caplog.text
+    assert _SET_UP == ["imported"] and imported.result() == "value"
+    assert "work beside the workers failed: division by zero" in caplog.text
+    with pytest.raises(ZeroDivisionError):
+        failing.result()
     assert map_processes(_set_up_here, range(4), workers=2) == [1, 1, 1, 1]  # inherited now
     assert _SET_UP == ["imported"]  # once
+    alone = while_workers_run(lambda: _SET_UP.append("alone") or 2)
+    assert map_processes(_set_up_here, range(4), workers=1) == [1, 1, 1, 1]  # no workers forked
+    assert alone.result() == 2 and _SET_UP == ["imported", "alone"]
+    dropped = while_workers_run(lambda: _SET_UP.append("dropped"))
+    dropped.cancel()
+    map_processes(_set_up_here, range(4), workers=2)
+    assert _SET_UP == ["imported", "alone"]

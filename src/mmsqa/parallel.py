@@ -36,6 +36,7 @@ __all__ = [
     "Pending",
     "default_workers",
     "while_workers_run",
+    "Beside",
     "request_stop",
     "check_stop",
     "clear_stop",
@@ -143,26 +144,59 @@ def before_fork() -> None:
     load_runtime()
 
 
-#: set-up this process does the next time it waits for forked workers (:func:`while_workers_run`)
-_WHILE_WAITING: list[Callable[[], object]] = []
+class Beside(Generic[R]):
+    """Work this process does the next time it only waits for its forked workers
+    (:func:`while_workers_run`)."""
+
+    def __init__(self, fn: Callable[[], R]) -> None:
+        self.fn = fn
+        self.ran = False
+        self.value: R | None = None
+        self.error: Exception | None = None
+
+    def run(self) -> None:
+        self.ran = True
+        try:
+            self.value = self.fn()
+        except Exception as exc:  # handed on by result(), where the work's outcome is asked for
+            self.error = exc
+            log.debug("work beside the workers failed: %s", exc)
+
+    def result(self) -> R:
+        """What the work returned: done now if no workers gave it the time (one worker, a
+        cluster); its error raised here."""
+        self.cancel()
+        if not self.ran:
+            self.run()
+        if self.error is not None:
+            raise self.error
+        return self.value  # type: ignore[return-value]
+
+    def cancel(self) -> None:
+        """Not to be done beside later workers (a stage that ends, or fails, before it ran)."""
+        if self in _WHILE_WAITING:
+            _WHILE_WAITING.remove(self)
 
 
-def while_workers_run(fn: Callable[[], object]) -> None:
+#: what this process does the next time it waits for forked workers (:func:`while_workers_run`)
+_WHILE_WAITING: list[Beside[Any]] = []
+
+
+def while_workers_run(fn: Callable[[], R]) -> Beside[R]:
     """Run ``fn`` once in this process, the next time its forked workers work and it only waits
-    for them: set-up that every process forked later inherits instead of doing it itself
-    (matplotlib's import for the processes that draw), where it takes a little of a busy
-    core's time rather than adding its own to the run's. An error in it is logged and left to
-    surface where the set-up is needed."""
-    _WHILE_WAITING.append(fn)
+    for them, where it takes a little of a busy core's time rather than adding its own to the
+    run's: set-up that every process forked later inherits instead of doing it itself
+    (matplotlib's import for the processes that draw), or work of its own (the corrected
+    trajectory, written while the workers write the corrected points). ``result()`` hands
+    its value or its error on, doing it then if it has not run."""
+    work = Beside(fn)
+    _WHILE_WAITING.append(work)
+    return work
 
 
 def _while_waiting() -> None:
     while _WHILE_WAITING:
-        fn = _WHILE_WAITING.pop(0)
-        try:
-            fn()
-        except Exception as exc:  # the work that needs it says what is wrong
-            log.debug("set-up beside the workers failed: %s", exc)
+        _WHILE_WAITING.pop(0).run()
 
 
 def default_workers() -> int:

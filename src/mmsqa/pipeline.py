@@ -96,8 +96,8 @@ def run(mission: Mission, out: str | Path | None = None, workers: int | None = N
     ):
         where = ex.describe()
         log.info("running on %s", where)
-        if side.enabled:  # the figures are drawn by forked processes: matplotlib imported once
-            while_workers_run(import_matplotlib)
+        # the figures are drawn by forked processes: matplotlib imported once, for all of them
+        preload = while_workers_run(import_matplotlib) if side.enabled else None
         # the inputs' checksums as the run found them, taken beside the work (they read every
         # input once more: gigabytes on a day's mission)
         checksums = side.start("the inputs' checksums", lambda: input_checksums(mission))
@@ -192,6 +192,8 @@ def run(mission: Mission, out: str | Path | None = None, workers: int | None = N
         # whether each file was decoded once (its copy kept for apply) or at every read
         write_record(root / "report" / "run.toml", mission.config, project=str(mission.path),
                      executor=where, seconds=timing, decoded_once=decoded is not None)  # fmt: skip
+    if preload is not None:  # no later stage of this process is to do it
+        preload.cancel()
     log.info("stage times: %s", describe_seconds(seconds, ties.points))
     return RunResult(seg, ties, adj, applied, summary, root, cal.rounds, seconds, tuple(swath))
 

@@ -441,6 +441,7 @@ def apply_corrections(
     unless ``cells.split`` says otherwise). ``decoded``: the folder of the files' decoded
     copies (:func:`decoded_folder`), which they are read from where complete."""
     from .apply import apply_trajectory
+    from .parallel import while_workers_run
 
     folder = Path(folder)
     # one output a file, whichever sensors' points it holds
@@ -457,8 +458,15 @@ def apply_corrections(
         jobs = [(str(mission.path), corrections, str(p), str(corrected_path(folder, p)), tuple(s),
                  cells, intervals, "" if decoded is None else str(mission.decoded_copy(decoded, p)),
                  threads) for p, s in chosen.items()]  # fmt: skip
-        done = ex.map(_apply_job, jobs, progress="apply")
-    traj = apply_trajectory(mission, corrections, folder / TRAJECTORY_FILE)
+        # the corrected trajectory written here while the workers write the corrected points
+        written = while_workers_run(
+            lambda: apply_trajectory(mission, corrections, folder / TRAJECTORY_FILE)
+        )
+        try:
+            done = ex.map(_apply_job, jobs, progress="apply")
+        finally:
+            written.cancel()
+    traj = written.result()
     write_calibration(folder / CALIBRATION_FILE, corrections.calibrated(mission.calibration),
                       "the calibration corrected by mmsqa: nominal calibration with the estimated corrections")  # fmt: skip
     write_record(folder / RECORD_FILE, mission.config.adjust, project=str(mission.path),
