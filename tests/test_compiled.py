@@ -807,3 +807,30 @@ def test_a_means_derivatives_are_add_ats_sums():
     for j in range(k):
         np.add.at(want, (slice(None), inv[:, j]), jac[:, :, j].T / m)
     assert np.array_equal(mean_columns(inv, jac, size).view(np.int64), want.view(np.int64))
+
+
+def test_the_tries_points_are_numpys_choice_of_three():
+    """A robust fit's triples drawn from the generator's raw stream are those of
+    ``rng.choice(n, 3, replace=False)``, try after try (Floyd's collisions at small ``n``, the
+    rejections of the bounded draws at large ``n``); a stream that ends first says so."""
+    from mmsqa.compiled.ransac import choose_triples
+
+    checked = 0
+    for seed in range(200):
+        for n in (3, 4, 5, 9, 64, 1000, 123_457, 3_000_000_000):
+            rng = np.random.default_rng(seed)
+            expected = np.array([rng.choice(n, 3, replace=False) for _ in range(60)])
+            raw = np.random.default_rng(seed).bit_generator.random_raw(3 * 60 + 16)
+            triples, drawn = choose_triples(raw.view(np.uint32), n, 60)
+            if drawn:  # at 3e9 about a third of the draws are rejected: the stream may end
+                assert np.array_equal(triples, expected), (seed, n)
+                checked += 1
+    assert checked > 7 * 200
+    long = np.random.default_rng(1).bit_generator.random_raw(5000).view(np.uint32)
+    triples, drawn = choose_triples(long, 3_000_000_000, 60)
+    rng = np.random.default_rng(1)
+    assert drawn and np.array_equal(
+        triples, [rng.choice(3_000_000_000, 3, replace=False) for _ in range(60)]
+    )
+    assert not choose_triples(np.zeros(5, np.uint32), 100, 60)[1]  # five draws: one try
+    assert not choose_triples(long, 2, 60)[1]  # fewer than three points

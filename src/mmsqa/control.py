@@ -148,10 +148,15 @@ def fit_plane_robust(
     scored by its support right at the point (within ``NEAR`` along the plane): a control point
     lies on its plane, and the wall behind a point on the ground, or the road beside a point on
     the sidewalk, may have more points in all."""
-    from .compiled.ransac import best_plane_try
+    from .compiled.ransac import best_plane_try, choose_triples
 
-    rng = np.random.default_rng(seed)
-    triples = np.array([rng.choice(len(xyz), 3, replace=False) for _ in range(tries)], np.int64)
+    # the tries' points: numpy's choice of three, drawn from the generator's raw stream in one
+    # pass (compiled: the same triples; five 32-bit draws a try, and the rare rejection)
+    raw = np.random.default_rng(seed).bit_generator.random_raw(3 * tries + 16)
+    triples, drawn = choose_triples(raw.view(np.uint32), len(xyz), tries)
+    if not drawn:
+        rng = np.random.default_rng(seed)
+        triples = np.array([rng.choice(len(xyz), 3, replace=False) for _ in range(tries)], np.int64)
     # the surface the point is on, not the larger one beside it (the road beside a point on
     # the sidewalk, the wall behind a point on the ground): with ``through``, a try scores its
     # support right at the point, within NEAR of it along the plane (compiled: every try

@@ -6,6 +6,9 @@ Numbers: the candidate's normal, its length and the test against the control poi
 as numpy sums 3-vectors (in order); a point's distance to the candidate is too, where numpy's
 matrix-vector product (BLAS) sums in blocks of its own: the distances may differ in the last
 bit, which moves a point across the inlier threshold only if it lies within 1e-16 m of it.
+The tries' points are numpy's ``Generator.choice`` of three, drawn from the generator's raw
+stream in one pass (:func:`choose_triples`: the same triples; the choice's Python call per try
+took four fifths of a fit).
 """
 
 from __future__ import annotations
@@ -16,7 +19,65 @@ import numpy as np
 
 from . import kernel
 
-__all__ = ["best_plane_try"]
+__all__ = ["best_plane_try", "choose_triples"]
+
+_U32 = np.uint64(0xFFFFFFFF)
+
+
+@kernel
+def _bounded(u32: Any, pos: int, top: int) -> tuple[int, int]:
+    """A number in [0, ``top``] from the 32-bit stream ``u32`` at ``pos``, and the position
+    after it: numpy's ``random_bounded_uint64(bitgen, 0, top, 0, False)`` for ``top`` below
+    2^32 (Lemire's multiply-shift with its rejection; nothing drawn for ``top`` 0), or -1
+    where the stream ends first."""
+    if top == 0:
+        return 0, pos
+    excl = np.uint64(top + 1)
+    if pos >= u32.size:
+        return -1, pos
+    m = np.uint64(u32[pos]) * excl
+    pos += 1
+    left = m & _U32
+    if left < excl:
+        threshold = (_U32 - np.uint64(top)) % excl
+        while left < threshold:
+            if pos >= u32.size:
+                return -1, pos
+            m = np.uint64(u32[pos]) * excl
+            pos += 1
+            left = m & _U32
+    return np.int64(m >> np.uint64(32)), pos
+
+
+@kernel
+def choose_triples(u32: Any, n: int, tries: int) -> tuple[Any, bool]:
+    """``[rng.choice(n, 3, replace=False) for _ in range(tries)]`` of a fresh generator, from its
+    32-bit stream ``u32`` (its raw 64-bit outputs, each as its low then its high half, as
+    numpy's PCG64 hands them to its 32-bit draws): numpy's Floyd sampling (each j from n - 3
+    to n - 1 draws in [0, j], and takes j where the draw was taken already), then its shuffle
+    of the three (i from 2 down to 1 swaps with a draw in [0, i]). False where ``n`` is below 3
+    or above 2^32, or the stream ends first (the caller draws them with numpy then)."""
+    out = np.empty((tries, 3), np.int64)
+    if n < 3 or n > 0xFFFFFFFF:
+        return out, False
+    pos = 0
+    for k in range(tries):
+        for slot in range(3):
+            j = n - 3 + slot
+            val, pos = _bounded(u32, pos, j)
+            if val < 0:
+                return out, False
+            taken = False
+            for q in range(slot):
+                if out[k, q] == val:
+                    taken = True
+            out[k, slot] = j if taken else val
+        for i in range(2, 0, -1):
+            swap, pos = _bounded(u32, pos, i)
+            if swap < 0:
+                return out, False
+            out[k, i], out[k, swap] = out[k, swap], out[k, i]
+    return out, True
 
 
 @kernel
