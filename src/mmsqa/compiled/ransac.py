@@ -25,7 +25,7 @@ _U32 = np.uint64(0xFFFFFFFF)
 
 
 @kernel
-def _bounded(u32: Any, pos: int, top: int) -> tuple[int, int]:
+def _bounded(u32: Any, pos: int, top: int) -> tuple[Any, int]:
     """A number in [0, ``top``] from the 32-bit stream ``u32`` at ``pos``, and the position
     after it: numpy's ``random_bounded_uint64(bitgen, 0, top, 0, False)`` for ``top`` below
     2^32 (Lemire's multiply-shift with its rejection; nothing drawn for ``top`` 0), or -1
