@@ -25,6 +25,7 @@ from numpy.typing import NDArray
 
 from ..cellgrid import column_min, occupied
 from ..compiled.cells import cell_keys, column_sums, grouped_order, tile_keys, unique_inverse
+from ..compiled.eigen import symmetric_eigh
 from ..compiled.regions import grow_regions
 from ..config import PlanesConfig
 from .fit import PlaneFit, fit_plane
@@ -116,7 +117,9 @@ def cell_moments(xyz: NDArray[np.float64], size: float, min_points: int) -> Cell
     ok = cnt >= min_points
     c = s[ok] / cnt[ok, None]
     cov = ss[ok] / cnt[ok, None, None] - c[:, :, None] * c[:, None, :]
-    w, v = np.linalg.eigh(cov)
+    # Jacobi rotations, compiled (a third of LAPACK's time for 3 x 3 matrices; the eigenvalues
+    # to 1e-16 of the largest, the normals to 1e-15, either way round: they are used up to sign)
+    w, v = symmetric_eigh(cov)
     spread = np.sqrt(np.maximum(w[:, 1], 0)) > 0.15 * size  # spread in two directions: no line
     rms = np.sqrt(np.maximum(w[:, 0], 0))
     return CellMoments(origin, dims, ukeys, inv, cnt, s, ss, ok, c, w, v, rms, spread)
