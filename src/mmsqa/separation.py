@@ -113,45 +113,39 @@ class _Sums:
     cell on their own, in their order, and then added to what the chunks before gave (old +
     part: the numbers of merging the chunks' sums by sorting their keys). The cells are found by
     a hash table kept from chunk to chunk (:func:`mmsqa.compiled.cells.chunk_cells`); ``keys``,
-    ``cnt``, ``s`` and ``ss`` give them sorted by key."""
+    ``cnt``, ``s`` and ``ss`` give them sorted by key; :meth:`close` lets the table go."""
 
-    START = 16384  #: room for this many cells at first (doubled as they come)
+    START = 16384  #: room for this many cells (and a chunk's cells) at first, doubled as they come
 
     def __init__(self) -> None:
         self._m = 0  # cells so far
         self._chunks = 0
         self._sorted: tuple[NDArray[Any], ...] | None = None
+        self._closed = False
         self._ids = np.zeros(0, np.int64)  # each cell's key
-        self._stamp = np.zeros(0, np.int64)  # the chunk that last touched it
-        self._local = np.zeros(0, np.int64)  # its index among that chunk's cells
-        self._touched = np.zeros(0, np.int64)  # the chunk's cells, by that index
+        self._stamp = np.zeros(0, np.int32)  # the chunk that last touched it
+        self._local = np.zeros(0, np.int32)  # its index among that chunk's cells
         self._cnt, self._s, self._ss = np.zeros(0), np.zeros((0, 3)), np.zeros((0, 6))
-        self._pc, self._ps, self._pss = np.zeros(0), np.zeros((0, 3)), np.zeros((0, 6))  # a chunk's
         self._room(self.START)
+        # a chunk's cells (their ids) and their sums, by that index
+        self._touched, self._pc = np.zeros(self.START, np.int32), np.zeros(self.START)
+        self._ps, self._pss = np.zeros((self.START, 3)), np.zeros((self.START, 6))
 
     def _room(self, size: int) -> None:
         """Room for ``size`` cells (the first ``_m`` kept), and the hash table rebuilt."""
         from .compiled.cells import rehash
 
         m = self._m
-
-        def grown(old: NDArray[Any], fill: float) -> NDArray[Any]:
-            out = np.full((size, *old.shape[1:]), fill, old.dtype)
-            out[:m] = old[:m]
-            return out
-
-        self._ids, self._stamp = grown(self._ids, 0), grown(self._stamp, -1)
-        self._local, self._touched = grown(self._local, 0), grown(self._touched, 0)
-        self._cnt, self._s = grown(self._cnt, 0.0), grown(self._s, 0.0)
-        self._ss = grown(self._ss, 0.0)
-        self._pc, self._ps = grown(self._pc, 0.0), grown(self._ps, 0.0)
-        self._pss = grown(self._pss, 0.0)
+        self._ids, self._stamp = _grown(self._ids, size, m, 0), _grown(self._stamp, size, m, -1)
+        self._local, self._cnt = _grown(self._local, size, m, 0), _grown(self._cnt, size, m, 0.0)
+        self._s, self._ss = _grown(self._s, size, m, 0.0), _grown(self._ss, size, m, 0.0)
         self._table = np.full(2 * size, -1, np.int64)  # at most half full
         rehash(self._ids, m, self._table)
 
     def add(self, keys: NDArray[np.int64], rel: NDArray[np.float64]) -> None:
         from .compiled.cells import add_parts, chunk_cells
 
+        assert not self._closed, "the sums were closed: no chunk adds to them"
         keys, rel = np.ascontiguousarray(keys, np.int64), np.ascontiguousarray(rel)
         chunk, self._chunks = self._chunks, self._chunks + 1
         t, done = 0, 0
@@ -161,9 +155,28 @@ class _Sums:
                                            self._pc, self._ps, self._pss)  # fmt: skip
             if done == keys.size:
                 break
-            self._room(2 * self._ids.size)
+            if self._m == self._ids.size:
+                self._room(2 * self._ids.size)
+            if t == self._pc.size:  # the chunk's cells so far kept
+                size = 2 * t
+                self._touched, self._pc = (
+                    _grown(self._touched, size, t, 0),
+                    _grown(self._pc, size, t, 0.0),
+                )
+                self._ps, self._pss = (
+                    _grown(self._ps, size, t, 0.0),
+                    _grown(self._pss, size, t, 0.0),
+                )
         add_parts(self._touched, t, self._pc, self._ps, self._pss, self._cnt, self._s, self._ss)
         self._sorted = None
+
+    def close(self) -> None:
+        """No more chunks: the sums sorted by key kept, the hash table and its arrays let go."""
+        self._by_key()
+        self._closed = True
+        for name in ("_ids", "_stamp", "_local", "_cnt", "_s", "_ss", "_touched", "_pc", "_ps",
+                     "_pss", "_table"):  # fmt: skip
+            setattr(self, name, getattr(self, name)[:0].copy())
 
     def _by_key(self) -> tuple[NDArray[Any], ...]:
         if self._sorted is None:
@@ -188,6 +201,13 @@ class _Sums:
     @property
     def ss(self) -> NDArray[np.float64]:
         return self._by_key()[3]
+
+
+def _grown(old: NDArray[Any], size: int, keep: int, fill: float) -> NDArray[Any]:
+    """``old`` with room for ``size`` rows, its first ``keep`` rows kept, the rest ``fill``."""
+    out = np.full((size, *old.shape[1:]), fill, old.dtype)
+    out[:keep] = old[:keep]
+    return out
 
 
 _PAIRS = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
@@ -319,6 +339,7 @@ class CellSums:
         out = []
         frame = self.frame
         for g in sorted(self.sums):
+            self.sums[g].close()  # its hash table let go before the planes are fitted
             # the footprint on a coarser grid: on sparse data every occupied cell holds one point
             col = self.sums[g].keys // _PACK
             step = max(1, round(FOOTPRINT_CELL / frame.cell))

@@ -104,8 +104,8 @@ def chunk_cells(keys: Any, rel: Any, start: int, t: int, table: Any, ids: Any, m
     (``local``; ``touched`` holds their ids, ``t`` of them so far). By that index, the chunk's
     own count ``pc``, sums ``ps`` and sums of products ``pss`` (xx, xy, xz, yy, yz, zz) of its
     points, added point by point in their order (:func:`binned_sums`). Returns ``t``, ``m``
-    and the points done: all of them, unless ``ids`` ran out of room (the caller grows the
-    arrays, :func:`rehash`, and goes on from there)."""
+    and the points done: all of them, unless ``ids`` or the chunk's sums ran out of room (the
+    caller grows the arrays, :func:`rehash`, and goes on from there)."""
     n = keys.size
     shift = _shift(table)
     last_key, c = np.int64(0), -1
@@ -122,6 +122,8 @@ def chunk_cells(keys: Any, rel: Any, start: int, t: int, table: Any, ids: Any, m
                 j = m
                 m += 1
             if stamp[j] != chunk:  # the chunk's first point in the cell
+                if t == pc.size:  # no room for another of the chunk's cells
+                    return t, m, k
                 stamp[j] = chunk
                 local[j] = t
                 touched[t] = j
