@@ -185,10 +185,9 @@ _WHILE_WAITING: list[Beside[Any]] = []
 def while_workers_run(fn: Callable[[], R]) -> Beside[R]:
     """Run ``fn`` once in this process, the next time its forked workers work and it only waits
     for them, where it takes a little of a busy core's time rather than adding its own to the
-    run's: set-up that every process forked later inherits instead of doing it itself
-    (matplotlib's import for the processes that draw), or work of its own (the corrected
-    trajectory, written while the workers write the corrected points). ``result()`` hands
-    its value or its error on, doing it then if it has not run."""
+    run's: work of its own (the corrected trajectory, written while the workers write the
+    corrected points), or set-up that every process forked later inherits instead of doing it
+    itself. ``result()`` hands its value or its error on, doing it then if it has not run."""
     work = Beside(fn)
     _WHILE_WAITING.append(work)
     return work

@@ -13,7 +13,7 @@ from pathlib import Path
 
 from .adjustment.result import AdjustmentResult
 from .mission import Mission
-from .parallel import Background, Executor, Pending, check_stop, default_workers, while_workers_run
+from .parallel import Background, Executor, Pending, check_stop, default_workers
 from .provenance import write_record
 from .report.summary import QaSummary
 from .rounds import Round, tie_and_adjust
@@ -70,7 +70,7 @@ def run(mission: Mission, out: str | Path | None = None, workers: int | None = N
     mission.require_trajectory("the adjustment (mmsqa run does the QA of strips without one)")
     from .checks import input_notes
     from .io.lock import output_lock
-    from .report.figures import import_matplotlib, keep_segmentation_pngs, segment_title
+    from .report.figures import keep_segmentation_pngs, segment_title
     from .report.planes import write_planes_outputs
     from .report.qa import write_report
     from .report.segments import write_segment_outputs
@@ -96,8 +96,6 @@ def run(mission: Mission, out: str | Path | None = None, workers: int | None = N
     ):
         where = ex.describe()
         log.info("running on %s", where)
-        # the figures are drawn by forked processes: matplotlib imported once, for all of them
-        preload = while_workers_run(import_matplotlib) if side.enabled else None
         # the inputs' checksums as the run found them, taken beside the work (they read every
         # input once more: gigabytes on a day's mission)
         checksums = side.start("the inputs' checksums", lambda: input_checksums(mission))
@@ -192,8 +190,6 @@ def run(mission: Mission, out: str | Path | None = None, workers: int | None = N
         # whether each file was decoded once (its copy kept for apply) or at every read
         write_record(root / "report" / "run.toml", mission.config, project=str(mission.path),
                      executor=where, seconds=timing, decoded_once=decoded is not None)  # fmt: skip
-    if preload is not None:  # no later stage of this process is to do it
-        preload.cancel()
     log.info("stage times: %s", describe_seconds(seconds, ties.points))
     return RunResult(seg, ties, adj, applied, summary, root, cal.rounds, seconds, tuple(swath))
 

@@ -32,13 +32,6 @@ def _runs(t: np.ndarray, step: float) -> list[tuple[float, float]]:
     return [(float(a), float(max(b - a, step))) for a, b in zip(starts, ends, strict=True)]
 
 
-def import_matplotlib() -> None:
-    """matplotlib's pyplot and its Agg backend imported (a second for a process that draws),
-    for processes forked later to inherit; the backend in use is left as it is."""
-    import matplotlib.backends.backend_agg
-    import matplotlib.pyplot  # noqa: F401
-
-
 def segment_title(mission: Mission) -> str:
     return f"{mission.config.project.name}: segmentation by position accuracy"
 
