@@ -474,6 +474,18 @@ def test_the_adjustment_does_not_depend_on_the_number_of_workers(
     for part in ("diagonal", "keys", "values"):
         np.testing.assert_array_equal(getattr(one.covariance, part), getattr(two.covariance, part))
     assert [r.what for r in one.removed] == [r.what for r in two.removed]
+    # the residuals as delivered and the latency probe, formed side by side on two processes
+    assert one.warnings == two.warnings
+    for a, b in zip(one.planes, two.planes, strict=True):
+        assert (a.before is None) == (b.before is None)
+        if a.before is not None:
+            np.testing.assert_array_equal(a.before.residual, b.before.residual)
+            np.testing.assert_array_equal(a.before.normal, b.before.normal)
+    import pickle  # the targets' states, array by array, to the bit
+
+    assert pickle.dumps([t.before for t in one.targets]) == pickle.dumps(
+        [t.before for t in two.targets]
+    )
 
 
 def test_corrections_for_a_chunk_of_points_match_the_exact_spline(adjusted):

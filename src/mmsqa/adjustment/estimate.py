@@ -279,7 +279,7 @@ def adjust_block(
     points were georeferenced with. ``map`` forms the normal equations of a large problem
     (:data:`mmsqa.adjustment.solve.BlockMap`, on ``workers`` processes); the result does not
     depend on it."""
-    from .diagnose import diagnose, unmodelled_latency
+    from .diagnose import diagnose
 
     # the point sigma: the setting, or what the noisiest sensor's measured noise needs
     cfg = dataclasses.replace(cfg, point_sigma=point_sigma(cfg.point_sigma, data.file_noise))
@@ -312,10 +312,10 @@ def adjust_block(
     # a-priori point sigma) says nothing about the survey sigmas that fix the datum
     covariance = inv.scaled(max(sigma0, 1.0) ** 2)
     warnings = diagnose(prob, ne, segmentation)
-    warnings += unmodelled_latency(prob, theta, cfg, accuracy, max(sigma0, 1.0))
+    latency, before = _after_solving(prob, theta, cfg, accuracy, max(sigma0, 1.0))
+    warnings += latency
     if not converged:
         warnings.insert(0, f"the adjustment did not converge in {cfg.max_iterations} iterations")
-    before = evaluate(prob, np.zeros(prob.layout.size))
     return AdjustmentResult(
         layout=prob.layout,
         theta=theta,
@@ -340,6 +340,25 @@ def adjust_block(
         config=cfg,
         variance=components,
     )
+
+
+def _after_solving(prob: Problem, theta: NDArray[np.float64], cfg: AdjustConfig,
+                   accuracy: TrajectoryAccuracy | None, scale: float) -> tuple[list[str], Normals]:  # fmt: skip
+    """The latency probe's warnings (:func:`mmsqa.adjustment.diagnose.unmodelled_latency`) and
+    the residuals as delivered (``theta`` 0): two formations of the normal equations, each whole
+    in one process, side by side on two forked ones where the problem forms its blocks on
+    forked processes (a formation's blocks gain little from a second process, two formations
+    a second core); the same numbers as one after the other."""
+    from ..parallel import call_forked
+    from .diagnose import unmodelled_latency
+    from .solve import forms_in_processes
+
+    whole = dataclasses.replace(prob, map=None)
+    whole._blocks = getattr(prob, "_blocks", None)  # type: ignore[attr-defined]
+    latency = lambda: unmodelled_latency(whole, theta, cfg, accuracy, scale)  # noqa: E731
+    before = lambda: evaluate(whole, np.zeros(prob.layout.size))  # noqa: E731
+    found, delivered = call_forked([latency, before], 2 if forms_in_processes(prob) else 1)
+    return found, delivered  # type: ignore[return-value]
 
 
 def _plane_outcomes(prob: Problem, before: Normals, after: Normals) -> tuple[PlaneOutcome, ...]:

@@ -309,6 +309,17 @@ def _forked_block(i: int) -> tuple[list[PlaneState], Assembled | None]:
     return _block_normals(prob, theta, _blocks(prob)[i], data)
 
 
+def forms_in_processes(prob: Problem) -> bool:
+    """Does ``prob`` form its normal equations on forked processes (``map``, and a problem
+    large enough to gain from them)."""
+    blocks = _blocks(prob)
+    return (
+        prob.map is not None
+        and len(blocks) >= 2
+        and sum(len(pts.t) for _, pts, _ in blocks) >= PARALLEL_FROM
+    )
+
+
 def _block_results(
     prob: Problem, theta: NDArray[np.float64], data: bool
 ) -> list[tuple[list[PlaneState], Assembled | None]]:
@@ -318,8 +329,7 @@ def _block_results(
     calls per plane), in this process otherwise."""
     global _FORKED
     blocks = _blocks(prob)
-    points = sum(len(pts.t) for _, pts, _ in blocks)
-    if prob.map is None or len(blocks) < 2 or points < PARALLEL_FROM:
+    if prob.map is None or not forms_in_processes(prob):
         return [_block_normals(prob, theta, b, data) for b in blocks]
     _FORKED = (prob, theta, data)
     try:
