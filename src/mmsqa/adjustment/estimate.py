@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import dataclasses
 import logging
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 
 import numpy as np
 from numpy.typing import NDArray
@@ -342,23 +342,38 @@ def adjust_block(
     )
 
 
+#: the two formations after the solution, while ``prob.map``'s forked processes run them (only
+#: an index goes out: :func:`_after_solving`)
+_AFTER: tuple[Callable[[], object], ...] = ()
+
+
+def _after_task(i: int) -> object:
+    return _AFTER[i]()
+
+
 def _after_solving(prob: Problem, theta: NDArray[np.float64], cfg: AdjustConfig,
                    accuracy: TrajectoryAccuracy | None, scale: float) -> tuple[list[str], Normals]:  # fmt: skip
     """The latency probe's warnings (:func:`mmsqa.adjustment.diagnose.unmodelled_latency`) and
     the residuals as delivered (``theta`` 0): two formations of the normal equations, each whole
-    in one process, side by side on two forked ones where the problem forms its blocks on
+    in one process, side by side through the problem's ``map`` where it forms its blocks on
     forked processes (a formation's blocks gain little from a second process, two formations
     a second core); the same numbers as one after the other."""
-    from ..parallel import call_forked
+    global _AFTER
     from .diagnose import unmodelled_latency
     from .solve import forms_in_processes
 
     whole = dataclasses.replace(prob, map=None)
     whole._blocks = getattr(prob, "_blocks", None)  # type: ignore[attr-defined]
-    latency = lambda: unmodelled_latency(whole, theta, cfg, accuracy, scale)  # noqa: E731
-    before = lambda: evaluate(whole, np.zeros(prob.layout.size))  # noqa: E731
-    found, delivered = call_forked([latency, before], 2 if forms_in_processes(prob) else 1)
-    return found, delivered  # type: ignore[return-value]
+    tasks = (lambda: unmodelled_latency(whole, theta, cfg, accuracy, scale),
+             lambda: evaluate(whole, np.zeros(prob.layout.size)))  # fmt: skip
+    if prob.map is None or not forms_in_processes(prob):
+        return tasks[0](), tasks[1]()
+    _AFTER = tasks
+    try:
+        found, delivered = prob.map(_after_task, [0, 1])
+    finally:
+        _AFTER = ()
+    return found, delivered
 
 
 def _plane_outcomes(prob: Problem, before: Normals, after: Normals) -> tuple[PlaneOutcome, ...]:
