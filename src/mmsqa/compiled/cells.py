@@ -93,6 +93,22 @@ def unique_inverse(keys: Any) -> tuple[Any, Any]:
 
 
 @kernel
+def _add_point(cnt: Any, s: Any, ss: Any, c: int, x: float, y: float, z: float) -> None:
+    """One point ``x, y, z`` added to cell ``c``'s count, sums and sums of products (xx, xy,
+    xz, yy, yz, zz), in that order (what :func:`binned_sums` and :func:`chunk_cells` add)."""
+    cnt[c] += 1.0
+    s[c, 0] += x
+    s[c, 1] += y
+    s[c, 2] += z
+    ss[c, 0] += x * x
+    ss[c, 1] += x * y
+    ss[c, 2] += x * z
+    ss[c, 3] += y * y
+    ss[c, 4] += y * z
+    ss[c, 5] += z * z
+
+
+@kernel
 def chunk_cells(keys: Any, rel: Any, start: int, t: int, table: Any, ids: Any, m: int,
                 stamp: Any, local: Any, touched: Any, chunk: int, pc: Any, ps: Any, pss: Any,
                 ) -> tuple[int, int, int]:  # fmt: skip
@@ -132,17 +148,7 @@ def chunk_cells(keys: Any, rel: Any, start: int, t: int, table: Any, ids: Any, m
                 pss[t, :] = 0.0
                 t += 1
             last_key, c = key, local[j]
-        x, y, z = rel[k, 0], rel[k, 1], rel[k, 2]
-        pc[c] += 1.0
-        ps[c, 0] += x
-        ps[c, 1] += y
-        ps[c, 2] += z
-        pss[c, 0] += x * x
-        pss[c, 1] += x * y
-        pss[c, 2] += x * z
-        pss[c, 3] += y * y
-        pss[c, 4] += y * z
-        pss[c, 5] += z * z
+        _add_point(pc, ps, pss, c, rel[k, 0], rel[k, 1], rel[k, 2])
     return t, m, n
 
 
@@ -177,17 +183,7 @@ def binned_sums(inv: Any, m: int, p: Any, origin: Any) -> tuple[Any, Any, Any]:
     ss = np.zeros((m, 6))
     for k in range(inv.size):
         c = inv[k]
-        x, y, z = p[k, 0] - origin[0], p[k, 1] - origin[1], p[k, 2] - origin[2]
-        cnt[c] += 1.0
-        s[c, 0] += x
-        s[c, 1] += y
-        s[c, 2] += z
-        ss[c, 0] += x * x
-        ss[c, 1] += x * y
-        ss[c, 2] += x * z
-        ss[c, 3] += y * y
-        ss[c, 4] += y * z
-        ss[c, 5] += z * z
+        _add_point(cnt, s, ss, c, p[k, 0] - origin[0], p[k, 1] - origin[1], p[k, 2] - origin[2])
     return cnt, s, ss
 
 
