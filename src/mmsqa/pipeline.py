@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import dataclasses
 import logging
-import shutil
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -28,6 +27,7 @@ from .stages import (
     corrected_paths,
     decoded_copies,
     executing,
+    release_copies,
     segment,
     separation_of,
 )
@@ -161,8 +161,8 @@ def run(mission: Mission, out: str | Path | None = None, workers: int | None = N
             log.info("applying the corrections")
             applied = apply_corrections(mission, adj.corrections, root / "corrected", executor=ex,
                                         cells=plan, segmentation=seg.segmentation, decoded=decoded)  # fmt: skip
-        if decoded is not None:  # the last read of the files: their copies' room given back now
-            shutil.rmtree(decoded, ignore_errors=True)
+        # the last read of the files: their copies' room given back, beside what follows
+        copies_removed = release_copies(decoded)
         lap("apply")
         check_stop()
         log.info("measuring the swath separation")
@@ -183,6 +183,7 @@ def run(mission: Mission, out: str | Path | None = None, workers: int | None = N
         summary = write_report(root / "report", mission, seg, adj, applied, ties,
                                checksums.result(), cal.rounds, tuple(swath),
                                cores)  # fmt: skip
+        copies_removed()
         lap("report")
         total = sum(seconds.values())
         timing = {**{k: round(v, 3) for k, v in seconds.items()}, "total": round(total, 3),

@@ -537,13 +537,29 @@ DECODED_HEADROOM = 2**30
 
 @contextmanager
 def decoded_copies(mission: Mission, root: Path, executor: Executor) -> Iterator[Path | None]:
-    """:func:`decoded_folder` for the block, removed after it (an error or a stop included)."""
+    """:func:`decoded_folder` for the block, removed after it (an error or a stop included;
+    after the last read, :func:`release_copies` removes it sooner)."""
     folder = decoded_folder(mission, root, executor)
     try:
         yield folder
     finally:
         if folder is not None:
             shutil.rmtree(folder, ignore_errors=True)
+
+
+def release_copies(folder: Path | None) -> Callable[[], None]:
+    """Remove the decoded copies in ``folder`` (none: nothing) beside the work that follows the
+    last read, in a thread: unlinking gigabytes of files costs the kernel seconds (a day's
+    mission: 3.3 GB, 1.3 to 3 s) that the swath separation and the report need not wait for.
+    Returns the wait for it (call it before the run's record says the run is done)."""
+    if folder is None:
+        return lambda: None
+    import threading
+
+    removal = threading.Thread(target=shutil.rmtree, args=(folder,), kwargs={"ignore_errors": True},
+                               name="mmsqa: removing the decoded copies")  # fmt: skip
+    removal.start()
+    return removal.join
 
 
 def decoded_folder(mission: Mission, root: Path, executor: Executor) -> Path | None:
