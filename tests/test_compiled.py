@@ -2,6 +2,7 @@
 numbers to the bit (the same operations in the same order; no AVX-512 libm here)."""
 
 import numpy as np
+import pytest
 
 from mmsqa.georeference import SensorCalibration, scanner_vectors
 from mmsqa.rotation import euler_zyx
@@ -397,6 +398,129 @@ def test_grown_regions_are_those_of_the_python_loop():
     assert [
         joined[a:b].tolist() for a, b in zip(starts[:-1], starts[1:], strict=True)
     ] == want_regions
+
+
+def _finish_numpy(
+    joined,
+    starts,
+    cells,
+    cnt,
+    s,
+    ss,
+    normals,
+    centroid,
+    by_region,
+    first,
+    inv,
+    xyz,
+    t,
+    min_cells,
+    max_angle,
+    region_distance,
+    min_points,
+    max_thickness,
+    samples,
+):
+    """How planes.extract made patches of the grown regions in numpy (session 17): each region
+    trimmed, its points fitted, the close ones kept, summed (BLAS) and sampled."""
+    from mmsqa.planes.fit import fit_plane
+
+    def trim(members):
+        cos_keep = np.cos(np.radians(max_angle / 3.0))
+        for _ in range(3):
+            k = cells[members]
+            fit = fit_plane(cnt[k].sum(), s[k].sum(axis=0), ss[k].sum(axis=0))
+            ok = (np.abs(normals[members] @ fit.normal) >= cos_keep) & (
+                np.abs((centroid[members] - fit.centroid) @ fit.normal) <= 0.5 * region_distance
+            )
+            if ok.all():
+                break
+            members = members[ok]
+            if len(members) < min_cells:
+                break
+        return members
+
+    out = []
+    for rid in range(starts.size - 1):
+        grown = joined[starts[rid] : starts[rid + 1]]
+        if len(grown) < min_cells:
+            continue
+        kept = trim(grown)
+        if len(kept) < min_cells:
+            continue
+        keep_cell = np.zeros(cnt.size, bool)
+        keep_cell[cells[kept]] = True
+        sel = by_region[first[rid] : first[rid + 1]]
+        sel = sel[keep_cell[inv[sel]]]
+        if sel.size < min_points:
+            continue
+        pts = xyz[sel]
+        fit = fit_plane(float(sel.size), pts.sum(axis=0), pts.T @ pts)
+        if fit.thickness > max_thickness:
+            continue
+        close = np.abs((pts - fit.centroid) @ fit.normal) < 2.0 * max(fit.thickness, 0.003)
+        keep = sel[close]
+        if keep.size < min_points:
+            continue
+        kp, tk = pts[close], t[keep]
+        order_t = keep[np.argsort(tk, kind="stable")]
+        pick = order_t[
+            np.linspace(0, order_t.size - 1, min(samples, order_t.size)).astype(np.int64)
+        ]
+        out.append((rid, keep.size, kp.sum(axis=0), kp.T @ kp, tk.min(), tk.max(), kept, pick))
+    return out
+
+
+@pytest.mark.parametrize(("samples", "ordered"), [(1, False), (2, False), (40, False), (40, True)])
+def test_finished_regions_are_those_of_the_numpy_steps(samples, ordered):
+    from mmsqa.compiled.cells import grouped_order
+    from mmsqa.compiled.regions import finish_regions, grow_regions
+    from mmsqa.planes.extract import _planar_neighbours, cell_moments
+
+    rng = np.random.default_rng(16)
+    # a road with a crown (trimmed at it), a wall, a thick rough slab (too thick) and clutter
+    n = 60_000
+    x, y = rng.uniform(0, 20, n), rng.uniform(0, 12, n)
+    road = np.column_stack([x, y, 0.06 * np.abs(y - 8.0) + rng.normal(0, 0.003, n)])
+    wall = np.column_stack(
+        [rng.uniform(0, 20, n // 3), np.full(n // 3, 12.1), rng.uniform(0, 4, n // 3)]
+    )
+    wall[:, 1] += rng.normal(0, 0.003, n // 3)
+    slab = np.column_stack([rng.uniform(0, 6, n // 4), rng.uniform(14, 20, n // 4),
+                            2.0 + rng.normal(0, 0.02, n // 4)])  # fmt: skip
+    clutter = rng.uniform([0, 14, 3], [20, 20, 6], (n // 10, 3))
+    xyz = np.vstack([road, wall, slab, clutter]) + [300.0, -200.0, 40.0]
+    t = np.round(rng.uniform(0, 2, len(xyz)), 3)  # many equal times: the sample's stable order
+    if ordered:  # as a file's points mostly come: the kernel takes them as they are
+        t = np.sort(t)
+    cm = cell_moments(xyz, 0.5, 10)
+    planar = (cm.rms < 0.03) & cm.spread
+    cells = np.flatnonzero(cm.ok)[planar]
+    normals = np.ascontiguousarray(cm.v[planar][:, :, 0])
+    centroid = cm.centroid[planar]
+    order = np.argsort(cm.w[planar][:, 0])
+    first, nbrs = _planar_neighbours(cm.ukeys[cells], cm.dims)
+    region, joined, starts = grow_regions(order, first, nbrs, normals, centroid, cells, cm.cnt,
+                                          cm.s, cm.ss, np.cos(np.radians(8.0)), 0.08)  # fmt: skip
+    cell_region = np.full(cm.ukeys.size, -1)
+    cell_region[cells] = region
+    by_region, at = grouped_order(cell_region[cm.inv], starts.size - 1)
+    common = (joined, starts, cells, cm.cnt, cm.s, cm.ss, normals, centroid, by_region, at,
+              cm.inv, xyz, t)  # fmt: skip
+    want = _finish_numpy(*common, 4, 8.0, 0.08, 50, 0.006, samples)
+    got = finish_regions(*common, 4, np.cos(np.radians(8.0 / 3.0)), 0.04, 50, 0.006, samples)
+    found, count, sums, outer, t_min, t_max, kept, kept_at, picks, pick_at = got
+    # some regions trimmed, some too thick, some patches
+    assert 3 <= len(want) < starts.size - 1
+    assert any(len(w[6]) < starts[w[0] + 1] - starts[w[0]] for w in want)
+    assert found.tolist() == [w[0] for w in want] and count.tolist() == [w[1] for w in want]
+    for i, (_, _, ws, wss, wt0, wt1, wkept, wpick) in enumerate(want):
+        # the points' sums in order here, BLAS's there: to rounding
+        np.testing.assert_allclose(sums[i], ws, rtol=1e-13)
+        np.testing.assert_allclose(outer[i], wss, rtol=1e-13)
+        assert (t_min[i], t_max[i]) == (wt0, wt1)
+        assert kept[kept_at[i] : kept_at[i + 1]].tolist() == wkept.tolist()
+        assert picks[pick_at[i] : pick_at[i + 1]].tolist() == wpick.tolist()
 
 
 def test_plane_normal_is_fit_plane():

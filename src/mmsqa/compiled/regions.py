@@ -16,7 +16,7 @@ import numpy as np
 
 from . import kernel
 
-__all__ = ["plane_fit", "plane_normal", "grow_regions"]
+__all__ = ["plane_fit", "plane_normal", "grow_regions", "finish_regions"]
 
 
 @kernel
@@ -109,3 +109,173 @@ def grow_regions(order: Any, first: Any, nbrs: Any, normals: Any, centroid: Any,
         rid += 1
     starts[rid] = count
     return region, members, starts[: rid + 1]
+
+
+@kernel
+def _trimmed(grown: Any, cells: Any, cnt: Any, s: Any, ss: Any, normals: Any, centroid: Any,
+             min_cells: int, cos_keep: float, half_distance: float) -> Any:  # fmt: skip
+    """The cells of a region that fit its final plane: at most three refits, each dropping the
+    cells that lean more than ``cos_keep`` from it or lie farther than ``half_distance`` [m] off it.
+
+    Growing compares each cell with the plane as it was when the cell was reached, so a region can
+    creep a few decimetres over a gentle crease (the crown between two road lanes of opposite cross
+    slope): the cells there lean by a degree or two and lie a centimetre or two off. Against the
+    region's final plane they stand out; trimming them, refitting and repeating keeps the patch
+    on one surface."""
+    members = grown.copy()
+    for _ in range(3):
+        n_acc = 0.0
+        s_acc = np.zeros(3)
+        ss_acc = np.zeros((3, 3))
+        for j in members:  # the cells' sums added in order, as numpy adds rows
+            c = cells[j]
+            n_acc += cnt[c]
+            s_acc += s[c]
+            ss_acc += ss[c]
+        centre, normal = plane_normal(n_acc, s_acc, ss_acc)
+        ok = np.empty(members.size, np.bool_)
+        for i in range(members.size):
+            j = members[i]
+            cos = normals[j, 0] * normal[0] + normals[j, 1] * normal[1] + normals[j, 2] * normal[2]
+            off = ((centroid[j, 0] - centre[0]) * normal[0] + (centroid[j, 1] - centre[1]) * normal[1]
+                   + (centroid[j, 2] - centre[2]) * normal[2])  # fmt: skip
+            ok[i] = abs(cos) >= cos_keep and abs(off) <= half_distance
+        if ok.all():
+            break
+        members = members[ok]
+        if members.size < min_cells:
+            break
+    return members
+
+
+@kernel
+def _moments(pts: Any, k: int) -> tuple[Any, Any]:
+    """The sum (3,) and sum of outer products (3, 3) of the points ``pts[:k]``, point by point in
+    order (numpy's ``pts.T @ pts`` is BLAS's, summed in an order of its own); the sums kept in
+    registers, not in arrays (a store and a load a point each)."""
+    s0 = s1 = s2 = 0.0
+    xx = xy = xz = yy = yz = zz = 0.0
+    for i in range(k):
+        x, y, z = pts[i, 0], pts[i, 1], pts[i, 2]
+        s0 += x
+        s1 += y
+        s2 += z
+        xx += x * x
+        xy += x * y
+        xz += x * z
+        yy += y * y
+        yz += y * z
+        zz += z * z
+    s = np.empty(3)
+    s[0], s[1], s[2] = s0, s1, s2
+    ss = np.empty((3, 3))
+    ss[0, 0], ss[0, 1], ss[0, 2] = xx, xy, xz
+    ss[1, 0], ss[1, 1], ss[1, 2] = xy, yy, yz
+    ss[2, 0], ss[2, 1], ss[2, 2] = xz, yz, zz
+    return s, ss
+
+
+@kernel
+def finish_regions(joined: Any, starts: Any, cells: Any, cnt: Any, s: Any, ss: Any, normals: Any,
+                   centroid: Any, by_region: Any, first: Any, inv: Any, xyz: Any, t: Any,
+                   min_cells: int, cos_keep: float, half_distance: float, min_points: int,
+                   max_thickness: float, samples: int) -> tuple[Any, ...]:  # fmt: skip
+    """The patches of the grown regions (``joined[starts[r]:starts[r + 1]]``, planar cells) of
+    one tile: each region trimmed to its final plane (:func:`_trimmed`), its points in the cells
+    kept (``by_region[first[r]:first[r + 1]]``, in order, those whose cell ``inv`` is kept), its
+    plane fitted to them, rejected thicker than ``max_thickness`` [m], its points closer to that
+    plane than twice its thickness (3 mm at least) kept, their sums, their times' range, and an
+    evenly-timed sample of ``samples`` of them (the positions ``np.linspace`` gives, truncated, in
+    the points' stable order by time). Fewer than ``min_cells`` cells or ``min_points`` points at
+    any step: no patch.
+
+    Returns, per patch: its region, point count, sums (p, 3), sums of outer products
+    (p, 3, 3), least and greatest time, its cells (``kept[kept_at[i]:kept_at[i + 1]]``, indices
+    of planar cells) and its samples (``picks[pick_at[i]:pick_at[i + 1]]``, rows of the tile).
+    The points' sums are added point by point in order; numpy's were BLAS's (their last bits
+    differ, and a point at the threshold of twice the thickness may fall the other side)."""
+    regions = starts.size - 1
+    keep_cell = np.zeros(cnt.size, np.bool_)
+    region = np.empty(regions, np.int64)
+    count = np.empty(regions, np.int64)
+    sums = np.empty((regions, 3))
+    outer = np.empty((regions, 3, 3))
+    t_min = np.empty(regions)
+    t_max = np.empty(regions)
+    kept = np.empty(joined.size, np.int64)
+    kept_at = np.zeros(regions + 1, np.int64)
+    picks = np.empty(regions * samples, np.int64)
+    pick_at = np.zeros(regions + 1, np.int64)
+    rows = np.empty(by_region.size, np.int64)
+    close = np.empty(by_region.size, np.int64)
+    pts = np.empty((by_region.size, 3))  # a region's points, gathered once, then its close ones
+    tk = np.empty(by_region.size)
+    found = 0
+    for rid in range(regions):
+        grown = joined[starts[rid] : starts[rid + 1]]
+        if grown.size < min_cells:
+            continue
+        members = _trimmed(grown, cells, cnt, s, ss, normals, centroid, min_cells, cos_keep,
+                           half_distance)  # fmt: skip
+        if members.size < min_cells:
+            continue
+        for j in members:
+            keep_cell[cells[j]] = True
+        k = 0
+        for i in range(first[rid], first[rid + 1]):
+            p = by_region[i]
+            if keep_cell[inv[p]]:
+                rows[k] = p
+                pts[k, 0], pts[k, 1], pts[k, 2] = xyz[p, 0], xyz[p, 1], xyz[p, 2]
+                k += 1
+        for j in members:
+            keep_cell[cells[j]] = False
+        if k < min_points:
+            continue
+        ps, pss = _moments(pts, k)
+        centre, normal, w = plane_fit(float(k), ps, pss)
+        thickness = np.sqrt(max(w[0], 0.0))
+        if thickness > max_thickness:
+            continue
+        limit = 2.0 * max(thickness, 0.003)
+        kk = 0
+        ordered = True
+        for i in range(k):  # the close points moved to the front, in order
+            x, y, z = pts[i, 0], pts[i, 1], pts[i, 2]
+            d = (
+                (x - centre[0]) * normal[0]
+                + (y - centre[1]) * normal[1]
+                + (z - centre[2]) * normal[2]
+            )
+            if abs(d) < limit:
+                p = rows[i]
+                close[kk] = p
+                pts[kk, 0], pts[kk, 1], pts[kk, 2] = x, y, z
+                tk[kk] = t[p]
+                ordered = ordered and (kk == 0 or tk[kk - 1] <= tk[kk])
+                kk += 1
+        if kk < min_points:
+            continue
+        ks, kss = _moments(pts, kk)
+        # the points in their stable order by time: as they are, where their times never fall
+        # (the points of a file come in time order, mostly), else sorted (stable: equal times
+        # in the order numpy keeps them)
+        by_time = np.arange(kk) if ordered else np.argsort(tk[:kk], kind="mergesort")
+        m = min(samples, kk)
+        # np.linspace(0, kk - 1, m).astype(np.int64): i * step, the last one kk - 1
+        step = (kk - 1) / (m - 1) if m > 1 else 0.0
+        at = pick_at[found]
+        for i in range(m):
+            pos = kk - 1 if i == m - 1 and m > 1 else int(i * step)
+            picks[at + i] = close[by_time[pos]]
+        pick_at[found + 1] = at + m
+        region[found], count[found] = rid, kk
+        sums[found], outer[found] = ks, kss
+        t_min[found], t_max[found] = tk[:kk].min(), tk[:kk].max()
+        a = kept_at[found]
+        kept[a : a + members.size] = members
+        kept_at[found + 1] = a + members.size
+        found += 1
+    return (region[:found], count[:found], sums[:found], outer[:found], t_min[:found],
+            t_max[:found], kept[: kept_at[found]], kept_at[: found + 1], picks[: pick_at[found]],
+            pick_at[: found + 1])  # fmt: skip

@@ -24,9 +24,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..cellgrid import column_min, occupied
-from ..compiled.cells import cell_keys, column_sums, grouped_order, tile_keys, unique_inverse
+from ..compiled.cells import cell_keys, grouped_order, tile_keys, unique_inverse
 from ..compiled.eigen import symmetric_eigh
-from ..compiled.regions import grow_regions
+from ..compiled.regions import finish_regions, grow_regions
 from ..config import PlanesConfig
 from .fit import PlaneFit, fit_plane
 
@@ -149,68 +149,33 @@ def extract_patches(
     cells = np.flatnonzero(ok)[planar]
     if cells.size == 0:
         return []
-    normals = v[planar][:, :, 0]
+    normals = np.ascontiguousarray(v[planar][:, :, 0])
     centroid = c[planar]
     order = np.argsort(w[planar][:, 0])  # grow from the thinnest cells
     first_nbr, nbrs = _planar_neighbours(ukeys[cells], dims)
     cos_max = np.cos(np.radians(cfg.max_angle))
     # the growing loop, compiled (mmsqa.compiled.regions: the same decisions, number by number)
     region, joined, starts = grow_regions(order, first_nbr, nbrs,
-                                          np.ascontiguousarray(normals), centroid, cells, cnt, s,
+                                          normals, centroid, cells, cnt, s,
                                           ss, cos_max, cfg.region_distance)  # fmt: skip
-    regions = [joined[a:b] for a, b in zip(starts[:-1], starts[1:], strict=True)]
-    patches = []
     cell_region = np.full(m, -1)
     cell_region[cells] = region
     # the points region by region, in their order (a stable sort by counting, compiled)
-    by_region, first = grouped_order(cell_region[inv], len(regions))
-    for rid, grown in enumerate(regions):
-        if len(grown) < cfg.min_cells:
-            continue
-        kept = _trim(grown, cells, cnt, s, ss, normals, centroid, cfg)
-        if len(kept) < cfg.min_cells:
-            continue
-        keep_cell = np.zeros(m, bool)
-        keep_cell[cells[kept]] = True
-        sel = by_region[first[rid] : first[rid + 1]]
-        sel = sel[keep_cell[inv[sel]]]
-        if sel.size < cfg.min_points:
-            continue
-        pts = np.take(xyz, sel, axis=0)  # xyz[sel]: take gathers rows 4x faster
-        n_pts = float(sel.size)
-        sum_ = column_sums(pts)  # pts.sum(axis=0), its numbers, compiled
-        fit = fit_plane(n_pts, sum_, pts.T @ pts)
-        if fit.thickness > cfg.max_thickness:
-            continue
-        # keep the points close to the final plane, and an evenly-timed sample of them
-        dist = np.abs((pts - fit.centroid) @ fit.normal)
-        close = dist < 2.0 * max(fit.thickness, 0.003)
-        keep = sel[close]
-        if keep.size < cfg.min_points:
-            continue
-        kp = np.compress(close, pts, axis=0)  # xyz[keep], from the rows gathered already
-        tk = t[keep]
-        order_t = keep[np.argsort(tk, kind="stable")]
-        pick = order_t[
-            np.linspace(0, order_t.size - 1, min(cfg.samples_per_patch, order_t.size)).astype(
-                np.int64
-            )
-        ]
-        patch = Patch(
-            file=file_index,
-            n=int(keep.size),
-            s=column_sums(kp),
-            ss=kp.T @ kp,
-            cells=centroid[kept] + origin,
-            t_min=float(tk.min()),
-            t_max=float(tk.max()),
-            sample_xyz=xyz[pick],
-            sample_t=t[pick],
-            sample_r=r[pick],
-            sample_index=index[pick],
-            cell_area=size * size,
-        )
-        patches.append(patch)
+    by_region, first = grouped_order(cell_region[inv], starts.size - 1)
+    # each region trimmed, its plane fitted to its points, those close to it kept, their sums
+    # and an evenly-timed sample of them: compiled (mmsqa.compiled.regions.finish_regions)
+    found, n_pts, sums, outer, t_min, t_max, kept, kept_at, picks, pick_at = finish_regions(
+        joined, starts, cells, cnt, s, ss, normals, centroid, by_region, first, inv, xyz, t,
+        cfg.min_cells, np.cos(np.radians(cfg.max_angle / 3.0)), 0.5 * cfg.region_distance,
+        cfg.min_points, cfg.max_thickness, cfg.samples_per_patch)  # fmt: skip
+    patches = []
+    for i in range(found.size):
+        pick = picks[pick_at[i] : pick_at[i + 1]]
+        patches.append(Patch(file=file_index, n=int(n_pts[i]), s=sums[i].copy(),
+                             ss=outer[i].copy(), cells=centroid[kept[kept_at[i] : kept_at[i + 1]]] + origin,
+                             t_min=float(t_min[i]), t_max=float(t_max[i]), sample_xyz=xyz[pick],
+                             sample_t=t[pick], sample_r=r[pick], sample_index=index[pick],
+                             cell_area=size * size))  # fmt: skip
     return patches
 
 
@@ -262,30 +227,6 @@ class CellThickness:
             return float("nan")
         k = int(np.searchsorted(np.cumsum(self.counts), q * self.cells))
         return float(THICKNESS_BINS[min(k, len(THICKNESS_BINS) - 1)])
-
-
-def _trim(members: NDArray[np.int64], cells: NDArray[np.int64], cnt: NDArray, s: NDArray, ss: NDArray,
-          normals: NDArray, centroid: NDArray, cfg: PlanesConfig) -> NDArray[np.int64]:  # fmt: skip
-    """Drop the cells at a region's rim that do not fit its final plane.
-
-    Growing compares each cell with the plane as it was when the cell was reached, so a region can
-    creep a few decimetres over a gentle crease (the crown between two road lanes of opposite cross
-    slope): the cells there lean by a degree or two and lie a centimetre or two off. Against the
-    region's final plane they stand out; trimming them, refitting and repeating keeps the patch
-    on one surface."""
-    cos_keep = np.cos(np.radians(cfg.max_angle / 3.0))
-    for _ in range(3):
-        k = cells[members]
-        fit = fit_plane(cnt[k].sum(), s[k].sum(axis=0), ss[k].sum(axis=0))
-        ok = (np.abs(normals[members] @ fit.normal) >= cos_keep) & (
-            np.abs((centroid[members] - fit.centroid) @ fit.normal) <= 0.5 * cfg.region_distance
-        )
-        if ok.all():
-            break
-        members = members[ok]
-        if len(members) < cfg.min_cells:
-            break
-    return members
 
 
 class TileBuffer:
