@@ -367,28 +367,42 @@ def _grow_numpy(order, first, nbrs, normals, centroid, cells, cnt, s, ss, cos_ma
     return region, regions
 
 
+def _road_and_wall(rng, n, slope, crown, wall_y, bend):
+    """A 20 x 12 m road whose cross slope changes sign at y = ``crown``, and a 4 m wall along
+    it at y = ``wall_y``, bent by ``bend`` [m] over its length (3 mm of noise on each)."""
+    x, y = rng.uniform(0, 20, n), rng.uniform(0, 12, n)
+    road = np.column_stack([x, y, slope * np.abs(y - crown) + rng.normal(0, 0.003, n)])
+    wall = np.column_stack(
+        [rng.uniform(0, 20, n // 3), np.full(n // 3, wall_y), rng.uniform(0, 4, n // 3)]
+    )
+    wall[:, 1] += bend * wall[:, 0] ** 2 / 20 + rng.normal(0, 0.003, n // 3)
+    return road, wall
+
+
+def _planar_cells(xyz, thickness):
+    """The half-metre cells of ``xyz`` and the planar ones among them, as planes.extract takes
+    them: (moments, planar cells, their normals and centroids, the growing order, and their
+    planar neighbours (first, nbrs))."""
+    from mmsqa.planes.extract import _planar_neighbours, cell_moments
+
+    cm = cell_moments(xyz, 0.5, 10)
+    planar = (cm.rms < thickness) & cm.spread
+    cells = np.flatnonzero(cm.ok)[planar]
+    normals = np.ascontiguousarray(cm.v[planar][:, :, 0])
+    order = np.argsort(cm.w[planar][:, 0])
+    first, nbrs = _planar_neighbours(cm.ukeys[cells], cm.dims)
+    return cm, cells, normals, cm.centroid[planar], order, first, nbrs
+
+
 def test_grown_regions_are_those_of_the_python_loop():
     from mmsqa.compiled.regions import grow_regions
-    from mmsqa.planes.extract import _planar_neighbours, cell_moments
 
     rng = np.random.default_rng(14)
     # a road with a crown (two cross slopes), a wall, a gently curved kerb and clutter
-    n = 60_000
-    x, y = rng.uniform(0, 20, n), rng.uniform(0, 12, n)
-    road = np.column_stack([x, y, 0.02 * np.abs(y - 6.0) + rng.normal(0, 0.003, n)])
-    wall = np.column_stack(
-        [rng.uniform(0, 20, n // 3), np.full(n // 3, 12.0), rng.uniform(0, 4, n // 3)]
-    )
-    wall[:, 1] += 0.002 * wall[:, 0] ** 2 / 20 + rng.normal(0, 0.003, n // 3)
-    clutter = rng.uniform([0, 0, 0], [20, 12, 3], (n // 10, 3))
+    road, wall = _road_and_wall(rng, 60_000, 0.02, 6.0, 12.0, 0.002)
+    clutter = rng.uniform([0, 0, 0], [20, 12, 3], (6_000, 3))
     xyz = np.vstack([road, wall, clutter])
-    cm = cell_moments(xyz, 0.5, 10)
-    planar = (cm.rms < 0.01) & cm.spread
-    cells = np.flatnonzero(cm.ok)[planar]
-    normals = np.ascontiguousarray(cm.v[planar][:, :, 0])
-    centroid = cm.centroid[planar]
-    order = np.argsort(cm.w[planar][:, 0])
-    first, nbrs = _planar_neighbours(cm.ukeys[cells], cm.dims)
+    cm, cells, normals, centroid, order, first, nbrs = _planar_cells(xyz, 0.01)
     cos_max = np.cos(np.radians(5.0))
     args = (order, first, nbrs, normals, centroid, cells, cm.cnt, cm.s, cm.ss, cos_max, 0.05)
     region, joined, starts = grow_regions(*args)
@@ -475,17 +489,11 @@ def _finish_numpy(
 def test_finished_regions_are_those_of_the_numpy_steps(samples, ordered):
     from mmsqa.compiled.cells import grouped_order
     from mmsqa.compiled.regions import finish_regions, grow_regions
-    from mmsqa.planes.extract import _planar_neighbours, cell_moments
 
     rng = np.random.default_rng(16)
     # a road with a crown (trimmed at it), a wall, a thick rough slab (too thick) and clutter
     n = 60_000
-    x, y = rng.uniform(0, 20, n), rng.uniform(0, 12, n)
-    road = np.column_stack([x, y, 0.06 * np.abs(y - 8.0) + rng.normal(0, 0.003, n)])
-    wall = np.column_stack(
-        [rng.uniform(0, 20, n // 3), np.full(n // 3, 12.1), rng.uniform(0, 4, n // 3)]
-    )
-    wall[:, 1] += rng.normal(0, 0.003, n // 3)
+    road, wall = _road_and_wall(rng, n, 0.06, 8.0, 12.1, 0.0)
     slab = np.column_stack([rng.uniform(0, 6, n // 4), rng.uniform(14, 20, n // 4),
                             2.0 + rng.normal(0, 0.02, n // 4)])  # fmt: skip
     clutter = rng.uniform([0, 14, 3], [20, 20, 6], (n // 10, 3))
@@ -493,13 +501,7 @@ def test_finished_regions_are_those_of_the_numpy_steps(samples, ordered):
     t = np.round(rng.uniform(0, 2, len(xyz)), 3)  # many equal times: the sample's stable order
     if ordered:  # as a file's points mostly come: the kernel takes them as they are
         t = np.sort(t)
-    cm = cell_moments(xyz, 0.5, 10)
-    planar = (cm.rms < 0.03) & cm.spread
-    cells = np.flatnonzero(cm.ok)[planar]
-    normals = np.ascontiguousarray(cm.v[planar][:, :, 0])
-    centroid = cm.centroid[planar]
-    order = np.argsort(cm.w[planar][:, 0])
-    first, nbrs = _planar_neighbours(cm.ukeys[cells], cm.dims)
+    cm, cells, normals, centroid, order, first, nbrs = _planar_cells(xyz, 0.03)
     region, joined, starts = grow_regions(order, first, nbrs, normals, centroid, cells, cm.cnt,
                                           cm.s, cm.ss, np.cos(np.radians(8.0)), 0.08)  # fmt: skip
     cell_region = np.full(cm.ukeys.size, -1)
