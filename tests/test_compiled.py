@@ -595,6 +595,7 @@ def test_the_best_plane_try_is_the_numpy_loops():
 
 
 def test_shared_cells_count_as_the_box_and_the_tree_do():
+    """Also at the reach exactly, and with the grid's squares."""
     from scipy.spatial import cKDTree
 
     from mmsqa.compiled.overlap import shared_cells
@@ -605,6 +606,7 @@ def test_shared_cells_count_as_the_box_and_the_tree_do():
         small = rng.uniform(0, 10, (rng.integers(1, 300), 2))
         big = rng.uniform(3 + k % 7, 15, (rng.integers(1, 900), 2))
         big[0] = small[0] + [reach, 0.0]  # exactly at the reach: not within (strict)
+        big[-1] = small[-1] + [0.0, np.nextafter(reach, 0.0)]  # just within, where 2+ cells
         inside = np.all(
             (small >= big.min(axis=0) - reach) & (small <= big.max(axis=0) + reach), axis=1
         )
@@ -612,10 +614,9 @@ def test_shared_cells_count_as_the_box_and_the_tree_do():
             cKDTree(big).query(small[inside], distance_upper_bound=reach)[0] if inside.any() else []
         )
         want = int(np.isfinite(hits).sum())
-        got, n, shared = shared_cells(small, big, reach, 10**9)
-        assert np.array_equal(got, inside) and (n, shared) == (int(inside.sum()), want)
-        got, n, shared = shared_cells(small, big, reach, 0)  # too many pairs: the caller's tree
-        assert np.array_equal(got, inside) and n == inside.sum() and shared == (-1 if n else 0)
+        for brute_pairs in (10**9, 0):  # every pair compared; the pairs in the grid's squares
+            got, n, shared = shared_cells(small, big, reach, brute_pairs)
+            assert np.array_equal(got, inside) and (n, shared) == (int(inside.sum()), want)
 
 
 def test_symmetric_eigh_is_numpys_to_rounding():

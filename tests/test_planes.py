@@ -494,48 +494,30 @@ def test_scanner_vectors_of_a_few_points_are_those_of_the_whole_chunk(mission):
 def test_the_overlap_of_two_patches_counts_what_a_tree_of_all_their_cells_counts():
     from scipy.spatial import cKDTree
 
-    from mmsqa.planes.match import _overlap
+    from mmsqa.compiled.overlap import pair_overlaps
 
     rng = np.random.default_rng(7)
     plane = fit_plane(3.0, np.array([0.0, 0.0, 0.3]), np.diag([1.0, 1.0, 0.03]))
     cell = 0.8
-    grid = np.array([[x, y, 0.1] for x in np.arange(0, 8, cell) for y in np.arange(0, 4, cell)])
-    for shift in (0.0, 3.1, 7.5, 8.7, 20.0):  # half over, at the rim, beside it, far away
+    grid = np.array([[x, y, 0.1] for x in np.arange(0, 16, cell) for y in np.arange(0, 8, cell)])
+    basis = np.column_stack(plane_basis(plane.normal))
+    # half over, at the rim, beside it, far away: overlaps of 100 % down to none
+    for shift in (0.0, 3.1, 7.5, 8.7, 15.5, 20.0):
         a = grid + rng.normal(0, 0.05, grid.shape)
         b = grid[: len(grid) // 2] + [shift, 0.4, 0.0]
-        pa, pb = (_patch_of_cells(c) for c in (a, b))
-        basis = np.column_stack(plane_basis(plane.normal))
         small, big = b @ basis, a @ basis
         hits = np.isfinite(cKDTree(big).query(small, distance_upper_bound=0.75 * cell)[0]).sum()
-        assert _overlap(pa, pb, plane, cell) == (hits * cell * cell, hits / len(small))
-    assert _overlap(pa, pb, plane, cell) == (0.0, 0.0)
-
-
-def _patch_of_cells(cells):
-    z = np.zeros((0, 3))
-    return Patch(0, len(cells), cells.sum(axis=0), cells.T @ cells, cells, 0.0, 1.0, z,
-                 np.zeros(0), z, np.zeros(0, np.int64))  # fmt: skip
-
-
-def test_comparing_every_pair_finds_the_neighbours_the_tree_finds_at_the_reach_too():
-    from scipy.spatial import cKDTree
-
-    from mmsqa.planes import match
-
-    rng = np.random.default_rng(8)
-    reach = 0.75 * 0.8
-    for _ in range(200):
-        big = rng.uniform(0, 5, (rng.integers(1, 150), 2))
-        small = np.vstack(
-            [
-                rng.uniform(-1, 6, (rng.integers(1, 100), 2)),
-                big[:3] + [reach, 0.0],
-                big[:2] + [0.0, -reach],
-            ]
-        )  # at the reach exactly
-        want = int(np.isfinite(cKDTree(big).query(small, distance_upper_bound=reach)[0]).sum())
-        assert len(small) * len(big) <= match.BRUTE_PAIRS
-        assert match._within(small, big, reach) == want
+        area, fraction = hits * cell * cell, hits / len(small)
+        cells = np.vstack([a, b])
+        at = np.array([0, len(a), len(a) + len(b)])
+        normals = np.array([plane.normal, plane.normal])
+        # the thresholds at the overlap itself: it passes; just above either: it does not
+        for min_area, min_fraction, want in ((area, fraction, True), (area + 1e-9, 0.0, False),
+                                             (0.0, fraction + 1e-9, False)):  # fmt: skip
+            got = pair_overlaps(
+                np.array([[0, 1]]), cells, at, normals, cell, min_area, min_fraction
+            )
+            assert got.tolist() == [want], (shift, min_area, min_fraction)
 
 
 def test_a_tie_plane_sees_a_segment_when_one_of_its_samples_lies_in_it():

@@ -22,12 +22,11 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
-from scipy.spatial import cKDTree
 
-from ..compiled.overlap import box_pairs, shared_cells
+from ..compiled.overlap import box_pairs, pair_overlaps
 from ..config import PlanesConfig
 from .extract import Patch
-from .fit import PlaneFit, fit_plane, plane_basis
+from .fit import PlaneFit, fit_plane
 
 __all__ = ["TiePlane", "match_patches", "candidate_pairs"]
 
@@ -83,48 +82,6 @@ def candidate_pairs(patches: list[Patch], pad: float) -> NDArray[np.int64]:
     hi = np.maximum.reduceat(cells, start, axis=0) + pad
     files = np.array([p.file for p in patches], np.int64)
     return box_pairs(lo, hi, files)
-
-
-def _overlap(a: Patch, b: Patch, plane: PlaneFit, cell: float,
-             own: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None
-             ) -> tuple[float, float]:  # fmt: skip
-    """In-plane overlap of two patches: area [m^2] and fraction of the smaller one. ``own``:
-    the basis of ``plane`` (3, 2) and ``a``'s cells in it, where they are known already."""
-    if own is None:
-        basis = np.column_stack(plane_basis(plane.normal))
-        own = basis, a.cells @ basis
-    basis, pa = own
-    pb = b.cells @ basis
-    small, big = (pa, pb) if len(pa) <= len(pb) else (pb, pa)
-    reach = 0.75 * cell
-    # only the cells inside the other's box (grown by the reach) can share: most candidate
-    # pairs are neighbours that share none, and those need no tree; the few pairs of cells of
-    # most others are compared one by one (compiled: mmsqa.compiled.overlap)
-    inside, n, shared = shared_cells(small, big, reach, COMPILED_PAIRS)
-    if n == 0:
-        return 0.0, 0.0
-    if shared < 0:
-        shared = _within(small[inside], big, reach)
-    return shared * cell * cell, shared / len(small)
-
-
-#: point pairs up to which :func:`_within` compares every pair rather than build a tree
-BRUTE_PAIRS = 20_000
-#: ... and up to which the compiled comparison does (a pair costs nanoseconds there)
-COMPILED_PAIRS = 500_000
-
-
-def _within(small: NDArray[np.float64], big: NDArray[np.float64], reach: float) -> int:
-    """How many of the points ``small`` (k, 2) have one of ``big`` closer than ``reach``: what
-    ``cKDTree(big).query(small, distance_upper_bound=reach)`` finds (the squared distance
-    ``dx^2 + dy^2`` below ``reach^2``, as the tree sums and compares it), by comparing every
-    pair when they are few (most tie-plane candidates: a tree costs more than the pairs)."""
-    if len(small) * len(big) > BRUTE_PAIRS:
-        hits = cKDTree(big).query(small, distance_upper_bound=reach)[0]
-        return int(np.isfinite(hits).sum())
-    dx = small[:, None, 0] - big[None, :, 0]
-    dy = small[:, None, 1] - big[None, :, 1]
-    return int(np.any(dx * dx + dy * dy < reach * reach, axis=1).sum())
 
 
 def _consistent(members: list[Patch], cfg: PlanesConfig) -> list[Patch]:
@@ -183,14 +140,14 @@ def _corresponding(patches: list[Patch], planes: list[PlaneFit], pairs: NDArray[
         | (np.abs(dot(normal[i], centroid[j] - centroid[i])) > cfg.match_distance)
         | (np.abs(dot(normal[j], centroid[i] - centroid[j])) > cfg.match_distance)
     )
-    own: dict[int, tuple[NDArray[np.float64], NDArray[np.float64]]] = {}  # by first patch
-    for i, j in pairs[near]:
-        if i not in own:  # its plane's basis and its cells in it: the same for all its pairs
-            basis = np.column_stack(plane_basis(planes[i].normal))
-            own = {i: (basis, patches[i].cells @ basis)}  # the pairs come sorted by i
-        area, fraction = _overlap(patches[i], patches[j], planes[i], cfg.cell_size, own[i])
-        if area >= cfg.match_overlap and fraction >= cfg.match_overlap_fraction:
-            good.append((int(i), int(j)))
+    # the overlap of those that pass, in the first one's plane, pair by pair: compiled
+    # (mmsqa.compiled.overlap.pair_overlaps)
+    near_pairs = pairs[near]
+    cells = np.concatenate([p.cells for p in patches])
+    at = np.concatenate([[0], np.cumsum([len(p.cells) for p in patches])])
+    overlap = pair_overlaps(near_pairs, cells, at, normal, cfg.cell_size, cfg.match_overlap,
+                            cfg.match_overlap_fraction)  # fmt: skip
+    good.extend(map(tuple, near_pairs[overlap].tolist()))
     return good
 
 
