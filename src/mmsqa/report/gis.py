@@ -28,6 +28,7 @@ from ..mission import Mission
 
 if TYPE_CHECKING:  # the stages' results; the report is below the stages
     from ..stages import SegmentResult
+    from ..trajectory import LocalTrajectory
 
 __all__ = ["write_geopackage", "GPKG_FILE", "LAYERS"]
 
@@ -39,6 +40,24 @@ PIECE = 1.0  #: [s] the trajectory's line pieces
 def _crs(mission: Mission, local: NDArray[np.float64]) -> NDArray[np.float64]:
     """Local ENU (N, 3) -> the project CRS."""
     return mission.point_crs.from_ecef(mission.frame.to_ecef(local.reshape(-1, 3)))
+
+
+def _pairs(edges: NDArray[np.float64]) -> list[tuple[float, float]]:
+    """Consecutive ``edges`` as (start, end)."""
+    return list(zip(edges[:-1].tolist(), edges[1:].tolist(), strict=True))
+
+
+def _lines(mission: Mission, traj: LocalTrajectory, times: Sequence[NDArray[np.float64]]
+           ) -> list[Any]:  # fmt: skip
+    """A line in the project CRS along the trajectory through each of ``times`` (the poses
+    and coordinates of all of them at once)."""
+    import shapely
+
+    if not times:
+        return []
+    xyz = _crs(mission, traj.pose_at(np.concatenate(times)).position)
+    lengths = [len(t) for t in times]
+    return list(shapely.linestrings(xyz, indices=np.repeat(np.arange(len(times)), lengths)))
 
 
 def _write_layer(path: Path, layer: str, geometry: list[Any], rows: Sequence[dict[str, Any]],
@@ -72,40 +91,41 @@ def write_geopackage(folder: Path, mission: Mission, segment: SegmentResult, adj
     traj = mission.local_trajectory
     corr = adj.corrections
     layers: list[tuple[str, list[Any], list[dict[str, Any]], str]] = []
-    # the trajectory, in pieces with the correction and its precision
-    geoms, rows = [], []
+    # the trajectory, in pieces with the correction and its precision (every piece's poses,
+    # coordinates and corrections at once: the same numbers as piece by piece)
     seg = segment.segmentation
-    for k, (a, b) in enumerate(seg.intervals, start=1):
-        edges = np.append(np.arange(a, b, PIECE), b)
-        for t0, t1 in zip(edges[:-1], edges[1:], strict=True):
-            t = np.linspace(t0, t1, 6)
-            geoms.append(shapely.linestrings(_crs(mission, traj.pose_at(t).position)))
-            mid = np.array([0.5 * (t0 + t1)])
-            d, s = 1000 * corr.position_at(mid)[0], 1000 * corr.position_std_at(mid)[0]
-            rows.append({"interval": k, "start": float(t0), "end": float(t1),
-                         "de_mm": d[0], "dn_mm": d[1], "du_mm": d[2],
-                         "std_e_mm": s[0], "std_n_mm": s[1], "std_u_mm": s[2]})  # fmt: skip
-    layers.append(("trajectory", geoms, rows, "LineString Z"))
+    pieces = [(k, t0, t1) for k, (a, b) in enumerate(seg.intervals, start=1)
+              for t0, t1 in _pairs(np.append(np.arange(a, b, PIECE), b))]  # fmt: skip
+    times = np.array([np.linspace(t0, t1, 6) for _, t0, t1 in pieces]).reshape(-1, 6)
+    mids = np.array([0.5 * (t0 + t1) for _, t0, t1 in pieces])
+    d, s = 1000 * corr.position_at(mids), 1000 * corr.position_std_at(mids)
+    rows = [{"interval": k, "start": float(t0), "end": float(t1),
+             "de_mm": d[i, 0], "dn_mm": d[i, 1], "du_mm": d[i, 2],
+             "std_e_mm": s[i, 0], "std_n_mm": s[i, 1], "std_u_mm": s[i, 2]}
+            for i, (k, t0, t1) in enumerate(pieces)]  # fmt: skip
+    layers.append(("trajectory", _lines(mission, traj, list(times)), rows, "LineString Z"))
     # the segments
-    geoms = []
-    for s in seg.segments:
-        t = np.linspace(s.start, s.end, max(2, int((s.end - s.start) / PIECE) + 1))
-        geoms.append(shapely.linestrings(_crs(mission, traj.pose_at(t).position)))
-    layers.append(("segments", geoms, [dict(r) for r in segment.rows], "LineString Z"))
+    spans = [np.linspace(s.start, s.end, max(2, int((s.end - s.start) / PIECE) + 1))
+             for s in seg.segments]  # fmt: skip
+    layers.append(("segments", _lines(mission, traj, spans), [dict(r) for r in segment.rows],
+                   "LineString Z"))  # fmt: skip
     # the tie planes at their centroids
-    geoms, rows = [], []
+    states, rows = [], []
     for p in adj.tie_planes:
         state = p.after or p.before
         if state is None:
             continue
         rms = {w: (np.nan if s is None else 1000 * float(np.sqrt(np.mean(s.residual**2))))
                for w, s in (("before", p.before), ("after", p.after))}  # fmt: skip
-        geoms.append(shapely.points(_crs(mission, state.centroid)[0]))
+        states.append(state)
         rows.append({"label": p.label, "removed": bool(p.removed), "points": int(len(p.files)),
                      "files": " ".join(str(f) for f in np.unique(p.files)),
                      "rms_before_mm": rms["before"], "rms_after_mm": rms["after"],
                      "normal_up": float(state.normal[2])})  # fmt: skip
-    layers.append(("tie_planes", geoms, rows, "Point Z"))
+    points: list[Any] = []
+    if states:
+        points = list(shapely.points(_crs(mission, np.array([st.centroid for st in states]))))
+    layers.append(("tie_planes", points, rows, "Point Z"))
     # the control and check points with their separations
     geoms, rows = [], []
     ctrl = mission.control
