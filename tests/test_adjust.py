@@ -498,6 +498,11 @@ def test_corrections_for_a_chunk_of_points_match_the_exact_spline(adjusted):
     exact = corr._exact(corr.position, t)
     np.testing.assert_allclose(corr.position_at(t), exact, rtol=0, atol=1e-6)
     assert np.abs(exact).max() > 0.01  # a real correction, not zeros
+    # the nodes a compiled pass interpolates at the points (apply's shift): the same numbers
+    grid, values = corr.position_nodes(t)
+    at_nodes = np.column_stack([np.interp(t, grid, values[:, k]) for k in range(3)])
+    assert np.array_equal(at_nodes, corr.position_at(t))
+    assert corr.position_nodes(t[:1000]) is None  # a few times: the spline at each
 
 
 def test_the_result_names_what_it_holds(mission, adjusted):

@@ -130,6 +130,35 @@ def test_plain_shift_is_the_correction_shift_from_the_scanner_vectors():
     assert empty.shape == (0, 3)
 
 
+def test_plain_shift_interpolates_the_position_correction_as_np_interp_does():
+    """Nodes and values of the position correction given instead of its values at the points:
+    the same bits as np.interp's values given (times on the nodes, between them, before and
+    after them, out of order and repeated)."""
+    traj = _trajectory()
+    t, x = _points(traj)
+    rng = np.random.default_rng(7)
+    t = t.copy()
+    t[::7] = rng.permutation(t[::7])  # out of order
+    t[1::11] = t[0::11][: t[1::11].size]  # repeated
+    calib = SensorCalibration("S", [0.3, -0.2, -1.1], np.radians([1.0, -2.0, 91.0]))
+    mount = euler_zyx(np.radians([0.05, -0.03, 0.04])) @ calib.matrix
+    da = np.array([0.02, -0.01, 0.015])
+    inner = np.sort(rng.uniform(t.min() + 0.1, t.max() - 0.1, 300))
+    grid = np.unique(np.concatenate([inner, t[::50]]))  # some times on the nodes
+    values = rng.normal(0, 0.05, (grid.size, 3))
+    values[5] = values[6]  # a flat piece
+    dp = np.column_stack([np.interp(t, grid, values[:, k]) for k in range(3)])
+    want = traj.plain_shift(t, x, calib.lever_arm, calib.matrix, da, mount, dp)
+    got = traj.plain_shift(t, x, calib.lever_arm, calib.matrix, da, mount, (grid, values))
+    assert (t < grid[0]).any() and (t > grid[-1]).any() and np.isin(t, grid).any()
+    assert np.array_equal(got, want)
+    values[40] = np.inf  # not finite: np.interp itself (its second try where a sum is NaN)
+    dp = np.column_stack([np.interp(t, grid, values[:, k]) for k in range(3)])
+    want = traj.plain_shift(t, x, calib.lever_arm, calib.matrix, da, mount, dp)
+    got = traj.plain_shift(t, x, calib.lever_arm, calib.matrix, da, mount, (grid, values))
+    assert not np.isfinite(want).all() and np.array_equal(got, want, equal_nan=True)
+
+
 def test_turned_derivatives_are_einsums_numbers():
     from mmsqa.compiled.partials import turned_derivatives
     from mmsqa.rotation import euler_zyx_derivatives

@@ -181,8 +181,10 @@ def correction_shift_of(mission: Mission, sensor: str, t: NDArray[np.float64], l
     plain = corr.range_offset == 0.0 and corr.scan_scale == 0.0 and corr.latency == 0.0
     if scanner is None and plain and not corrections.attitude.any():
         mount = euler_zyx(corr.boresight) @ calib.matrix  # as georeference._model forms it
+        # the position correction interpolated in the same pass, where it is on a grid
+        nodes = corrections.position_nodes(t)
         return traj.plain_shift(t, local, calib.lever_arm, calib.matrix, corr.lever_arm, mount,
-                                corrections.position_at(t))  # fmt: skip
+                                corrections.position_at(t) if nodes is None else nodes)  # fmt: skip
     if scanner is None:
         scanner = np.empty_like(local)
         scanner_vectors(traj, calib, t, local, out=scanner)

@@ -358,20 +358,31 @@ class LocalTrajectory:
 
     def plain_shift(self, t: ArrayLike, x: ArrayLike, lever: NDArray[np.float64],
                     matrix: NDArray[np.float64], da: NDArray[np.float64], mount: NDArray[np.float64],
-                    dp: ArrayLike) -> NDArray[np.float64]:  # fmt: skip
+                    dp: ArrayLike | tuple[NDArray[np.float64], NDArray[np.float64]]
+                    ) -> NDArray[np.float64]:  # fmt: skip
         """How far a lever-arm change ``da`` (3,), a corrected ``mount`` (3, 3) in place of
         the nominal ``matrix`` and the position corrections ``dp`` (M, 3) at times ``t`` move
         the local points ``x`` (M, 3) of a sensor mounted at ``lever`` (3,) (compiled:
-        :func:`mmsqa.compiled.trajectory.plain_shift`); ``t`` is not checked."""
+        :func:`mmsqa.compiled.trajectory.plain_shift`); ``t`` is not checked. ``dp`` may also
+        be nodes (G,) and values (G, 3) of the position correction, interpolated at ``t`` in the
+        same pass as ``np.interp`` interpolates them
+        (:meth:`mmsqa.adjustment.corrections.Corrections.position_nodes`)."""
         from .compiled.trajectory import plain_shift
 
         t = np.ascontiguousarray(t, dtype=np.float64)
+        if isinstance(dp, tuple) and not all(np.isfinite(a).all() for a in dp):
+            dp = np.column_stack([np.interp(t, dp[0], dp[1][:, k]) for k in range(3)])
+        if isinstance(dp, tuple):  # finite: the compiled interpolation is np.interp's
+            grid, values = (np.ascontiguousarray(a, dtype=np.float64) for a in dp)
+            dp = np.zeros((0, 3))
+        else:
+            grid, values = np.zeros(0), np.zeros((0, 3))
         out = np.empty((t.size, 3))
         plain_shift(self.time, self.position, self._dpos, self._rows, self._increments,  # type: ignore[attr-defined]
                     self._angles, t, np.ascontiguousarray(x, dtype=np.float64),  # type: ignore[attr-defined]
                     np.asarray(lever, np.float64), np.asarray(matrix, np.float64),
                     np.asarray(da, np.float64), np.asarray(mount, np.float64),
-                    np.ascontiguousarray(dp, dtype=np.float64), out)  # fmt: skip
+                    np.ascontiguousarray(dp, dtype=np.float64), grid, values, out)  # fmt: skip
         return out
 
     def _slerp(self, i: NDArray[np.int64], f: NDArray[np.float64]) -> NDArray[np.float64]:

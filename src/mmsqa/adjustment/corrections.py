@@ -106,7 +106,22 @@ class Corrections:
             return self._on_grid(coef, t)
         return self._exact(coef, t)
 
+    def position_nodes(self, t: NDArray[np.float64]
+                       ) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:  # fmt: skip
+        """Where :meth:`position_at` interpolates the position correction at the times ``t``
+        (:meth:`_at`), its nodes (G,) and values (G, 3) there, for a compiled pass to
+        interpolate as ``np.interp`` does; None where it evaluates the spline at each time."""
+        if not self.position.any() or t.size <= GRID_FROM:
+            return None
+        return self._nodes(self.position, t)
+
     def _on_grid(self, coef: NDArray[np.float64], t: NDArray[np.float64]) -> NDArray[np.float64]:
+        grid, values = self._nodes(coef, t)
+        return np.column_stack([np.interp(t, grid, values[:, k]) for k in range(coef.shape[1])])
+
+    def _nodes(self, coef: NDArray[np.float64], t: NDArray[np.float64]
+               ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:  # fmt: skip
+        """The grid's nodes over the times ``t`` and the spline's values there."""
         lo, hi = float(t.min()), float(t.max())
         nodes = [np.array([lo, hi])]
         for a, b in self.spline.intervals:
@@ -114,8 +129,7 @@ class Corrections:
             if a < b:  # the interval's ends are nodes: the continuation between them is linear
                 nodes += [np.arange(a, b, GRID), np.array([a, b])]
         grid = np.unique(np.concatenate(nodes))
-        values = self._exact(coef, grid)
-        return np.column_stack([np.interp(t, grid, values[:, k]) for k in range(coef.shape[1])])
+        return grid, self._exact(coef, grid)
 
     def _exact(self, coef: NDArray[np.float64], t: NDArray[np.float64]) -> NDArray[np.float64]:
         out = np.empty((t.size, coef.shape[1]))

@@ -124,21 +124,72 @@ def rotate_near(time: Any, rows: Any, t: Any, v: Any, out: Any) -> None:
 
 
 @kernel
+def _grid_index(grid: Any, x: float, j: int) -> int:
+    """Where ``x`` falls in the increasing ``grid`` (n,), as ``np.interp`` finds it: -1 before
+    it, n after it, else the j with ``grid[j] <= x < grid[j + 1]`` (n - 1 at its end); asking
+    first whether it is ``j`` or the next one (the points come in time order)."""
+    n = grid.size
+    if x > grid[n - 1]:
+        return n
+    if x < grid[0]:
+        return -1
+    for g in (j, j + 1):
+        if 0 <= g < n and grid[g] <= x and (g == n - 1 or x < grid[g + 1]):
+            return g
+    return int(np.searchsorted(grid, x, side="right")) - 1
+
+
+@kernel
+def _slopes(grid: Any, values: Any) -> Any:
+    """The slopes (G - 1, 3) of ``values`` between the nodes ``grid``, as numpy's ``interp``
+    works them out beforehand."""
+    out = np.empty((max(grid.size - 1, 0), values.shape[1]))
+    for j in range(grid.size - 1):
+        for c in range(values.shape[1]):
+            out[j, c] = (values[j + 1, c] - values[j, c]) / (grid[j + 1] - grid[j])
+    return out
+
+
+@kernel
+def _interp(grid: Any, values: Any, slopes: Any, x: float, j: int, c: int) -> float:
+    """``np.interp(x, grid, values[:, c])`` with ``x``'s place ``j`` (:func:`_grid_index`) and
+    the ``slopes`` (:func:`_slopes`): numpy's C loop, its ends and its NaN for a NaN ``x``, for
+    finite ``grid`` and ``values`` (numpy's second try, where the first sum is NaN, needs an
+    infinite one: the caller sees to it; a test of the sum here would cost a call per value)."""
+    if x != x:
+        return x
+    n = grid.size
+    if j < 0:
+        return values[0, c]
+    if j >= n - 1 or grid[j] == x:
+        return values[min(j, n - 1), c]
+    return slopes[j, c] * (x - grid[j]) + values[j, c]
+
+
+@kernel
 def plain_shift(time: Any, position: Any, dpos: Any, rows: Any, increments: Any, angles: Any,
-                t: Any, x: Any, lever: Any, matrix: Any, da: Any, mount: Any, dp: Any, out: Any
-                ) -> None:  # fmt: skip
+                t: Any, x: Any, lever: Any, matrix: Any, da: Any, mount: Any, dp: Any,
+                grid: Any, values: Any, out: Any) -> None:  # fmt: skip
     """How far a sensor's corrections move the points ``x`` (N, 3) at times ``t`` into ``out``
     (N, 3), where they are a lever-arm change ``da``, a corrected ``mount`` (the boresight's
     rotation times the nominal ``matrix``) and the trajectory's position correction ``dp``
-    (N, 3) at the points' times: :func:`mmsqa.georeference.correction_shift` without scanner
+    (N, 3) at the points' times, or where ``grid`` has nodes, its ``values`` (G, 3) there
+    (finite) interpolated at them as ``np.interp`` interpolates (the same bits; ``dp`` is not
+    read):
+    :func:`mmsqa.georeference.correction_shift` without scanner
     or attitude corrections or a latency, ``dp + R (da + mount r - matrix r)``, in one pass and
     none of its (N, 3) steps stored. ``r`` as :func:`body_vectors` recovers it (``lever``, the
     nominal lever arm), ``R`` as :func:`rotate_near` forms it, in their order of operations;
     the 3 x 3 products summed in the order of the axes (numpy leaves those to BLAS: the last
     bits may differ)."""
     i = 0
+    g = 0
+    on_grid = grid.size > 0
+    slopes = _slopes(grid, values)
     for k in range(t.size):
         i, f = locate_from(time, t[k], i)
+        if on_grid:
+            g = _grid_index(grid, t[k], g)
         v0, v1, v2 = _body(position, dpos, rows, increments, angles, i, f, x, k, lever)
         r0 = v0 * matrix[0, 0] + v1 * matrix[1, 0] + v2 * matrix[2, 0]
         r1 = v0 * matrix[0, 1] + v1 * matrix[1, 1] + v2 * matrix[2, 1]
@@ -159,4 +210,5 @@ def plain_shift(time: Any, position: Any, dpos: Any, rows: Any, increments: Any,
             - (r0 * matrix[2, 0] + r1 * matrix[2, 1] + r2 * matrix[2, 2])
         )
         for j in range(3):
-            out[k, j] = (dp[k, j] + _near_turned(rows, i, f, j, s0, s1, s2)) + 0.0
+            d = _interp(grid, values, slopes, t[k], g, j) if on_grid else dp[k, j]
+            out[k, j] = (d + _near_turned(rows, i, f, j, s0, s1, s2)) + 0.0
