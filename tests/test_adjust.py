@@ -451,19 +451,34 @@ def test_the_adjustment_does_not_depend_on_the_number_of_workers(
     """The normal equations are formed block by block on several forked processes and added up
     in block order: one process and two give the same parameters and covariance, bit for bit.
     The blocks of tie planes are views of the problem's points, not copies."""
+    import pickle
+
     import mmsqa.parallel
     from mmsqa.adjustment import solve as solve_module
     from mmsqa.adjustment.estimate import build_problem
 
     monkeypatch.setattr(solve_module, "BLOCK", 3000)  # many blocks on the small mission
     monkeypatch.setattr(solve_module, "PARALLEL_FROM", 0)  # and processes for them
+    import multiprocessing
+    import os
+
+    from mmsqa.adjustment import estimate
+
     forked = []
     real = mmsqa.parallel.map_processes
     monkeypatch.setattr(mmsqa.parallel, "map_processes", lambda *a: forked.append(1) or real(*a))
+    measured = []  # where the control and check points were measured, and beside what
+    looks = estimate._separations
+    monkeypatch.setattr(estimate, "_separations", lambda *a: measured.append(
+        (os.getpid(), len(multiprocessing.active_children()))) or looks(*a))  # fmt: skip
     one = adjust(mission, samples, segmentation, workers=1)
     assert not forked
     two = adjust(mission, samples, segmentation, workers=2)
     assert forked and two.workers == 2 and one.workers == 1
+    # here both times; with two workers while they formed the last normal equations
+    assert [pid for pid, _ in measured] == [os.getpid()] * 2
+    assert measured[0][1] == 0 and measured[1][1] >= 1
+    assert pickle.dumps(one.separations) == pickle.dumps(two.separations)
     prob = build_problem(samples, segmentation, mission.local_trajectory, mission.accuracy,
                          mission.calibration, mission.config.adjust)  # fmt: skip
     blocks = solve_module._blocks(prob)
@@ -481,8 +496,7 @@ def test_the_adjustment_does_not_depend_on_the_number_of_workers(
         if a.before is not None:
             np.testing.assert_array_equal(a.before.residual, b.before.residual)
             np.testing.assert_array_equal(a.before.normal, b.before.normal)
-    import pickle  # the targets' states, array by array, to the bit
-
+    # the targets' states, array by array, to the bit
     assert pickle.dumps([t.before for t in one.targets]) == pickle.dumps(
         [t.before for t in two.targets]
     )

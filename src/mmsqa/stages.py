@@ -394,12 +394,13 @@ def adjust(
     ``workers``: local processes that form the normal equations of a large problem (all cores
     by default); the result does not depend on their number."""
     from .adjustment.estimate import adjust_block
-    from .parallel import default_workers, process_map
+    from .parallel import default_workers, process_map, while_workers_run
 
     data = tie_planes.samples if isinstance(tie_planes, TiePlanesResult) else tie_planes
     n = workers or default_workers()
     return adjust_block(data, segmentation, mission.local_trajectory, mission.accuracy,
-                        mission.calibration, config or mission.config.adjust, process_map(n), n)  # fmt: skip
+                        mission.calibration, config or mission.config.adjust, process_map(n), n,
+                        lambda fn: while_workers_run(fn).result)  # fmt: skip
 
 
 # --- 4. apply ---------------------------------------------------------------------------------

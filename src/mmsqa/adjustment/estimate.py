@@ -37,7 +37,17 @@ from .corrections import Corrections
 from .data import AdjustmentData
 from .model import Layout, PointSet
 from .result import AdjustmentResult, PlaneOutcome, Removal, TargetOutcome
-from .solve import BlockMap, Iteration, Normals, PlaneGroup, Problem, TargetLook, evaluate, solve
+from .solve import (
+    Beside,
+    BlockMap,
+    Iteration,
+    Normals,
+    PlaneGroup,
+    Problem,
+    TargetLook,
+    evaluate,
+    solve,
+)
 from .sparse import Factor
 from .variance import Components, estimate_components
 
@@ -273,12 +283,14 @@ def adjust_block(
     cfg: AdjustConfig,
     map: BlockMap | None = None,
     workers: int = 1,
+    beside: Beside | None = None,
 ) -> AdjustmentResult:
     """Estimate the corrections from the tie planes and control of ``data``: the trajectory in
     the local frame, its accuracy (None: the config's sigmas) and the nominal calibration the
     points were georeferenced with. ``map`` forms the normal equations of a large problem
-    (:data:`mmsqa.adjustment.solve.BlockMap`, on ``workers`` processes); the result does not
-    depend on it."""
+    (:data:`mmsqa.adjustment.solve.BlockMap`, on ``workers`` processes); ``beside`` measures
+    the control and check points in this process while its processes form the last two
+    (:data:`mmsqa.adjustment.solve.Beside`). The result depends on neither."""
     from .diagnose import diagnose
 
     # the point sigma: the setting, or what the noisiest sensor's measured noise needs
@@ -312,6 +324,10 @@ def adjust_block(
     # a-priori point sigma) says nothing about the survey sigmas that fix the datum
     covariance = inv.scaled(max(sigma0, 1.0) ** 2)
     warnings = diagnose(prob, ne, segmentation)
+    # the looks at the control and check points, measured here while forked processes form
+    # the last two normal equations (where they do)
+    measure = lambda: tuple(_separations(prob, data, theta, trajectory, cfg))  # noqa: E731
+    separations = beside(measure) if beside is not None else measure
     latency, before = _after_solving(prob, theta, cfg, accuracy, max(sigma0, 1.0))
     warnings += latency
     if not converged:
@@ -333,7 +349,7 @@ def adjust_block(
             TargetOutcome(t.control, t.file, t.removed, b, a)
             for t, b, a in zip(prob.targets, before.targets, ne.targets, strict=True)
         ),  # fmt: skip
-        separations=tuple(_separations(prob, data, theta, trajectory, cfg)),
+        separations=separations(),
         corrections=Corrections.from_result(prob.layout, theta, covariance),
         data=data,
         calibration=dict(prob.calibration),

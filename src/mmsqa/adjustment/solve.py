@@ -44,7 +44,7 @@ from ..trajectory import Pose
 from .model import Layout, PointSet, point_rows
 from .sparse import Factor
 
-__all__ = ["Problem", "PlaneGroup", "TargetLook", "PlaneResidual", "BlockMap", "solve",
+__all__ = ["Problem", "PlaneGroup", "TargetLook", "PlaneResidual", "BlockMap", "Beside", "solve",
            "Iteration", "evaluate"]  # fmt: skip
 
 log = logging.getLogger(__name__)
@@ -90,6 +90,10 @@ class TargetLook:
 #: indices]``, in order, run in this process or in processes forked at the call, which inherit
 #: the problem (only an index goes out): :func:`mmsqa.parallel.process_map`
 BlockMap = Callable[[Callable[[int], Any], Sequence[int]], list[Any]]
+#: ``beside(fn)``: ``fn`` run in this process the next time a :data:`BlockMap`'s forked
+#: processes work and it only waits for them; returns the call that gives its value (run then
+#: if no processes gave it the time): :func:`mmsqa.parallel.while_workers_run`
+Beside = Callable[[Callable[[], Any]], Callable[[], Any]]
 
 
 @dataclass
