@@ -445,6 +445,111 @@ def test_without_control_the_missing_datum_is_reported(mission, samples, segment
     assert any("no control point entered the adjustment" in w for w in res.warnings)
 
 
+def _plane_normals_numpy(prob, g, rows):
+    """The adjustment's plane normals as numpy formed them (session 17: BLAS's products of
+    every zero of ``[h, a, f]``), against which the compiled ones are held."""
+    from mmsqa.adjustment.solve import PlaneResidual
+    from mmsqa.compiled.cells import unique_inverse
+    from mmsqa.planes.fit import fit_plane, plane_basis
+
+    idx = np.flatnonzero(g.active)
+    x, cols, jac = (np.take(a, idx, axis=0) for a in rows)  # a[idx], gathered faster
+    m = len(x)
+    fit = fit_plane(m, x.sum(axis=0), x.T @ x)
+    n0, c0 = fit.normal, fit.centroid
+    u, v = plane_basis(n0)
+    rel = x - c0
+    f = rel @ n0
+    h = np.column_stack([rel @ u, rel @ v, np.ones(m)])
+    own = prob.noise_sigma or prob.point_sigma
+    w = 1.0 / own**2
+    grow = n0[0] * jac[:, 0] + n0[1] * jac[:, 1] + n0[2] * jac[:, 2]  # d f / d theta
+    uniq, inv = unique_inverse(np.ascontiguousarray(cols).ravel())  # np.unique's, compiled
+    a = np.zeros((m, uniq.size))
+    a[np.arange(m)[:, None], inv.reshape(m, -1)] = grow
+    ha = np.column_stack([h, a, f])  # every product below is a block of ha^T W ha
+    prod = w * (ha.T @ ha)
+    if prob.patch_sigma > 0:  # the error the points of one patch share (the module's first item)
+        _, patch = np.unique(g.file[idx], return_inverse=True)
+        sums = np.zeros((patch.max() + 1, ha.shape[1]))
+        np.add.at(sums, patch, ha)
+        count = np.bincount(patch).astype(np.float64)
+        c = prob.patch_sigma**2 / (own**2 + count * prob.patch_sigma**2)
+        prod -= w * (sums * c[:, None]).T @ sums
+    k = uniq.size
+    npp, npg, ngg = prod[:3, :3].copy(), prod[:3, 3 : 3 + k], prod[3 : 3 + k, 3 : 3 + k]
+    bp, bg, cost = prod[:3, -1].copy(), prod[3 : 3 + k, -1], float(prod[-1, -1])
+    nobs = m
+    if g.survey is not None:
+        assert g.survey_sigma is not None, "a control plane carries its survey sigma"
+        q = g.survey - c0
+        sig = np.hypot(np.hypot(n0[0], n0[1]) * g.survey_sigma[0], n0[2] * g.survey_sigma[1])
+        hq = np.array([q @ u, q @ v, 1.0])
+        fq = q @ n0
+        npp += np.outer(hq, hq) / sig**2
+        bp += hq * fq / sig**2
+        cost += fq**2 / sig**2
+        nobs += 1
+    try:
+        s = np.linalg.solve(npp, np.column_stack([npg, bp]))
+    except np.linalg.LinAlgError:
+        return 0.0, 0, None, None
+    contribution = (uniq, ngg - npg.T @ s[:, :-1], bg - npg.T @ s[:, -1], ngg)
+    # the plane at its optimum for these parameters, and the residuals about it
+    dp = -s[:, -1]
+    cost -= float(bp @ s[:, -1])
+    res = f + h @ dp
+    normal = n0 + dp[0] * u + dp[1] * v
+    scale = np.linalg.norm(normal)
+    unit, centroid = normal / scale, c0 - n0 * dp[2]
+    survey = np.nan if g.survey is None else float(unit @ (g.survey - centroid))
+    return cost, nobs, PlaneResidual(unit, centroid, res / scale, survey), contribution
+
+
+@pytest.mark.parametrize("patch_sigma", [0.0, 0.004])
+def test_a_planes_normal_equations_are_numpys_to_rounding(
+    mission, samples, segmentation, patch_sigma
+):
+    """Every tie and control plane of the small mission (control planes with their surveyed
+    point), with and without an error its patches share: the compiled sums over each point's
+    nonzeros give numpy's cost, residuals, plane and reduced normal equations to rounding."""
+    from mmsqa.adjustment import solve as solve_module
+    from mmsqa.adjustment.estimate import build_problem
+    from mmsqa.adjustment.model import point_rows
+
+    prob = build_problem(samples, segmentation, mission.local_trajectory, mission.accuracy,
+                         mission.calibration, mission.config.adjust)  # fmt: skip
+    prob = dataclasses.replace(prob, patch_sigma=patch_sigma)
+    theta = np.random.default_rng(3).normal(0, 0.2, prob.layout.size) * prob.layout.sigma
+    compared = surveyed = 0
+    for members, pts, offsets in solve_module._blocks(prob):
+        x, cols, jac = point_rows(prob.layout, theta, pts, prob.calibration)
+        for j, k in enumerate(members):
+            g = prob.planes[k]
+            sl = slice(offsets[j], offsets[j + 1])
+            rows = (x[sl], cols[sl], jac[sl])
+            got, want = (
+                solve_module._plane_normals(prob, g, rows),
+                _plane_normals_numpy(prob, g, rows),
+            )
+            assert got[1] == want[1]  # observations
+            np.testing.assert_allclose(got[0], want[0], rtol=1e-9)  # cost
+            a, b = got[2], want[2]
+            np.testing.assert_allclose(a.normal, b.normal, rtol=0, atol=1e-12)
+            np.testing.assert_allclose(a.centroid, b.centroid, rtol=0, atol=1e-9)
+            np.testing.assert_allclose(a.residual, b.residual, rtol=0, atol=1e-11)
+            np.testing.assert_allclose(a.survey_residual, b.survey_residual, rtol=0, atol=1e-11,
+                                       equal_nan=True)  # fmt: skip
+            assert np.array_equal(got[3][0], want[3][0])  # the same parameters
+            for mine, theirs in zip(got[3][1:], want[3][1:], strict=True):
+                np.testing.assert_allclose(
+                    mine, theirs, rtol=1e-9, atol=1e-9 * np.abs(theirs).max()
+                )
+            compared += 1
+            surveyed += g.survey is not None
+    assert compared > 100 and surveyed > 5
+
+
 def test_the_adjustment_does_not_depend_on_the_number_of_workers(
     mission, samples, segmentation, monkeypatch
 ):

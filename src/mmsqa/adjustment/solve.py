@@ -39,7 +39,6 @@ from threadpoolctl import threadpool_limits
 from ..compiled.cells import unique_inverse
 from ..compiled.partials import mean_columns
 from ..georeference import SensorCalibration
-from ..planes.fit import fit_plane, plane_basis
 from ..trajectory import Pose
 from .model import Layout, PointSet, point_rows
 from .sparse import Factor
@@ -224,59 +223,25 @@ def _plane_normals(
 ) -> tuple[float, int, PlaneResidual | None, Contribution | None]:
     """Plane ``g``'s cost, observations, residuals and reduced contribution to the normal
     equations (its parameter indices, reduced matrix and vector, and unreduced matrix).
-    ``rows``: the points, parameter indices and derivatives of all of its points."""
+    ``rows``: the points, parameter indices and derivatives of all of its points. Compiled
+    (:func:`mmsqa.compiled.normals.plane_normals`: the products over each point's nonzeros)."""
+    from ..compiled.normals import plane_normals
+
     idx = np.flatnonzero(g.active)
     x, cols, jac = (np.take(a, idx, axis=0) for a in rows)  # a[idx], gathered faster
-    m = len(x)
-    fit = fit_plane(m, x.sum(axis=0), x.T @ x)
-    n0, c0 = fit.normal, fit.centroid
-    u, v = plane_basis(n0)
-    rel = x - c0
-    f = rel @ n0
-    h = np.column_stack([rel @ u, rel @ v, np.ones(m)])
     own = prob.noise_sigma or prob.point_sigma
-    w = 1.0 / own**2
-    grow = n0[0] * jac[:, 0] + n0[1] * jac[:, 1] + n0[2] * jac[:, 2]  # d f / d theta
-    uniq, inv = unique_inverse(np.ascontiguousarray(cols).ravel())  # np.unique's, compiled
-    a = np.zeros((m, uniq.size))
-    a[np.arange(m)[:, None], inv.reshape(m, -1)] = grow
-    ha = np.column_stack([h, a, f])  # every product below is a block of ha^T W ha
-    prod = w * (ha.T @ ha)
-    if prob.patch_sigma > 0:  # the error the points of one patch share (the module's first item)
-        _, patch = np.unique(g.file[idx], return_inverse=True)
-        sums = np.zeros((patch.max() + 1, ha.shape[1]))
-        np.add.at(sums, patch, ha)
-        count = np.bincount(patch).astype(np.float64)
-        c = prob.patch_sigma**2 / (own**2 + count * prob.patch_sigma**2)
-        prod -= w * (sums * c[:, None]).T @ sums
-    k = uniq.size
-    npp, npg, ngg = prod[:3, :3].copy(), prod[:3, 3 : 3 + k], prod[3 : 3 + k, 3 : 3 + k]
-    bp, bg, cost = prod[:3, -1].copy(), prod[3 : 3 + k, -1], float(prod[-1, -1])
-    nobs = m
+    survey = np.full(3, np.nan) if g.survey is None else np.asarray(g.survey, np.float64)
+    sigma = np.zeros(2) if g.survey_sigma is None else np.asarray(g.survey_sigma, np.float64)
     if g.survey is not None:
         assert g.survey_sigma is not None, "a control plane carries its survey sigma"
-        q = g.survey - c0
-        sig = np.hypot(np.hypot(n0[0], n0[1]) * g.survey_sigma[0], n0[2] * g.survey_sigma[1])
-        hq = np.array([q @ u, q @ v, 1.0])
-        fq = q @ n0
-        npp += np.outer(hq, hq) / sig**2
-        bp += hq * fq / sig**2
-        cost += fq**2 / sig**2
-        nobs += 1
-    try:
-        s = np.linalg.solve(npp, np.column_stack([npg, bp]))
-    except np.linalg.LinAlgError:
+    solved, cost, nobs, unit, centroid, residual, offset, uniq, reduced, vector, full = plane_normals(
+        np.ascontiguousarray(x), np.ascontiguousarray(cols), np.ascontiguousarray(jac),
+        np.ascontiguousarray(g.file[idx], dtype=np.int64), survey, sigma, 1.0 / own**2, own**2,
+        prob.patch_sigma**2)  # fmt: skip
+    if not solved:
         return 0.0, 0, None, None
-    contribution: Contribution = (uniq, ngg - npg.T @ s[:, :-1], bg - npg.T @ s[:, -1], ngg)
-    # the plane at its optimum for these parameters, and the residuals about it
-    dp = -s[:, -1]
-    cost -= float(bp @ s[:, -1])
-    res = f + h @ dp
-    normal = n0 + dp[0] * u + dp[1] * v
-    scale = np.linalg.norm(normal)
-    unit, centroid = normal / scale, c0 - n0 * dp[2]
-    survey = np.nan if g.survey is None else float(unit @ (g.survey - centroid))
-    return cost, nobs, PlaneResidual(unit, centroid, res / scale, survey), contribution
+    return (float(cost), int(nobs), PlaneResidual(unit, centroid, residual, float(offset)),
+            (uniq, reduced, vector, full))  # fmt: skip
 
 
 def _block_normals(

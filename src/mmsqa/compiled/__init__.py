@@ -8,7 +8,8 @@ transcendental functions are the C library's, as numpy's are here). Where numpy'
 from BLAS, which sums in an order of its own, the kernel's docstring says what may differ (the
 robust plane tries' distances, in the last bit; apply's shift, ``trajectory.plain_shift``, its
 3 x 3 products summed in the order of the axes; the local frame's polynomial, ``polynomial``, its
-twenty terms in four partial sums; a patch's sums, ``regions.finish_regions``, point by point); so do the two kernels that compute another way
+twenty terms in four partial sums; a patch's sums, ``regions.finish_regions``, point by point; a
+plane's normal equations, ``normals``, over each point's nonzeros); so do the two kernels that compute another way
 on purpose, the swath separation's (``eigen``: Jacobi rotations for LAPACK's eigen-solver;
 ``swath``: its dot products in the order of the axes), whose last bits differ; ``likelihood`` calls SciPy's own ``log_ndtr``, the function its ufunc
 calls. The tests hold
