@@ -36,9 +36,15 @@ from .rotation import euler_zyx
 from .segmentation import pass_of
 from .separation import CellsPlan, CellSums, FileCells, pass_groups, require_split
 
-__all__ = ["apply_file", "apply_trajectory", "crs_jacobian", "AppliedFile"]
+__all__ = ["apply_file", "apply_trajectory", "crs_jacobian", "AppliedFile", "APPLY_CHUNK"]
 
 log = logging.getLogger(__name__)
+
+#: points apply reads, corrects and writes at a time: half the planes stage's chunk, since each
+#: point in flight holds about 200 bytes here (the record, its local and written coordinates, its
+#: shift), and two workers' chunks are most of the run's memory peak at the end of apply (the
+#: city: 44 MB less in each worker, in the same time)
+APPLY_CHUNK = 500_000
 
 
 @dataclass(frozen=True)
@@ -109,7 +115,7 @@ def apply_file(
         src.require_gps_time()
         if cells is not None and cells.split:
             require_split(src, cells.split)
-        for pts in src.chunks():
+        for pts in src.chunks(APPLY_CHUNK):
             d = np.zeros((len(pts), 3))
             own: dict[str, tuple[NDArray[np.bool_] | slice, NDArray[np.float64]]] = {}
             length = np.zeros(len(pts))
