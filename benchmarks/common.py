@@ -107,7 +107,9 @@ class PeakMemory:
 
         class _Stage(logging.Handler):
             def emit(self, record: logging.LogRecord) -> None:
-                meter.stage = record.getMessage().split(",")[0]
+                text = record.getMessage()
+                if not text.startswith("stage times"):  # the run's last line, not a stage
+                    meter.stage = text.split(",")[0]
 
         log = logging.getLogger(logger)
         log.setLevel(logging.INFO)
