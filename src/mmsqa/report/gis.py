@@ -92,7 +92,8 @@ def write_geopackage(folder: Path, mission: Mission, segment: SegmentResult, adj
     corr = adj.corrections
     layers: list[tuple[str, list[Any], list[dict[str, Any]], str]] = []
     # the trajectory, in pieces with the correction and its precision (every piece's poses,
-    # coordinates and corrections at once: the same numbers as piece by piece)
+    # coordinates and corrections at once: the same numbers as piece by piece; past 20,000
+    # pieces, 5.5 hours of lasers, the corrections come from their 5 ms grid, within a micrometre)
     seg = segment.segmentation
     pieces = [(k, t0, t1) for k, (a, b) in enumerate(seg.intervals, start=1)
               for t0, t1 in _pairs(np.append(np.arange(a, b, PIECE), b))]  # fmt: skip
