@@ -17,7 +17,7 @@ each kernel against its numpy form. Compiled on first use into the package's ``_
 once per machine, not per process; ``NUMBA_CACHE_DIR`` moves it), with numpy's arithmetic
 errors (a division by zero gives inf or nan, as in numpy, instead of raising) and without the
 GIL (threads may run them side by side). numba's cache knows a kernel by its own file only: a
-kernel that calls another module's (``normals`` calls ``regions.plane_fit``) keeps its cached
+kernel that calls another module's (``normals`` and ``overlap`` call ``regions``' plane kernels) keeps its cached
 code when only the other file changes; touch the caller (or remove ``__pycache__``) after
 changing a kernel that another module calls.
 """

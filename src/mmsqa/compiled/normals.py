@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from . import kernel
-from .regions import plane_fit
+from .regions import plane_basis, plane_fit, point_moments
 
 __all__ = ["plane_normals"]
 
@@ -70,21 +70,10 @@ def plane_normals(x: Any, cols: Any, jac: Any, file: Any, survey: Any, survey_si
     parameter indices (k,) sorted, the reduced matrix (k, k) and vector (k,), the matrix before
     elimination (k, k)): ``_plane_normals``'s numbers."""
     m, width = cols.shape
-    # the plane, its basis (plane_basis: u horizontal unless the plane nearly is) and the offsets
-    s = np.zeros(3)
-    ss = np.zeros((3, 3))
-    for i in range(m):
-        for a in range(3):
-            s[a] += x[i, a]
-            for b in range(3):
-                ss[a, b] += x[i, a] * x[i, b]
+    # the plane (its points' sums in order), its basis and the offsets
+    s, ss = point_moments(x, m)
     c0, n0, _ = plane_fit(float(m), s, ss)
-    e = (0.0, 0.0, 1.0) if abs(n0[2]) < 0.9 else (1.0, 0.0, 0.0)
-    u = np.array([n0[1] * e[2] - n0[2] * e[1], n0[2] * e[0] - n0[0] * e[2],
-                  n0[0] * e[1] - n0[1] * e[0]])  # fmt: skip
-    u /= np.sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2])
-    v = np.array([n0[1] * u[2] - n0[2] * u[1], n0[2] * u[0] - n0[0] * u[2],
-                  n0[0] * u[1] - n0[1] * u[0]])  # fmt: skip
+    u, v = plane_basis(n0)
     # the parameters the points depend on, sorted (np.unique), and each derivative's column
     # (by marking them in a table of every index up to the largest: a sort costs more)
     top = 0

@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 
 from . import kernel
+from .regions import plane_basis
 
 __all__ = ["shared_cells", "box_pairs", "pair_overlaps"]
 
@@ -122,15 +123,12 @@ def box_pairs(lo: Any, hi: Any, files: Any) -> Any:
 
 @kernel
 def _in_plane(cells: Any, normal: Any) -> Any:
-    """``cells`` (k, 3) in the basis of the plane of ``normal`` (k, 2): ``plane_basis``'s
-    vectors (u horizontal unless the plane is nearly so; v = normal x u), every product of
-    three terms summed in order (numpy's ``cells @ basis`` is BLAS's: the last bits differ)."""
-    n0, n1, n2 = normal[0], normal[1], normal[2]
-    e0, e1, e2 = (0.0, 0.0, 1.0) if abs(n2) < 0.9 else (1.0, 0.0, 0.0)
-    u0, u1, u2 = n1 * e2 - n2 * e1, n2 * e0 - n0 * e2, n0 * e1 - n1 * e0
-    length = np.sqrt(u0 * u0 + u1 * u1 + u2 * u2)
-    u0, u1, u2 = u0 / length, u1 / length, u2 / length
-    v0, v1, v2 = n1 * u2 - n2 * u1, n2 * u0 - n0 * u2, n0 * u1 - n1 * u0
+    """``cells`` (k, 3) in the basis of the plane of ``normal`` (k, 2)
+    (:func:`mmsqa.compiled.regions.plane_basis`), every product of three terms summed in order
+    (numpy's ``cells @ basis`` is BLAS's: the last bits differ)."""
+    u, v = plane_basis(normal)
+    u0, u1, u2 = u[0], u[1], u[2]
+    v0, v1, v2 = v[0], v[1], v[2]
     out = np.empty((cells.shape[0], 2))
     for k in range(cells.shape[0]):
         c0, c1, c2 = cells[k, 0], cells[k, 1], cells[k, 2]

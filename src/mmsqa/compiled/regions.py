@@ -16,7 +16,14 @@ import numpy as np
 
 from . import kernel
 
-__all__ = ["plane_fit", "plane_normal", "grow_regions", "finish_regions"]
+__all__ = [
+    "plane_fit",
+    "plane_basis",
+    "plane_normal",
+    "grow_regions",
+    "point_moments",
+    "finish_regions",
+]
 
 
 @kernel
@@ -33,6 +40,21 @@ def plane_fit(n: float, s: Any, ss: Any) -> tuple[Any, Any, Any]:
     if normal[2] < -1e-9 or (abs(normal[2]) <= 1e-9 and normal[0] < 0):
         normal = -normal
     return c, normal, w
+
+
+@kernel
+def plane_basis(normal: Any) -> tuple[Any, Any]:
+    """:func:`mmsqa.planes.fit.plane_basis`'s (u, v) of the plane of the unit ``normal`` (3,): u
+    horizontal unless the plane nearly is, v = normal x u; u's length summed in order (numpy's
+    ``u @ u`` is BLAS's: the last bit may differ)."""
+    n0, n1, n2 = normal[0], normal[1], normal[2]
+    e0, e1, e2 = (0.0, 0.0, 1.0) if abs(n2) < 0.9 else (1.0, 0.0, 0.0)
+    u0, u1, u2 = n1 * e2 - n2 * e1, n2 * e0 - n0 * e2, n0 * e1 - n1 * e0
+    length = np.sqrt(u0 * u0 + u1 * u1 + u2 * u2)
+    u0, u1, u2 = u0 / length, u1 / length, u2 / length
+    u = np.array([u0, u1, u2])
+    v = np.array([n1 * u2 - n2 * u1, n2 * u0 - n0 * u2, n0 * u1 - n1 * u0])
+    return u, v
 
 
 @kernel
@@ -149,7 +171,7 @@ def _trimmed(grown: Any, cells: Any, cnt: Any, s: Any, ss: Any, normals: Any, ce
 
 
 @kernel
-def _moments(pts: Any, k: int) -> tuple[Any, Any]:
+def point_moments(pts: Any, k: int) -> tuple[Any, Any]:
     """The sum (3,) and sum of outer products (3, 3) of the points ``pts[:k]``, point by point in
     order (numpy's ``pts.T @ pts`` is BLAS's, summed in an order of its own); the sums kept in
     registers, not in arrays (a store and a load a point each)."""
@@ -232,7 +254,7 @@ def finish_regions(joined: Any, starts: Any, cells: Any, cnt: Any, s: Any, ss: A
             keep_cell[cells[j]] = False
         if k < min_points:
             continue
-        ps, pss = _moments(pts, k)
+        ps, pss = point_moments(pts, k)
         centre, normal, w = plane_fit(float(k), ps, pss)
         thickness = np.sqrt(max(w[0], 0.0))
         if thickness > max_thickness:
@@ -256,7 +278,7 @@ def finish_regions(joined: Any, starts: Any, cells: Any, cnt: Any, s: Any, ss: A
                 kk += 1
         if kk < min_points:
             continue
-        ks, kss = _moments(pts, kk)
+        ks, kss = point_moments(pts, kk)
         # the points in their stable order by time: as they are, where their times never fall
         # (the points of a file come in time order, mostly), else sorted (stable: equal times
         # in the order numpy keeps them)
