@@ -102,20 +102,6 @@ def test_a_truncated_corrections_file_is_an_input_error(tmp_path):
         Corrections.load(cut)
 
 
-def test_a_worker_killed_for_memory_is_a_message(monkeypatch, capsys):
-    from concurrent.futures.process import BrokenProcessPool
-
-    import mmsqa.cli as cli
-
-    def boom(args):
-        raise BrokenProcessPool("A process in the process pool was terminated abruptly")
-
-    monkeypatch.setattr(cli, "_cmd_versions", boom)
-    assert cli.main(["versions"]) == 2
-    err = capsys.readouterr().err
-    assert "a worker process died (killed for memory, most often)" in err and "--memory" in err
-
-
 def test_versions_lists_every_requirement(capsys):
     """Every library mmsqa's package metadata requires, with its version."""
     from importlib.metadata import requires

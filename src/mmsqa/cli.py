@@ -6,7 +6,6 @@ import argparse
 import json
 import logging
 import sys
-from concurrent.futures.process import BrokenProcessPool
 from contextlib import AbstractContextManager
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -556,12 +555,6 @@ def main(argv: list[str] | None = None) -> int:
         return args.func(args)
     except MmsqaError as exc:
         print(f"mmsqa: error: {exc}", file=sys.stderr)
-        return EXIT_ERROR
-    except BrokenProcessPool:
-        if args.log_level == "debug":
-            raise
-        print("mmsqa: error: a worker process died (killed for memory, most often): run with fewer workers "
-              "(--workers 1) or a memory budget (--memory 4GB)", file=sys.stderr)  # fmt: skip
         return EXIT_ERROR
     except OSError as exc:  # a folder that cannot be written, a missing disk: said, not traced
         if args.log_level == "debug":

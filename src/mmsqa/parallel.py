@@ -19,13 +19,25 @@ from __future__ import annotations
 import logging
 import multiprocessing
 import os
-import signal
+import pickle
 from collections.abc import Callable, Iterable, Iterator, Sequence
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from contextlib import contextmanager
+from functools import partial
+from multiprocessing.connection import Connection
+from multiprocessing.connection import wait as wait_ready
 from typing import Any, Generic, Protocol, TypeVar
 
-from .errors import ConfigError
+from .errors import ConfigError, WorkerError
+from .runtime.ends import describe_item, how_it_ended, oom_kills
+from .runtime.forkpool import GRACE, POLL, die_with_parent, fork_map
+from .runtime.signals import (
+    check_stop,
+    clear_stop,
+    deferred,
+    install_stop_handlers,
+    request_stop,
+    stop_requested,
+)
 
 log = logging.getLogger(__name__)
 
@@ -50,60 +62,9 @@ __all__ = [
     "MAIN_MEMORY",
 ]
 
-POLL = 0.2  #: [s] how often a pool's loop looks for a stop request
 _ONE_THREAD = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 T = TypeVar("T")
 R = TypeVar("R")
-
-
-_STOP: list[bool] = []  #: a termination request (SIGTERM) that must not get lost
-
-
-def request_stop() -> None:
-    """Remember a termination request. The signal handler also raises KeyboardInterrupt, but one
-    raised inside a fork hook or a finaliser is swallowed by Python; :func:`check_stop` raises it
-    again at the next safe point."""
-    _STOP.append(True)
-
-
-def check_stop() -> None:
-    """Raise KeyboardInterrupt if a termination was requested."""
-    if _STOP:
-        raise KeyboardInterrupt
-
-
-def clear_stop() -> None:
-    _STOP.clear()
-
-
-_DEFER: list[bool] = []  #: inside a pool: a signal is remembered, not raised
-
-
-def _on_signal(signum: int, frame: object) -> None:
-    """Ctrl-C or SIGTERM: unwind like Ctrl-C, so that temporary outputs are removed. While a pool
-    runs, a KeyboardInterrupt raised at any point inside its machinery (starting its manager
-    thread, joining it) can leave a pool that neither runs nor shuts down: there the request is
-    only remembered, and the pool's loop stops at its next poll."""
-    request_stop()
-    if not _DEFER:
-        raise KeyboardInterrupt
-
-
-def install_stop_handlers() -> None:
-    """Ctrl-C and SIGTERM both stop a run cleanly (the command line installs them)."""
-    clear_stop()
-    signal.signal(signal.SIGINT, _on_signal)
-    if hasattr(signal, "SIGTERM"):
-        signal.signal(signal.SIGTERM, _on_signal)
-
-
-@contextmanager
-def _deferred() -> Iterator[None]:
-    _DEFER.append(True)
-    try:
-        yield
-    finally:
-        _DEFER.pop()
 
 
 def _single_threaded(fn: Callable[[T], R], item: T) -> R:
@@ -114,25 +75,6 @@ def _single_threaded(fn: Callable[[T], R], item: T) -> R:
 
     with threadpool_limits(limits=1, user_api="blas"):
         return fn(item)
-
-
-def _die_with_parent(parent: int) -> None:
-    """A worker's initializer: the kernel sends it SIGKILL when its parent dies (Linux's parent-
-    death signal; SIGKILL, since the worker inherits the handler that defers SIGTERM), so a
-    killed run leaves no worker writing on. The parent may be gone already: then exit."""
-    import ctypes
-    import ctypes.util
-
-    try:
-        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
-        libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
-    except (OSError, AttributeError):  # not Linux: the pool's own shutdown is all there is
-        return
-    if os.getppid() != parent:
-        os._exit(1)
-
-
-PR_SET_PDEATHSIG = 1  #: prctl option (linux/prctl.h)
 
 
 def before_fork() -> None:
@@ -211,11 +153,15 @@ def map_processes(
     items: Iterable[T],
     workers: int | None = None,
     progress: str | None = None,
+    budget: int | None = None,
 ) -> list[R]:
     """``[fn(item) for item in items]`` on ``workers`` processes (all cores by default), in order.
 
     ``fn`` must be a module-level function; with one worker, or one item, it runs in this process.
     ``progress``: a label for a progress bar over the items (shown on a terminal only).
+    ``budget`` [bytes]: the run's memory budget, to tell a worker killed for memory from another.
+    A task's error is raised here as it was raised there; a worker that ends without its result
+    is a :class:`~mmsqa.errors.WorkerError` within a second, never a wait.
     """
     from tqdm import tqdm
 
@@ -228,41 +174,24 @@ def map_processes(
         disable=None if progress else True,
         leave=False,
     )
-    if workers <= 1:
-        out = []
-        for item in items:
-            check_stop()
-            out.append(_single_threaded(fn, item))
-            bar.update()
-        bar.close()
-        return out
-    # fork where there is one: it needs no `if __name__ == "__main__"` guard in the caller's
-    # script, and the workers start no thread pools of their own (LAZ decompression single-threaded)
-    methods = multiprocessing.get_all_start_methods()
-    ctx = multiprocessing.get_context("fork" if "fork" in methods else "spawn")
-    if "fork" in methods:
-        before_fork()
     saved = {k: os.environ.get(k) for k in _ONE_THREAD}
-    os.environ.update(_ONE_THREAD)  # one process per core: no thread pools inside them
     try:
-        with _deferred():
-            pool = ProcessPoolExecutor(workers, mp_context=ctx, initializer=_die_with_parent,
-                                       initargs=(os.getpid(),))  # fmt: skip
-            try:
-                futures = [pool.submit(_single_threaded, fn, item) for item in items]
-                _while_waiting()  # the workers are forked: what this process sets up now is its own
-                pending = set(futures)
-                while pending and not _STOP:
-                    done, pending = wait(pending, timeout=POLL, return_when=FIRST_COMPLETED)
-                    for f in done:
-                        f.result()  # a task's exception goes on from here
-                    bar.update(len(done))
-            finally:
-                # done, failed or interrupted: start nothing new; the running items finish
-                # (their outputs are atomic)
-                pool.shutdown(wait=True, cancel_futures=True)
-        check_stop()
-        return [f.result() for f in futures]
+        if workers <= 1:
+            out = []
+            for item in items:
+                check_stop()
+                out.append(_single_threaded(fn, item))
+                bar.update()
+            return out
+        os.environ.update(_ONE_THREAD)  # one process per core: no thread pools inside them
+        if "fork" not in multiprocessing.get_all_start_methods():
+            return _spawned(fn, items, workers, bar.update)
+        # forked: no `if __name__ == "__main__"` guard needed in the caller's script, the items
+        # inherited rather than pickled, and no thread pools in the workers (LAZ single-threaded)
+        before_fork()
+        return fork_map(
+            partial(_single_threaded, fn), items, workers, bar.update, _while_waiting, budget
+        )
     finally:
         bar.close()
         for k, v in saved.items():
@@ -270,6 +199,34 @@ def map_processes(
                 os.environ.pop(k, None)
             else:
                 os.environ[k] = v
+
+
+def _spawned(
+    fn: Callable[[T], R], items: list[T], workers: int, done: Callable[[int], None]
+) -> list[R]:
+    """Where processes cannot be forked (Windows): the standard library's pool of spawned
+    processes. A broken pool is said in words; a hang of its shutdown is not ruled out there."""
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+    from concurrent.futures.process import BrokenProcessPool
+
+    with deferred(), ProcessPoolExecutor(workers) as pool:
+        futures = [pool.submit(_single_threaded, fn, item) for item in items]
+        pending = set(futures)
+        try:
+            while pending and not stop_requested():
+                finished, pending = wait(pending, timeout=POLL, return_when=FIRST_COMPLETED)
+                for f in finished:
+                    f.result()  # a task's exception goes on from here
+                done(len(finished))
+        except BrokenProcessPool as exc:
+            raise WorkerError(
+                f"a worker process ended without its result ({exc}). Run with "
+                "--workers 1 to see the step's own error"
+            ) from exc
+        finally:
+            pool.shutdown(wait=True, cancel_futures=True)
+    check_stop()
+    return [f.result() for f in futures]
 
 
 def process_map(workers: int) -> Callable[[Callable[[T], R], Sequence[T]], list[R]] | None:
@@ -335,7 +292,9 @@ class Background:
 
     def __init__(self, enabled: bool = True) -> None:
         self.enabled = enabled and "fork" in multiprocessing.get_all_start_methods()
-        self._running: list[tuple[Pending[Any], multiprocessing.process.BaseProcess, object]] = []
+        self._running: list[
+            tuple[Pending[Any], multiprocessing.process.BaseProcess, Connection, int]
+        ] = []
 
     def start(self, what: str, fn: Callable[[], R]) -> Pending[R]:
         """Run ``fn`` (``what`` it writes, for messages) in a forked process; its return
@@ -350,34 +309,21 @@ class Background:
         proc = ctx.Process(target=_background, args=(fn, send, os.getpid()), daemon=True)
         proc.start()
         send.close()
-        self._running.append((pending, proc, receive))
+        self._running.append((pending, proc, receive, oom_kills()))
         return pending
 
     def join(self) -> None:
-        """Wait for every process started; the first error of one is raised here."""
-        import pickle
-
+        """Wait for every process started; the first error of one is raised here (a process
+        that ended without its message, or whose error does not unpickle, as a
+        :class:`~mmsqa.errors.WorkerError` that says so)."""
         running, self._running = self._running, []
         failed: BaseException | None = None
-        for pending, proc, receive in running:
-            try:  # before the join: a message larger than the pipe holds waits for its reader
-                message = receive.recv()  # type: ignore[attr-defined]
-            except EOFError:  # the process ended and sent nothing: it was killed
-                message = None
-            receive.close()  # type: ignore[attr-defined]
-            proc.join()
-            try:
-                outcome = pickle.loads(message) if message else None
-            except Exception:  # an error that does not unpickle: its text
-                outcome = None
-            if proc.exitcode == 0 and isinstance(outcome, tuple):
-                pending._set(outcome[1])
-                continue
-            if failed is None:
-                failed = outcome[1] if isinstance(outcome, tuple) else None
-                if not isinstance(failed, BaseException):
-                    failed = RuntimeError(f"writing {pending.what} failed in a background process "
-                                          f"(exit code {proc.exitcode}): {message!r}")  # fmt: skip
+        for pending, proc, receive, oom_before in running:
+            outcome = _outcome(pending.what, proc, receive, oom_before)
+            if isinstance(outcome, BaseException):
+                failed = failed or outcome
+            else:
+                pending._set(outcome[0])
         if failed is not None:
             raise failed
 
@@ -396,14 +342,13 @@ class Background:
                 log.warning("a background output failed as well: %s", failed)
 
 
-def _background(fn: Callable[[], object], send: object, parent: int) -> None:
+def _background(fn: Callable[[], object], send: Connection, parent: int) -> None:
     """The forked process of :meth:`Background.start`: ``fn()``, BLAS on one thread (the
-    workers have the cores); ("done", its value) or ("failed", its error) sent back pickled."""
-    import pickle
-
+    workers have the cores); ("done", its value) or ("failed", its error) sent back pickled, or
+    ("text", what went wrong) where those do not pickle."""
     from threadpoolctl import threadpool_limits
 
-    _die_with_parent(parent)
+    die_with_parent(parent)
     code = 0
     try:
         with threadpool_limits(limits=1, user_api="blas"):
@@ -413,12 +358,44 @@ def _background(fn: Callable[[], object], send: object, parent: int) -> None:
     try:
         message = pickle.dumps(outcome)
     except Exception as exc:  # a value or an error that does not pickle: its text
-        code, message = 1, repr(outcome[1] if code else exc).encode()
-    send.send(message)  # type: ignore[attr-defined]
-    send.close()  # type: ignore[attr-defined]
+        what = f"{type(outcome[1]).__name__}: {outcome[1]}" if code else "its result"
+        code, message = 1, pickle.dumps(("text", f"{what}, which could not be sent back ({exc})"))
+    send.send_bytes(message)
+    send.close()
     for handler in logging.getLogger().handlers:  # os._exit flushes nothing
         handler.flush()
     os._exit(code)
+
+
+def _outcome(
+    what: str, proc: multiprocessing.process.BaseProcess, receive: Connection, oom_before: int
+) -> tuple[Any] | BaseException:
+    """A background process's value (a 1-tuple) or error, once it has sent it or ended."""
+    wait_ready([receive, proc.sentinel])
+    try:  # before the join: a message larger than the pipe holds waits for its reader
+        message = receive.recv_bytes() if receive.poll() else b""
+    except (EOFError, OSError):  # it ended in the middle of its message, or before it
+        message = b""
+    receive.close()
+    proc.join(GRACE)
+    if proc.exitcode is None:  # it sent its message and does not end: nothing more to wait for
+        proc.kill()
+        proc.join()
+    if not message:
+        ended = how_it_ended(proc.exitcode, f"{what} (in the background)", oom_before, 0, None)
+        return WorkerError(ended)
+    try:
+        kind, value = pickle.loads(message)
+    except Exception as exc:  # an error that pickles but does not unpickle
+        return WorkerError(
+            f"writing {what} failed in a background process, with an error that could not "
+            f"be read back here ({type(exc).__name__}: {exc})"
+        )
+    if kind == "done":
+        return (value,)
+    if isinstance(value, BaseException):
+        return value
+    return WorkerError(f"writing {what} failed in a background process: {value}")
 
 
 #: peak memory of one worker process on the per-file stages (plane extraction: 563 MB measured on
@@ -481,7 +458,7 @@ class LocalExecutor:
             self.workers = min(self.workers, fit)
 
     def map(self, fn: Callable[[T], R], items: Iterable[T], progress: str | None = None) -> list[R]:
-        return map_processes(fn, items, self.fitting_workers(), progress)
+        return map_processes(fn, items, self.fitting_workers(), progress, self.memory)
 
     def fitting_workers(self) -> int:
         """The workers that fit beside what the main process holds now: it grows with the
@@ -542,11 +519,11 @@ class DaskExecutor:
                    leave=False)  # fmt: skip
         futures: list = []
         try:
-            with _deferred():
+            with deferred():
                 # pure=False: every item runs, even if two are equal
                 futures = self.client.map(_single_threaded, [fn] * len(items), items, pure=False)
                 pending = set(futures)
-                while pending and not _STOP:
+                while pending and not stop_requested():
                     try:
                         done, pending = wait_dask(
                             list(pending), timeout=POLL, return_when="FIRST_COMPLETED"
@@ -555,6 +532,9 @@ class DaskExecutor:
                         continue
                     bar.update(len(done))
             check_stop()
+            for i, f in enumerate(futures):  # the first item's error, as one process meets it
+                if f.status == "error":
+                    raise _dask_error(f.exception(), items, i)
             return self.client.gather(futures)
         except BaseException:
             self.client.cancel(futures)
@@ -569,6 +549,21 @@ class DaskExecutor:
     def close(self) -> None:
         if self._own:
             self.client.close()
+
+
+def _dask_error(exc: BaseException, items: list[Any], i: int) -> BaseException:
+    """A task's error on the cluster; a task whose workers all died, said in words."""
+    from distributed import KilledWorker
+
+    if not isinstance(exc, KilledWorker):
+        return exc
+    doing = describe_item(items[i], i, len(items))
+    return WorkerError(
+        f"on the Dask cluster, every worker that ran {doing} died while running it "
+        f"({exc.allowed_failures + 1} tries, the last on {exc.last_worker.address}), and the "
+        "cluster gave it up. The workers' logs say why they died (memory, a crash); give each "
+        "worker more memory, or run with fewer workers per machine"
+    )
 
 
 @contextmanager

@@ -207,8 +207,8 @@ def measure_noise(
     from .planes.noise import NoiseJob, probe_file, sensor_noise
 
     cfg = config or mission.config.planes
-    jobs = [NoiseJob(str(mission.path), k, cfg.cell_size, cfg.min_cell_points, corrections)
-            for k in range(len(mission.all_files()))]  # fmt: skip
+    jobs = [NoiseJob(str(mission.path), k, cfg.cell_size, cfg.min_cell_points, corrections, str(path))
+            for k, (_, path) in enumerate(mission.all_files())]  # fmt: skip
     with share_mission(mission), executing(mission, workers, executor) as ex:
         probes = ex.map(probe_file, jobs, progress="noise")
     return sensor_noise(probes, cfg)
@@ -292,7 +292,8 @@ def extract_tie_planes(
         threads = _threads_for(ex, len(own))
         jobs = [ScanJob(str(mission.path), k, str(folder), c,
                         None if coarse is None else coarse_planes_config(c, coarse), corrections,
-                        known, plan, laser_gap, "" if decoded is None else str(decoded), threads)
+                        known, plan, laser_gap, "" if decoded is None else str(decoded), threads,
+                        str(mission.all_files()[k][1]))
                 for k, c in enumerate(own)]  # fmt: skip
         try:
             with share_mission(mission):

@@ -74,6 +74,8 @@ class NoiseJob:
     min_cell_points: int
     #: the points as corrected by these (a later round's geometry); None: as delivered
     corrections: Corrections | None = None
+    #: the file's path, for messages (what a worker that died was working on)
+    name: str = ""
 
 
 def probe_file(job: NoiseJob) -> tuple[str, CellThickness]:

@@ -57,6 +57,8 @@ class ScanJob:
     #: threads for decoding and the blocks of points (more than one only for a task that runs
     #: in the main process: :meth:`mmsqa.parallel.LocalExecutor.threads_for`)
     threads: int = 1
+    #: the file's path, for messages (what a worker that died was working on)
+    name: str = ""
 
 
 def store_samples(patches: list[Patch], path: Path) -> None:
