@@ -54,20 +54,21 @@ def planes(mission, tmp_path_factory):
     return planes_written(mission, tmp_path_factory.mktemp("planes"), workers=2)
 
 
-@pytest.fixture
-def copy(small_mission, tmp_path):
-    """A copy of the small mission's inputs with pass 1 only (cheap to modify)."""
-    dst = tmp_path / "m"
-    dst.mkdir()
-    for name in (
-        "project.toml",
-        "calibration.toml",
-        "trajectory.sbet",
-        "trajectory.smrmsg",
-        "control.csv",
-    ):
+INPUTS = ("project.toml", "calibration.toml", "trajectory.sbet", "trajectory.smrmsg", "control.csv")
+
+
+def pass_one(small_mission: Path, dst: Path) -> Path:
+    """Into ``dst``: a copy of the small mission's inputs with pass 1 only (cheap to modify)."""
+    dst.mkdir(exist_ok=True)
+    for name in INPUTS:
         shutil.copy(small_mission / name, dst / name)
     (dst / "lidar").mkdir()
     for s in ("S1", "S2"):
         shutil.copy(small_mission / "lidar" / f"pass01_{s}.laz", dst / "lidar" / f"pass01_{s}.laz")
     return dst
+
+
+@pytest.fixture
+def copy(small_mission, tmp_path):
+    """A copy of the small mission's inputs with pass 1 only (cheap to modify)."""
+    return pass_one(small_mission, tmp_path / "m")

@@ -11,6 +11,7 @@ import shutil
 import laspy
 import numpy as np
 import pytest
+from conftest import INPUTS
 
 from mmsqa.georeference import SensorCalibration
 from mmsqa.io.calibration import read_calibration, write_calibration
@@ -22,13 +23,7 @@ pytestmark = pytest.mark.slow
 
 
 def _copy(small_mission, folder):
-    for n in (
-        "project.toml",
-        "calibration.toml",
-        "trajectory.sbet",
-        "trajectory.smrmsg",
-        "control.csv",
-    ):
+    for n in INPUTS:
         shutil.copy(small_mission / n, folder / n)
     shutil.copytree(small_mission / "lidar", folder / "lidar")
     return folder

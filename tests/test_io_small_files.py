@@ -84,6 +84,35 @@ def test_pnezd_with_or_without_a_header_and_kinds_and_roles_from_the_description
         assert list(c.role) == ["check", "control", "control"]
 
 
+def test_the_documented_columns_without_a_header_are_told_by_their_words(tmp_path, caplog):
+    """``id,x,y,z,kind,role`` with its header line left out was read as PNEZD: easting and
+    northing swapped and the check point made a control point, without a word."""
+    rows = "P1,691000,5334000,565,plane,check,0.005,0.008\nT2,691010,5334010,566,target,control,0.01,0.01\n"
+    with caplog.at_level("WARNING", logger="mmsqa.io.control"):
+        c = read_control(_write(tmp_path, rows))
+    np.testing.assert_allclose(c.xyz[0], [691000.0, 5334000.0, 565.0])
+    assert list(c.kind) == ["plane", "target"] and list(c.role) == ["check", "control"]
+    assert c.sigma_h[0] == 0.005 and c.sigma_v[0] == 0.008
+    assert "no header line; read as id,x,y,z,kind,role,sigma_h,sigma_v" in caplog.text
+    caplog.clear()
+    with caplog.at_level("WARNING", logger="mmsqa.io.control"):
+        read_control(_write(tmp_path, "101,5336170.8,691834.2,566.85,CHK paint\n", "p.csv"))
+    assert "read as point, northing, easting, height, description (PNEZD)" in caplog.text
+
+
+def test_a_headerless_file_whose_lines_disagree_on_the_layout_is_refused(tmp_path):
+    text = "P1,691000,5334000,565,plane,check\n102,5336180.0,691900.0,567.0,target T2\n"
+    with pytest.raises(InputError, match=r"control.csv: the file has no header line, and its 5th and 6th columns "
+                       r"hold a kind and a role .* not on line 2, so its layout cannot be told. Add a header line"):  # fmt: skip
+        read_control(_write(tmp_path, text))
+
+
+def test_a_control_file_with_a_header_and_no_points_is_refused(tmp_path):
+    with pytest.raises(InputError, match=r"control.csv: the control file has a header line and no points. Add "
+                       r"the surveyed points below the header, or remove \[control\] file"):  # fmt: skip
+        read_control(_write(tmp_path, "id,x,y,z,kind,role,sigma_h,sigma_v\n"))
+
+
 def test_any_column_order_the_project_names(tmp_path):
     text = (
         "# exported 2026-06-17\nsome header,that,is,not,ours\n5336170.8;691834.2;566.85;A1;check\n"

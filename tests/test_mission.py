@@ -182,6 +182,28 @@ def test_the_inputs_notes_name_unused_sensors_and_far_control(copy):
     notes = " | ".join(input_notes(load_mission(copy)))
     assert "the calibration names sensors with no point-cloud files: S2" in notes
     assert "1 control points lie further than 100 m from every pass: FAR1 (" in notes
+    assert (
+        "likely causes: a wrong CRS ([control] crs), easting and northing swapped, or a typing"
+        in notes
+    )
+
+
+def test_control_with_easting_and_northing_swapped_is_said_to_be_so(copy):
+    import csv
+
+    from mmsqa.checks import far_control
+
+    rows = list(csv.DictReader((copy / "control.csv").open()))
+    rows[0]["x"], rows[0]["y"] = rows[0]["y"], rows[0]["x"]
+    with (copy / "control.csv").open("w") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(rows[0]), lineterminator="\n")
+        w.writeheader()
+        w.writerows(rows)
+    said = far_control(load_mission(copy))
+    assert said.startswith(
+        f"1 control points lie further than 100 m from every pass: {rows[0]['id']} ("
+    )
+    assert said.endswith("their easting and northing look swapped: swapped, they lie on the track")
 
 
 def test_a_point_cloud_with_no_points_is_refused(copy):

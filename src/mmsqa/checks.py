@@ -48,20 +48,35 @@ def input_notes(mission: Mission) -> list[str]:
     if unused:
         notes.append(f"the calibration names sensors with no point-cloud files: {', '.join(unused)} (a missing "
                      "[[sensors]] table, or files in another sensor's group)")  # fmt: skip
-    if mission.control is not None and len(mission.control) and mission.trajectory is not None:
-        from scipy.spatial import cKDTree
-
-        track = mission.local_trajectory.position[:, :2]
-        dist, _ = cKDTree(track[:: max(1, len(track) // 20000)]).query(
-            mission.control_local()[:, :2]
-        )
-        far = [
-            f"{cid} ({d:.0f} m)"
-            for cid, d in zip(mission.control.ids, dist, strict=True)
-            if d > CONTROL_REACH
-        ]
-        if far:
-            notes.append(f"{len(far)} control points lie further than {CONTROL_REACH:.0f} m from every pass: "
-                         f"{', '.join(far[:10])}{' ...' if len(far) > 10 else ''} (another project's points, or "
-                         "coordinates in another CRS)")  # fmt: skip
+    far = far_control(mission)
+    if far:
+        notes.append(far)
     return notes
+
+
+def far_control(mission: Mission) -> str:
+    """The sentence that names the control points further than ``CONTROL_REACH`` from every
+    trajectory epoch, with their distances and the likely cause ("" if there are none): easting
+    and northing swapped where swapping them brings the points near the track, else a wrong CRS
+    or a typing error."""
+    if mission.control is None or not len(mission.control) or mission.trajectory is None:
+        return ""
+    from scipy.spatial import cKDTree
+
+    track = mission.local_trajectory.position[:, :2]
+    tree = cKDTree(track[:: max(1, len(track) // 20000)])
+    dist, _ = tree.query(mission.control_local()[:, :2])
+    far = np.flatnonzero(dist > CONTROL_REACH)
+    if not far.size:
+        return ""
+    named = [f"{mission.control.ids[i]} ({dist[i]:.0f} m)" for i in far]
+    swapped = mission.control.xyz[far]
+    local = mission.point_crs.to_local(mission.frame, swapped[:, 1], swapped[:, 0], swapped[:, 2])
+    near_swapped = tree.query(local[:, :2])[0] <= CONTROL_REACH
+    if near_swapped.all():
+        cause = "their easting and northing look swapped: swapped, they lie on the track"
+    else:
+        cause = ("likely causes: a wrong CRS ([control] crs), easting and northing swapped, or a typing "
+                 "error in the coordinates")  # fmt: skip
+    return (f"{far.size} control points lie further than {CONTROL_REACH:.0f} m from every pass: "
+            f"{', '.join(named[:10])}{' ...' if far.size > 10 else ''}; {cause}")  # fmt: skip

@@ -555,8 +555,9 @@ class ControlInput:
     )
     columns: tuple[ControlColumn, ...] = _doc(
         "column names in file order, for a file whose header line is missing or names them"
-        " otherwise (northing/easting/height are y/x/z); empty: from the header line, or PNEZD"
-        " (point, northing, easting, height, description) when there is none",
+        " otherwise (northing/easting/height are y/x/z); empty: from the header line; without"
+        " one, id, x, y, z, kind, role, ... where the 5th and 6th columns hold kind and role words"
+        " on every line, else PNEZD (point, northing, easting, height, description)",
         default=(),
     )
     target_words: str = _doc(

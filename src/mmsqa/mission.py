@@ -33,6 +33,8 @@ __all__ = ["Mission", "load_mission", "PROJECT_FILE", "share_mission", "task_mis
 log = logging.getLogger(__name__)
 PROJECT_FILE = "project.toml"
 WEEK_SAMPLE = 100_000  #: points read to find the GPS week of adjusted standard times
+#: [s] seconds of week beyond this are not seconds of week (a mission may run into the next week)
+WEEK_SECONDS_LIMIT = 3 * 604800.0
 
 
 def project_path(path: str | Path) -> Path:
@@ -89,9 +91,21 @@ class Mission:
         )
 
     def point_times(self, source: LasSource, gps_time: NDArray[np.float64]) -> NDArray[np.float64]:
-        """A file's GPS times converted to trajectory seconds."""
+        """A file's GPS times converted to trajectory seconds; an error where the header calls
+        them seconds of the week and they are far beyond a week (adjusted standard times whose
+        header bit was not set)."""
         if not source.adjusted_standard_time:
-            return np.asarray(gps_time, dtype=np.float64)
+            t = np.asarray(gps_time, dtype=np.float64)
+            if t.size and float(t.max()) > WEEK_SECONDS_LIMIT:
+                raise InputError(
+                    source.path,
+                    "the header's global encoding says the point times are GPS seconds of "
+                    f"the week, but they reach {float(t.max()):.0f} s, far beyond a week's 604800 s: they "
+                    "look like adjusted standard GPS time (GPS seconds since 1980, less 1e9)",
+                    "Set bit 0 (GPS time type) of the header's global encoding where the points are "
+                    "exported, keeping its other bits; or give the trajectory in the same time base",
+                )
+            return t
         span = None if self.trajectory is None else self.trajectory.span
         t, _ = week_seconds_from_adjusted(gps_time, span, self.gps_week)
         return t
@@ -221,6 +235,14 @@ def _without_none(v: Any) -> Any:
     return v
 
 
+def _require_gps_time(files: dict[str, list[Path]]) -> None:
+    """Every file's point format stores GPS time (its header is enough)."""
+    for paths in files.values():
+        for p in paths:
+            with LasSource.open(p, only=("gps_time",), threads=False) as src:
+                src.require_gps_time()
+
+
 def _gps_week(files: dict[str, list[Path]], trajectory: Trajectory) -> int | None:
     """The GPS week of the trajectory, from the first file that stores adjusted standard GPS
     time (its first points are enough); None if no file does."""
@@ -328,8 +350,10 @@ def load_mission(path: str | Path) -> Mission:
     cfg = load_project(path)
     root = path.parent
     files = _resolve_files(cfg, root, path)
-    point_crs = _point_crs(cfg, files, path)
     tcfg = cfg.trajectory
+    if tcfg is not None:  # before any stage reads a point: georeferencing needs their times
+        _require_gps_time(files)
+    point_crs = _point_crs(cfg, files, path)
     trajectory, accuracy, datum = None, None, None
     if tcfg is not None:
         if tcfg.format == "sbet":

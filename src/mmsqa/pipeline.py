@@ -68,7 +68,7 @@ def run(mission: Mission, out: str | Path | None = None, workers: int | None = N
     writes no corrected files, unless ``force``. A mission without a trajectory:
     :func:`run_without_trajectory`."""
     mission.require_trajectory("the adjustment (mmsqa run does the QA of strips without one)")
-    from .checks import input_notes
+    from .checks import far_control, input_notes
     from .io.lock import output_lock
     from .report.figures import keep_segmentation_pngs, segment_title
     from .report.planes import write_planes_outputs
@@ -101,6 +101,9 @@ def run(mission: Mission, out: str | Path | None = None, workers: int | None = N
         checksums = side.start("the inputs' checksums", lambda: input_checksums(mission))
         for note in input_notes(mission):  # before the work; the verdict repeats them
             log.info("input note: %s", note)
+        # on stderr as well: a wrong CRS or swapped axes are worth a look before the work
+        if far := far_control(mission):
+            log.warning("%s: %s", mission.control.source if mission.control else mission.path, far)
         log.info("tie planes and control, and the adjustment, coarse to fine as the data need")
         # the planes stage's first read bins the point times too: the laser-on intervals, and
         # the segmentation made of them, come out of it (one read of the files, not two)

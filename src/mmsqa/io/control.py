@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import csv
 import io
+import logging
 import math
 import re
 from dataclasses import dataclass
@@ -26,6 +27,8 @@ from numpy.typing import NDArray
 
 from ..errors import InputError
 from .atomic import atomic_write_text
+
+log = logging.getLogger(__name__)
 
 __all__ = ["ControlSet", "read_control", "write_control", "KINDS", "ROLES"]
 
@@ -99,8 +102,8 @@ def _layout(path: Path, rows: list[list[str]], columns: tuple[str, ...]) -> tupl
             ALIASES.get(c, c) if c in ("northing", "easting", "height") else c for c in columns
         ]
         return names, 0 if looks_numeric else 1
-    if looks_numeric:  # no header line: point, northing, easting, height, description
-        return list(PNEZD[: len(first)]) + ["skip"] * max(0, len(first) - len(PNEZD)), 0
+    if looks_numeric:  # no header line: the documented columns, by their words, or PNEZD
+        return _headerless(path, rows), 0
     names = [h if h in REQUIRED or h in OPTIONAL else ALIASES.get(h, h) for h in first]
     missing = [c for c in ("id", "x", "y", "z") if c not in names]
     if missing:
@@ -111,6 +114,42 @@ def _layout(path: Path, rows: list[list[str]], columns: tuple[str, ...]) -> tupl
             "or give [control] columns",
         )
     return names, 1
+
+
+def _headerless(path: Path, rows: list[list[str]]) -> list[str]:
+    """The columns of a file without a header line: the documented ``id,x,y,z,kind,role[,sigma_h,
+    sigma_v,shape,size]`` where the fifth and sixth columns hold kind and role words on every
+    line, else point, northing, easting, height, description (PNEZD). Which one is logged; a
+    file whose lines disagree is an error."""
+    documented = [
+        len(r) >= 6 and r[4].strip().lower() in KINDS and r[5].strip().lower() in ROLES
+        for r in rows
+    ]
+    if any(documented) and not all(documented):
+        line = documented.index(not documented[0]) + 1
+        raise InputError(
+            path,
+            "the file has no header line, and its 5th and 6th columns hold a kind and a role "
+            f"(plane/target, control/check) on some lines but not on line {line}, so its layout "
+            "cannot be told",
+            f"Add a header line: {','.join(REQUIRED)}[,sigma_h,sigma_v] for the "
+            "documented columns, or P,N,E,Z,D for point, northing, easting, height, description",
+        )
+    width = len(rows[0])
+    if all(documented):
+        names = [*REQUIRED, "sigma_h", "sigma_v", "shape", "size"][:width]
+        log.warning(
+            "%s: no header line; read as %s (the documented columns: the 5th and 6th hold kind "
+            "and role words)",
+            path,
+            ",".join(names),
+        )
+        return names + ["skip"] * max(0, width - len(names))
+    names = list(PNEZD[:width])
+    log.warning(
+        "%s: no header line; read as point, northing, easting, height, description (PNEZD)", path
+    )
+    return names + ["skip"] * max(0, width - len(PNEZD))
 
 
 def read_control(
@@ -138,6 +177,12 @@ def read_control(
             path, "the control file is empty", f"Write a header line: {','.join(REQUIRED)}"
         )
     header, start = _layout(path, rows, columns)
+    if start >= len(rows):
+        raise InputError(
+            path,
+            "the control file has a header line and no points",
+            "Add the surveyed points below the header, or remove [control] file from the project",
+        )
     col = {name: header.index(name) for name in header if name != "skip"}
     if ("kind" not in col or "role" not in col) and "description" not in col:
         raise InputError(path, "the file has neither kind and role columns nor a description to tell them from",
