@@ -218,12 +218,14 @@ class NearPoses:
 
     def rotate(self, v: NDArray[np.float64]) -> NDArray[np.float64]:
         """``R v`` of every vector ``v`` (N, 3): the same numbers as :meth:`Pose.rotate`."""
+        from .compiled import check_rows
         from .compiled.trajectory import rotate_near
 
         if self._pose is not None:
             return self._pose.rotate(v)
         tr = self.trajectory
         out = np.empty((self.t.size, 3))
+        check_rows(self.t.size, v=v)
         rotate_near(tr.time, tr._rows, self.t, np.ascontiguousarray(v, np.float64), out)  # type: ignore[attr-defined]
         return out
 
@@ -346,11 +348,13 @@ class LocalTrajectory:
         it), into ``out`` if given; ``t`` is not checked. Compiled
         (:func:`mmsqa.compiled.trajectory.body_vectors`): ``R(t)^T`` applied as
         ``exp(f K)^T R_i^T (x - p)`` with Rodrigues' formula, ``u - a (w x u) + b w x (w x u)``."""
+        from .compiled import check_rows
         from .compiled.trajectory import body_vectors
 
         t = np.ascontiguousarray(t, dtype=np.float64)
         x = np.ascontiguousarray(x, dtype=np.float64)
         out = np.empty((t.size, 3)) if out is None else out
+        check_rows(t.size, x=x, out=out)
         body_vectors(self.time, self.position, self._dpos, self._rows, self._increments,  # type: ignore[attr-defined]
                      self._angles, t, x, np.asarray(lever, np.float64),  # type: ignore[attr-defined]
                      np.asarray(mount, np.float64), out)  # fmt: skip
@@ -367,6 +371,7 @@ class LocalTrajectory:
         be nodes (G,) and values (G, 3) of the position correction, interpolated at ``t`` in the
         same pass as ``np.interp`` interpolates them
         (:meth:`mmsqa.adjustment.corrections.Corrections.position_nodes`)."""
+        from .compiled import check_rows
         from .compiled.trajectory import plain_shift
 
         t = np.ascontiguousarray(t, dtype=np.float64)
@@ -378,11 +383,13 @@ class LocalTrajectory:
         else:
             grid, values = np.zeros(0), np.zeros((0, 3))
         out = np.empty((t.size, 3))
+        dp = np.ascontiguousarray(dp, dtype=np.float64)
+        check_rows(t.size, x=x, **({"dp": dp} if len(dp) else {}))
         plain_shift(self.time, self.position, self._dpos, self._rows, self._increments,  # type: ignore[attr-defined]
                     self._angles, t, np.ascontiguousarray(x, dtype=np.float64),  # type: ignore[attr-defined]
                     np.asarray(lever, np.float64), np.asarray(matrix, np.float64),
                     np.asarray(da, np.float64), np.asarray(mount, np.float64),
-                    np.ascontiguousarray(dp, dtype=np.float64), grid, values, out)  # fmt: skip
+                    dp, grid, values, out)  # fmt: skip
         return out
 
     def _slerp(self, i: NDArray[np.int64], f: NDArray[np.float64]) -> NDArray[np.float64]:

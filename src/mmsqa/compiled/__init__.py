@@ -29,7 +29,7 @@ from typing import Any, TypeVar
 
 import numba
 
-__all__ = ["kernel", "load_runtime"]
+__all__ = ["kernel", "load_runtime", "check_rows"]
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -37,6 +37,15 @@ F = TypeVar("F", bound=Callable[..., Any])
 def kernel(fn: F) -> F:
     """``fn`` compiled as this package's kernels are (module docstring)."""
     return numba.njit(cache=True, nogil=True, error_model="numpy")(fn)  # type: ignore[return-value]
+
+
+def check_rows(n: int, **arrays: Any) -> None:
+    """Before a kernel that walks ``n`` points through several arrays: each has ``n`` rows.
+    numba checks no bounds (``NUMBA_BOUNDSCHECK=1`` makes it, as CI's second run does), so an
+    array one row short would be read past its end, silently."""
+    for name, a in arrays.items():
+        if len(a) != n:
+            raise ValueError(f"{name} has {len(a)} rows for {n} points")
 
 
 @kernel
