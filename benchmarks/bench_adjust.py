@@ -78,10 +78,13 @@ def _mission(args: argparse.Namespace, rng: np.random.Generator):
         "S2": SensorCalibration("S2", [0.9, 0.55, -0.45], np.radians([0.0, -10.0, 135.0])),
     }
     nominal = {
-        s: SensorCalibration(s, c.lever_arm + 0.02 * rng.choice([-1, 1], 3),
-                             c.boresight + np.radians(0.05) * rng.choice([-1, 1], 3))
+        s: SensorCalibration(
+            s,
+            c.lever_arm + 0.02 * rng.choice([-1, 1], 3),
+            c.boresight + np.radians(0.05) * rng.choice([-1, 1], 3),
+        )
         for s, c in true_cal.items()
-    }  # fmt: skip
+    }
     segments = []
     for k, (a, b) in enumerate(intervals, start=1):
         edges = np.linspace(a, b, int(np.ceil((b - a) / args.segment)) + 1)
@@ -143,16 +146,31 @@ def _planes(args, rng, true_traj, rec_traj, true_cal, nominal, seg, length):
                 pp.append(np.full(m, j))
     z3, z0 = np.zeros((0, 3)), np.zeros(0)
     return AdjustmentData(
-        file_sensor=np.array([f[0] for f in files]), file_pass=np.array([f[1] for f in files]),
-        tie_xyz=np.concatenate(xyz), tie_t=np.concatenate(tt), tie_r=np.concatenate(rr),
-        tie_file=np.concatenate(ff), tie_plane=np.concatenate(pp), tie_index=np.zeros(sum(map(len, tt)), np.int64),
-        look_control=np.zeros(0, np.int64), look_file=np.zeros(0, np.int64), look_kind=np.zeros(0, np.int64),
-        look_centre=z3, look_normal=z3, look_time=z0, look_covariance=np.zeros((0, 3, 3)),
-        control_xyz=z3, control_t=z0, control_r=z3,
-        control_look=np.zeros(0, np.int64), control_ids=np.array([], dtype=str),
-        control_role=np.array([], dtype=str), control_kind=np.array([], dtype=str), control_local=z3,
+        file_sensor=np.array([f[0] for f in files]),
+        file_pass=np.array([f[1] for f in files]),
+        tie_xyz=np.concatenate(xyz),
+        tie_t=np.concatenate(tt),
+        tie_r=np.concatenate(rr),
+        tie_file=np.concatenate(ff),
+        tie_plane=np.concatenate(pp),
+        tie_index=np.zeros(sum(map(len, tt)), np.int64),
+        look_control=np.zeros(0, np.int64),
+        look_file=np.zeros(0, np.int64),
+        look_kind=np.zeros(0, np.int64),
+        look_centre=z3,
+        look_normal=z3,
+        look_time=z0,
+        look_covariance=np.zeros((0, 3, 3)),
+        control_xyz=z3,
+        control_t=z0,
+        control_r=z3,
+        control_look=np.zeros(0, np.int64),
+        control_ids=np.array([], dtype=str),
+        control_role=np.array([], dtype=str),
+        control_kind=np.array([], dtype=str),
+        control_local=z3,
         control_sigma=np.zeros((0, 2)),
-    )  # fmt: skip
+    )
 
 
 def main() -> None:
@@ -215,8 +233,10 @@ def main() -> None:
         f"parameters         {lay.size:,} global (+ {3 * len(np.unique(data.tie_plane)):,} plane parameters eliminated)"
     )
     print(f"making the data    {t_make:7.1f} s")
-    print(f"adjustment         {total:7.1f} s in total, {len(res.iterations)} iterations, "
-          f"{len(res.removed)} removal groups, converged: {res.converged}")  # fmt: skip
+    print(
+        f"adjustment         {total:7.1f} s in total, {len(res.iterations)} iterations, "
+        f"{len(res.removed)} removal groups, converged: {res.converged}"
+    )
     kinds: dict[str, int] = {}
     for r in res.removed:
         kinds[r.kind] = kinds.get(r.kind, 0) + 1
@@ -227,16 +247,20 @@ def main() -> None:
         f"per iteration      {np.median(calls):7.2f} s (forming the reduced normal equations; median)"
     )
     sec, size, fill = inverse[0]
-    print(f"covariance         {sec:7.2f} s (selected inverse of {size:,} parameters; factor "
-          f"{fill:,} entries, {fill / (size * (size - 1) / 2):.1%} of a dense triangle)")  # fmt: skip
+    print(
+        f"covariance         {sec:7.2f} s (selected inverse of {size:,} parameters; factor "
+        f"{fill:,} entries, {fill / (size * (size - 1) / 2):.1%} of a dense triangle)"
+    )
     child = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
     print(
         f"peak memory        {peak:7.0f} MB main, {child:.0f} MB largest worker (RSS, shared pages counted)"
     )
     print(f"sigma0             {res.sigma0:7.3f}")
     err = np.array(err)
-    print(f"lever-arm error    {np.abs(err[:, :2]).max() * 1000:7.2f} mm horizontal (largest, both sensors), "
-          f"{abs(err[0, 2] - err[1, 2]) * 1000:.2f} mm in the vertical difference of the sensors")  # fmt: skip
+    print(
+        f"lever-arm error    {np.abs(err[:, :2]).max() * 1000:7.2f} mm horizontal (largest, both sensors), "
+        f"{abs(err[0, 2] - err[1, 2]) * 1000:.2f} mm in the vertical difference of the sensors"
+    )
 
 
 if __name__ == "__main__":

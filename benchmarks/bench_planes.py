@@ -32,9 +32,15 @@ def _planes(mission: Path) -> dict:
     stage = extract_tie_planes(m)
     seconds = time.perf_counter() - t0
     child = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
-    return {"points": stage.points, "seconds": seconds, "workers": default_workers(),
-            "peak_worker_mb": child, "patches": stage.patches, "ties": len(stage.ties),
-            "candidates": stage.candidates}  # fmt: skip
+    return {
+        "points": stage.points,
+        "seconds": seconds,
+        "workers": default_workers(),
+        "peak_worker_mb": child,
+        "patches": stage.patches,
+        "ties": len(stage.ties),
+        "candidates": stage.candidates,
+    }
 
 
 def main() -> None:
@@ -59,13 +65,19 @@ def main() -> None:
     rate = ours["points"] / ours["seconds"]
     print(f"mission            {args.mission}")
     print(f"points             {ours['points']:,}")
-    print(f"plain laspy read   {rate_plain / 1e6:8.2f} M points/s   {plain['seconds']:7.1f} s   "
-          f"peak {plain['peak_rss_mb']:7.0f} MB")  # fmt: skip
-    print(f"mmsqa planes       {rate / 1e6:8.2f} M points/s   {ours['seconds']:7.1f} s   "
-          f"peak {ours['peak_rss_mb']:7.0f} MB main, {ours['peak_worker_mb']:7.0f} MB per worker "
-          f"({ours['workers']} workers)")  # fmt: skip
-    print(f"found              {ours['patches']:,} patches, {ours['candidates']:,} tie planes, "
-          f"{ours['ties']:,} selected")  # fmt: skip
+    print(
+        f"plain laspy read   {rate_plain / 1e6:8.2f} M points/s   {plain['seconds']:7.1f} s   "
+        f"peak {plain['peak_rss_mb']:7.0f} MB"
+    )
+    print(
+        f"mmsqa planes       {rate / 1e6:8.2f} M points/s   {ours['seconds']:7.1f} s   "
+        f"peak {ours['peak_rss_mb']:7.0f} MB main, {ours['peak_worker_mb']:7.0f} MB per worker "
+        f"({ours['workers']} workers)"
+    )
+    print(
+        f"found              {ours['patches']:,} patches, {ours['candidates']:,} tie planes, "
+        f"{ours['ties']:,} selected"
+    )
     print(f"ratio              {rate / rate_plain:8.2f} of plain reading speed")
 
 

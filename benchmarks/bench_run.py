@@ -40,8 +40,13 @@ def _floor(mission: Path, workers: int, memory: str) -> dict:
     with tempfile.TemporaryDirectory() as out:
         for path in m.paths():
             with laspy.open(path, laz_backend=backend) as reader:
-                with laspy.open(Path(out) / path.name, mode="w", header=reader.header, do_compress=True,
-                                laz_backend=backend) as writer:  # fmt: skip
+                with laspy.open(
+                    Path(out) / path.name,
+                    mode="w",
+                    header=reader.header,
+                    do_compress=True,
+                    laz_backend=backend,
+                ) as writer:
                     for pts in reader.chunk_iterator(1_000_000):
                         writer.write_points(pts)
                         n += len(pts)
@@ -65,11 +70,18 @@ def _run(mission: Path, workers: int, memory: str) -> dict:
         )  # every point read (and corrected, unless the run was red)
         s = result.summary
     child = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
-    return {"points": points, "seconds": seconds, "peak_worker_mb": child, "workers": ex.workers,
-            "peak_total_mb": mem.peak_mb, "main_mb": {k: v for k, v in mem.main_mb.items() if k},
-            "control_before": s.separations["control"]["rms_before"],
-            "control_after": s.separations["control"]["rms_after"], "verdict": s.verdict.status,
-            "stages": result.seconds}  # fmt: skip
+    return {
+        "points": points,
+        "seconds": seconds,
+        "peak_worker_mb": child,
+        "workers": ex.workers,
+        "peak_total_mb": mem.peak_mb,
+        "main_mb": {k: v for k, v in mem.main_mb.items() if k},
+        "control_before": s.separations["control"]["rms_before"],
+        "control_after": s.separations["control"]["rms_after"],
+        "verdict": s.verdict.status,
+        "stages": result.seconds,
+    }
 
 
 def main() -> None:
@@ -102,28 +114,43 @@ def main() -> None:
         ours = run_phase(__file__, "run", mission, *extra)
         after = run_phase(__file__, "floor", mission, *extra)
         # the floor on either side of the run: its mean is what the ratio is taken to
-        floor = {**before, "seconds": 0.5 * (before["seconds"] + after["seconds"]),
-                 "peak_rss_mb": max(before["peak_rss_mb"], after["peak_rss_mb"])}  # fmt: skip
+        floor = {
+            **before,
+            "seconds": 0.5 * (before["seconds"] + after["seconds"]),
+            "peak_rss_mb": max(before["peak_rss_mb"], after["peak_rss_mb"]),
+        }
         budget = f" (budget {memory})" if memory else ""
         print(f"--- {label}: {ours['workers']} worker(s){budget}")
         print(f"points               {ours['points']:,}")
-        print(f"plain read + write   {floor['seconds']:7.1f} s   {floor['points'] / floor['seconds'] / 1e6:6.2f} M points/s   "
-              f"peak {floor['peak_rss_mb']:6.0f} MB (mean of {before['seconds']:.1f} s before the run, "
-              f"{after['seconds']:.1f} s after)")  # fmt: skip
-        print(f"mmsqa run            {ours['seconds']:7.1f} s   {ours['points'] / ours['seconds'] / 1e6:6.2f} M points/s   "
-              f"peak {ours['peak_total_mb']:6.0f} MB in all (PSS of main + workers; RSS {ours['peak_rss_mb']:.0f} MB "
-              f"main, {ours['peak_worker_mb']:.0f} MB largest child, shared pages counted in each)")  # fmt: skip
+        print(
+            f"plain read + write   {floor['seconds']:7.1f} s   {floor['points'] / floor['seconds'] / 1e6:6.2f} M points/s   "
+            f"peak {floor['peak_rss_mb']:6.0f} MB (mean of {before['seconds']:.1f} s before the run, "
+            f"{after['seconds']:.1f} s after)"
+        )
+        print(
+            f"mmsqa run            {ours['seconds']:7.1f} s   {ours['points'] / ours['seconds'] / 1e6:6.2f} M points/s   "
+            f"peak {ours['peak_total_mb']:6.0f} MB in all (PSS of main + workers; RSS {ours['peak_rss_mb']:.0f} MB "
+            f"main, {ours['peak_worker_mb']:.0f} MB largest child, shared pages counted in each)"
+        )
         lo, hi = sorted(ours["seconds"] / f["seconds"] for f in (before, after))
-        print(f"ratio                {ours['seconds'] / floor['seconds']:7.2f} times the floor "
-              f"({lo:.2f} to {hi:.2f} against either)")  # fmt: skip
-        print("stages               " + ", ".join(f"{k} {v:.1f} s ({v / floor['seconds']:.2f})"
-                                                  for k, v in ours["stages"].items()))  # fmt: skip
+        print(
+            f"ratio                {ours['seconds'] / floor['seconds']:7.2f} times the floor "
+            f"({lo:.2f} to {hi:.2f} against either)"
+        )
+        print(
+            "stages               "
+            + ", ".join(
+                f"{k} {v:.1f} s ({v / floor['seconds']:.2f})" for k, v in ours["stages"].items()
+            )
+        )
         print(
             "main process, peak PSS per stage: "
             + ", ".join(f"{k} {v:.0f} MB" for k, v in ours["main_mb"].items())
         )
-        print(f"control separation   {ours['control_before'] * 100:.1f} cm RMS before, "
-              f"{ours['control_after'] * 100:.1f} cm after; verdict {ours['verdict']}")  # fmt: skip
+        print(
+            f"control separation   {ours['control_before'] * 100:.1f} cm RMS before, "
+            f"{ours['control_after'] * 100:.1f} cm after; verdict {ours['verdict']}"
+        )
 
 
 if __name__ == "__main__":

@@ -94,8 +94,10 @@ def normalised_errors(
 
 
 def _row(name: str, e: np.ndarray) -> str:
-    return (f"| {name} | {e.size} | {np.sqrt(np.mean(e**2)):.2f} | {np.mean(np.abs(e) > 2.5):.1%} "
-            f"| {np.mean(e):+.2f} |")  # fmt: skip
+    return (
+        f"| {name} | {e.size} | {np.sqrt(np.mean(e**2)):.2f} | {np.mean(np.abs(e) > 2.5):.1%} "
+        f"| {np.mean(e):+.2f} |"
+    )
 
 
 def table(errors: dict[str, list[float]]) -> str:

@@ -57,8 +57,11 @@ def fingerprint(folder: Path) -> dict:
     for path in sorted((folder / "corrected" / "lidar").glob("*.la[sz]")):
         las = laspy.read(path)
         xyz = np.column_stack([np.asarray(las.X), np.asarray(las.Y), np.asarray(las.Z)])
-        files[path.name] = {"hash": _hash(xyz), "sum": [int(s) for s in xyz.sum(axis=0)],
-                            "points": len(xyz)}  # fmt: skip
+        files[path.name] = {
+            "hash": _hash(xyz),
+            "sum": [int(s) for s in xyz.sum(axis=0)],
+            "points": len(xyz),
+        }
     with np.load(folder / "adjust" / "corrections.npz") as z:
         corr = {k: z[k] for k in ("sensor", "sensor_std", "position", "attitude", "position_band")}
     summary = json.loads((folder / "report" / "summary.json").read_text())
@@ -110,8 +113,11 @@ def additions(a: dict, b: dict) -> list[str]:
 def identical(a: dict, b: dict) -> list[str]:
     """What differs bit for bit (hashes and exact numbers) from the reference ``b``."""
     out = [f"{n}: coordinates differ" for n in a["files"] if a["files"][n] != b["files"].get(n)]
-    out += [f"corrections {k} differ" for k in a["corrections"]
-            if a["corrections"][k]["hash"] != b["corrections"].get(k, {}).get("hash")]  # fmt: skip
+    out += [
+        f"corrections {k} differ"
+        for k in a["corrections"]
+        if a["corrections"][k]["hash"] != b["corrections"].get(k, {}).get("hash")
+    ]
     out += [
         f"summary {k}"
         for k in sorted(b["summary"])

@@ -107,8 +107,13 @@ def test_points_and_check_points(mission, small_mission, adjusted, samples):
 
     layout, theta = adjusted.result.layout, adjusted.result.theta
     sensor_of_file = np.array([layout.sensors.index(s) for s in samples.file_sensor])
-    pts = PointSet.build(samples.tie_r, samples.tie_t, sensor_of_file[samples.tie_file],
-                         mission.local_trajectory, layout.spline)  # fmt: skip
+    pts = PointSet.build(
+        samples.tie_r,
+        samples.tie_t,
+        sensor_of_file[samples.tie_file],
+        mission.local_trajectory,
+        layout.spline,
+    )
     x, _, _ = point_rows(layout, theta, pts, adjusted.result.calibration, derivatives=False)
     truth = np.zeros_like(x)
     for k, (_, path) in enumerate(mission.all_files()):
@@ -143,8 +148,16 @@ def test_sigma0_and_precision_are_honest(mission, small_mission, adjusted):
 
 def test_outputs_are_written(adjusted):
     f = adjusted.folder
-    for name in ("adjustment.toml", "parameters.csv", "correlations.csv", "trajectory-corrections.csv",
-                 "separations.csv", "removed.csv", "corrections.npz", "adjust-run.toml"):  # fmt: skip
+    for name in (
+        "adjustment.toml",
+        "parameters.csv",
+        "correlations.csv",
+        "trajectory-corrections.csv",
+        "separations.csv",
+        "removed.csv",
+        "corrections.npz",
+        "adjust-run.toml",
+    ):
         assert (f / name).stat().st_size > 0, name
     import tomllib
 
@@ -181,8 +194,14 @@ def test_sparse_covariance_equals_the_dense_inverse(mission, samples, segmentati
     from mmsqa.adjustment.solve import normal_equations
     from mmsqa.adjustment.sparse import Factor
 
-    prob = build_problem(samples, segmentation, mission.local_trajectory, mission.accuracy,
-                         mission.calibration, mission.config.adjust)  # fmt: skip
+    prob = build_problem(
+        samples,
+        segmentation,
+        mission.local_trajectory,
+        mission.accuracy,
+        mission.calibration,
+        mission.config.adjust,
+    )
     lay = prob.layout
     ne = normal_equations(prob, np.zeros(lay.size))
     dense = np.linalg.inv(ne.matrix.toarray())
@@ -191,8 +210,9 @@ def test_sparse_covariance_equals_the_dense_inverse(mission, samples, segmentati
     np.testing.assert_allclose(cov.diagonal, np.diag(dense), rtol=1e-9)
     rows, cols, values = cov.pairs()
     assert len(values) > 5 * lay.size  # the pattern holds far more than the diagonal
-    np.testing.assert_allclose(values / (sd[rows] * sd[cols]), dense[rows, cols] / (sd[rows] * sd[cols]),
-                               atol=1e-9)  # fmt: skip
+    np.testing.assert_allclose(
+        values / (sd[rows] * sd[cols]), dense[rows, cols] / (sd[rows] * sd[cols]), atol=1e-9
+    )
     for k in lay.calibration_index:
         np.testing.assert_allclose(
             cov.columns[int(k)], dense[:, k], rtol=1e-9, atol=1e-9 * sd[k] * sd.max()
@@ -232,8 +252,9 @@ def test_trajectory_prior_is_the_bias_plus_the_process(mission, segmentation):
         got = coefficients[ax::3, ax::3]
         np.testing.assert_allclose(got, want, rtol=1e-8, atol=1e-12)
     assert np.abs(coefficients[0::3, 1::3]).max() < 1e-12  # the axes are independent
-    no_bias = trajectory_prior(spline, mission.accuracy, "position",
-                               dataclasses.replace(cfg, prior_bias=0.0))  # fmt: skip
+    no_bias = trajectory_prior(
+        spline, mission.accuracy, "position", dataclasses.replace(cfg, prior_bias=0.0)
+    )
     assert no_bias.shape == (3 * n, 3 * n)
 
 
@@ -248,8 +269,13 @@ def test_point_rows_derivatives_match_finite_differences(mission, samples, segme
     theta = rng.normal(0.0, 1.0, layout.size) * layout.sigma * 0.5
     sel = rng.choice(len(samples.tie_t), 40, replace=False)
     sof = np.array([sensors.index(s) for s in samples.file_sensor])
-    pts = PointSet.build(samples.tie_r[sel], samples.tie_t[sel], sof[samples.tie_file[sel]],
-                         mission.local_trajectory, spline)  # fmt: skip
+    pts = PointSet.build(
+        samples.tie_r[sel],
+        samples.tie_t[sel],
+        sof[samples.tie_file[sel]],
+        mission.local_trajectory,
+        spline,
+    )
     cal = {s: mission.calibration[s] for s in sensors}
     x, cols, jac = point_rows(layout, theta, pts, cal)
     dense = np.zeros((len(sel), 3, layout.size + 1))
@@ -369,16 +395,22 @@ def _plant(samples: AdjustmentData, mission):
                 used |= {p, q}
     assert len(merged) == 3
     ctrl = samples.control_local.copy()
-    c = next(i for i in range(len(ctrl)) if samples.control_role[i] == "control"
-             and samples.control_kind[i] == "plane" and (samples.look_control == i).sum() >= 2)  # fmt: skip
+    c = next(
+        i
+        for i in range(len(ctrl))
+        if samples.control_role[i] == "control"
+        and samples.control_kind[i] == "plane"
+        and (samples.look_control == i).sum() >= 2
+    )
     normal = samples.look_normal[samples.look_control == c][0]
     ctrl[c] += 0.12 * normal
     planted = dataclasses.replace(samples, tie_plane=plane, control_local=ctrl)
     return planted, merged, str(samples.control_ids[c])
 
 
-def test_planted_outliers_are_removed_and_the_figures_hold(mission, small_mission, samples, segmentation,
-                                                          tmp_path):  # fmt: skip
+def test_planted_outliers_are_removed_and_the_figures_hold(
+    mission, small_mission, samples, segmentation, tmp_path
+):
     planted, merged, bad = _plant(samples, mission)
     stage = adjusted_written(mission, planted, segmentation, tmp_path)
     whats = [r.what for r in stage.result.removed]
@@ -517,8 +549,14 @@ def test_a_planes_normal_equations_are_numpys_to_rounding(
     from mmsqa.adjustment.estimate import build_problem
     from mmsqa.adjustment.model import point_rows
 
-    prob = build_problem(samples, segmentation, mission.local_trajectory, mission.accuracy,
-                         mission.calibration, mission.config.adjust)  # fmt: skip
+    prob = build_problem(
+        samples,
+        segmentation,
+        mission.local_trajectory,
+        mission.accuracy,
+        mission.calibration,
+        mission.config.adjust,
+    )
     prob = dataclasses.replace(prob, patch_sigma=patch_sigma)
     theta = np.random.default_rng(3).normal(0, 0.2, prob.layout.size) * prob.layout.sigma
     compared = surveyed = 0
@@ -538,8 +576,9 @@ def test_a_planes_normal_equations_are_numpys_to_rounding(
             np.testing.assert_allclose(a.normal, b.normal, rtol=0, atol=1e-12)
             np.testing.assert_allclose(a.centroid, b.centroid, rtol=0, atol=1e-9)
             np.testing.assert_allclose(a.residual, b.residual, rtol=0, atol=1e-11)
-            np.testing.assert_allclose(a.survey_residual, b.survey_residual, rtol=0, atol=1e-11,
-                                       equal_nan=True)  # fmt: skip
+            np.testing.assert_allclose(
+                a.survey_residual, b.survey_residual, rtol=0, atol=1e-11, equal_nan=True
+            )
             assert np.array_equal(got[3][0], want[3][0])  # the same parameters
             for mine, theirs in zip(got[3][1:], want[3][1:], strict=True):
                 np.testing.assert_allclose(
@@ -574,8 +613,13 @@ def test_the_adjustment_does_not_depend_on_the_number_of_workers(
     monkeypatch.setattr(mmsqa.parallel, "map_processes", lambda *a: forked.append(1) or real(*a))
     measured = []  # where the control and check points were measured, and beside what
     looks = estimate._separations
-    monkeypatch.setattr(estimate, "_separations", lambda *a: measured.append(
-        (os.getpid(), len(multiprocessing.active_children()))) or looks(*a))  # fmt: skip
+    monkeypatch.setattr(
+        estimate,
+        "_separations",
+        lambda *a: (
+            measured.append((os.getpid(), len(multiprocessing.active_children()))) or looks(*a)
+        ),
+    )
     one = adjust(mission, samples, segmentation, workers=1)
     assert not forked
     two = adjust(mission, samples, segmentation, workers=2)
@@ -584,8 +628,14 @@ def test_the_adjustment_does_not_depend_on_the_number_of_workers(
     assert [pid for pid, _ in measured] == [os.getpid()] * 2
     assert measured[0][1] == 0 and measured[1][1] >= 1
     assert pickle.dumps(one.separations) == pickle.dumps(two.separations)
-    prob = build_problem(samples, segmentation, mission.local_trajectory, mission.accuracy,
-                         mission.calibration, mission.config.adjust)  # fmt: skip
+    prob = build_problem(
+        samples,
+        segmentation,
+        mission.local_trajectory,
+        mission.accuracy,
+        mission.calibration,
+        mission.config.adjust,
+    )
     blocks = solve_module._blocks(prob)
     ties = [all(prob.planes[k].control < 0 for k in members) for members, _, _ in blocks]
     views = [np.shares_memory(pts.pose.rotation, prob.shared.pose.rotation) for _, pts, _ in blocks]
@@ -661,8 +711,14 @@ def test_the_core_takes_pieces_not_a_mission(mission, samples, segmentation):
     from mmsqa.adjustment.estimate import adjust_block
 
     cfg = dataclasses.replace(mission.config.adjust, max_rounds=1)
-    core = adjust_block(samples, segmentation, mission.local_trajectory, mission.accuracy,
-                        dict(mission.calibration), cfg)  # fmt: skip
+    core = adjust_block(
+        samples,
+        segmentation,
+        mission.local_trajectory,
+        mission.accuracy,
+        dict(mission.calibration),
+        cfg,
+    )
     verb = adjust(mission, samples, segmentation, cfg, workers=1)
     np.testing.assert_array_equal(core.theta, verb.theta)
     np.testing.assert_array_equal(core.std, verb.std)
@@ -704,8 +760,12 @@ def test_the_estimated_point_noise_is_the_range_noise_along_the_normals(
         normal = np.array([planes[p] for p in samples.tie_plane[sel]])
         along.append(noise * np.abs(np.einsum("ij,ij->i", beam, normal)))
     expected = float(np.sqrt(np.mean(np.concatenate(along) ** 2)))
-    res = adjust(mission, samples, segmentation,
-                 config=dataclasses.replace(mission.config.adjust, variance_components=True))  # fmt: skip
+    res = adjust(
+        mission,
+        samples,
+        segmentation,
+        config=dataclasses.replace(mission.config.adjust, variance_components=True),
+    )
     v = res.variance
     assert v is not None
     assert v.point == pytest.approx(expected, rel=0.15), (v.point, expected)

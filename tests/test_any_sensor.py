@@ -175,8 +175,19 @@ def _patch(file, centre, normal, rng):
     u, v = plane_basis(np.asarray(normal, float))
     pts = centre + np.outer(rng.uniform(-2, 2, 200), u) + np.outer(rng.uniform(-2, 2, 200), v)
     z3 = np.zeros((0, 3))
-    return Patch(file, len(pts), pts.sum(0), pts.T @ pts, pts[:20], 0.0, 1.0, z3, np.zeros(0), z3,
-                 np.zeros(0, np.int64))  # fmt: skip
+    return Patch(
+        file,
+        len(pts),
+        pts.sum(0),
+        pts.T @ pts,
+        pts[:20],
+        0.0,
+        1.0,
+        z3,
+        np.zeros(0),
+        z3,
+        np.zeros(0, np.int64),
+    )
 
 
 def test_the_coarse_planes_tell_how_far_apart_the_passes_are():
@@ -186,14 +197,20 @@ def test_the_coarse_planes_tell_how_far_apart_the_passes_are():
     rng = np.random.default_rng(3)
     up = np.array([0.0, 0.0, 1.0])
     tilted = np.array([np.sin(np.radians(3.0)), 0.0, np.cos(np.radians(3.0))])
-    apart = [TiePlane(k, [_patch(0, [10.0 * k, 0, 0], up, rng), _patch(1, [10.0 * k, 0, 0.6], tilted, rng)])
-             for k in range(5)]  # fmt: skip
+    apart = [
+        TiePlane(
+            k, [_patch(0, [10.0 * k, 0, 0], up, rng), _patch(1, [10.0 * k, 0, 0.6], tilted, rng)]
+        )
+        for k in range(5)
+    ]
     a = agreement(apart)
     assert a.planes == 5 and a.patches == 10
     assert a.offset == pytest.approx(0.3, abs=0.01) and a.angle > 1.0
     assert not a.within(PlanesConfig(), 0.5)
-    close = [TiePlane(k, [_patch(0, [10.0 * k, 0, 0], up, rng), _patch(1, [10.0 * k, 0, 0.01], up, rng)])
-             for k in range(5)]  # fmt: skip
+    close = [
+        TiePlane(k, [_patch(0, [10.0 * k, 0, 0], up, rng), _patch(1, [10.0 * k, 0, 0.01], up, rng)])
+        for k in range(5)
+    ]
     b = agreement(close)
     assert b.within(PlanesConfig(), 0.5) and b.better_than(a) and not a.better_than(b)
     assert agreement([]).planes == 0

@@ -131,8 +131,15 @@ def test_the_pure_core_does_not_reach_up(core, above):
 
 
 def test_the_verbs_are_flat():
-    for verb in ("load_mission", "segment", "extract_tie_planes", "adjust", "apply_corrections",
-                 "write_report", "run"):  # fmt: skip
+    for verb in (
+        "load_mission",
+        "segment",
+        "extract_tie_planes",
+        "adjust",
+        "apply_corrections",
+        "write_report",
+        "run",
+    ):
         assert callable(getattr(mmsqa, verb)), verb
     assert mmsqa.adjust.__module__ == "mmsqa.stages"  # the verb, not the subpackage
     importlib.import_module("mmsqa.adjustment.estimate")  # importing the subpackage ...

@@ -59,8 +59,9 @@ def test_body_and_scanner_vectors_are_the_numpy_numbers():
     calib = SensorCalibration("S", [0.3, -0.2, -1.1], np.radians([1.0, -2.0, 91.0]))
     v = body - calib.lever_arm
     b = calib.matrix
-    want = np.column_stack([v[:, 0] * b[0, k] + v[:, 1] * b[1, k] + v[:, 2] * b[2, k]
-                            for k in range(3)])  # fmt: skip
+    want = np.column_stack(
+        [v[:, 0] * b[0, k] + v[:, 1] * b[1, k] + v[:, 2] * b[2, k] for k in range(3)]
+    )
     assert np.array_equal(scanner_vectors(traj, calib, t, x), want)
     # into a given array, a slice of a larger one (as the reader's blocks are)
     out = np.zeros((len(t) + 10, 3))
@@ -94,8 +95,13 @@ def test_locate_from_the_interval_before_is_the_binary_search():
     time = traj.time
     rng = np.random.default_rng(2)
     # in time order (the hint right), shuffled (mostly wrong), on the records, beyond both ends
-    t = np.concatenate([np.sort(rng.uniform(time[0] - 1, time[-1] + 1, 500)), time,
-                        rng.uniform(time[0] - 1, time[-1] + 1, 500)])  # fmt: skip
+    t = np.concatenate(
+        [
+            np.sort(rng.uniform(time[0] - 1, time[-1] + 1, 500)),
+            time,
+            rng.uniform(time[0] - 1, time[-1] + 1, 500),
+        ]
+    )
     i = 0
     for x in t:
         got = locate_from(time, x, i)
@@ -125,8 +131,15 @@ def test_plain_shift_is_the_correction_shift_from_the_scanner_vectors():
     got = traj.plain_shift(t, x, calib.lever_arm, calib.matrix, corr.lever_arm, mount, dp)
     assert np.abs(got - want).max() < 1e-13
     assert np.abs(want).max() > 0.01  # centimetres moved
-    empty = traj.plain_shift(np.zeros(0), np.zeros((0, 3)), calib.lever_arm, calib.matrix,
-                             corr.lever_arm, mount, np.zeros((0, 3)))  # fmt: skip
+    empty = traj.plain_shift(
+        np.zeros(0),
+        np.zeros((0, 3)),
+        calib.lever_arm,
+        calib.matrix,
+        corr.lever_arm,
+        mount,
+        np.zeros((0, 3)),
+    )
     assert empty.shape == (0, 3)
 
 
@@ -205,11 +218,20 @@ def test_the_points_near_control_are_those_of_the_numpy_grid():
     from mmsqa.control import _near_control
 
     rng = np.random.default_rng(14)
-    local = np.column_stack([rng.uniform(-80, 120, 50_000), rng.uniform(-30, 20, 50_000),
-                             rng.normal(0, 2, 50_000)])  # fmt: skip
+    local = np.column_stack(
+        [rng.uniform(-80, 120, 50_000), rng.uniform(-30, 20, 50_000), rng.normal(0, 2, 50_000)]
+    )
     # inside the chunk, on its edges, beyond it (no square of the grid), on square boundaries
-    control = np.array([[10.0, 0.0, 0.0], [-80.0, -30.0, 1.0], [500.0, 0.0, 0.0],
-                        [119.99, 19.99, 0.0], [3.0, 3.0, 0.0], [-1e-9, 0.6, 0.0]])  # fmt: skip
+    control = np.array(
+        [
+            [10.0, 0.0, 0.0],
+            [-80.0, -30.0, 1.0],
+            [500.0, 0.0, 0.0],
+            [119.99, 19.99, 0.0],
+            [3.0, 3.0, 0.0],
+            [-1e-9, 0.6, 0.0],
+        ]
+    )
     for reach in (0.6, 1.0, 3.0):
         got = _near_control(control, reach, local)
         assert got.size > 50 and np.array_equal(got, _near_control_numpy(control, reach, local))
@@ -523,21 +545,46 @@ def test_finished_regions_are_those_of_the_numpy_steps(samples, ordered):
     # a road with a crown (trimmed at it), a wall, a thick rough slab (too thick) and clutter
     n = 60_000
     road, wall = _road_and_wall(rng, n, 0.06, 8.0, 12.1, 0.0)
-    slab = np.column_stack([rng.uniform(0, 6, n // 4), rng.uniform(14, 20, n // 4),
-                            2.0 + rng.normal(0, 0.02, n // 4)])  # fmt: skip
+    slab = np.column_stack(
+        [rng.uniform(0, 6, n // 4), rng.uniform(14, 20, n // 4), 2.0 + rng.normal(0, 0.02, n // 4)]
+    )
     clutter = rng.uniform([0, 14, 3], [20, 20, 6], (n // 10, 3))
     xyz = np.vstack([road, wall, slab, clutter]) + [300.0, -200.0, 40.0]
     t = np.round(rng.uniform(0, 2, len(xyz)), 3)  # many equal times: the sample's stable order
     if ordered:  # as a file's points mostly come: the kernel takes them as they are
         t = np.sort(t)
     cm, cells, normals, centroid, order, first, nbrs = _planar_cells(xyz, 0.03)
-    region, joined, starts = grow_regions(order, first, nbrs, normals, centroid, cells, cm.cnt,
-                                          cm.s, cm.ss, np.cos(np.radians(8.0)), 0.08)  # fmt: skip
+    region, joined, starts = grow_regions(
+        order,
+        first,
+        nbrs,
+        normals,
+        centroid,
+        cells,
+        cm.cnt,
+        cm.s,
+        cm.ss,
+        np.cos(np.radians(8.0)),
+        0.08,
+    )
     cell_region = np.full(cm.ukeys.size, -1)
     cell_region[cells] = region
     by_region, at = grouped_order(cell_region[cm.inv], starts.size - 1)
-    common = (joined, starts, cells, cm.cnt, cm.s, cm.ss, normals, centroid, by_region, at,
-              cm.inv, xyz, t)  # fmt: skip
+    common = (
+        joined,
+        starts,
+        cells,
+        cm.cnt,
+        cm.s,
+        cm.ss,
+        normals,
+        centroid,
+        by_region,
+        at,
+        cm.inv,
+        xyz,
+        t,
+    )
     want = _finish_numpy(*common, 4, 8.0, 0.08, 50, 0.006, samples)
     got = finish_regions(*common, 4, np.cos(np.radians(8.0 / 3.0)), 0.04, 50, 0.006, samples)
     found, count, sums, outer, t_min, t_max, kept, kept_at, picks, pick_at = got
@@ -662,10 +709,15 @@ def test_symmetric_eigh_is_numpys_to_rounding():
     cov = np.einsum("mij,mj,mkj->mik", q, spread, q)  # thin cells, any orientation
     thin = slice(0, m)
     extra = rng.normal(size=(500, 3, 3))
-    cov = np.concatenate([cov, extra @ extra.transpose(0, 2, 1),  # random
-                          np.broadcast_to(np.eye(3) * 0.01, (5, 3, 3)),  # degenerate
-                          np.broadcast_to(np.diag([3.0, 1.0, 2.0]), (1, 3, 3)),  # diagonal
-                          np.zeros((1, 3, 3))])  # fmt: skip
+    cov = np.concatenate(
+        [
+            cov,
+            extra @ extra.transpose(0, 2, 1),  # random
+            np.broadcast_to(np.eye(3) * 0.01, (5, 3, 3)),  # degenerate
+            np.broadcast_to(np.diag([3.0, 1.0, 2.0]), (1, 3, 3)),  # diagonal
+            np.zeros((1, 3, 3)),
+        ]
+    )
     w, v = symmetric_eigh(cov)
     w0, v0 = np.linalg.eigh(cov)
     largest = np.abs(w0).max(axis=1)
@@ -723,8 +775,13 @@ def test_the_cubic_at_the_points_is_the_designs_product_to_rounding():
     from mmsqa.frames import _cubic_design
 
     rng = np.random.default_rng(8)
-    xyz = np.column_stack([691850 + rng.uniform(-150, 150, 50_000),
-                           5336170 + rng.uniform(-50, 50, 50_000), rng.uniform(540, 600, 50_000)])  # fmt: skip
+    xyz = np.column_stack(
+        [
+            691850 + rng.uniform(-150, 150, 50_000),
+            5336170 + rng.uniform(-50, 50, 50_000),
+            rng.uniform(540, 600, 50_000),
+        ]
+    )
     centre, half = np.array([691850.0, 5336170.0, 570.0]), np.array([150.0, 50.0, 30.0])
     coef = rng.normal(0, 1, (20, 3)) * np.array([300.0, 300.0, 30.0])  # metres, as the fits
     u, v, w = ((xyz[:, k] - centre[k]) / half[k] for k in range(3))
@@ -776,8 +833,20 @@ def test_box_pairs_are_the_grids_pairs():
     assert box_pairs(lo[:1], hi[:1], files[:1]).shape == (0, 2)
 
 
-def _numpy_pair_separations(a_rows, a_keys, a_step, a_normal, a_centroid, b_rows, b_keys,
-                            b_normal, b_centroid, cos_max, up, side):  # fmt: skip
+def _numpy_pair_separations(
+    a_rows,
+    a_keys,
+    a_step,
+    a_normal,
+    a_centroid,
+    b_rows,
+    b_keys,
+    b_normal,
+    b_centroid,
+    cos_max,
+    up,
+    side,
+):
     """The numpy steps the swath separation took before compiled.swath (kept as the test's
     reference): the owners by a search per offset, then gathers and einsum."""
     found = np.full(a_rows.size, -1, np.int64)
@@ -818,8 +887,20 @@ def test_pair_separations_are_the_numpy_steps():
     a_rows = np.sort(rng.choice(m, m // 2, replace=False))
     b_rows = np.sort(rng.choice(m, m // 2, replace=False))
     step = np.array([pack * pack, pack, 1])[np.argmax(np.abs(na[a_rows]), axis=1)]
-    args = (a_rows, keys[a_rows], step, na, ca, b_rows, keys[b_rows], nb, cb,
-            np.cos(np.radians(5.0)), np.cos(np.radians(30.0)), np.sin(np.radians(30.0)))  # fmt: skip
+    args = (
+        a_rows,
+        keys[a_rows],
+        step,
+        na,
+        ca,
+        b_rows,
+        keys[b_rows],
+        nb,
+        cb,
+        np.cos(np.radians(5.0)),
+        np.cos(np.radians(30.0)),
+        np.sin(np.radians(30.0)),
+    )
     rows, d, kind = pair_separations(*args)
     rows0, d0, kind0 = _numpy_pair_separations(*args)
     assert rows.size > 1000 and np.array_equal(rows, rows0) and np.array_equal(kind, kind0)
@@ -866,9 +947,20 @@ def test_the_nearest_rectangle_hit_is_the_numpy_steps():
     c[11], nrm[11], u[11], v[11] = c[10], nrm[10], u[10], v[10]  # a rectangle twice
     half = rng.uniform(1, 15, (r, 2))
     want_t, want_k = _nearest_rect_numpy(o, d, c, nrm, u, v, half, 40.0)
-    t, k = nearest_rect_hits(d @ nrm.T, o @ nrm.T, o @ u.T, o @ v.T, d @ u.T, d @ v.T,
-                             (c * nrm).sum(1), (c * u).sum(1), (c * v).sum(1),
-                             np.ascontiguousarray(half[:, 0]), np.ascontiguousarray(half[:, 1]), 40.0)  # fmt: skip
+    t, k = nearest_rect_hits(
+        d @ nrm.T,
+        o @ nrm.T,
+        o @ u.T,
+        o @ v.T,
+        d @ u.T,
+        d @ v.T,
+        (c * nrm).sum(1),
+        (c * u).sum(1),
+        (c * v).sum(1),
+        np.ascontiguousarray(half[:, 0]),
+        np.ascontiguousarray(half[:, 1]),
+        40.0,
+    )
     hit = np.isfinite(want_t)
     assert 0.2 < hit.mean() < 0.99 and (want_k == 10).any()
     assert np.array_equal(t, want_t) and np.array_equal(k, want_k)
@@ -922,8 +1014,9 @@ def test_a_targets_likelihood_is_the_numpy_sum_with_the_far_terms_left_out():
         inside = log_ndtr(control._square_margin(bright, cells, r, angle) / sigma)
         outside = log_ndtr(-control._square_margin(dark, cells, r, angle) / sigma)
         want_sq = control._added(inside, outside, len(cells))
-        got_sq = likelihood.square_loglik(address, bright, dark, cells, r, float(np.cos(angle)),
-                                          float(np.sin(angle)), sigma)  # fmt: skip
+        got_sq = likelihood.square_loglik(
+            address, bright, dark, cells, r, float(np.cos(angle)), float(np.sin(angle)), sigma
+        )
         assert np.array_equal(got_sq.view(np.int64), want_sq.view(np.int64))
         sizes += [np.abs(want).min(), np.abs(want).max()]
     assert min(sizes) < 1e-20 and max(sizes) > 100.0  # tiny sums and large ones were met

@@ -26,8 +26,11 @@ def laz(tmp_path):
     header.scales, header.offsets = np.array([0.001] * 3), np.array([500_000.0, 4_000_000.0, 0.0])
     las = laspy.LasData(header)
     n = 2500
-    las.x, las.y, las.z = (500_000 + rng.uniform(0, 100, n), 4_000_000 + rng.uniform(0, 100, n),
-                           rng.uniform(0, 30, n))  # fmt: skip
+    las.x, las.y, las.z = (
+        500_000 + rng.uniform(0, 100, n),
+        4_000_000 + rng.uniform(0, 100, n),
+        rng.uniform(0, 30, n),
+    )
     las.gps_time = np.sort(rng.uniform(1000, 1010, n))
     las.intensity = rng.integers(0, 65535, n)
     las.classification = rng.integers(0, 20, n)
@@ -107,8 +110,11 @@ def test_a_copy_lost_while_it_is_read_is_a_clear_error(laz, tmp_path):
         assert src.from_copy
         with open(copy, "r+b") as fh:
             fh.truncate(1000)  # a copy removed or cut under a run
-        with pytest.raises(InputError, match=r"in.laz: its decoded copy cannot be read .*"
-                           r"\[execution\] decoded_copy = false"):  # fmt: skip
+        with pytest.raises(
+            InputError,
+            match=r"in.laz: its decoded copy cannot be read .*"
+            r"\[execution\] decoded_copy = false",
+        ):
             _records(src, 1000)
 
 
@@ -137,10 +143,12 @@ def test_the_copies_folder_is_off_when_asked_on_a_small_disk_and_never_an_old_on
 def test_a_folder_held_in_memory_is_told_by_its_mount():
     from mmsqa.io.decoded import in_memory
 
-    mounts = ("/dev/vda / ext4 rw,relatime 0 0\n"
-              "tmpfs /dev/shm tmpfs rw,relatime 0 0\n"
-              "tmpfs /mnt/my\\040ram tmpfs rw 0 0\n"
-              "/dev/vdb /dev/shm/disk ext4 rw 0 0\n")  # fmt: skip
+    mounts = (
+        "/dev/vda / ext4 rw,relatime 0 0\n"
+        "tmpfs /dev/shm tmpfs rw,relatime 0 0\n"
+        "tmpfs /mnt/my\\040ram tmpfs rw 0 0\n"
+        "/dev/vdb /dev/shm/disk ext4 rw 0 0\n"
+    )
     assert in_memory("/dev/shm/run", mounts)
     assert in_memory("/mnt/my ram/out", mounts)  # a space, as the table writes it
     assert not in_memory("/work/out", mounts)

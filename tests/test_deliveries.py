@@ -44,8 +44,10 @@ def one_file_mission(small_mission: Path, folder: Path) -> Path:
         _merge(sorted((small_mission / sub).glob("*.laz")), folder / sub / "mission.laz")
     text = (small_mission / "project.toml").read_text()
     for sensor, channel in CHANNELS.items():
-        text = text.replace(f'files = ["lidar/*_{sensor}.laz"]',
-                            f'files = ["lidar/mission.laz"]\nchannel = {channel}')  # fmt: skip
+        text = text.replace(
+            f'files = ["lidar/*_{sensor}.laz"]',
+            f'files = ["lidar/mission.laz"]\nchannel = {channel}',
+        )
     (folder / "project.toml").write_text(text)
     return folder
 
@@ -128,8 +130,11 @@ def test_a_channel_on_a_point_format_without_one_is_refused(copy):
     las = laspy.read(path)
     old = laspy.convert(las, point_format_id=3, file_version="1.2")
     old.write(path)
-    with pytest.raises(InputError, match=r"pass01_S1.laz: sensor S1 takes its points by scanner channel, and point "
-                       r"format 3 has none"):  # fmt: skip
+    with pytest.raises(
+        InputError,
+        match=r"pass01_S1.laz: sensor S1 takes its points by scanner channel, and point "
+        r"format 3 has none",
+    ):
         load_mission(_two_sensors_in(copy, (0, 1)))
 
 

@@ -78,8 +78,9 @@ def small_disk(tmp_path):
     subprocess.run(["umount", str(mount)], check=True)
 
 
-def test_a_disk_too_small_for_the_corrected_files_refuses_with_the_numbers(small_mission, mission, planes,
-                                                                            tmp_path, small_disk, capsys):  # fmt: skip
+def test_a_disk_too_small_for_the_corrected_files_refuses_with_the_numbers(
+    small_mission, mission, planes, tmp_path, small_disk, capsys
+):
     """`mmsqa apply` onto a 4 MB disk for 15 MB of corrected files: refused before writing."""
     from mmsqa.segmentation import segment_mission
     from mmsqa.stages import adjust

@@ -122,8 +122,9 @@ def test_correction_shift_is_equation_2_minus_equation_1():
     rng = np.random.default_rng(5)
     t = 100.0 + np.arange(400) / 200.0
     ang = np.column_stack([0.02 * np.sin(t), 0.03 * np.cos(2 * t), np.radians(30.0) * (t - t[0])])
-    traj = LocalTrajectory(t, np.column_stack([8.0 * (t - t[0]), np.sin(t), np.full(t.size, 2.0)]),
-                           euler_zyx(ang))  # fmt: skip
+    traj = LocalTrajectory(
+        t, np.column_stack([8.0 * (t - t[0]), np.sin(t), np.full(t.size, 2.0)]), euler_zyx(ang)
+    )
     n = 2000
     tt = rng.uniform(t[0], t[-1], n)
     pose = traj.pose_at(tt)
@@ -152,8 +153,9 @@ def test_the_production_inverse_is_the_model_inverse():
     rng = np.random.default_rng(8)
     t = 50.0 + np.arange(300) / 200.0
     ang = np.column_stack([0.01 * np.sin(t), 0.02 * np.cos(t), np.radians(20.0) * (t - t[0])])
-    traj = LocalTrajectory(t, np.column_stack([10.0 * (t - t[0]), np.cos(t), np.full(t.size, 1.5)]),
-                           euler_zyx(ang))  # fmt: skip
+    traj = LocalTrajectory(
+        t, np.column_stack([10.0 * (t - t[0]), np.cos(t), np.full(t.size, 1.5)]), euler_zyx(ang)
+    )
     tt = rng.uniform(t[0], t[-1], 1000)
     sensor = SensorCalibration("S", [0.8, 0.5, -0.4], np.radians([1.0, -12.0, 135.0]))
     r = (rot_x(rng.uniform(-np.pi, np.pi, 1000)) @ [0.0, 0.0, 1.0]) * rng.uniform(2, 50, 1000)[
@@ -189,8 +191,9 @@ def _turning_trajectory():
 
     t = 100.0 + np.arange(400) / 200.0
     ang = np.column_stack([0.02 * np.sin(t), 0.03 * np.cos(2 * t), np.radians(30.0) * (t - t[0])])
-    return LocalTrajectory(t, np.column_stack([8.0 * (t - t[0]), np.sin(t), np.full(t.size, 2.0)]),
-                           euler_zyx(ang))  # fmt: skip
+    return LocalTrajectory(
+        t, np.column_stack([8.0 * (t - t[0]), np.sin(t), np.full(t.size, 2.0)]), euler_zyx(ang)
+    )
 
 
 def test_a_latency_moves_a_point_as_the_pose_a_moment_later_would():
@@ -208,8 +211,13 @@ def test_a_latency_moves_a_point_as_the_pose_a_moment_later_would():
     dt = 0.005
     now = georeference(r, traj.pose_at(tt), sensor)
     later = georeference(r, traj.pose_at(tt + dt), sensor)
-    model = georeference(r, traj.pose_at(tt), sensor, SensorCorrection(latency=dt),
-                         point_velocity=traj.point_velocity(tt, now))  # fmt: skip
+    model = georeference(
+        r,
+        traj.pose_at(tt),
+        sensor,
+        SensorCorrection(latency=dt),
+        point_velocity=traj.point_velocity(tt, now),
+    )
     assert np.median(np.linalg.norm(later - now, axis=1)) > 0.04
     np.testing.assert_allclose(model, later, atol=3e-4)
     with pytest.raises(ValueError, match="point_velocity"):

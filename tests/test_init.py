@@ -15,8 +15,15 @@ def _touch(folder, *names):
 
 
 def test_files_are_found_in_any_case_and_grouped_by_the_calibrations_sensors(tmp_path):
-    _touch(tmp_path, "lidar/Run1_Left.laz", "lidar/Run1_Right.laz", "lidar/RUN2_LEFT.LAZ", "GCP.csv",
-           "Trajectory.SBET", "SMRMSG_trajectory.out")  # fmt: skip
+    _touch(
+        tmp_path,
+        "lidar/Run1_Left.laz",
+        "lidar/Run1_Right.laz",
+        "lidar/RUN2_LEFT.LAZ",
+        "GCP.csv",
+        "Trajectory.SBET",
+        "SMRMSG_trajectory.out",
+    )
     (tmp_path / "Calibration.toml").write_text(
         "[sensors.Left]\nlever_arm_m = [0, 0, 0]\nboresight_deg = [0, 0, 0]\n"
         "[sensors.Right]\nlever_arm_m = [0, 0, 0]\nboresight_deg = [0, 0, 0]\n"
@@ -100,5 +107,7 @@ def test_a_file_of_several_scanners_is_said_to_hold_their_channels(tmp_path):
         "[sensors.Right]\nlever_arm_m = [0, 0, 0]\nboresight_deg = [0, 0, 0]\n"
     )
     text = write_project_template(tmp_path).read_text()
-    assert "#   mission.laz  (holds scanner channels 0, 1: name it in the files of each of its sensors, with " \
-           "that sensor's channel = N)" in text  # fmt: skip
+    assert (
+        "#   mission.laz  (holds scanner channels 0, 1: name it in the files of each of its sensors, with "
+        "that sensor's channel = N)" in text
+    )

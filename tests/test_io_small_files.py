@@ -102,14 +102,20 @@ def test_the_documented_columns_without_a_header_are_told_by_their_words(tmp_pat
 
 def test_a_headerless_file_whose_lines_disagree_on_the_layout_is_refused(tmp_path):
     text = "P1,691000,5334000,565,plane,check\n102,5336180.0,691900.0,567.0,target T2\n"
-    with pytest.raises(InputError, match=r"control.csv: the file has no header line, and its 5th and 6th columns "
-                       r"hold a kind and a role .* not on line 2, so its layout cannot be told. Add a header line"):  # fmt: skip
+    with pytest.raises(
+        InputError,
+        match=r"control.csv: the file has no header line, and its 5th and 6th columns "
+        r"hold a kind and a role .* not on line 2, so its layout cannot be told. Add a header line",
+    ):
         read_control(_write(tmp_path, text))
 
 
 def test_a_control_file_with_a_header_and_no_points_is_refused(tmp_path):
-    with pytest.raises(InputError, match=r"control.csv: the control file has a header line and no points. Add "
-                       r"the surveyed points below the header, or remove \[control\] file"):  # fmt: skip
+    with pytest.raises(
+        InputError,
+        match=r"control.csv: the control file has a header line and no points. Add "
+        r"the surveyed points below the header, or remove \[control\] file",
+    ):
         read_control(_write(tmp_path, "id,x,y,z,kind,role,sigma_h,sigma_v\n"))
 
 
@@ -118,8 +124,11 @@ def test_any_column_order_the_project_names(tmp_path):
         "# exported 2026-06-17\nsome header,that,is,not,ours\n5336170.8;691834.2;566.85;A1;check\n"
     )
     text = text.replace(";", ",")
-    c = read_control(_write(tmp_path, text), columns=("northing", "easting", "height", "id", "description"),
-                     target_words="never")  # fmt: skip
+    c = read_control(
+        _write(tmp_path, text),
+        columns=("northing", "easting", "height", "id", "description"),
+        target_words="never",
+    )
     assert c.ids == ("A1",) and list(c.role) == ["check"] and list(c.kind) == ["plane"]
     np.testing.assert_allclose(c.xyz[0], [691834.2, 5336170.8, 566.85])
 
@@ -260,8 +269,14 @@ def test_one_serializer_for_csv_toml_and_json(tmp_path):
 
     from mmsqa.io.serialize import plain, write_csv, write_json, write_toml
 
-    doc = {"a": np.float64(1.5), "b": np.int64(3), "c": None, "d": [np.nan, 2.0], "e": np.array([1, 2]),
-           "f": {"g": np.bool_(True), "h": tmp_path}}  # fmt: skip
+    doc = {
+        "a": np.float64(1.5),
+        "b": np.int64(3),
+        "c": None,
+        "d": [np.nan, 2.0],
+        "e": np.array([1, 2]),
+        "f": {"g": np.bool_(True), "h": tmp_path},
+    }
     assert plain(doc)["c"] is None and plain(doc)["d"][0] is None  # JSON has no NaN
     assert "c" not in plain(doc, toml=True)  # TOML has no null
     write_toml(tmp_path / "x.toml", doc, "# a header")
@@ -278,8 +293,10 @@ def test_one_serializer_for_csv_toml_and_json(tmp_path):
 
 def test_target_shapes_and_sizes_round_trip(tmp_path):
     p = tmp_path / "c.csv"
-    p.write_text("id,x,y,z,kind,role,shape,size\nT1,1,2,3,target,check,square,0.45\nT2,1,2,3,target,check,,\n"
-                 "P1,4,5,6,plane,control,,\n")  # fmt: skip
+    p.write_text(
+        "id,x,y,z,kind,role,shape,size\nT1,1,2,3,target,check,square,0.45\nT2,1,2,3,target,check,,\n"
+        "P1,4,5,6,plane,control,,\n"
+    )
     c = read_control(p)
     assert c.target_shape(0, "disc") == "square" and c.target_size(0, 0.6) == 0.45
     assert (

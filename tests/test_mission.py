@@ -153,9 +153,12 @@ def test_an_accuracy_file_that_does_not_cover_the_laser_on_times_is_refused(copy
 
     acc = read_smrmsg(copy / "trajectory.smrmsg")
     keep = slice(0, len(acc.time) // 10)
-    short = TrajectoryAccuracy(acc.time[keep], acc.position_rms[keep],
-                               None if acc.velocity_rms is None else acc.velocity_rms[keep],
-                               None if acc.attitude_rms is None else acc.attitude_rms[keep])  # fmt: skip
+    short = TrajectoryAccuracy(
+        acc.time[keep],
+        acc.position_rms[keep],
+        None if acc.velocity_rms is None else acc.velocity_rms[keep],
+        None if acc.attitude_rms is None else acc.attitude_rms[keep],
+    )
     write_smrmsg(copy / "trajectory.smrmsg", short)
     with pytest.raises(
         InputError,
@@ -257,8 +260,10 @@ def _control_variant(plain, name: str, xyz, setting: str, digits: int = 4) -> st
     ``xyz`` (three columns), and its project file pointed there with ``setting`` added to
     [control]; returns the project file's text."""
     c, folder = plain.control, plain.root
-    rows = [f"{i},{x:.{digits}f},{y:.{digits}f},{z:.4f},{k},{r}"
-            for i, x, y, z, k, r in zip(c.ids, *xyz, c.kind, c.role, strict=True)]  # fmt: skip
+    rows = [
+        f"{i},{x:.{digits}f},{y:.{digits}f},{z:.4f},{k},{r}"
+        for i, x, y, z, k, r in zip(c.ids, *xyz, c.kind, c.role, strict=True)
+    ]
     (folder / name).write_text("id,x,y,z,kind,role\n" + "\n".join(rows) + "\n")
     text = (
         (folder / "project.toml")

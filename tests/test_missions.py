@@ -38,8 +38,11 @@ def test_an_attitude_drift_in_the_outage_is_corrected_with_the_defaults(tmp_path
 
     mission, result, err = simulated_run(tmp_path_factory, "attitude", 7)
     s = result.summary
-    outage = next(e for e in tomllib.loads((mission.root / "truth" / "truth.toml").read_text())["episodes"]
-                  if e["kind"] == "outage")  # fmt: skip
+    outage = next(
+        e
+        for e in tomllib.loads((mission.root / "truth" / "truth.toml").read_text())["episodes"]
+        if e["kind"] == "outage"
+    )
     (stretch,) = s.adjustment.attitude_stretches
     assert outage["start"] <= stretch[0] < stretch[1] <= outage["end"]
     assert s.adjustment.attitude.startswith("estimated over 1 stretch(es)")

@@ -127,6 +127,9 @@ def test_an_accuracy_file_short_of_the_points_is_refused_at_the_first_chunk_it_m
         copy / "trajectory.smrmsg", TrajectoryAccuracy(acc.time[keep], acc.position_rms[keep])
     )
     mission = load_mission(copy)
-    with pytest.raises(InputError, match=r"trajectory.smrmsg: the accuracy file covers .* but "
-                                         r"the lasers are on from .* \(in pass\d\d_S\d.laz\)"):  # fmt: skip
+    with pytest.raises(
+        InputError,
+        match=r"trajectory.smrmsg: the accuracy file covers .* but "
+        r"the lasers are on from .* \(in pass\d\d_S\d.laz\)",
+    ):
         extract_tie_planes(mission, _segmenter(mission, []), workers=1)

@@ -97,8 +97,9 @@ def test_results_are_the_same_on_one_process_and_on_a_dask_cluster(mission, plan
     from mmsqa.stages import adjust, apply_corrections, extract_tie_planes
 
     corr = adjust(mission, planes.samples, segment_mission(mission)).corrections
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  dashboard_address=None) as cluster:  # fmt: skip
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+    ) as cluster:
         with distributed.Client(cluster) as client:
             ex = DaskExecutor(client)
             assert "2 worker(s)" in ex.describe()

@@ -26,8 +26,10 @@ def run(small_mission, mission, planes):
         int(r["id"]): r["kind"]
         for r in csv.DictReader((small_mission / "truth" / "surfaces.csv").open())
     }
-    sid = {k: np.asarray(laspy.read(small_mission / "truth" / "lidar" / p.name).surface_id)
-           for k, (_, p) in enumerate(m.all_files())}  # fmt: skip
+    sid = {
+        k: np.asarray(laspy.read(small_mission / "truth" / "lidar" / p.name).surface_id)
+        for k, (_, p) in enumerate(m.all_files())
+    }
     return m, stage, kinds, sid
 
 
@@ -146,8 +148,12 @@ def test_square_targets_are_located_as_well_as_discs(tmp_path, run, small_missio
     # the same files, the shape left out of the control file: discs are looked for
     rows = list(csv.DictReader((folder / "control.csv").open()))
     with (folder / "control.csv").open("w") as fh:
-        w = csv.DictWriter(fh, fieldnames=[k for k in rows[0] if k not in ("shape", "size")], lineterminator="\n",
-                           extrasaction="ignore")  # fmt: skip
+        w = csv.DictWriter(
+            fh,
+            fieldnames=[k for k in rows[0] if k not in ("shape", "size")],
+            lineterminator="\n",
+            extrasaction="ignore",
+        )
         w.writeheader()
         w.writerows(rows)
     as_discs = mmsqa_extract(load_mission(folder))
@@ -197,8 +203,15 @@ def test_target_centre_and_its_covariance_from_few_points():
 def test_outputs_are_written(run):
     _, stage, _, _ = run
     f = stage.folder
-    for name in ("tie-planes.csv", "tie-counts.csv", "control-in-lidar.csv", "control-summary.csv", "tie-samples.npz",
-                 "tie-planes.png", "planes-run.toml"):  # fmt: skip
+    for name in (
+        "tie-planes.csv",
+        "tie-counts.csv",
+        "control-in-lidar.csv",
+        "control-summary.csv",
+        "tie-samples.npz",
+        "tie-planes.png",
+        "planes-run.toml",
+    ):
         assert (f / name).stat().st_size > 0, name
     rows = list(csv.DictReader((f / "tie-planes.csv").open()))
     assert len(rows) == len(stage.ties)
@@ -334,8 +347,11 @@ def _with_invisible_targets(small_mission, folder):
         shutil.copy(small_mission / name, folder / name)
     shutil.copytree(small_mission / "lidar", folder / "lidar")
     rows = list(csv.DictReader((small_mission / "control.csv").open()))
-    ghosts = [dict(r, id="X" + r["id"][1:], kind="target", role="check", x=f"{float(r['x']) + 2.5:.4f}")
-              for r in rows[:8] if r["kind"] == "plane"]  # fmt: skip
+    ghosts = [
+        dict(r, id="X" + r["id"][1:], kind="target", role="check", x=f"{float(r['x']) + 2.5:.4f}")
+        for r in rows[:8]
+        if r["kind"] == "plane"
+    ]
     with (folder / "control.csv").open("w") as fh:
         w = csv.DictWriter(fh, fieldnames=list(rows[0]), lineterminator="\n")
         w.writeheader()
@@ -443,8 +459,13 @@ def test_the_planar_neighbours_are_those_a_lookup_per_offset_finds_in_its_order(
     keys = np.unique(key3[:, 0] * dims[1] * dims[2] + key3[:, 1] * dims[2] + key3[:, 2])
     first, nbrs = _planar_neighbours(keys, dims)
     lookup = {int(k): i for i, k in enumerate(keys)}
-    offsets = [dx * dims[1] * dims[2] + dy * dims[2] + dz
-               for dx in (-1, 0, 1) for dy in (-1, 0, 1) for dz in (-1, 0, 1) if dx or dy or dz]  # fmt: skip
+    offsets = [
+        dx * dims[1] * dims[2] + dy * dims[2] + dz
+        for dx in (-1, 0, 1)
+        for dy in (-1, 0, 1)
+        for dz in (-1, 0, 1)
+        if dx or dy or dz
+    ]
     for i, k in enumerate(keys):
         want = [lookup[int(k + o)] for o in offsets if int(k + o) in lookup]
         assert nbrs[first[i] : first[i + 1]].tolist() == want
@@ -512,8 +533,11 @@ def test_the_overlap_of_two_patches_counts_what_a_tree_of_all_their_cells_counts
         at = np.array([0, len(a), len(a) + len(b)])
         normals = np.array([plane.normal, plane.normal])
         # the thresholds at the overlap itself: it passes; just above either: it does not
-        for min_area, min_fraction, want in ((area, fraction, True), (area + 1e-9, 0.0, False),
-                                             (0.0, fraction + 1e-9, False)):  # fmt: skip
+        for min_area, min_fraction, want in (
+            (area, fraction, True),
+            (area + 1e-9, 0.0, False),
+            (0.0, fraction + 1e-9, False),
+        ):
             got = pair_overlaps(
                 np.array([[0, 1]]), cells, at, normals, cell, min_area, min_fraction
             )

@@ -40,10 +40,18 @@ def _local(mission, las):
 
 def test_outputs_of_a_run(run):
     f = run.folder
-    for rel in ("report/report.html", "report/summary.json", "report/check-accuracy.csv",
-                "report/pass-pairs.csv", "report/run.toml", "corrected/trajectory.sbet",
-                "corrected/apply-run.toml", "adjust/adjustment.toml", "planes/tie-planes.csv",
-                "segments/segments.csv"):  # fmt: skip
+    for rel in (
+        "report/report.html",
+        "report/summary.json",
+        "report/check-accuracy.csv",
+        "report/pass-pairs.csv",
+        "report/run.toml",
+        "corrected/trajectory.sbet",
+        "corrected/apply-run.toml",
+        "adjust/adjustment.toml",
+        "planes/tie-planes.csv",
+        "segments/segments.csv",
+    ):
         assert (f / rel).stat().st_size > 0, rel
     assert len(list((f / "corrected" / "lidar").glob("*.laz"))) == 8
     summary = json.loads((f / "report" / "summary.json").read_text())
@@ -103,8 +111,9 @@ def test_the_swath_separation_gathered_on_the_side_is_the_one_read_from_the_file
     last bit, and the same images."""
     from mmsqa.stages import swath_separation
 
-    read = swath_separation(mission, run.tie_planes.files, run.applied.folder,
-                            segmentation=run.segment.segmentation)  # fmt: skip
+    read = swath_separation(
+        mission, run.tie_planes.files, run.applied.folder, segmentation=run.segment.segmentation
+    )
     assert [s.when for s in run.swath] == [s.when for s in read] == ["before", "after"]
     for a, b in zip(run.swath, read, strict=True):
         assert a.pairs == b.pairs and len(a.pairs) == 14
@@ -165,8 +174,19 @@ def test_a_run_is_judged_again_with_other_tolerances(run, tmp_path, capsys):
         json.loads((copy / "report" / "summary.json").read_text())["verdict"]["qa"]["vertical_rmse"]
         == 0.001
     )
-    code = main(["report", str(copy), "--vertical-rmse", "0.05", "--horizontal-rmse", "0.05",
-                 "--relative-rmse", "0.02", "--strict"])  # fmt: skip
+    code = main(
+        [
+            "report",
+            str(copy),
+            "--vertical-rmse",
+            "0.05",
+            "--horizontal-rmse",
+            "0.05",
+            "--relative-rmse",
+            "0.02",
+            "--strict",
+        ]
+    )
     assert code == 0
     assert "QA verdict: GREEN" in capsys.readouterr().out
     assert "verdict green" in (copy / "report" / "report.html").read_text()
@@ -249,10 +269,21 @@ def test_report_renders_in_a_headless_browser_with_every_figure(run, tmp_path):
     page = run.folder / "report" / "report.html"
     text = page.read_text()
     assert "http://" not in text and "https://" not in text  # nothing to fetch
-    cmd = [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-           "--disable-background-networking", "--disable-component-update", "--disable-sync",
-           f"--user-data-dir={tmp_path / 'profile'}", "--virtual-time-budget=10000", "--dump-dom",
-           page.as_uri()]  # fmt: skip
+    cmd = [
+        CHROMIUM,
+        "--headless",
+        "--no-sandbox",
+        "--disable-gpu",
+        "--disable-quic",
+        "--no-first-run",
+        "--disable-background-networking",
+        "--disable-component-update",
+        "--disable-sync",
+        f"--user-data-dir={tmp_path / 'profile'}",
+        "--virtual-time-budget=10000",
+        "--dump-dom",
+        page.as_uri(),
+    ]
     dom = subprocess.run(cmd, capture_output=True, text=True, timeout=120).stdout
     n = text.count("<img ")
     assert n >= 6  # segments, corrections, separation over time and histograms, pass pairs, map
@@ -272,10 +303,21 @@ def test_the_printed_report_ends_no_page_with_a_heading(run, tmp_path):
 
     page = run.folder / "report" / "report.html"
     pdf = tmp_path / "report.pdf"
-    cmd = [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-           "--disable-background-networking", "--disable-component-update", "--disable-sync",
-           f"--user-data-dir={tmp_path / 'profile'}", "--no-pdf-header-footer", f"--print-to-pdf={pdf}",
-           page.as_uri()]  # fmt: skip
+    cmd = [
+        CHROMIUM,
+        "--headless",
+        "--no-sandbox",
+        "--disable-gpu",
+        "--disable-quic",
+        "--no-first-run",
+        "--disable-background-networking",
+        "--disable-component-update",
+        "--disable-sync",
+        f"--user-data-dir={tmp_path / 'profile'}",
+        "--no-pdf-header-footer",
+        f"--print-to-pdf={pdf}",
+        page.as_uri(),
+    ]
     subprocess.run(cmd, capture_output=True, timeout=120, check=True)
     headings = {
         html.unescape(h).strip() for h in re.findall(r"<h[23][^>]*>(.*?)</h[23]>", page.read_text())
@@ -299,8 +341,11 @@ def test_the_printed_report_ends_no_page_with_a_heading(run, tmp_path):
     assert len({t for _, t, _ in placed}) == len(headings) >= 10
     # a heading in the page's bottom band with no text below it ends the page (higher up, what
     # follows it may be a figure, which has no text)
-    stranded = [(k, t, round(y, 2)) for k, t, y in placed
-                if y < 0.15 and lowest_text.get(k, 1.0) > y - 0.005]  # fmt: skip
+    stranded = [
+        (k, t, round(y, 2))
+        for k, t, y in placed
+        if y < 0.15 and lowest_text.get(k, 1.0) > y - 0.005
+    ]
     assert not stranded, stranded
 
 
@@ -360,8 +405,14 @@ def test_the_cells_apply_gathers_are_those_of_the_corrected_file_read_back(missi
     plan = cells_plan(mission)
     assert plan is not None and not plan.split
     sensor, path = mission.all_files()[0]
-    done = apply_file(mission, run.adjustment.corrections, path, tmp_path / path.name,
-                      sensors=[sensor], cells=plan)  # fmt: skip
+    done = apply_file(
+        mission,
+        run.adjustment.corrections,
+        path,
+        tmp_path / path.name,
+        sensors=[sensor],
+        cells=plan,
+    )
     again = file_cells(tmp_path / path.name, 0, sensor, 1, plan.frame, plan.config)
     assert done.rms_shift > 0.01  # centimetres moved
     assert len(done.cells) == len(again) == 1 and done.cells[0].keys.size > 100
@@ -405,8 +456,16 @@ def test_apply_reads_a_files_decoded_copy_to_the_same_bytes(mission, run, tmp_pa
 def test_cli_apply_checks_its_file_arguments(small_mission, run, capsys):
     from mmsqa.cli import main
 
-    code = main(["apply", str(small_mission), "--corrections", str(run.folder / "adjust" / "corrections.npz"),
-                 "--file", "nonsense.laz"])  # fmt: skip
+    code = main(
+        [
+            "apply",
+            str(small_mission),
+            "--corrections",
+            str(run.folder / "adjust" / "corrections.npz"),
+            "--file",
+            "nonsense.laz",
+        ]
+    )
     assert code == 2
     assert "must be SENSOR=PATH" in capsys.readouterr().err
 
@@ -445,8 +504,11 @@ def test_corrected_trajectory_keeps_the_imu_fields(run, mission, tmp_path):
     shutil.copytree(mission.root, copy, ignore=shutil.ignore_patterns("mmsqa-out", "truth"))
     traj = read_sbet(copy / "trajectory.sbet")
     rng = np.random.default_rng(2)
-    traj = dataclasses.replace(traj, acceleration=rng.normal(0, 1, (len(traj), 3)),
-                               angular_rate=rng.normal(0, 0.1, (len(traj), 3)))  # fmt: skip
+    traj = dataclasses.replace(
+        traj,
+        acceleration=rng.normal(0, 1, (len(traj), 3)),
+        angular_rate=rng.normal(0, 0.1, (len(traj), 3)),
+    )
     write_sbet(copy / "trajectory.sbet", traj)
     out = apply_trajectory(load_mission(copy), run.adjustment.corrections, tmp_path / "fixed.sbet")
     back = read_sbet(out)

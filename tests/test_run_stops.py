@@ -86,8 +86,11 @@ def test_an_interrupted_run_leaves_inputs_untouched_and_no_partial_output(
     inputs = [str(p) for _, p in mission.all_files()] + [str(small_mission / "trajectory.sbet")]
     before = _digest(inputs)
     out = tmp_path / "out"
-    proc = subprocess.Popen([sys.executable, "-m", "mmsqa", "run", str(small_mission), "--out", str(out)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)  # fmt: skip
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "mmsqa", "run", str(small_mission), "--out", str(out)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
     deadline = time.time() + 240
     while time.time() < deadline and proc.poll() is None:
         if (out / "corrected").exists():  # the apply stage has begun: files are being written
@@ -133,9 +136,22 @@ def test_a_killed_run_leaves_no_worker_and_the_next_run_succeeds(small_mission, 
     it (their parent-death signal) within 2 s, the lock it held is free, and a run into the same
     folder sweeps what it left and gives the undisturbed run's result."""
     out = tmp_path / "out"
-    proc = subprocess.Popen([sys.executable, "-m", "mmsqa", "run", str(small_mission), "--out", str(out),
-                             "--workers", "2"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            start_new_session=True)  # fmt: skip
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "mmsqa",
+            "run",
+            str(small_mission),
+            "--out",
+            str(out),
+            "--workers",
+            "2",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        start_new_session=True,
+    )
     deadline = time.time() + 240
     while time.time() < deadline and proc.poll() is None:
         if list((out / "corrected" / "lidar").glob(".*.part")):  # workers are writing
@@ -151,8 +167,12 @@ def test_a_killed_run_leaves_no_worker_and_the_next_run_succeeds(small_mission, 
             break
         time.sleep(0.05)
     assert gone, "worker processes outlived the killed run"
-    again = subprocess.run([sys.executable, "-m", "mmsqa", "run", str(small_mission), "--out", str(out)],
-                           capture_output=True, text=True, timeout=600)  # fmt: skip
+    again = subprocess.run(
+        [sys.executable, "-m", "mmsqa", "run", str(small_mission), "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert again.returncode == 0, again.stderr
     assert not list(out.rglob("*.part"))
     assert len(list((out / "corrected" / "lidar").glob("*.laz"))) == 8

@@ -354,8 +354,10 @@ def test_figure_is_readable(stage, mission):
 
 
 def test_many_intervals_make_several_pages(tmp_path):
-    seg = Segmentation(tuple((100.0 * k, 100.0 * k + 50) for k in range(10)),
-                       tuple(Segment(k + 1, 100.0 * k, 100.0 * k + 50) for k in range(10)))  # fmt: skip
+    seg = Segmentation(
+        tuple((100.0 * k, 100.0 * k + 50) for k in range(10)),
+        tuple(Segment(k + 1, 100.0 * k, 100.0 * k + 50) for k in range(10)),
+    )
     rows = [{"flag": ""} for _ in range(10)]
     pages = segmentation_pngs(seg, None, rows)
     assert len(pages) == 2 and all(p[:4] == b"\x89PNG" for p in pages)

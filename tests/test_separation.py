@@ -80,8 +80,10 @@ def test_known_shifts_between_two_passes_are_the_separations_on_ground_and_facad
 def test_pairs_measured_on_threads_are_those_measured_one_after_another(tmp_path):
     crs = pyproj.CRS("EPSG:25832")
     rng = np.random.default_rng(9)
-    paths = [_write(tmp_path / f"{k}.las", _street(rng, dz=0.01 * k, dx=0.005 * k), crs)
-             for k in range(4)]  # six pass pairs: more than the threads run ahead  # fmt: skip
+    paths = [
+        _write(tmp_path / f"{k}.las", _street(rng, dz=0.01 * k, dx=0.005 * k), crs)
+        for k in range(4)
+    ]  # six pass pairs: more than the threads run ahead
     mins = np.min([laspy.read(p).header.mins for p in paths], axis=0)
     maxs = np.max([laspy.read(p).header.maxs for p in paths], axis=0)
     frame = grid_frame(mins, maxs, CFG, crs, 1.0)
@@ -179,9 +181,12 @@ def test_a_geographic_crs_has_no_separation():
         ("min_points = 2", r"separation.min_points must be at least 3 \(a plane\), not 2"),
         ("max_angle = 95.0", r"separation.max_angle must lie between 0 and 90 deg, not 95.0"),
         ("ground_angle = 50.0", r"separation.ground_angle must lie between 0 and 45 deg"),
-        ("bands = [0.16, 0.08]", r"separation.bands must be positive and ascending, not \[0.16, 0.08\]"),
+        (
+            "bands = [0.16, 0.08]",
+            r"separation.bands must be positive and ascending, not \[0.16, 0.08\]",
+        ),
     ],
-)  # fmt: skip
+)
 def test_separation_settings_that_cannot_work_are_refused(small_mission, tmp_path, text, message):
     from mmsqa.config import load_project
 
@@ -206,14 +211,23 @@ def test_cell_sums_added_chunk_by_chunk_are_those_of_merging_by_sorting(monkeypa
         # the merge by np.unique of old and new keys that the searchsorted merge replaced
         new, inv = np.unique(keys, return_inverse=True)
         m = new.size
-        part = (np.bincount(inv, minlength=m).astype(float),
-                np.column_stack([np.bincount(inv, rel[:, a], m) for a in range(3)]),
-                np.column_stack([np.bincount(inv, rel[:, a] * rel[:, b], m) for a, b in _PAIRS]))  # fmt: skip
+        part = (
+            np.bincount(inv, minlength=m).astype(float),
+            np.column_stack([np.bincount(inv, rel[:, a], m) for a in range(3)]),
+            np.column_stack([np.bincount(inv, rel[:, a] * rel[:, b], m) for a, b in _PAIRS]),
+        )
         keys_all, where = np.unique(np.concatenate([keys_all, new]), return_inverse=True)
-        cnt, s, ss = (np.column_stack([np.bincount(where, np.concatenate([o, p]).reshape(len(where), -1)[:, k],
-                                                   keys_all.size)
-                                       for k in range(p.reshape(m, -1).shape[1])]).reshape((keys_all.size, *o.shape[1:]))
-                      for o, p in zip((cnt, s, ss), part, strict=True))  # fmt: skip
+        cnt, s, ss = (
+            np.column_stack(
+                [
+                    np.bincount(
+                        where, np.concatenate([o, p]).reshape(len(where), -1)[:, k], keys_all.size
+                    )
+                    for k in range(p.reshape(m, -1).shape[1])
+                ]
+            ).reshape((keys_all.size, *o.shape[1:]))
+            for o, p in zip((cnt, s, ss), part, strict=True)
+        )
         assert np.array_equal(sums.keys, keys_all)
         assert (
             np.array_equal(sums.cnt, cnt)

@@ -91,16 +91,32 @@ def _data(
             cols["index"].append(np.arange(len(t)))
     z3, z1 = np.zeros((0, 3)), np.zeros(0)
     data = AdjustmentData(
-        file_sensor=np.array(["S1", "S1"]), file_pass=np.array([1, 2]), file_noise=np.zeros(2),
-        tie_xyz=np.concatenate(cols["xyz"]), tie_t=np.concatenate(cols["t"]), tie_r=np.concatenate(cols["r"]),
-        tie_file=np.concatenate(cols["file"]), tie_plane=np.concatenate(cols["plane"]),
+        file_sensor=np.array(["S1", "S1"]),
+        file_pass=np.array([1, 2]),
+        file_noise=np.zeros(2),
+        tie_xyz=np.concatenate(cols["xyz"]),
+        tie_t=np.concatenate(cols["t"]),
+        tie_r=np.concatenate(cols["r"]),
+        tie_file=np.concatenate(cols["file"]),
+        tie_plane=np.concatenate(cols["plane"]),
         tie_index=np.concatenate(cols["index"]),
-        look_control=z1.astype(np.int64), look_file=z1.astype(np.int64), look_kind=z1.astype(np.int64),
-        look_centre=z3, look_normal=z3, look_time=z1, look_covariance=np.zeros((0, 3, 3)),
-        control_xyz=z3, control_t=z1, control_r=z3, control_look=z1.astype(np.int64),
-        control_ids=np.zeros(0, str), control_role=np.zeros(0, str), control_kind=np.zeros(0, str),
-        control_local=z3, control_sigma=np.zeros((0, 2)),
-    )  # fmt: skip
+        look_control=z1.astype(np.int64),
+        look_file=z1.astype(np.int64),
+        look_kind=z1.astype(np.int64),
+        look_centre=z3,
+        look_normal=z3,
+        look_time=z1,
+        look_covariance=np.zeros((0, 3, 3)),
+        control_xyz=z3,
+        control_t=z1,
+        control_r=z3,
+        control_look=z1.astype(np.int64),
+        control_ids=np.zeros(0, str),
+        control_role=np.zeros(0, str),
+        control_kind=np.zeros(0, str),
+        control_local=z3,
+        control_sigma=np.zeros((0, 2)),
+    )
     return data, traj, nominal
 
 
@@ -114,8 +130,9 @@ def _compose(delta: np.ndarray, boresight: np.ndarray) -> np.ndarray:
 SEGMENTATION = Segmentation(
     ((0.0, 20.0), (30.0, 50.0)), (Segment(1, 0.0, 20.0), Segment(2, 30.0, 50.0))
 )
-CFG = AdjustConfig(lever_arm=False, position=False, point_sigma=NOISE, variance_components=False,
-                   patch_sigma=0.0)  # fmt: skip
+CFG = AdjustConfig(
+    lever_arm=False, position=False, point_sigma=NOISE, variance_components=False, patch_sigma=0.0
+)
 
 
 def _estimated_minus_wanted(result, nominal) -> np.ndarray:

@@ -92,6 +92,7 @@ def test_pose_near_and_to_body_gather_element_by_element_the_numbers_of_whole_ma
     # at the records (no turn left to slerp) to_body is R^T (x - p) with R gathered whole
     at, x = traj.time[:-1], rng.normal(0, 30, (traj.time.size - 1, 3))
     r, d = traj.rotation[:-1], x - traj.position[:-1]
-    want = np.column_stack([r[:, 0, k] * d[:, 0] + r[:, 1, k] * d[:, 1] + r[:, 2, k] * d[:, 2]
-                            for k in range(3)])  # fmt: skip
+    want = np.column_stack(
+        [r[:, 0, k] * d[:, 0] + r[:, 1, k] * d[:, 1] + r[:, 2, k] * d[:, 2] for k in range(3)]
+    )
     assert np.array_equal(traj.to_body(at, x), want)

@@ -18,21 +18,46 @@ CONTRACT = QaConfig(
 
 def _figures(h: float, v: float, points: int = 40) -> dict:
     survey = 0.01
-    return {"points": points, "looks": 3 * points, "rmse_h_measured": h, "rmse_h_survey": survey * 2**0.5,
-            "rmse_h": (h**2 + 2 * survey**2) ** 0.5, "rmse_v_measured": v, "rmse_v_survey": survey,
-            "rmse_v": (v**2 + survey**2) ** 0.5, "points_h": points, "points_v": points}  # fmt: skip
+    return {
+        "points": points,
+        "looks": 3 * points,
+        "rmse_h_measured": h,
+        "rmse_h_survey": survey * 2**0.5,
+        "rmse_h": (h**2 + 2 * survey**2) ** 0.5,
+        "rmse_v_measured": v,
+        "rmse_v_survey": survey,
+        "rmse_v": (v**2 + survey**2) ** 0.5,
+        "points_h": points,
+        "points_v": points,
+    }
 
 
 def healthy() -> dict:
     """A summary that meets the contract: 40 check points, 1.2 / 0.8 cm after, passes agreeing."""
     return {
-        "adjustment": {"tie_planes": 500, "redundancy": 20000, "converged": True, "iterations": 5, "sigma0": 0.9},
-        "calibration": [{"parameter": "boresight z S1", "unit": "deg", "value": 0.05, "prior_sigma": 0.5}],
+        "adjustment": {
+            "tie_planes": 500,
+            "redundancy": 20000,
+            "converged": True,
+            "iterations": 5,
+            "sigma0": 0.9,
+        },
+        "calibration": [
+            {"parameter": "boresight z S1", "unit": "deg", "value": 0.05, "prior_sigma": 0.5}
+        ],
         "accuracy": {"before": _figures(0.12, 0.08), "after": _figures(0.012, 0.008)},
-        "pass_pairs": [{"group": "pass pair", "pair": "1-2", "tie_planes": 300, "rms_before_m": 0.05, "rms_after_m": 0.004}],
+        "pass_pairs": [
+            {
+                "group": "pass pair",
+                "pair": "1-2",
+                "tie_planes": 300,
+                "rms_before_m": 0.05,
+                "rms_after_m": 0.004,
+            }
+        ],
         "coverage": {"check_points_given": 42, "check_points_set_aside": 2},
         "warnings": [],
-    }  # fmt: skip
+    }
 
 
 def _texts(v: Verdict) -> str:
@@ -125,14 +150,27 @@ def test_the_survey_accuracy_counts_in_the_class():
 @pytest.mark.parametrize(
     "change, words",
     [
-        (lambda s: s["accuracy"]["after"].update(points=12), "12 check points were measured, fewer than the 30"),
-        (lambda s: s["coverage"].update(check_points_set_aside=20), "20 of 42 check points are set aside (48%"),
+        (
+            lambda s: s["accuracy"]["after"].update(points=12),
+            "12 check points were measured, fewer than the 30",
+        ),
+        (
+            lambda s: s["coverage"].update(check_points_set_aside=20),
+            "20 of 42 check points are set aside (48%",
+        ),
         (lambda s: s.update(pass_pairs=[]), "relative accuracy not checked"),
-        (lambda s: s["accuracy"]["after"].update(rmse_v=float("nan")), "the vertical accuracy is not checked"),
-        (lambda s: s.update(warnings=["only 5% of the tie planes are seen from both driving directions"]),
-         "both driving directions"),
+        (
+            lambda s: s["accuracy"]["after"].update(rmse_v=float("nan")),
+            "the vertical accuracy is not checked",
+        ),
+        (
+            lambda s: s.update(
+                warnings=["only 5% of the tie planes are seen from both driving directions"]
+            ),
+            "both driving directions",
+        ),
     ],
-)  # fmt: skip
+)
 def test_reasons_to_look_are_amber(change, words):
     s = copy.deepcopy(healthy())
     change(s)
@@ -162,11 +200,17 @@ def test_looks_that_disagree_with_each_other_are_set_aside():
     be told); a target's looks the same in 3-D."""
     from mmsqa.adjustment.check import _exclude_other_surfaces
 
-    seps = [_look(1, [0, 0, 0.004]), _look(1, [0, 0, -0.002]), _look(1, [0, 0, 0.16]),  # a curb top
-            _look(2, [0, 0, 0.01]), _look(2, [0, 0, -0.07]),  # two looks 8 cm apart
-            _look(3, [0.01, 0, 0.0], kind="target"), _look(3, [0.0, 0.01, 0.0], kind="target"),
-            _look(3, [0.12, 0.05, 0.0], kind="target"),  # another bright patch
-            _look(4, [0, 0, 0.3])]  # one look alone: nothing to tell it by  # fmt: skip
+    seps = [
+        _look(1, [0, 0, 0.004]),
+        _look(1, [0, 0, -0.002]),
+        _look(1, [0, 0, 0.16]),  # a curb top
+        _look(2, [0, 0, 0.01]),
+        _look(2, [0, 0, -0.07]),  # two looks 8 cm apart
+        _look(3, [0.01, 0, 0.0], kind="target"),
+        _look(3, [0.0, 0.01, 0.0], kind="target"),
+        _look(3, [0.12, 0.05, 0.0], kind="target"),  # another bright patch
+        _look(4, [0, 0, 0.3]),
+    ]  # one look alone: nothing to tell it by
     out = _exclude_other_surfaces(seps, 0.05)
     aside = [(s.control, bool(s.excluded)) for s in out]
     assert aside == [
@@ -186,17 +230,34 @@ def test_looks_that_disagree_with_each_other_are_set_aside():
 
 
 def _swath(rms_after: float, cells_after: int = 500, surface: str = "ground") -> dict:
-    return {"pairs": [{"group": "pass pair", "pair": "1-2", "surface": surface, "cells_before": 500,
-                       "rms_before_m": 0.05, "cells_after": cells_after, "rms_after_m": rms_after}]}  # fmt: skip
+    return {
+        "pairs": [
+            {
+                "group": "pass pair",
+                "pair": "1-2",
+                "surface": surface,
+                "cells_before": 500,
+                "rms_before_m": 0.05,
+                "cells_after": cells_after,
+                "rms_after_m": rms_after,
+            }
+        ]
+    }
 
 
 @pytest.mark.parametrize(
     "surface, words",
     [
-        ("ground", "pass pair 1-2: the swath separation on smooth ground is 1.5 cm RMSDz over 500 cells"),
-        ("facade", "pass pair 1-2: the swath separation on smooth facade is 1.5 cm RMS over 500 cells"),
+        (
+            "ground",
+            "pass pair 1-2: the swath separation on smooth ground is 1.5 cm RMSDz over 500 cells",
+        ),
+        (
+            "facade",
+            "pass pair 1-2: the swath separation on smooth facade is 1.5 cm RMS over 500 cells",
+        ),
     ],
-)  # fmt: skip
+)
 def test_a_swath_separation_beyond_the_relative_tolerance_is_red(surface, words):
     s = copy.deepcopy(healthy())
     s["swath_separation"] = _swath(0.015, surface=surface)

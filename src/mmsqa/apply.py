@@ -144,8 +144,14 @@ def apply_file(
             # the coordinate it gives as laspy scales it (xyz_of of the points written)
             written, stored = np.empty((3, len(pts))), np.empty(len(pts), np.int64)
             for k, dim in enumerate(("X", "Y", "Z")):
-                shifted_integers(np.asarray(pts[dim]), np.ascontiguousarray(d[:, k]),
-                                 float(pts.scales[k]), float(pts.offsets[k]), stored, written[k])  # fmt: skip
+                shifted_integers(
+                    np.asarray(pts[dim]),
+                    np.ascontiguousarray(d[:, k]),
+                    float(pts.scales[k]),
+                    float(pts.offsets[k]),
+                    stored,
+                    written[k],
+                )
                 pts[dim] = stored
             sink.write(pts)
             if swath and cells is not None:
@@ -162,10 +168,17 @@ def apply_file(
             ss += float((length**2).sum())
             mx = max(mx, float(length.max())) if length.size else mx
     if untouched:
-        log.warning("%s: %d points of scanner channels no sensor takes were copied uncorrected",
-                    path.name, untouched)  # fmt: skip
-    gathered = tuple(c for sensor, sums in swath.items() if cells is not None
-                     for c in sums.cells(index[sensor], sensor, cells.config))  # fmt: skip
+        log.warning(
+            "%s: %d points of scanner channels no sensor takes were copied uncorrected",
+            path.name,
+            untouched,
+        )
+    gathered = tuple(
+        c
+        for sensor, sums in swath.items()
+        if cells is not None
+        for c in sums.cells(index[sensor], sensor, cells.config)
+    )
     return AppliedFile(path, target, n, float(np.sqrt(ss / max(n, 1))), mx, gathered)
 
 

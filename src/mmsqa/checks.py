@@ -46,8 +46,10 @@ def input_notes(mission: Mission) -> list[str]:
     notes = []
     unused = sorted(set(mission.calibration) - set(mission.files))
     if unused:
-        notes.append(f"the calibration names sensors with no point-cloud files: {', '.join(unused)} (a missing "
-                     "[[sensors]] table, or files in another sensor's group)")  # fmt: skip
+        notes.append(
+            f"the calibration names sensors with no point-cloud files: {', '.join(unused)} (a missing "
+            "[[sensors]] table, or files in another sensor's group)"
+        )
     far = far_control(mission)
     if far:
         notes.append(far)
@@ -76,7 +78,11 @@ def far_control(mission: Mission) -> str:
     if near_swapped.all():
         cause = "their easting and northing look swapped: swapped, they lie on the track"
     else:
-        cause = ("likely causes: a wrong CRS ([control] crs), easting and northing swapped, or a typing "
-                 "error in the coordinates")  # fmt: skip
-    return (f"{far.size} control points lie further than {CONTROL_REACH:.0f} m from every pass: "
-            f"{', '.join(named[:10])}{' ...' if far.size > 10 else ''}; {cause}")  # fmt: skip
+        cause = (
+            "likely causes: a wrong CRS ([control] crs), easting and northing swapped, or a typing "
+            "error in the coordinates"
+        )
+    return (
+        f"{far.size} control points lie further than {CONTROL_REACH:.0f} m from every pass: "
+        f"{', '.join(named[:10])}{' ...' if far.size > 10 else ''}; {cause}"
+    )

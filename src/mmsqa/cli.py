@@ -45,8 +45,13 @@ calibration and the control.
 def _cmd_simulate(args: argparse.Namespace) -> int:
     from .simulate.mission import simulate
 
-    result = simulate(args.out, seed=args.seed, preset_name=args.preset,
-                      show_progress=not args.quiet, replace=args.replace)  # fmt: skip
+    result = simulate(
+        args.out,
+        seed=args.seed,
+        preset_name=args.preset,
+        show_progress=not args.quiet,
+        replace=args.replace,
+    )
     print(
         f"simulated {result.point_count:,} points in {result.files} files "
         f"({result.seconds_of_scanning:.0f} s of scanning) into {result.folder}"
@@ -81,15 +86,21 @@ def _cmd_segment(args: argparse.Namespace) -> int:
     seg = stage.segmentation
     flagged = [r for r in stage.rows if r["flag"]]
     print(f"{len(seg.intervals)} laser-on interval(s), {len(seg.segments)} segment(s) -> {folder}")
-    print(f"{'seg':>4} {'int':>4} {'start [s]':>12} {'end [s]':>12} {'dur [s]':>8} {'RMS mean':>9} "
-          f"{'RMS max':>8} {'ctrl':>5}  flag")  # fmt: skip
+    print(
+        f"{'seg':>4} {'int':>4} {'start [s]':>12} {'end [s]':>12} {'dur [s]':>8} {'RMS mean':>9} "
+        f"{'RMS max':>8} {'ctrl':>5}  flag"
+    )
     for r in stage.rows:
-        print(f"{r['segment']:4d} {r['interval']:4d} {r['start']:12.3f} {r['end']:12.3f} {r['duration']:8.1f} "
-              f"{r.get('rms_mean', float('nan')):9.3f} {r.get('rms_max', float('nan')):8.3f} "
-              f"{r['control']:5d}  {r['flag']}")  # fmt: skip
+        print(
+            f"{r['segment']:4d} {r['interval']:4d} {r['start']:12.3f} {r['end']:12.3f} {r['duration']:8.1f} "
+            f"{r.get('rms_mean', float('nan')):9.3f} {r.get('rms_max', float('nan')):8.3f} "
+            f"{r['control']:5d}  {r['flag']}"
+        )
     if flagged:
-        print(f"warning: {len(flagged)} segment(s) without control: their corrections rest on tie planes "
-              "and continuity alone")  # fmt: skip
+        print(
+            f"warning: {len(flagged)} segment(s) without control: their corrections rest on tie planes "
+            "and continuity alone"
+        )
     print(f"edit {folder / 'segments.csv'} and run again with --segments to change the segments")
     return 0
 
@@ -116,10 +127,16 @@ def _executor(mission: Mission, args: argparse.Namespace) -> AbstractContextMana
 def _add_execution(p: argparse.ArgumentParser) -> None:
     e = p.add_argument_group("execution (over the project's [execution])")
     e.add_argument("--workers", type=int, help="local worker processes (default: one per core)")
-    e.add_argument("--memory", metavar="SIZE",
-                   help="memory budget of a local run, e.g. 4GB: fewer workers if it holds fewer")  # fmt: skip
-    e.add_argument("--scheduler", metavar="ADDRESS",
-                   help="run the per-file stages on the Dask cluster of this scheduler (tcp://host:8786)")  # fmt: skip
+    e.add_argument(
+        "--memory",
+        metavar="SIZE",
+        help="memory budget of a local run, e.g. 4GB: fewer workers if it holds fewer",
+    )
+    e.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="run the per-file stages on the Dask cluster of this scheduler (tcp://host:8786)",
+    )
 
 
 def _cmd_planes(args: argparse.Namespace) -> int:
@@ -135,8 +152,10 @@ def _cmd_planes(args: argparse.Namespace) -> int:
         stage = extract_tie_planes(mission, seg, executor=ex, store=folder / ".patch-samples")
         write_planes_outputs(stage, mission, seg, folder)
     seen = sum(o.seen for o in stage.control)
-    print(f"{stage.patches} planar patches, {stage.candidates} tie planes found, {len(stage.ties)} selected, "
-          f"{stage.ambiguous} ambiguous groups dropped -> {folder}")  # fmt: skip
+    print(
+        f"{stage.patches} planar patches, {stage.candidates} tie planes found, {len(stage.ties)} selected, "
+        f"{stage.ambiguous} ambiguous groups dropped -> {folder}"
+    )
     print(f"control: {seen} sightings in {len(stage.control)} file neighbourhoods")
     if stage.unseen:
         print(f"warning: control not seen well by any pass: {', '.join(stage.unseen)}")
@@ -167,14 +186,18 @@ def _cmd_adjust(args: argparse.Namespace) -> int:
     log_adjustment_warnings(result)
     s = result.summary()
     state = "converged" if s.converged else "did NOT converge"
-    print(f"adjustment {state} in {s.iterations} iterations ({s.rounds} rounds): sigma0 {s.sigma0:.3f}, "
-          f"redundancy {s.redundancy:,} -> {folder}")  # fmt: skip
+    print(
+        f"adjustment {state} in {s.iterations} iterations ({s.rounds} rounds): sigma0 {s.sigma0:.3f}, "
+        f"redundancy {s.redundancy:,} -> {folder}"
+    )
     _print_sensors(result.sensor_estimates())
     for role in ("control", "check"):
         r = result.separation_stats(role)
         if r["looks"]:
-            print(f"  {role} points: RMS separation {r['rms_before'] * 100:.1f} cm before, "
-                  f"{r['rms_after'] * 100:.1f} cm after ({int(r['points'])} points, {int(r['looks'])} looks)")  # fmt: skip
+            print(
+                f"  {role} points: RMS separation {r['rms_before'] * 100:.1f} cm before, "
+                f"{r['rms_after'] * 100:.1f} cm after ({int(r['points'])} points, {int(r['looks'])} looks)"
+            )
     if result.removed:
         print(f"  removed: {len(result.removed)} observation groups (see removed.csv)")
     for w in s.warnings:
@@ -206,14 +229,19 @@ def _cmd_apply(args: argparse.Namespace) -> int:
             if not path or sensor not in mission.calibration:
                 from .errors import ConfigError
 
-                raise ConfigError(args.mission, f"--file {f!r} must be SENSOR=PATH with a sensor of the "
-                                  f"calibration ({', '.join(mission.calibration)})")  # fmt: skip
+                raise ConfigError(
+                    args.mission,
+                    f"--file {f!r} must be SENSOR=PATH with a sensor of the "
+                    f"calibration ({', '.join(mission.calibration)})",
+                )
             files.append((sensor, Path(path)))
     folder = output_folder(mission, "corrected", args.out)
     with _executor(mission, args) as ex, output_lock(folder):
         stage = apply_corrections(mission, corrections, folder, files, executor=ex)
-    print(f"corrected {stage.points:,} points in {len(stage.files)} files (RMS shift {stage.rms_shift * 100:.1f} cm) "
-          f"and the trajectory -> {folder}")  # fmt: skip
+    print(
+        f"corrected {stage.points:,} points in {len(stage.files)} files (RMS shift {stage.rms_shift * 100:.1f} cm) "
+        f"and the trajectory -> {folder}"
+    )
     return 0
 
 
@@ -221,8 +249,12 @@ def _cmd_apply(args: argparse.Namespace) -> int:
 #: --strict; a clear error in an input, an output or the command, OS errors included; a red
 #: verdict under --strict; interrupted (Ctrl-C, SIGTERM), with no partial output left
 EXIT_OK, EXIT_ERROR, EXIT_RED, EXIT_INTERRUPTED = 0, 2, 3, 130
-EXIT_CODES = {EXIT_OK: "done", EXIT_ERROR: "a clear error in an input, an output or the command",
-              EXIT_RED: "a red verdict under --strict", EXIT_INTERRUPTED: "interrupted"}  # fmt: skip
+EXIT_CODES = {
+    EXIT_OK: "done",
+    EXIT_ERROR: "a clear error in an input, an output or the command",
+    EXIT_RED: "a red verdict under --strict",
+    EXIT_INTERRUPTED: "interrupted",
+}
 
 
 def _print_verdict(verdict: Verdict) -> None:
@@ -235,11 +267,15 @@ def _print_run(result: RunResult) -> None:
     s = result.summary
     _print_verdict(s.verdict)
     a = s.adjustment
-    print(f"adjustment: {'converged' if a.converged else 'did NOT converge'} in {a.iterations} iterations, "
-          f"sigma0 {a.sigma0:.3f}, {a.tie_planes} tie planes")  # fmt: skip
+    print(
+        f"adjustment: {'converged' if a.converged else 'did NOT converge'} in {a.iterations} iterations, "
+        f"sigma0 {a.sigma0:.3f}, {a.tie_planes} tie planes"
+    )
     if a.point_sigma_estimated_m == a.point_sigma_estimated_m:  # estimated (not NaN)
-        print(f"  variance components: tie point {1000 * a.point_sigma_estimated_m:.2f} mm, shared by a patch "
-              f"{1000 * a.patch_sigma_estimated_m:.2f} mm")  # fmt: skip
+        print(
+            f"  variance components: tie point {1000 * a.point_sigma_estimated_m:.2f} mm, shared by a patch "
+            f"{1000 * a.patch_sigma_estimated_m:.2f} mm"
+        )
     if a.attitude:
         print(f"  trajectory attitude: {a.attitude}")
     for r in s.rounds:
@@ -248,13 +284,17 @@ def _print_run(result: RunResult) -> None:
     for role in ("control", "check"):
         st = s.separations[role]
         if st["looks"]:
-            print(f"  {role} points: RMS separation {st['rms_before'] * 100:.1f} cm before -> {st['rms_after'] * 100:.1f} cm after "
-                  f"({int(st['looks'])} looks)")  # fmt: skip
+            print(
+                f"  {role} points: RMS separation {st['rms_before'] * 100:.1f} cm before -> {st['rms_after'] * 100:.1f} cm after "
+                f"({int(st['looks'])} looks)"
+            )
     c = s.accuracy["after"]
     if c["points"]:
-        print(f"  check points (ASPRS Edition 2, {int(c['points'])} points): RMSE_H {c['rmse_h'] * 100:.1f} cm, "
-              f"RMSE_V {c['rmse_v'] * 100:.1f} cm (measured {c['rmse_h_measured'] * 100:.1f} and "
-              f"{c['rmse_v_measured'] * 100:.1f} cm, with the survey's own accuracy)")  # fmt: skip
+        print(
+            f"  check points (ASPRS Edition 2, {int(c['points'])} points): RMSE_H {c['rmse_h'] * 100:.1f} cm, "
+            f"RMSE_V {c['rmse_v'] * 100:.1f} cm (measured {c['rmse_h_measured'] * 100:.1f} and "
+            f"{c['rmse_v_measured'] * 100:.1f} cm, with the survey's own accuracy)"
+        )
     for surface in ("ground", "facade"):
         rows = [
             r
@@ -264,16 +304,20 @@ def _print_run(result: RunResult) -> None:
         if rows:
             worst = max(rows, key=lambda r: r["rms_before_m"])
             after = max((r["rms_after_m"] for r in rows if r["cells_after"]), default=float("nan"))
-            print(f"  swath separation on smooth {surface}: largest RMS {worst['rms_before_m'] * 1000:.1f} mm before "
-                  f"({worst['group']} {worst['pair']}), {after * 1000:.1f} mm after")  # fmt: skip
+            print(
+                f"  swath separation on smooth {surface}: largest RMS {worst['rms_before_m'] * 1000:.1f} mm before "
+                f"({worst['group']} {worst['pair']}), {after * 1000:.1f} mm after"
+            )
     _print_sensors(s.sensors)
     if result.applied is None:
         print(
             "  no corrected files: the run is untrustworthy (see the verdict; --force writes them all the same)"
         )
     else:
-        print(f"  corrected {result.applied.points:,} points in {len(result.applied.files)} files, the trajectory "
-              "and the calibration")  # fmt: skip
+        print(
+            f"  corrected {result.applied.points:,} points in {len(result.applied.files)} files, the trajectory "
+            "and the calibration"
+        )
     if result.seconds:
         from .pipeline import describe_seconds
 
@@ -311,11 +355,19 @@ def _print_strips(result: StripsResult) -> None:
         mine = [r for r in rows if r["surface"] == surface]
         if mine:
             worst = max(mine, key=lambda r: r["rms_before_m"])
-            print(f"  swath separation on smooth {surface}: {len(mine)} pairs, largest RMS {worst['rms_before_m'] * 1000:.1f} mm "
-                  f"({worst['group']} {worst['pair']}, {worst['cells_before']} cells)")  # fmt: skip
+            print(
+                f"  swath separation on smooth {surface}: {len(mine)} pairs, largest RMS {worst['rms_before_m'] * 1000:.1f} mm "
+                f"({worst['group']} {worst['pair']}, {worst['cells_before']} cells)"
+            )
     c = s["accuracy"]["delivered"]
-    print(f"  check points as delivered: {int(c['points'])} located in {int(c['looks'])} looks"
-          + (f", RMSE_H {c['rmse_h'] * 100:.1f} cm, RMSE_V {c['rmse_v'] * 100:.1f} cm" if c["points"] else ""))  # fmt: skip
+    print(
+        f"  check points as delivered: {int(c['points'])} located in {int(c['looks'])} looks"
+        + (
+            f", RMSE_H {c['rmse_h'] * 100:.1f} cm, RMSE_V {c['rmse_v'] * 100:.1f} cm"
+            if c["points"]
+            else ""
+        )
+    )
     print(f"report: {result.folder / 'report' / 'report.html'}")
 
 
@@ -346,8 +398,11 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 def _cmd_report(args: argparse.Namespace) -> int:
     from .report.rejudge import judge_again
 
-    changes = {k: getattr(args, k) for k in ("horizontal_rmse", "vertical_rmse", "relative_rmse", "min_check_points")
-               if getattr(args, k) is not None}  # fmt: skip
+    changes = {
+        k: getattr(args, k)
+        for k in ("horizontal_rmse", "vertical_rmse", "relative_rmse", "min_check_points")
+        if getattr(args, k) is not None
+    }
     verdict = judge_again(args.folder, changes)
     _print_verdict(verdict)
     print(f"report: {args.folder / 'report' / 'report.html'}")
@@ -358,8 +413,11 @@ def _add_verdict(p: argparse.ArgumentParser, force: bool = True) -> None:
     v = p.add_argument_group("verdict")
     v.add_argument("--strict", action="store_true", help=f"exit with {EXIT_RED} on a red verdict")
     if force:
-        v.add_argument("--force", action="store_true",
-                       help="write the corrected files even when the verdict finds the run untrustworthy")  # fmt: skip
+        v.add_argument(
+            "--force",
+            action="store_true",
+            help="write the corrected files even when the verdict finds the run untrustworthy",
+        )
 
 
 def _cmd_init(args: argparse.Namespace) -> int:
@@ -413,8 +471,11 @@ def build_parser() -> argparse.ArgumentParser:
         "calibration (default small)",
     )
     s.add_argument("--quiet", action="store_true", help="no progress bar")
-    s.add_argument("--replace", action="store_true",
-                   help="replace a mission simulated before in OUT (nothing else is ever replaced)")  # fmt: skip
+    s.add_argument(
+        "--replace",
+        action="store_true",
+        help="replace a mission simulated before in OUT (nothing else is ever replaced)",
+    )
     s.set_defaults(func=_cmd_simulate)
 
     i = sub.add_parser(
@@ -427,9 +488,12 @@ def build_parser() -> argparse.ArgumentParser:
     i.add_argument("--json", action="store_true", help="print JSON instead of a table")
     i.set_defaults(func=_cmd_info)
 
-    g = sub.add_parser("segment", help="segment the trajectory by position accuracy",
-                       description="Find the laser-on intervals, split them where the total position "
-                       "RMS jumps, and write the segments (an editable CSV), their table and a figure.")  # fmt: skip
+    g = sub.add_parser(
+        "segment",
+        help="segment the trajectory by position accuracy",
+        description="Find the laser-on intervals, split them where the total position "
+        "RMS jumps, and write the segments (an editable CSV), their table and a figure.",
+    )
     g.add_argument("mission", type=Path, help="project file, or folder with project.toml")
     g.add_argument(
         "--segments", type=Path, help="an edited segments CSV to use instead of the automatic split"
@@ -439,10 +503,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     g.set_defaults(func=_cmd_segment)
 
-    q = sub.add_parser("planes", help="extract, match and select tie planes; locate control",
-                       description="Extract planar patches per sensor and pass, match them across "
-                       "passes and sensors into tie planes, select them, and find the control in the "
-                       "lidar data.")  # fmt: skip
+    q = sub.add_parser(
+        "planes",
+        help="extract, match and select tie planes; locate control",
+        description="Extract planar patches per sensor and pass, match them across "
+        "passes and sensors into tie planes, select them, and find the control in the "
+        "lidar data.",
+    )
     q.add_argument("mission", type=Path, help="project file, or folder with project.toml")
     q.add_argument(
         "--segments", type=Path, help="segments CSV (default: the automatic segmentation)"
@@ -453,13 +520,19 @@ def build_parser() -> argparse.ArgumentParser:
     _add_execution(q)
     q.set_defaults(func=_cmd_planes)
 
-    a = sub.add_parser("adjust", help="the self-calibration block adjustment",
-                       description="Estimate boresight, lever-arm and scanner corrections per sensor and "
-                       "trajectory corrections per segment from the tie planes and the control; report "
-                       "precision, residuals, removed observations and what the data cannot determine.")  # fmt: skip
+    a = sub.add_parser(
+        "adjust",
+        help="the self-calibration block adjustment",
+        description="Estimate boresight, lever-arm and scanner corrections per sensor and "
+        "trajectory corrections per segment from the tie planes and the control; report "
+        "precision, residuals, removed observations and what the data cannot determine.",
+    )
     a.add_argument("mission", type=Path, help="project file, or folder with project.toml")
-    a.add_argument("--planes", type=Path,
-                   help="a planes output folder (with tie-samples.npz) to use instead of running the planes stage")  # fmt: skip
+    a.add_argument(
+        "--planes",
+        type=Path,
+        help="a planes output folder (with tie-samples.npz) to use instead of running the planes stage",
+    )
     a.add_argument(
         "--segments", type=Path, help="segments CSV (default: the automatic segmentation)"
     )
@@ -469,34 +542,48 @@ def build_parser() -> argparse.ArgumentParser:
     _add_execution(a)
     a.set_defaults(func=_cmd_adjust)
 
-    p_ = sub.add_parser("apply", help="apply saved corrections to the point clouds and the trajectory",
-                        description="Re-georeference every point of the mission's files (or of --file) with "
-                        "the corrections of an adjustment and write corrected LAZ files and SBET.")  # fmt: skip
+    p_ = sub.add_parser(
+        "apply",
+        help="apply saved corrections to the point clouds and the trajectory",
+        description="Re-georeference every point of the mission's files (or of --file) with "
+        "the corrections of an adjustment and write corrected LAZ files and SBET.",
+    )
     p_.add_argument("mission", type=Path, help="project file, or folder with project.toml")
     p_.add_argument(
         "--corrections", type=Path, required=True, help="corrections.npz written by `mmsqa adjust`"
     )
-    p_.add_argument("--file", dest="files", action="append", metavar="SENSOR=PATH",
-                    help="a file of the same mission to correct instead of the project's files (repeatable)")  # fmt: skip
+    p_.add_argument(
+        "--file",
+        dest="files",
+        action="append",
+        metavar="SENSOR=PATH",
+        help="a file of the same mission to correct instead of the project's files (repeatable)",
+    )
     p_.add_argument(
         "--out", type=Path, help="output folder (default: the project's output folder/corrected)"
     )
     _add_execution(p_)
     p_.set_defaults(func=_cmd_apply)
 
-    r = sub.add_parser("run", help="the whole procedure: segment, tie planes, adjust, apply, report",
-                       description="Read the mission, segment the trajectory, extract and match tie planes, "
-                       "locate the control, adjust, write corrected LAZ and SBET, and the QA report.")  # fmt: skip
+    r = sub.add_parser(
+        "run",
+        help="the whole procedure: segment, tie planes, adjust, apply, report",
+        description="Read the mission, segment the trajectory, extract and match tie planes, "
+        "locate the control, adjust, write corrected LAZ and SBET, and the QA report.",
+    )
     r.add_argument("project", type=Path, help="project file, or folder with project.toml")
     r.add_argument("--out", type=Path, help="output folder (default: the project's output folder)")
     _add_execution(r)
     _add_verdict(r)
     r.set_defaults(func=_cmd_run)
 
-    j = sub.add_parser("report", help="judge a finished run again with other tolerances",
-                       description="Judge the run in FOLDER (its output folder) again: its recorded [qa] tolerances, "
-                       "the options below overriding them; the verdict in its summary.json and report.html is "
-                       "replaced.")  # fmt: skip
+    j = sub.add_parser(
+        "report",
+        help="judge a finished run again with other tolerances",
+        description="Judge the run in FOLDER (its output folder) again: its recorded [qa] tolerances, "
+        "the options below overriding them; the verdict in its summary.json and report.html is "
+        "replaced.",
+    )
     j.add_argument("folder", type=Path, help="the output folder of a finished `mmsqa run`")
     j.add_argument(
         "--horizontal-rmse", type=float, metavar="M", help="horizontal accuracy class, RMSE_H [m]"
@@ -516,9 +603,12 @@ def build_parser() -> argparse.ArgumentParser:
     _add_verdict(j, force=False)
     j.set_defaults(func=_cmd_report)
 
-    d = sub.add_parser("demo", help="simulate a mission and run the whole procedure on it",
-                       description="Simulate a mission with known truth into FOLDER (a mission simulated "
-                       "there before is replaced), then run it: the report is in FOLDER/qa/report.")  # fmt: skip
+    d = sub.add_parser(
+        "demo",
+        help="simulate a mission and run the whole procedure on it",
+        description="Simulate a mission with known truth into FOLDER (a mission simulated "
+        "there before is replaced), then run it: the report is in FOLDER/qa/report.",
+    )
     d.add_argument(
         "folder", type=Path, nargs="?", default=Path("mmsqa-demo"), help="default: mmsqa-demo"
     )
@@ -529,9 +619,12 @@ def build_parser() -> argparse.ArgumentParser:
     _add_verdict(d)
     d.set_defaults(func=_cmd_demo)
 
-    n = sub.add_parser("init", help="write a commented project file for a folder of survey data",
-                       description="Find the LAS/LAZ files, SBET, SMRMSG, calibration and control in FOLDER "
-                       "and write FOLDER/project.toml with every setting documented.")  # fmt: skip
+    n = sub.add_parser(
+        "init",
+        help="write a commented project file for a folder of survey data",
+        description="Find the LAS/LAZ files, SBET, SMRMSG, calibration and control in FOLDER "
+        "and write FOLDER/project.toml with every setting documented.",
+    )
     n.add_argument("folder", type=Path)
     n.add_argument("--force", action="store_true", help="replace an existing project.toml")
     n.set_defaults(func=_cmd_init)
@@ -560,8 +653,11 @@ def main(argv: list[str] | None = None) -> int:
         if args.log_level == "debug":
             raise
         where = f"{exc.filename}: " if exc.filename else ""
-        print(f"mmsqa: error: {where}{exc.strerror or exc}. Check the path, its permissions and the free "
-              "disk space, and run again (--log-level debug shows where it happened)", file=sys.stderr)  # fmt: skip
+        print(
+            f"mmsqa: error: {where}{exc.strerror or exc}. Check the path, its permissions and the free "
+            "disk space, and run again (--log-level debug shows where it happened)",
+            file=sys.stderr,
+        )
         return EXIT_ERROR
     except KeyboardInterrupt:
         print("mmsqa: interrupted; no partial output was left behind", file=sys.stderr)

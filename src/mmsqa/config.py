@@ -533,8 +533,23 @@ class FileRef:
     file: str = _doc("path, relative to the project file", default="")
 
 
-ControlColumn = Literal["id", "x", "y", "z", "northing", "easting", "height", "description", "kind",
-                        "role", "sigma_h", "sigma_v", "shape", "size", "skip"]  # fmt: skip
+ControlColumn = Literal[
+    "id",
+    "x",
+    "y",
+    "z",
+    "northing",
+    "easting",
+    "height",
+    "description",
+    "kind",
+    "role",
+    "sigma_h",
+    "sigma_v",
+    "shape",
+    "size",
+    "skip",
+]
 
 
 @dataclass(frozen=True)
@@ -761,11 +776,21 @@ def load_project(path: str | Path) -> ProjectConfig:
         )
     for sensor in cfg.sensors:
         if sensor.channel is not None and not 0 <= sensor.channel <= 3:
-            raise ConfigError(path, f"sensor {sensor.name}: channel {sensor.channel} is no LAS scanner channel",
-                              "A LAS 1.4 scanner_channel is 0, 1, 2 or 3")  # fmt: skip
+            raise ConfigError(
+                path,
+                f"sensor {sensor.name}: channel {sensor.channel} is no LAS scanner channel",
+                "A LAS 1.4 scanner_channel is 0, 1, 2 or 3",
+            )
     seg = cfg.segment
-    for key in ("laser_gap", "rms_jump", "min_duration", "shortest", "max_duration", "poor_max_duration",
-                "control_radius"):  # fmt: skip
+    for key in (
+        "laser_gap",
+        "rms_jump",
+        "min_duration",
+        "shortest",
+        "max_duration",
+        "poor_max_duration",
+        "control_radius",
+    ):
         if getattr(seg, key) <= 0:
             raise ConfigError(path, f"segment.{key} must be positive, not {getattr(seg, key)}")
     if seg.max_duration < 2 * seg.min_duration:

@@ -70,13 +70,25 @@ class NearControl:
         if not self.xyz:
             z = np.zeros((0, 3))
             return z, np.zeros(0), z, np.zeros(0), np.zeros(0, np.int64)
-        return (np.concatenate(self.xyz), np.concatenate(self.t), np.concatenate(self.r),
-                np.concatenate(self.intensity), np.concatenate(self.index))  # fmt: skip
+        return (
+            np.concatenate(self.xyz),
+            np.concatenate(self.t),
+            np.concatenate(self.r),
+            np.concatenate(self.intensity),
+            np.concatenate(self.index),
+        )
 
 
-def gather_near(near: dict[int, NearControl], tree: Any, reach: float, local: NDArray, t: NDArray,
-                r: NDArray | Callable[[NDArray[np.int64]], NDArray], intensity: NDArray,
-                index: NDArray) -> None:  # fmt: skip
+def gather_near(
+    near: dict[int, NearControl],
+    tree: Any,
+    reach: float,
+    local: NDArray,
+    t: NDArray,
+    r: NDArray | Callable[[NDArray[np.int64]], NDArray],
+    intensity: NDArray,
+    index: NDArray,
+) -> None:
     """Add the points of one chunk within ``reach`` [m] of a control point (``tree``: a cKDTree
     of the control in the local frame) to ``near``, by control point. ``r``: the scanner
     vectors of the chunk's points, or a function that gives those of the points at the
@@ -104,8 +116,9 @@ def _near_control(control: NDArray, reach: float, local: NDArray) -> NDArray[np.
 
     if len(local) == 0 or len(control) == 0:
         return np.zeros(0, np.int64)
-    near, gridded = near_squares(np.asarray(local, np.float64), np.asarray(control, np.float64),
-                                 float(reach))  # fmt: skip
+    near, gridded = near_squares(
+        np.asarray(local, np.float64), np.asarray(control, np.float64), float(reach)
+    )
     return near if gridded else np.arange(len(local))  # scattered points: the tree alone
 
 
@@ -162,8 +175,14 @@ def fit_plane_robust(
     # support right at the point, within NEAR of it along the plane (compiled: every try
     # against every point in one loop)
     at = np.full(3, np.nan) if through is None else np.asarray(through, np.float64)
-    best = best_plane_try(np.ascontiguousarray(xyz, np.float64), triples.reshape(-1, 3), at,
-                          float(reach), float(inlier), NEAR)  # fmt: skip
+    best = best_plane_try(
+        np.ascontiguousarray(xyz, np.float64),
+        triples.reshape(-1, 3),
+        at,
+        float(reach),
+        float(inlier),
+        NEAR,
+    )
     if best.sum() < 3:
         return fit_plane(len(xyz), xyz.sum(0), xyz.T @ xyz), np.zeros(len(xyz), bool)
     for _ in range(2):  # refine on the inliers
@@ -196,8 +215,13 @@ def _second_surface(
     rest = ~inl & at
     if rest.sum() < cfg.control_min_points:
         return None
-    second, inl2 = fit_plane_robust(xyz[rest], seed=seed + 1, through=surveyed,
-                                     reach=cfg.match_distance, inlier=cfg.control_inlier)  # fmt: skip
+    second, inl2 = fit_plane_robust(
+        xyz[rest],
+        seed=seed + 1,
+        through=surveyed,
+        reach=cfg.match_distance,
+        inlier=cfg.control_inlier,
+    )
     if inl2.sum() < max(cfg.control_min_points, (inl & at).sum() / 3):
         return None
     if abs(second.normal @ fit.normal) < np.cos(np.radians(5.0)):
@@ -262,21 +286,31 @@ def _disc_loglik(bright: NDArray, dark: NDArray, cells: NDArray, radius: float) 
     from .compiled.likelihood import disc_loglik, log_ndtr_address
 
     if address := log_ndtr_address():
-        return disc_loglik(address, _rows(bright), _rows(dark), _rows(cells), float(radius),
-                           EDGE_SIGMA)  # fmt: skip
+        return disc_loglik(
+            address, _rows(bright), _rows(dark), _rows(cells), float(radius), EDGE_SIGMA
+        )
     inside = log_ndtr((radius - _distances(bright, cells)) / EDGE_SIGMA)
     outside = log_ndtr((_distances(dark, cells) - radius) / EDGE_SIGMA)
     return _added(inside, outside, len(cells))
 
 
-def _square_loglik(bright: NDArray, dark: NDArray, cells: NDArray, half: float,
-                   angle: float) -> NDArray:  # fmt: skip
+def _square_loglik(
+    bright: NDArray, dark: NDArray, cells: NDArray, half: float, angle: float
+) -> NDArray:
     """As :func:`_disc_loglik` for a square of half side ``half`` turned by ``angle`` [rad]."""
     from .compiled.likelihood import log_ndtr_address, square_loglik
 
     if address := log_ndtr_address():
-        return square_loglik(address, _rows(bright), _rows(dark), _rows(cells), float(half),
-                             float(np.cos(angle)), float(np.sin(angle)), EDGE_SIGMA)  # fmt: skip
+        return square_loglik(
+            address,
+            _rows(bright),
+            _rows(dark),
+            _rows(cells),
+            float(half),
+            float(np.cos(angle)),
+            float(np.sin(angle)),
+            EDGE_SIGMA,
+        )
     inside = log_ndtr(_square_margin(bright, cells, half, angle) / EDGE_SIGMA)
     outside = log_ndtr(-_square_margin(dark, cells, half, angle) / EDGE_SIGMA)
     return _added(inside, outside, len(cells))
@@ -353,9 +387,12 @@ def _contrast(bright: NDArray, host: NDArray) -> float:
 
 
 def _disc_evidence(
-    rel: NDArray, bright: NDArray[np.bool_], normal: NDArray, radius: float,
+    rel: NDArray,
+    bright: NDArray[np.bool_],
+    normal: NDArray,
+    radius: float,
     square: float | None = None,
-) -> tuple[float, float]:  # fmt: skip
+) -> tuple[float, float]:
     """Does a disc of ``radius`` at the located centre (a square of half side ``radius`` turned
     by ``square`` [rad], if given) explain which points are bright? The points ``rel``
     (relative to the centre) are classed inside or outside the target (in the plane); the
@@ -368,8 +405,13 @@ def _disc_evidence(
     else:
         rel2 = -np.column_stack([rel @ u, rel @ v])
         inside = _square_margin(np.zeros((1, 2)), rel2, radius, square)[0] >= 0
-    table = np.array([[np.sum(inside & bright), np.sum(inside & ~bright)],
-                      [np.sum(~inside & bright), np.sum(~inside & ~bright)]], dtype=np.float64)  # fmt: skip
+    table = np.array(
+        [
+            [np.sum(inside & bright), np.sum(inside & ~bright)],
+            [np.sum(~inside & bright), np.sum(~inside & ~bright)],
+        ],
+        dtype=np.float64,
+    )
     expected = (
         table.sum(axis=1, keepdims=True) * table.sum(axis=0, keepdims=True) / max(table.sum(), 1.0)
     )
@@ -394,37 +436,75 @@ def _looks(t: NDArray) -> list[NDArray[np.int64]]:
 
 
 def _observe(
-    c: int, kind: str, surveyed: NDArray, file: int, points: tuple, cfg: PlanesConfig,
+    c: int,
+    kind: str,
+    surveyed: NDArray,
+    file: int,
+    points: tuple,
+    cfg: PlanesConfig,
     shape: tuple[str, float] = ("disc", 0.0),
-) -> ControlObservation:  # fmt: skip
+) -> ControlObservation:
     """One look at control point ``c``; a target's ``shape``: "disc" or "square" and its size
     (diameter or side) [m]."""
     xyz, t, r, intensity = points
     radius = cfg.control_radius if kind == "plane" else cfg.target_radius
     near = np.linalg.norm(xyz - surveyed, axis=1) <= radius
     xyz, t, r, intensity = xyz[near], t[near], r[near], intensity[near]
-    empty: dict[str, Any] = dict(points=int(near.sum()), thickness=np.nan, normal=np.full(3, np.nan), centroid=np.full(3, np.nan),
-                 separation=np.full(3, np.nan), time=float(t.mean()) if t.size else np.nan)  # fmt: skip
+    empty: dict[str, Any] = dict(
+        points=int(near.sum()),
+        thickness=np.nan,
+        normal=np.full(3, np.nan),
+        centroid=np.full(3, np.nan),
+        separation=np.full(3, np.nan),
+        time=float(t.mean()) if t.size else np.nan,
+    )
     if len(xyz) < max(cfg.control_min_points, 3):
         return ControlObservation(
             c, file, kind, False, f"only {len(xyz)} lidar points around it", **empty
         )
-    fit, inl = fit_plane_robust(xyz, seed=c, through=surveyed, reach=cfg.match_distance,
-                                inlier=cfg.control_inlier)  # fmt: skip
+    fit, inl = fit_plane_robust(
+        xyz, seed=c, through=surveyed, reach=cfg.match_distance, inlier=cfg.control_inlier
+    )
     n_in = int(inl.sum())
     if n_in < cfg.control_min_points or fit.thickness > cfg.control_inlier:
-        return ControlObservation(c, file, kind, False, f"no clear plane ({n_in} points, RMS "
-                                  f"{fit.thickness * 1000:.1f} mm)", **empty)  # fmt: skip
+        return ControlObservation(
+            c,
+            file,
+            kind,
+            False,
+            f"no clear plane ({n_in} points, RMS {fit.thickness * 1000:.1f} mm)",
+            **empty,
+        )
     if kind == "plane":
         other = _second_surface(xyz, inl, fit, surveyed, c, cfg)
         if other is not None:
-            return ControlObservation(c, file, kind, False, f"two surfaces at the point, {100 * other:.1f} cm apart (a curb, "
-                                      "a step): which one was surveyed cannot be told from the data",
-                                      **{**empty, "points": n_in})  # fmt: skip
+            return ControlObservation(
+                c,
+                file,
+                kind,
+                False,
+                f"two surfaces at the point, {100 * other:.1f} cm apart (a curb, "
+                "a step): which one was surveyed cannot be told from the data",
+                **{**empty, "points": n_in},
+            )
         dist = float(fit.normal @ (surveyed - fit.centroid))
         pick = np.flatnonzero(inl)[_spread(t[inl], cfg.samples_per_patch)]
-        return ControlObservation(c, file, kind, True, "", n_in, fit.thickness, fit.normal, fit.centroid,
-                                  -dist * fit.normal, float(t[inl].mean()), xyz[pick], t[pick], r[pick])  # fmt: skip
+        return ControlObservation(
+            c,
+            file,
+            kind,
+            True,
+            "",
+            n_in,
+            fit.thickness,
+            fit.normal,
+            fit.centroid,
+            -dist * fit.normal,
+            float(t[inl].mean()),
+            xyz[pick],
+            t[pick],
+            r[pick],
+        )
     host = intensity[inl]
     level = 0.5 * (np.median(host) + np.percentile(host, 98))
     bright = inl & (intensity > level)
@@ -434,20 +514,38 @@ def _observe(
         )
     contrast = _contrast(intensity[bright], intensity[inl & ~bright])  # against the dark rest
     if contrast < CONTRAST:
-        return ControlObservation(c, file, kind, False, f"no target stands out of its host surface: the bright points "
-                                  f"are {contrast:.1f} robust sigma above its intensity, {CONTRAST:g} needed",
-                                  **{**empty, "points": n_in})  # fmt: skip
+        return ControlObservation(
+            c,
+            file,
+            kind,
+            False,
+            f"no target stands out of its host surface: the bright points "
+            f"are {contrast:.1f} robust sigma above its intensity, {CONTRAST:g} needed",
+            **{**empty, "points": n_in},
+        )
     if bright.sum() < MIN_BRIGHT:
-        return ControlObservation(c, file, kind, False, f"too few points on the target ({int(bright.sum())} bright, "
-                                  f"{MIN_BRIGHT} needed)", **{**empty, "points": n_in})  # fmt: skip
+        return ControlObservation(
+            c,
+            file,
+            kind,
+            False,
+            f"too few points on the target ({int(bright.sum())} bright, {MIN_BRIGHT} needed)",
+            **{**empty, "points": n_in},
+        )
     centre = xyz[bright].mean(axis=0)
     centre -= fit.normal * (fit.normal @ (centre - fit.centroid))  # onto the plane
     form, size = shape[0], shape[1] or cfg.target_size
     reach = 0.5 * size * (np.sqrt(2.0) if form == "square" else 1.0)  # to its furthest edge
     sides = _surrounded(xyz[inl & ~bright] - centre, fit.normal, reach)
     if sides < SECTORS:
-        return ControlObservation(c, file, kind, False, f"target only partly scanned (host surface on {sides} "
-                                  f"of {SECTORS} sides)", **{**empty, "points": n_in})  # fmt: skip
+        return ControlObservation(
+            c,
+            file,
+            kind,
+            False,
+            f"target only partly scanned (host surface on {sides} of {SECTORS} sides)",
+            **{**empty, "points": n_in},
+        )
     turn = None
     if form == "square":
         centre, cov2, turn = _square_centre(
@@ -457,16 +555,37 @@ def _observe(
         centre, cov2 = _disc_centre(xyz[bright], xyz[inl & ~bright], centre, fit.normal, 0.5 * size)
     g, share = _disc_evidence(xyz[inl] - centre, bright[inl], fit.normal, 0.5 * size, turn)
     if g < EVIDENCE or share < INSIDE_BRIGHT:
-        return ControlObservation(c, file, kind, False, f"the bright points do not form the target's {form} (likelihood "
-                                  f"ratio {g:.0f}, {EVIDENCE:g} needed; {share:.0%} of the {form} bright, "
-                                  f"{INSIDE_BRIGHT:.0%} needed)", **{**empty, "points": n_in})  # fmt: skip
+        return ControlObservation(
+            c,
+            file,
+            kind,
+            False,
+            f"the bright points do not form the target's {form} (likelihood "
+            f"ratio {g:.0f}, {EVIDENCE:g} needed; {share:.0%} of the {form} bright, "
+            f"{INSIDE_BRIGHT:.0%} needed)",
+            **{**empty, "points": n_in},
+        )
     basis = np.column_stack(plane_basis(fit.normal))
     # along the normal the centre is as good as the host plane's offset
     cov = basis @ cov2 @ basis.T + np.outer(fit.normal, fit.normal) * fit.thickness**2 / n_in
     pick = np.flatnonzero(bright)[_spread(t[bright], cfg.samples_per_patch)]
-    return ControlObservation(c, file, kind, True, "", int(bright.sum()), fit.thickness, fit.normal, centre,
-                              centre - surveyed, float(t[bright].mean()), xyz[pick], t[pick], r[pick],
-                              cov)  # fmt: skip
+    return ControlObservation(
+        c,
+        file,
+        kind,
+        True,
+        "",
+        int(bright.sum()),
+        fit.thickness,
+        fit.normal,
+        centre,
+        centre - surveyed,
+        float(t[bright].mean()),
+        xyz[pick],
+        t[pick],
+        r[pick],
+        cov,
+    )
 
 
 def locate_control(

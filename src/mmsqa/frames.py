@@ -50,8 +50,11 @@ def geodetic_of(crs: pyproj.CRS) -> pyproj.CRS:
     CRS, a vertical CRS alone)."""
     geodetic = crs.geodetic_crs
     if geodetic is None:
-        raise CrsError(None, f"the CRS {crs.name!r} has no geodetic datum",
-                       "Give a projected or geographic CRS (EPSG:<code>)")  # fmt: skip
+        raise CrsError(
+            None,
+            f"the CRS {crs.name!r} has no geodetic datum",
+            "Give a projected or geographic CRS (EPSG:<code>)",
+        )
     return geodetic
 
 
@@ -188,9 +191,13 @@ class PointCrs:
         return out
 
     def to_local(
-        self, frame: LocalFrame, x: ArrayLike, y: ArrayLike, z: ArrayLike,
+        self,
+        frame: LocalFrame,
+        x: ArrayLike,
+        y: ArrayLike,
+        z: ArrayLike,
         out: NDArray[np.float64] | None = None,
-    ) -> NDArray[np.float64]:  # fmt: skip
+    ) -> NDArray[np.float64]:
         """Point-CRS coordinates -> local frame (N, 3) [m], fast and exact to ``FIT_TOLERANCE``;
         into ``out`` (N, 3) where given.
 

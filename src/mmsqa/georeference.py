@@ -121,8 +121,9 @@ class SensorCorrection:
         corrections file of before the latency) has none."""
         v = np.asarray(v, dtype=np.float64)
         latency = float(v[LATENCY]) if v.size > LATENCY else 0.0
-        return cls(v[LEVER_ARM], v[BORESIGHT], float(v[RANGE_OFFSET]), float(v[SCAN_SCALE]),
-                   latency)  # fmt: skip
+        return cls(
+            v[LEVER_ARM], v[BORESIGHT], float(v[RANGE_OFFSET]), float(v[SCAN_SCALE]), latency
+        )
 
     def vector(self) -> NDArray[np.float64]:
         """The 9-vector (:data:`BORESIGHT`, :data:`LEVER_ARM`, ...)."""
@@ -238,8 +239,14 @@ def correction_shift(
     (``point_velocity``, module docstring)."""
     r = np.asarray(r, dtype=np.float64)
     # the model is given R = I (it needs no position): dR alone
-    m = _model(len(r), Pose(np.empty((0, 3)), np.broadcast_to(np.eye(3), (len(r), 3, 3))), sensor,
-               correction, dp, dtheta)  # fmt: skip
+    m = _model(
+        len(r),
+        Pose(np.empty((0, 3)), np.broadcast_to(np.eye(3), (len(r), 3, 3))),
+        sensor,
+        correction,
+        dp,
+        dtheta,
+    )
     # S(r) = r (times 1.0: the same numbers) without scanner corrections: no ranges and angles
     unscaled = m.corr.range_offset == 0.0 and m.corr.scan_scale == 0.0
     v_s = r if unscaled else _scanner_corrected(r, m.corr)[0]
@@ -353,5 +360,5 @@ def georeference_partials(
         scan_scale=np.einsum("nij,nj->ni", full, d_k),
         latency=np.zeros((len(r), 3))
         if point_velocity is None
-        else np.broadcast_to(np.asarray(point_velocity, float), (len(r), 3)),  # fmt: skip
+        else np.broadcast_to(np.asarray(point_velocity, float), (len(r), 3)),
     )

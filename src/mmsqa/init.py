@@ -42,8 +42,13 @@ def _rel(p: Path, root: Path) -> str:
 def _find(root: Path, patterns: tuple[str, ...]) -> list[Path]:
     """Files under ``root`` whose names match a pattern, without regard to case."""
     pats = [p.lower() for p in patterns]
-    return sorted(p for p in root.rglob("*") if p.is_file() and ".part" not in p.name
-                  and any(fnmatch.fnmatchcase(p.name.lower(), pat) for pat in pats))  # fmt: skip
+    return sorted(
+        p
+        for p in root.rglob("*")
+        if p.is_file()
+        and ".part" not in p.name
+        and any(fnmatch.fnmatchcase(p.name.lower(), pat) for pat in pats)
+    )
 
 
 #: words that tell scanners apart in file names when no calibration names them
@@ -170,9 +175,15 @@ def write_project_template(folder: str | Path, force: bool = False) -> Path:
         ]
         for p in unsure:
             channels = _channels(p)
-            text.append(f"#   {_rel(p, root)}" + (
-                f"  (holds scanner channels {', '.join(map(str, channels))}: name it in the files of each of"
-                " its sensors, with that sensor's channel = N)" if len(channels) > 1 else ""))  # fmt: skip
+            text.append(
+                f"#   {_rel(p, root)}"
+                + (
+                    f"  (holds scanner channels {', '.join(map(str, channels))}: name it in the files of each of"
+                    " its sensors, with that sensor's channel = N)"
+                    if len(channels) > 1
+                    else ""
+                )
+            )
         text.append("")
     if not sensors:
         text += ["[[sensors]]", 'name = "S1"', "files = []  # FILL IN: no LAS/LAZ files found", ""]
@@ -183,9 +194,15 @@ def write_project_template(folder: str | Path, force: bool = False) -> Path:
             "files = [" + ", ".join(f'"{f}"' for f in files) + "]",
             "",
         ]
-    for name, cls in (("time", TimeSection), ("segment", SegmentConfig), ("planes", PlanesConfig),
-                      ("adjust", AdjustConfig), ("coarse", CoarseConfig), ("qa", QaConfig),
-                      ("execution", ExecutionSection)):  # fmt: skip
+    for name, cls in (
+        ("time", TimeSection),
+        ("segment", SegmentConfig),
+        ("planes", PlanesConfig),
+        ("adjust", AdjustConfig),
+        ("coarse", CoarseConfig),
+        ("qa", QaConfig),
+        ("execution", ExecutionSection),
+    ):
         text.append(_section(name, cls))
     atomic_write_text(target, "\n".join(text))
     return target

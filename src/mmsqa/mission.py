@@ -79,8 +79,11 @@ class Mission:
     def require_trajectory(self, what: str = "this step") -> Trajectory:
         """The trajectory; an error naming ``what`` needs it when the mission has none."""
         if self.trajectory is None:
-            raise InputError(self.path, f"{what} needs a trajectory, and the project names none",
-                             "Add a [trajectory] table with the SBET or ASCII trajectory file")  # fmt: skip
+            raise InputError(
+                self.path,
+                f"{what} needs a trajectory, and the project names none",
+                "Add a [trajectory] table with the SBET or ASCII trajectory file",
+            )
         return self.trajectory
 
     @cached_property
@@ -116,8 +119,11 @@ class Mission:
         mapping = to_mapping(self.config)
         for name, values in sections.items():
             if name not in mapping or not isinstance(mapping[name], dict):
-                raise ConfigError(self.path, f"no settings section {name!r}",
-                                  "Valid sections: segment, planes, adjust, execution, project, time")  # fmt: skip
+                raise ConfigError(
+                    self.path,
+                    f"no settings section {name!r}",
+                    "Valid sections: segment, planes, adjust, execution, project, time",
+                )
             mapping[name] = {**mapping[name], **values}
         config = from_mapping(ProjectConfig, _without_none(mapping), f"{self.path} (with_settings)")
         return replace(self, config=config)
@@ -183,12 +189,18 @@ def _resolve_files(cfg: ProjectConfig, root: Path, path: Path) -> dict[str, list
             others = owners.setdefault(p.resolve(), [])
             for other in others:
                 if channel[other] is None or channel[name] is None:
-                    raise InputError(path, f"the file {p} is matched by the files of two sensors, {other} and {name}",
-                                     "Make the [[sensors]] files patterns name each file once, or, where one file "
-                                     "holds both scanners, give each sensor its channel (the LAS scanner_channel)")  # fmt: skip
+                    raise InputError(
+                        path,
+                        f"the file {p} is matched by the files of two sensors, {other} and {name}",
+                        "Make the [[sensors]] files patterns name each file once, or, where one file "
+                        "holds both scanners, give each sensor its channel (the LAS scanner_channel)",
+                    )
                 if channel[other] == channel[name]:
-                    raise InputError(path, f"the sensors {other} and {name} both take channel {channel[name]} of {p}",
-                                     "Give each sensor of a file its own scanner channel")  # fmt: skip
+                    raise InputError(
+                        path,
+                        f"the sensors {other} and {name} both take channel {channel[name]} of {p}",
+                        "Give each sensor of a file its own scanner channel",
+                    )
             others.append(name)
     return files
 
@@ -280,8 +292,11 @@ def _on_ellipsoid(control: ControlSet, grid: Path, point_crs: PointCrs) -> Contr
     """Orthometric control heights made ellipsoidal with the geoid ``grid``: h = H + N (PROJ's
     vgridshift, bilinear in the grid)."""
     if not grid.is_file():
-        raise InputError(grid, "the geoid grid of [control] geoid does not exist",
-                         "Give the path of the grid file (GeoTIFF or GTX), relative to the project file")  # fmt: skip
+        raise InputError(
+            grid,
+            "the geoid grid of [control] geoid does not exist",
+            "Give the path of the grid file (GeoTIFF or GTX), relative to the project file",
+        )
     to_geo = pyproj.Transformer.from_crs(point_crs.crs, point_crs.geodetic, always_xy=True)
     lon, lat = to_geo.transform(control.xyz[:, 0], control.xyz[:, 1])
     try:
@@ -292,14 +307,18 @@ def _on_ellipsoid(control: ControlSet, grid: Path, point_crs: PointCrs) -> Contr
         )
         _, _, n = shift.transform(lon, lat, np.zeros(len(lon)))
     except pyproj.exceptions.ProjError as exc:
-        raise InputError(grid, f"is not a geoid grid PROJ can read ({exc})",
-                         "Give a GeoTIFF or GTX geoid model") from None  # fmt: skip
+        raise InputError(
+            grid, f"is not a geoid grid PROJ can read ({exc})", "Give a GeoTIFF or GTX geoid model"
+        ) from None
     n = np.asarray(n, float)
     outside = ~np.isfinite(n) | (np.abs(n) > 1e4)
     if outside.any():
         ids = ", ".join(control.ids[i] for i in np.flatnonzero(outside)[:5])
-        raise InputError(grid, f"does not cover control points {ids} ({int(outside.sum())} of {len(n)})",
-                         "Give a geoid grid that covers the survey area")  # fmt: skip
+        raise InputError(
+            grid,
+            f"does not cover control points {ids} ({int(outside.sum())} of {len(n)})",
+            "Give a geoid grid that covers the survey area",
+        )
     xyz = control.xyz.copy()
     xyz[:, 2] += n / point_crs.z_to_metre
     return replace(control, xyz=xyz)
@@ -314,13 +333,20 @@ def _control_in_crs(control: ControlSet, crs: str, path: Path, point_crs: PointC
             control.xyz[:, 0], control.xyz[:, 1], control.xyz[:, 2], errcheck=True
         )
     except (pyproj.exceptions.CRSError, pyproj.exceptions.ProjError) as exc:
-        raise CrsError(path, f"its coordinates cannot be taken from [control] crs = {crs!r} to the project's CRS "
-                             f"({exc})", "Name a CRS pyproj knows; for orthometric heights install the geoid "
-                             "grid PROJ needs (projsync, or PROJ_DATA)") from None  # fmt: skip
+        raise CrsError(
+            path,
+            f"its coordinates cannot be taken from [control] crs = {crs!r} to the project's CRS "
+            f"({exc})",
+            "Name a CRS pyproj knows; for orthometric heights install the geoid "
+            "grid PROJ needs (projsync, or PROJ_DATA)",
+        ) from None
     xyz = np.column_stack([x, y, z])
     if not np.isfinite(xyz).all():
-        raise CrsError(path, f"[control] crs = {crs!r} gives no coordinates for some points",
-                       "Check the CRS and the column order (northing, easting)")  # fmt: skip
+        raise CrsError(
+            path,
+            f"[control] crs = {crs!r} gives no coordinates for some points",
+            "Check the CRS and the column order (northing, easting)",
+        )
     return replace(control, xyz=xyz)
 
 

@@ -404,8 +404,22 @@ WORKER_MEMORY = 700 * 2**20
 #: what the main process needs besides (mission, tie samples, the adjustment's normal equations)
 MAIN_MEMORY = 1024 * 2**20
 
-_UNITS = {"": 1, "B": 1, "K": 2**10, "KB": 2**10, "M": 2**20, "MB": 2**20, "G": 2**30, "GB": 2**30,
-          "T": 2**40, "TB": 2**40, "KIB": 2**10, "MIB": 2**20, "GIB": 2**30, "TIB": 2**40}  # fmt: skip
+_UNITS = {
+    "": 1,
+    "B": 1,
+    "K": 2**10,
+    "KB": 2**10,
+    "M": 2**20,
+    "MB": 2**20,
+    "G": 2**30,
+    "GB": 2**30,
+    "T": 2**40,
+    "TB": 2**40,
+    "KIB": 2**10,
+    "MIB": 2**20,
+    "GIB": 2**30,
+    "TIB": 2**40,
+}
 
 
 def parse_memory(text: str, where: str = "--memory") -> int:
@@ -415,8 +429,9 @@ def parse_memory(text: str, where: str = "--memory") -> int:
     m = re.fullmatch(r"\s*([0-9]*\.?[0-9]+)\s*([A-Za-z]*)\s*", text)
     unit = m.group(2).upper() if m else None
     if m is None or unit not in _UNITS:
-        raise ConfigError(where, f"memory budget {text!r} is not a size",
-                          "Write it like 4GB, 512MB or 1.5G")  # fmt: skip
+        raise ConfigError(
+            where, f"memory budget {text!r} is not a size", "Write it like 4GB, 512MB or 1.5G"
+        )
     return int(float(m.group(1)) * _UNITS[unit])
 
 
@@ -453,8 +468,12 @@ class LocalExecutor:
             fit = self._beside(MAIN_MEMORY)
             if fit < 1:
                 need = (MAIN_MEMORY + WORKER_MEMORY) / 2**30
-                raise ConfigError("--memory", f"a memory budget of {memory / 2**30:.2f} GB holds no worker: the "
-                                  f"main process and one worker need {need:.1f} GB", "Give at least that")  # fmt: skip
+                raise ConfigError(
+                    "--memory",
+                    f"a memory budget of {memory / 2**30:.2f} GB holds no worker: the "
+                    f"main process and one worker need {need:.1f} GB",
+                    "Give at least that",
+                )
             self.workers = min(self.workers, fit)
 
     def map(self, fn: Callable[[T], R], items: Iterable[T], progress: str | None = None) -> list[R]:
@@ -469,8 +488,12 @@ class LocalExecutor:
         held = resident_memory() or MAIN_MEMORY
         fit = self._beside(held)
         if fit < 1:
-            log.warning("the main process holds %.2f GB of the %.2f GB memory budget: one worker "
-                        "runs in it, and the budget may be exceeded", held / 2**30, self.memory / 2**30)  # fmt: skip
+            log.warning(
+                "the main process holds %.2f GB of the %.2f GB memory budget: one worker "
+                "runs in it, and the budget may be exceeded",
+                held / 2**30,
+                self.memory / 2**30,
+            )
         return max(1, min(self.workers, fit))
 
     def threads_for(self, tasks: int) -> int:
@@ -498,16 +521,22 @@ class DaskExecutor:
         try:
             from distributed import Client
         except ImportError as exc:
-            raise ConfigError("--scheduler", "running on a Dask cluster needs the package 'distributed'",
-                              "Install it with: pip install 'mmsqa[dask]'") from exc  # fmt: skip
+            raise ConfigError(
+                "--scheduler",
+                "running on a Dask cluster needs the package 'distributed'",
+                "Install it with: pip install 'mmsqa[dask]'",
+            ) from exc
         if isinstance(address, Client):
             self.client, self._own = address, False
         else:
             try:
                 self.client, self._own = Client(str(address), timeout=f"{timeout}s"), True
             except OSError as exc:
-                raise ConfigError("--scheduler", f"no Dask scheduler answers at {address} ({exc})",
-                                  "Start one (dask scheduler; dask worker ADDRESS) or give its address") from exc  # fmt: skip
+                raise ConfigError(
+                    "--scheduler",
+                    f"no Dask scheduler answers at {address} ({exc})",
+                    "Start one (dask scheduler; dask worker ADDRESS) or give its address",
+                ) from exc
         self.address = str(getattr(self.client.scheduler, "address", address))
 
     def map(self, fn: Callable[[T], R], items: Iterable[T], progress: str | None = None) -> list[R]:
@@ -515,8 +544,13 @@ class DaskExecutor:
         from tqdm import tqdm
 
         items = list(items)
-        bar = tqdm(total=len(items), desc=progress, unit="file", disable=None if progress else True,
-                   leave=False)  # fmt: skip
+        bar = tqdm(
+            total=len(items),
+            desc=progress,
+            unit="file",
+            disable=None if progress else True,
+            leave=False,
+        )
         futures: list = []
         try:
             with deferred():
@@ -577,8 +611,9 @@ def closing(executor: Executor) -> Iterator[Executor]:
             close()
 
 
-def make_executor(workers: int | None = None, scheduler: str = "", memory: str = "",
-                  where: str = "--memory") -> Executor:  # fmt: skip
+def make_executor(
+    workers: int | None = None, scheduler: str = "", memory: str = "", where: str = "--memory"
+) -> Executor:
     """The executor that the command line and the project file ask for: a Dask cluster if a
     scheduler is named, local processes otherwise. ``where`` names the setting in messages."""
     if scheduler:

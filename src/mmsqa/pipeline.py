@@ -33,8 +33,14 @@ from .stages import (
 )
 from .strips import StripsResult
 
-__all__ = ["RunResult", "run", "run_without_trajectory", "output_folder", "write_adjustment",
-           "log_adjustment_warnings"]  # fmt: skip
+__all__ = [
+    "RunResult",
+    "run",
+    "run_without_trajectory",
+    "output_folder",
+    "write_adjustment",
+    "log_adjustment_warnings",
+]
 
 log = logging.getLogger(__name__)
 
@@ -60,8 +66,13 @@ class RunResult:
     swath: tuple[SeparationResult, ...] = ()
 
 
-def run(mission: Mission, out: str | Path | None = None, workers: int | None = None,
-        executor: Executor | None = None, force: bool = False) -> RunResult:  # fmt: skip
+def run(
+    mission: Mission,
+    out: str | Path | None = None,
+    workers: int | None = None,
+    executor: Executor | None = None,
+    force: bool = False,
+) -> RunResult:
     """The whole procedure: segment, tie planes and control, adjust, judge, apply, report. The
     per-file stages run on ``executor`` (by default as the project's [execution] says,
     ``workers`` overriding its number of local workers). A run the verdict finds untrustworthy
@@ -117,8 +128,12 @@ def run(mission: Mission, out: str | Path | None = None, workers: int | None = N
             if not seg_figures:  # the first segmentation's outputs, drawn beside matching and
                 # the adjustment (where a core is often idle), not beside apply (where none is)
                 first = segmented[0]
-                seg_figures.append(side.start("the segmentation's outputs",
-                                              lambda: write_segment_outputs(first, mission, root / "segments")))  # fmt: skip
+                seg_figures.append(
+                    side.start(
+                        "the segmentation's outputs",
+                        lambda: write_segment_outputs(first, mission, root / "segments"),
+                    )
+                )
             seconds["segment"] += time.perf_counter() - start
             return segmented[-1].segmentation
 
@@ -127,10 +142,15 @@ def run(mission: Mission, out: str | Path | None = None, workers: int | None = N
         # holds then (all cores beside a cluster)
         # the swath separation's cells are gathered where the planes stage and apply read
         plan = cells_plan(mission)
-        cal = tie_and_adjust(mission, segmenter, executor=ex,
-                             store=root / "planes" / ".patch-samples",
-                             adjust_workers=getattr(ex, "fitting_workers", None), cells=plan,
-                             decoded=decoded)  # fmt: skip
+        cal = tie_and_adjust(
+            mission,
+            segmenter,
+            executor=ex,
+            store=root / "planes" / ".patch-samples",
+            adjust_workers=getattr(ex, "fitting_workers", None),
+            cells=plan,
+            decoded=decoded,
+        )
         ties, adj = cal.tie_planes, cal.adjustment
         lap("planes")  # the adjustments' share goes to "adjust", the segmentation's to "segment"
         seconds["planes"] -= cal.seconds.get("adjust", 0.0) + seconds["segment"]
@@ -162,8 +182,15 @@ def run(mission: Mission, out: str | Path | None = None, workers: int | None = N
             _remove_stale_corrections(mission, root / "corrected")
         else:
             log.info("applying the corrections")
-            applied = apply_corrections(mission, adj.corrections, root / "corrected", executor=ex,
-                                        cells=plan, segmentation=seg.segmentation, decoded=decoded)  # fmt: skip
+            applied = apply_corrections(
+                mission,
+                adj.corrections,
+                root / "corrected",
+                executor=ex,
+                cells=plan,
+                segmentation=seg.segmentation,
+                decoded=decoded,
+            )
         # the last read of the files: their copies' room given back, beside what follows
         copies_removed = release_copies(decoded)
         lap("apply")
@@ -171,8 +198,9 @@ def run(mission: Mission, out: str | Path | None = None, workers: int | None = N
         log.info("measuring the swath separation")
         # the corrected points' cells were gathered where apply wrote them
         if plan is not None and applied is not None:
-            swath.append(separation_of(plan, [c for f in applied.files for c in f.cells], "after",
-                                       cores))  # fmt: skip
+            swath.append(
+                separation_of(plan, [c for f in applied.files for c in f.cells], "after", cores)
+            )
             applied = dataclasses.replace(
                 applied, files=tuple(dataclasses.replace(f, cells=()) for f in applied.files)
             )
@@ -180,20 +208,44 @@ def run(mission: Mission, out: str | Path | None = None, workers: int | None = N
         check_stop()
         side.join()  # every side output is there before the report and the run's record
         # the report shows the segmentation's figures as the segments folder has them
-        keep_segmentation_pngs(seg.segmentation, mission.accuracy, seg.rows, segment_title(mission),
-                               [p.read_bytes() for p in seg_figures[0].result()])  # fmt: skip
+        keep_segmentation_pngs(
+            seg.segmentation,
+            mission.accuracy,
+            seg.rows,
+            segment_title(mission),
+            [p.read_bytes() for p in seg_figures[0].result()],
+        )
         log.info("writing the report")
-        summary = write_report(root / "report", mission, seg, adj, applied, ties,
-                               checksums.result(), cal.rounds, tuple(swath),
-                               cores)  # fmt: skip
+        summary = write_report(
+            root / "report",
+            mission,
+            seg,
+            adj,
+            applied,
+            ties,
+            checksums.result(),
+            cal.rounds,
+            tuple(swath),
+            cores,
+        )
         copies_removed()
         lap("report")
         total = sum(seconds.values())
-        timing = {**{k: round(v, 3) for k, v in seconds.items()}, "total": round(total, 3),
-                  "points": ties.points, "points_per_second": round(ties.points / total) if total else 0}  # fmt: skip
+        timing = {
+            **{k: round(v, 3) for k, v in seconds.items()},
+            "total": round(total, 3),
+            "points": ties.points,
+            "points_per_second": round(ties.points / total) if total else 0,
+        }
         # whether each file was decoded once (its copy kept for apply) or at every read
-        write_record(root / "report" / "run.toml", mission.config, project=str(mission.path),
-                     executor=where, seconds=timing, decoded_once=decoded is not None)  # fmt: skip
+        write_record(
+            root / "report" / "run.toml",
+            mission.config,
+            project=str(mission.path),
+            executor=where,
+            seconds=timing,
+            decoded_once=decoded is not None,
+        )
     log.info("stage times: %s", describe_seconds(seconds, ties.points))
     return RunResult(seg, ties, adj, applied, summary, root, cal.rounds, seconds, tuple(swath))
 
@@ -206,8 +258,12 @@ def describe_seconds(seconds: dict[str, float], points: int) -> str:
     return f"{total:.1f} s ({parts}){rate}"
 
 
-def run_without_trajectory(mission: Mission, out: str | Path | None = None,
-                           workers: int | None = None, executor: Executor | None = None) -> StripsResult:  # fmt: skip
+def run_without_trajectory(
+    mission: Mission,
+    out: str | Path | None = None,
+    workers: int | None = None,
+    executor: Executor | None = None,
+) -> StripsResult:
     """The QA of strips delivered without a trajectory (:mod:`mmsqa.strips`): the swath
     separation and the check points as delivered, and a report that says what could not be
     checked."""
@@ -233,16 +289,24 @@ def _remove_stale_corrections(mission: Mission, folder: Path) -> None:
         )
 
 
-def write_adjustment(result: AdjustmentResult, mission: Mission, segmentation: Segmentation,
-                     folder: Path) -> None:  # fmt: skip
+def write_adjustment(
+    result: AdjustmentResult, mission: Mission, segmentation: Segmentation, folder: Path
+) -> None:
     """The adjustment's outputs and its record."""
     from .report.adjustment import write_adjust_outputs
 
     write_adjust_outputs(result, folder, segmentation)
-    write_record(folder / "adjust-run.toml", result.config, project=str(mission.path),
-                 workers=result.workers, sigma0=result.sigma0, iterations=len(result.iterations),
-                 converged=result.converged, removed=len(result.removed),
-                 warnings=len(result.warnings))  # fmt: skip
+    write_record(
+        folder / "adjust-run.toml",
+        result.config,
+        project=str(mission.path),
+        workers=result.workers,
+        sigma0=result.sigma0,
+        iterations=len(result.iterations),
+        converged=result.converged,
+        removed=len(result.removed),
+        warnings=len(result.warnings),
+    )
 
 
 def log_adjustment_warnings(result: AdjustmentResult) -> None:

@@ -135,8 +135,14 @@ def stream_points(
             yield georeferenced(mission, sensor, src, points, pool, scanner)
 
 
-def georeferenced(mission: Mission, sensor: str, src: LasSource, points: laspy.ScaleAwarePointRecord,
-                  pool: Executor, scanner: bool = True) -> PointBatch:  # fmt: skip
+def georeferenced(
+    mission: Mission,
+    sensor: str,
+    src: LasSource,
+    points: laspy.ScaleAwarePointRecord,
+    pool: Executor,
+    scanner: bool = True,
+) -> PointBatch:
     """``points`` of ``src``, all of ``sensor``: their times, local coordinates and (with
     ``scanner``) scanner-frame vectors, worked out in blocks on ``pool``."""
     calib = mission.calibration[sensor]
@@ -156,7 +162,7 @@ def georeferenced(mission: Mission, sensor: str, src: LasSource, points: laspy.S
             xyz[a:b],
             local[a:b],
             None if vectors is None else vectors[a:b],
-        )  # fmt: skip
+        )
         for a, b in _blocks(len(t))
     ]
     for job in jobs:
@@ -164,8 +170,14 @@ def georeferenced(mission: Mission, sensor: str, src: LasSource, points: laspy.S
     return PointBatch(sensor, src.path, points, t, local, xyz, traj, calib, vectors)
 
 
-def correction_shift_of(mission: Mission, sensor: str, t: NDArray[np.float64], local: NDArray[np.float64],
-                        corrections: Corrections, scanner: NDArray[np.float64] | None = None) -> NDArray[np.float64]:  # fmt: skip
+def correction_shift_of(
+    mission: Mission,
+    sensor: str,
+    t: NDArray[np.float64],
+    local: NDArray[np.float64],
+    corrections: Corrections,
+    scanner: NDArray[np.float64] | None = None,
+) -> NDArray[np.float64]:
     """How far ``corrections`` move the points ``local`` (N, 3) [m] of ``sensor`` at times ``t``
     (:func:`mmsqa.georeference.correction_shift`; their scanner vectors recovered from them
     first, unless given). Without scanner vectors, where the corrections are the calibration's
@@ -183,18 +195,39 @@ def correction_shift_of(mission: Mission, sensor: str, t: NDArray[np.float64], l
         mount = euler_zyx(corr.boresight) @ calib.matrix  # as georeference._model forms it
         # the position correction interpolated in the same pass, where it is on a grid
         nodes = corrections.position_nodes(t)
-        return traj.plain_shift(t, local, calib.lever_arm, calib.matrix, corr.lever_arm, mount,
-                                corrections.position_at(t) if nodes is None else nodes)  # fmt: skip
+        return traj.plain_shift(
+            t,
+            local,
+            calib.lever_arm,
+            calib.matrix,
+            corr.lever_arm,
+            mount,
+            corrections.position_at(t) if nodes is None else nodes,
+        )
     if scanner is None:
         scanner = np.empty_like(local)
         scanner_vectors(traj, calib, t, local, out=scanner)
     moving = traj.point_velocity(t, local) if corr.latency != 0.0 else None
-    return correction_shift(scanner, local, traj.pose_near(t), calib, corr,
-                            corrections.position_at(t), corrections.attitude_at(t), moving)  # fmt: skip
+    return correction_shift(
+        scanner,
+        local,
+        traj.pose_near(t),
+        calib,
+        corr,
+        corrections.position_at(t),
+        corrections.attitude_at(t),
+        moving,
+    )
 
 
-def corrected_local(mission: Mission, sensor: str, t: NDArray[np.float64], local: NDArray[np.float64],
-                    corrections: Corrections, scanner: NDArray[np.float64] | None = None) -> NDArray[np.float64]:  # fmt: skip
+def corrected_local(
+    mission: Mission,
+    sensor: str,
+    t: NDArray[np.float64],
+    local: NDArray[np.float64],
+    corrections: Corrections,
+    scanner: NDArray[np.float64] | None = None,
+) -> NDArray[np.float64]:
     """The points ``local`` as ``corrections`` move them (:func:`correction_shift_of`)."""
     return local + correction_shift_of(mission, sensor, t, local, corrections, scanner)
 
@@ -203,8 +236,15 @@ def _blocks(n: int) -> list[tuple[int, int]]:
     return [(a, min(a + BLOCK, n)) for a in range(0, n, BLOCK)]
 
 
-def _block(mission: Mission, traj: LocalTrajectory, calib: SensorCalibration, t: NDArray[np.float64],
-           xyz: NDArray[np.float64], local: NDArray[np.float64], scanner: NDArray[np.float64] | None) -> None:  # fmt: skip
+def _block(
+    mission: Mission,
+    traj: LocalTrajectory,
+    calib: SensorCalibration,
+    t: NDArray[np.float64],
+    xyz: NDArray[np.float64],
+    local: NDArray[np.float64],
+    scanner: NDArray[np.float64] | None,
+) -> None:
     """One block: CRS -> local frame, then back to scanner-frame vectors (results in place;
     ``scanner`` None: the local frame only)."""
     mission.point_crs.to_local(mission.frame, xyz[:, 0], xyz[:, 1], xyz[:, 2], out=local)

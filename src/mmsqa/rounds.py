@@ -58,8 +58,12 @@ log = logging.getLogger(__name__)
 WIDEN = 2.0
 #: the [adjust] sigma of each kind of calibration parameter, and its unit's scale from the
 #: parameter vector (radians, metres, -)
-PRIOR_OF = {"boresight": ("boresight_sigma", np.degrees(1.0)), "lever arm": ("lever_arm_sigma", 1.0),
-            "range offset": ("range_offset_sigma", 1.0), "scan scale": ("scan_scale_sigma", 1.0)}  # fmt: skip
+PRIOR_OF = {
+    "boresight": ("boresight_sigma", np.degrees(1.0)),
+    "lever arm": ("lever_arm_sigma", 1.0),
+    "range offset": ("range_offset_sigma", 1.0),
+    "scan scale": ("scan_scale_sigma", 1.0),
+}
 
 
 @dataclass(frozen=True)
@@ -92,8 +96,10 @@ class Calibrated:
 
 
 def _estimates(adj: AdjustmentResult) -> dict[str, dict[str, list[float]]]:
-    return {name: {"boresight_deg": list(e.boresight_deg), "lever_arm_m": list(e.lever_arm_m)}
-            for name, e in adj.sensor_estimates().items()}  # fmt: skip
+    return {
+        name: {"boresight_deg": list(e.boresight_deg), "lever_arm_m": list(e.lever_arm_m)}
+        for name, e in adj.sensor_estimates().items()
+    }
 
 
 def _priors(cfg: AdjustConfig) -> dict[str, float]:
@@ -139,8 +145,11 @@ def _covering(cfg: AdjustConfig, corrections: Corrections) -> AdjustConfig:
     """``cfg`` with the calibration priors wide enough for what the coarse rounds found."""
     bore = max((float(np.abs(v[:3]).max()) for v in corrections.sensor), default=0.0)
     lever = max((float(np.abs(v[3:6]).max()) for v in corrections.sensor), default=0.0)
-    return dataclasses.replace(cfg, boresight_sigma=max(cfg.boresight_sigma, WIDEN * np.degrees(bore)),
-                               lever_arm_sigma=max(cfg.lever_arm_sigma, WIDEN * lever))  # fmt: skip
+    return dataclasses.replace(
+        cfg,
+        boresight_sigma=max(cfg.boresight_sigma, WIDEN * np.degrees(bore)),
+        lever_arm_sigma=max(cfg.lever_arm_sigma, WIDEN * lever),
+    )
 
 
 def tie_and_adjust(
@@ -185,9 +194,16 @@ def tie_and_adjust(
             last = coarse.mode == "never" or k == coarse.max_rounds
             check_stop()
             start = time.perf_counter()
-            ties = extract_tie_planes(mission, segmentation, executor=ex, store=store,
-                                      corrections=corrections, coarse=None if last else coarse,
-                                      cells=cells if k == 0 else None, decoded=decoded)  # fmt: skip
+            ties = extract_tie_planes(
+                mission,
+                segmentation,
+                executor=ex,
+                store=store,
+                corrections=corrections,
+                coarse=None if last else coarse,
+                cells=cells if k == 0 else None,
+                decoded=decoded,
+            )
             seconds["planes"] += time.perf_counter() - start
             segmentation = ties.segmentation or segmentation  # made in the first read if asked
             delivered = delivered or ties.cells  # the first round reads the files as delivered
@@ -211,12 +227,27 @@ def tie_and_adjust(
                 if wanted
                 else f"the passes disagree beyond the fine matching: {agree.text()}"
             )
-            coarse_adj = adjusted(ties.coarse.samples, dataclasses.replace(
-                fine_adjust, boresight_sigma=coarse.boresight_sigma, lever_arm_sigma=coarse.lever_arm_sigma))  # fmt: skip
+            coarse_adj = adjusted(
+                ties.coarse.samples,
+                dataclasses.replace(
+                    fine_adjust,
+                    boresight_sigma=coarse.boresight_sigma,
+                    lever_arm_sigma=coarse.lever_arm_sigma,
+                ),
+            )
             corrections = coarse_adj.corrections
-            rounds.append(Round(len(rounds) + 1, "coarse", why, len(ties.coarse.ties),
-                                {n.sensor: n.noise for n in ties.noise}, agree.text(),
-                                _estimates(coarse_adj), _priors(coarse_adj.config)))  # fmt: skip
+            rounds.append(
+                Round(
+                    len(rounds) + 1,
+                    "coarse",
+                    why,
+                    len(ties.coarse.ties),
+                    {n.sensor: n.noise for n in ties.noise},
+                    agree.text(),
+                    _estimates(coarse_adj),
+                    _priors(coarse_adj.config),
+                )
+            )
             log.info("coarse round %d: %s", len(rounds), agree.text())
         noise = {n.sensor: n.noise for n in ties.noise}
         final_agreement = agreement(ties.coarse.ties).text() if ties.coarse is not None else ""
@@ -225,13 +256,34 @@ def tie_and_adjust(
         fine_why = (
             "the passes agree" if not rounds else "on the geometry the coarse rounds corrected"
         )
-        rounds.append(Round(len(rounds) + 1, "fine", fine_why, len(ties.ties), noise, final_agreement,
-                            _estimates(result), _priors(result.config)))  # fmt: skip
-        result, widened = widen_held_priors(lambda c: adjusted(ties, c), acfg, result, limit,
-                                            fine_adjust.widen_priors)  # fmt: skip
+        rounds.append(
+            Round(
+                len(rounds) + 1,
+                "fine",
+                fine_why,
+                len(ties.ties),
+                noise,
+                final_agreement,
+                _estimates(result),
+                _priors(result.config),
+            )
+        )
+        result, widened = widen_held_priors(
+            lambda c: adjusted(ties, c), acfg, result, limit, fine_adjust.widen_priors
+        )
         for res, why in widened:
-            rounds.append(Round(len(rounds) + 1, "widened", why, len(ties.ties), noise, final_agreement,
-                                _estimates(res), _priors(res.config)))  # fmt: skip
+            rounds.append(
+                Round(
+                    len(rounds) + 1,
+                    "widened",
+                    why,
+                    len(ties.ties),
+                    noise,
+                    final_agreement,
+                    _estimates(res),
+                    _priors(res.config),
+                )
+            )
     if delivered and not ties.cells:  # the swath separation's "before" from the first read
         ties = dataclasses.replace(ties, cells=delivered)
     return Calibrated(ties, result, tuple(rounds), seconds)

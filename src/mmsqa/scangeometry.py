@@ -171,8 +171,12 @@ class ScanGeometry:
         mid = 0.5 * (self.beams[1:] + self.beams[:-1])
         return np.searchsorted(mid, alpha).astype(np.int64)
 
-    def add(self, r: NDArray[np.float64], calibration: Mapping[str, SensorCalibration],
-            sampled: bool = False) -> None:  # fmt: skip
+    def add(
+        self,
+        r: NDArray[np.float64],
+        calibration: Mapping[str, SensorCalibration],
+        sampled: bool = False,
+    ) -> None:
         """Add a chunk's scanner vectors (recovered with this file's sensor's calibration);
         ``sampled``: ``r`` are those of every ``SAMPLE``-th point of the chunk already."""
         r = r if sampled else r[::SAMPLE]
@@ -239,7 +243,12 @@ class ScanGeometry:
         )
 
     def summary(self) -> dict[str, object]:
-        return {"sensor": self.sensor, "points_sampled": self.n,
-                "beams": 0 if self.beams is None else len(self.beams), "tilt_deg": self.tilt_deg,
-                "scatter_deg": self.scatter_deg, "mean_abs_deg": self.mean_abs_deg,
-                "other_sensors_mean_abs_deg": self.others_mean_abs_deg()}  # fmt: skip
+        return {
+            "sensor": self.sensor,
+            "points_sampled": self.n,
+            "beams": 0 if self.beams is None else len(self.beams),
+            "tilt_deg": self.tilt_deg,
+            "scatter_deg": self.scatter_deg,
+            "mean_abs_deg": self.mean_abs_deg,
+            "other_sensors_mean_abs_deg": self.others_mean_abs_deg(),
+        }

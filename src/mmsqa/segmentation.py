@@ -395,8 +395,10 @@ def split_interval(
         edges = _shoulders(edges, cfg)
         # poor GNSS: the error changes quickly, so the quadratic pieces must be short to follow it
         poor = min(cfg.poor_rms, cfg.poor_ratio * good)
-        longest = [cfg.poor_max_duration if _mean_rms(accuracy, a, b) > poor else cfg.max_duration
-                   for a, b in zip(edges[:-1], edges[1:], strict=True)]  # fmt: skip
+        longest = [
+            cfg.poor_max_duration if _mean_rms(accuracy, a, b) > poor else cfg.max_duration
+            for a, b in zip(edges[:-1], edges[1:], strict=True)
+        ]
         return _split_long(edges, cfg, ctrl, longest)
     return _split_long(edges, cfg, ctrl)
 
@@ -448,8 +450,13 @@ def describe_segments(
     """One row per segment: times, RMS statistics, control and tie counts, and a flag."""
     rows = []
     for n, s in enumerate(seg.segments, start=1):
-        row: dict = {"segment": n, "interval": s.interval, "start": s.start, "end": s.end,
-                     "duration": s.duration}  # fmt: skip
+        row: dict = {
+            "segment": n,
+            "interval": s.interval,
+            "start": s.start,
+            "end": s.end,
+            "duration": s.duration,
+        }
         if accuracy is not None:
             _, rms = accuracy.total_rms_over(s.start, s.end)
             row.update(

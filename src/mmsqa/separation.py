@@ -85,9 +85,12 @@ class GridFrame:
 
 
 def grid_frame(
-    mins: NDArray[np.float64], maxs: NDArray[np.float64], cfg: SeparationConfig, crs: Any,
+    mins: NDArray[np.float64],
+    maxs: NDArray[np.float64],
+    cfg: SeparationConfig,
+    crs: Any,
     z_to_metre: float,
-) -> GridFrame:  # fmt: skip
+) -> GridFrame:
     """The grid over the files' extent (``mins``, ``maxs`` in CRS units), for the projected
     pyproj ``crs``; a ValueError where the CRS is not projected or the extent too large."""
     if not crs.is_projected:
@@ -150,9 +153,22 @@ class _Sums:
         chunk, self._chunks = self._chunks, self._chunks + 1
         t, done = 0, 0
         while True:  # the chunk's own sums per cell, in one pass (compiled)
-            t, self._m, done = chunk_cells(keys, rel, done, t, self._table, self._ids, self._m,
-                                           self._stamp, self._local, self._touched, chunk,
-                                           self._pc, self._ps, self._pss)  # fmt: skip
+            t, self._m, done = chunk_cells(
+                keys,
+                rel,
+                done,
+                t,
+                self._table,
+                self._ids,
+                self._m,
+                self._stamp,
+                self._local,
+                self._touched,
+                chunk,
+                self._pc,
+                self._ps,
+                self._pss,
+            )
             if done == keys.size:
                 break
             if self._m == self._ids.size:
@@ -174,16 +190,28 @@ class _Sums:
         """No more chunks: the sums sorted by key kept, the hash table and its arrays let go."""
         self._by_key()
         self._closed = True
-        for name in ("_ids", "_stamp", "_local", "_cnt", "_s", "_ss", "_touched", "_pc", "_ps",
-                     "_pss", "_table"):  # fmt: skip
+        for name in (
+            "_ids",
+            "_stamp",
+            "_local",
+            "_cnt",
+            "_s",
+            "_ss",
+            "_touched",
+            "_pc",
+            "_ps",
+            "_pss",
+            "_table",
+        ):
             setattr(self, name, getattr(self, name)[:0].copy())
 
     def _by_key(self) -> tuple[NDArray[Any], ...]:
         if self._sorted is None:
             m = self._m
             order = np.argsort(self._ids[:m])
-            self._sorted = tuple(np.take(a[:m], order, axis=0)
-                                 for a in (self._ids, self._cnt, self._s, self._ss))  # fmt: skip
+            self._sorted = tuple(
+                np.take(a[:m], order, axis=0) for a in (self._ids, self._cnt, self._s, self._ss)
+            )
         return self._sorted
 
     @property
@@ -236,8 +264,9 @@ class FileCells:
         return self.points / self.footprint if self.footprint else 0.0
 
 
-def _fit(cnt: NDArray[np.float64], s: NDArray[np.float64], ss: NDArray[np.float64]
-         ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:  # fmt: skip
+def _fit(
+    cnt: NDArray[np.float64], s: NDArray[np.float64], ss: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """Centroid (m, 3), eigenvalues (m, 3) ascending and eigenvectors (m, 3, 3) of the sums
     (compiled Jacobi rotations: :mod:`mmsqa.compiled.eigen`, a third of LAPACK's time)."""
     from .compiled.eigen import symmetric_eigh
@@ -295,8 +324,11 @@ def _smooth(sums: _Sums, frame: GridFrame, cfg: SeparationConfig) -> tuple[NDArr
 def _orientation(normal: NDArray[np.float64]) -> NDArray[np.float64]:
     """+1 or -1 per normal: up where it has an up component of note, else towards +east, else
     +north (a facade facing north or south)."""
-    ref = np.where(np.abs(normal[:, 2]) > 0.1, normal[:, 2],
-                   np.where(np.abs(normal[:, 0]) > 0.1, normal[:, 0], normal[:, 1]))  # fmt: skip
+    ref = np.where(
+        np.abs(normal[:, 2]) > 0.1,
+        normal[:, 2],
+        np.where(np.abs(normal[:, 0]) > 0.1, normal[:, 0], normal[:, 1]),
+    )
     return np.where(ref < 0, -1.0, 1.0)
 
 
@@ -346,13 +378,27 @@ class CellSums:
             coarse = (col // _PACK // step) * _PACK + (col % _PACK) // step
             footprint = np.unique(coarse).size * (step * frame.cell) ** 2
             keys, count, centroid, normal, rms, owned = _smooth(self.sums[g], frame, cfg)
-            out.append(FileCells(file, sensor, g, keys, count, centroid, normal, rms, owned,
-                                 self.counts[g], float(footprint)))  # fmt: skip
+            out.append(
+                FileCells(
+                    file,
+                    sensor,
+                    g,
+                    keys,
+                    count,
+                    centroid,
+                    normal,
+                    rms,
+                    owned,
+                    self.counts[g],
+                    float(footprint),
+                )
+            )
         return out
 
 
-def pass_groups(points: Any, split: str, by_time: NDArray[np.int64] | None, pass_number: int
-                ) -> NDArray[np.int64]:  # fmt: skip
+def pass_groups(
+    points: Any, split: str, by_time: NDArray[np.int64] | None, pass_number: int
+) -> NDArray[np.int64]:
     """The pass of each of ``points`` (a LAS record) for the swath separation: its ``split``
     dimension (a LAS one that numbers the passes), else ``by_time`` (the laser-on interval of
     each point), else ``pass_number`` for all."""
@@ -363,9 +409,16 @@ def pass_groups(points: Any, split: str, by_time: NDArray[np.int64] | None, pass
     return np.full(len(points), pass_number, np.int64)
 
 
-def file_cells(path: Path, file: int, sensor: str, pass_number: int, frame: GridFrame,
-               cfg: SeparationConfig, split: str = "",
-               group: Callable[[Any, Any], NDArray[np.int64]] | None = None) -> list[FileCells]:  # fmt: skip
+def file_cells(
+    path: Path,
+    file: int,
+    sensor: str,
+    pass_number: int,
+    frame: GridFrame,
+    cfg: SeparationConfig,
+    split: str = "",
+    group: Callable[[Any, Any], NDArray[np.int64]] | None = None,
+) -> list[FileCells]:
     """Stream ``path`` in chunks and keep its smooth cells: one set for the file as pass
     ``pass_number``, or with ``split`` (a LAS dimension: ``point_source_id``,
     ``scanner_channel``) one per value of it, the value being the pass; or with ``group``
@@ -392,9 +445,12 @@ def require_split(src: Any, split: str) -> None:
     from .errors import InputError
 
     if split and split not in src.header.point_format.dimension_names:
-        raise InputError(src.path, f"has no {split} dimension to tell its passes apart (point format "
-                         f"{src.header.point_format.id})", "Set [separation] passes = \"file\" "
-                         "(one pass per file) or \"point_source_id\"")  # fmt: skip
+        raise InputError(
+            src.path,
+            f"has no {split} dimension to tell its passes apart (point format "
+            f"{src.header.point_format.id})",
+            'Set [separation] passes = "file" (one pass per file) or "point_source_id"',
+        )
 
 
 @dataclass(frozen=True)
@@ -410,9 +466,16 @@ class PairStats:
     max_abs: float
 
     def row(self, when: str) -> dict[str, Any]:
-        return {"when": when, "group": self.group, "pair": self.pair, "surface": self.surface,
-                "cells": self.cells, "rms_m": self.rms, "mean_m": self.mean,
-                "max_abs_m": self.max_abs}  # fmt: skip
+        return {
+            "when": when,
+            "group": self.group,
+            "pair": self.pair,
+            "surface": self.surface,
+            "cells": self.cells,
+            "rms_m": self.rms,
+            "mean_m": self.mean,
+            "max_abs_m": self.max_abs,
+        }
 
 
 @dataclass(frozen=True)
@@ -451,8 +514,9 @@ def _pair_name(a: FileCells, b: FileCells) -> tuple[str, str] | None:
     return None
 
 
-def separations(cells: Sequence[FileCells], frame: GridFrame, cfg: SeparationConfig,
-                when: str, threads: int = 1) -> SeparationResult:  # fmt: skip
+def separations(
+    cells: Sequence[FileCells], frame: GridFrame, cfg: SeparationConfig, when: str, threads: int = 1
+) -> SeparationResult:
     """The separations of every pair of files that share smooth cells, their statistics per
     pass pair and sensor pair and surface, and the images; the pairs on ``threads`` threads."""
     cos_max = math.cos(math.radians(cfg.max_angle))
@@ -465,16 +529,32 @@ def separations(cells: Sequence[FileCells], frame: GridFrame, cfg: SeparationCon
     from .compiled.swath import pair_separations
 
     owned = [_Owned.of(c) for c in cells]  # once per file, not per pair
-    file_pairs = [(i, j, name) for i, a in enumerate(cells) for j, b in enumerate(cells[i + 1 :], i + 1)
-                  if (name := _pair_name(a, b)) is not None]  # fmt: skip
+    file_pairs = [
+        (i, j, name)
+        for i, a in enumerate(cells)
+        for j, b in enumerate(cells[i + 1 :], i + 1)
+        if (name := _pair_name(a, b)) is not None
+    ]
 
     def of_pair(p: tuple[int, int, tuple[str, str]]) -> tuple[NDArray[Any], ...]:
         # the owners of one surface in both, their normals' agreement and the distance between
         # their planes, cell by cell (compiled, without the GIL: pairs side by side on threads)
         (i, j, _), a, b = p, cells[p[0]], cells[p[1]]
         oa, ob = owned[i], owned[j]
-        return pair_separations(oa.rows, oa.keys, oa.step, a.normal, a.centroid,
-                                ob.rows, ob.keys, b.normal, b.centroid, cos_max, up, side)  # fmt: skip
+        return pair_separations(
+            oa.rows,
+            oa.keys,
+            oa.step,
+            a.normal,
+            a.centroid,
+            ob.rows,
+            ob.keys,
+            b.normal,
+            b.centroid,
+            cos_max,
+            up,
+            side,
+        )
 
     measured = _in_order(of_pair, file_pairs, threads)
     for (i, _, name), (ia, d, kind) in zip(file_pairs, measured, strict=True):
@@ -486,13 +566,28 @@ def separations(cells: Sequence[FileCells], frame: GridFrame, cfg: SeparationCon
     pairs = []
     for (group, pair, surface), parts in sorted(found.items()):
         d = np.concatenate(parts)
-        pairs.append(PairStats(group, pair, surface, int(d.size), float(np.sqrt(np.mean(d**2))),
-                               float(np.mean(d)), float(np.max(np.abs(d)))))  # fmt: skip
+        pairs.append(
+            PairStats(
+                group,
+                pair,
+                surface,
+                int(d.size),
+                float(np.sqrt(np.mean(d**2))),
+                float(np.mean(d)),
+                float(np.max(np.abs(d))),
+            )
+        )
     passes = tuple(f"{c.pass_number} ({c.sensor})" for c in cells)
     density = min((c.density for c in cells), default=float("nan"))
-    return SeparationResult(when, tuple(pairs), _images(columns, frame),
-                            len({c.file for c in cells}), sum(c.points for c in cells), passes,
-                            density)  # fmt: skip
+    return SeparationResult(
+        when,
+        tuple(pairs),
+        _images(columns, frame),
+        len({c.file for c in cells}),
+        sum(c.points for c in cells),
+        passes,
+        density,
+    )
 
 
 def _in_order(fn: Callable[[Any], Any], items: Sequence[Any], threads: int) -> Iterator[Any]:
@@ -530,8 +625,9 @@ class _Owned(NamedTuple):
         return cls(rows, c.keys[rows], np.array([_PACK * _PACK, _PACK, 1], np.int64)[axis])
 
 
-def _images(columns: dict[str, list[tuple[NDArray[np.int64], NDArray[np.float64]]]],
-            frame: GridFrame) -> SeparationImages:  # fmt: skip
+def _images(
+    columns: dict[str, list[tuple[NDArray[np.int64], NDArray[np.float64]]]], frame: GridFrame
+) -> SeparationImages:
     nx, ny = int(frame.size[0]), int(frame.size[1])
     step = max(1, math.ceil(math.sqrt(nx * ny / MAX_PIXELS)))  # coarsen a very large extent
     wx, wy = -(-nx // step), -(-ny // step)
@@ -551,8 +647,9 @@ def _images(columns: dict[str, list[tuple[NDArray[np.int64], NDArray[np.float64]
     return SeparationImages(images, float(west), float(north), float(pixel), frame.unit)
 
 
-def write_geotiff(target: Path, image: NDArray[np.float32], images: SeparationImages,
-                  crs_wkt: str) -> Path:  # fmt: skip
+def write_geotiff(
+    target: Path, image: NDArray[np.float32], images: SeparationImages, crs_wkt: str
+) -> Path:
     """One image as a float32 GeoTIFF in the project CRS, nodata ``NODATA``, written
     atomically."""
     import rasterio
@@ -564,10 +661,20 @@ def write_geotiff(target: Path, image: NDArray[np.float32], images: SeparationIm
     # north up: x = west + col * pixel, y = north - row * pixel
     transform = Affine(images.pixel, 0.0, images.west, 0.0, -images.pixel, images.north)
     with atomic_path(target) as tmp:
-        with rasterio.open(tmp, "w", driver="GTiff", height=data.shape[0], width=data.shape[1],
-                           count=1, dtype="float32", crs=rasterio.crs.CRS.from_wkt(crs_wkt),
-                           transform=transform, nodata=NODATA, compress="deflate",
-                           tiled=data.shape[0] >= 256 and data.shape[1] >= 256) as dst:  # fmt: skip
+        with rasterio.open(
+            tmp,
+            "w",
+            driver="GTiff",
+            height=data.shape[0],
+            width=data.shape[1],
+            count=1,
+            dtype="float32",
+            crs=rasterio.crs.CRS.from_wkt(crs_wkt),
+            transform=transform,
+            nodata=NODATA,
+            compress="deflate",
+            tiled=data.shape[0] >= 256 and data.shape[1] >= 256,
+        ) as dst:
             dst.write(data, 1)
             dst.update_tags(units="m", what="largest absolute separation between passes")
     return target

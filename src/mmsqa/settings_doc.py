@@ -55,10 +55,14 @@ def settings_reference() -> str:
     """Every section of a project file, every key with its default and meaning (units in
     brackets), in the order of ``mmsqa.config``."""
     hints = typing.get_type_hints(ProjectConfig)
-    out = ["# Settings reference", "",
-           "Every key a project file (`project.toml`) may hold, with its default and meaning; units in "
-           "brackets. Unknown keys are errors. Written from the code's own documentation by "
-           "`python -m mmsqa.settings_doc`.", ""]  # fmt: skip
+    out = [
+        "# Settings reference",
+        "",
+        "Every key a project file (`project.toml`) may hold, with its default and meaning; units in "
+        "brackets. Unknown keys are errors. Written from the code's own documentation by "
+        "`python -m mmsqa.settings_doc`.",
+        "",
+    ]
     for f in dataclasses.fields(ProjectConfig):
         tp = hints[f.name]
         args = [a for a in typing.get_args(tp) if dataclasses.is_dataclass(a)]

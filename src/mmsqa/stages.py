@@ -44,11 +44,23 @@ from .separation import CellsPlan, FileCells, GridFrame, SeparationResult
 if TYPE_CHECKING:
     from .planes.scan import FileScan, ScanJob
 
-__all__ = ["SegmentResult", "segment", "SourceFile", "TiePlanesResult", "extract_tie_planes", "adjust",
-           "measure_noise", "CoarseTies",
-           "AppliedFile", "ApplyResult", "apply_corrections", "executor_for", "decoded_folder",
-           "decoded_copies",
-           "swath_separation"]  # fmt: skip
+__all__ = [
+    "SegmentResult",
+    "segment",
+    "SourceFile",
+    "TiePlanesResult",
+    "extract_tie_planes",
+    "adjust",
+    "measure_noise",
+    "CoarseTies",
+    "AppliedFile",
+    "ApplyResult",
+    "apply_corrections",
+    "executor_for",
+    "decoded_folder",
+    "decoded_copies",
+    "swath_separation",
+]
 
 log = logging.getLogger(__name__)
 
@@ -56,14 +68,19 @@ log = logging.getLogger(__name__)
 # --- where the per-file work runs -------------------------------------------------------------
 
 
-def executor_for(mission: Mission, workers: int | None = None, scheduler: str | None = None,
-                 memory: str | None = None) -> Executor:  # fmt: skip
+def executor_for(
+    mission: Mission,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    memory: str | None = None,
+) -> Executor:
     """The executor of a run: the command line's choices over the project file's [execution]."""
     ex = mission.config.execution
     budget = memory or ex.memory
     where = "--memory" if memory else f"{mission.path}: [execution] memory"
-    return make_executor(workers or ex.workers, ex.scheduler if scheduler is None else scheduler,
-                         budget, where)  # fmt: skip
+    return make_executor(
+        workers or ex.workers, ex.scheduler if scheduler is None else scheduler, budget, where
+    )
 
 
 @contextmanager
@@ -168,8 +185,9 @@ class TiePlanesResult:
     segmentation: Segmentation | None = None
 
 
-def _sources(scans: list[FileScan], intervals: Sequence[tuple[float, float]]
-             ) -> tuple[list[SourceFile], list[int]]:  # fmt: skip
+def _sources(
+    scans: list[FileScan], intervals: Sequence[tuple[float, float]]
+) -> tuple[list[SourceFile], list[int]]:
     """The sources of the scans: one per pass of each file (most files are one pass), in file
     order, and the file (sample store) of each. Renumbers the patches' and looks' ``file`` to
     their source, so that two passes in one file are two looks at a surface, as two files are."""
@@ -207,8 +225,10 @@ def measure_noise(
     from .planes.noise import NoiseJob, probe_file, sensor_noise
 
     cfg = config or mission.config.planes
-    jobs = [NoiseJob(str(mission.path), k, cfg.cell_size, cfg.min_cell_points, corrections, str(path))
-            for k, (_, path) in enumerate(mission.all_files())]  # fmt: skip
+    jobs = [
+        NoiseJob(str(mission.path), k, cfg.cell_size, cfg.min_cell_points, corrections, str(path))
+        for k, (_, path) in enumerate(mission.all_files())
+    ]
     with share_mission(mission), executing(mission, workers, executor) as ex:
         probes = ex.map(probe_file, jobs, progress="noise")
     return sensor_noise(probes, cfg)
@@ -278,8 +298,11 @@ def extract_tie_planes(
     laser_gap = mission.config.segment.laser_gap if segmenter is not None else 0.0
     with executing(mission, workers, executor) as ex:
         if noise is None:
-            noise = (measure_noise(mission, cfg, corrections, executor=ex)
-                     if cfg.from_data or cfg.noise > 0 else {})  # fmt: skip
+            noise = (
+                measure_noise(mission, cfg, corrections, executor=ex)
+                if cfg.from_data or cfg.noise > 0
+                else {}
+            )
         per_sensor = {s: derived_config(cfg, n.noise) for s, n in noise.items()}
         matching = matching_config(cfg, noise)
         # the workers leave the patches' samples in a store; the selected tie planes' samples
@@ -290,11 +313,23 @@ def extract_tie_planes(
         own = [per_sensor.get(sensor, cfg) for sensor, _ in mission.all_files()]
         plan = cells if corrections is None else None
         threads = _threads_for(ex, len(own))
-        jobs = [ScanJob(str(mission.path), k, str(folder), c,
-                        None if coarse is None else coarse_planes_config(c, coarse), corrections,
-                        known, plan, laser_gap, "" if decoded is None else str(decoded), threads,
-                        str(mission.all_files()[k][1]))
-                for k, c in enumerate(own)]  # fmt: skip
+        jobs = [
+            ScanJob(
+                str(mission.path),
+                k,
+                str(folder),
+                c,
+                None if coarse is None else coarse_planes_config(c, coarse),
+                corrections,
+                known,
+                plan,
+                laser_gap,
+                "" if decoded is None else str(decoded),
+                threads,
+                str(mission.all_files()[k][1]),
+            )
+            for k, c in enumerate(own)
+        ]
         try:
             with share_mission(mission):
                 scans = ex.map(scan_file, jobs, progress="planes")
@@ -329,18 +364,36 @@ def extract_tie_planes(
     samples = AdjustmentData.from_planes(mission, selected, observations, files, levels)
     coarse_result = None
     if coarse_matching is not None:
-        coarse_result = CoarseTies(tuple(coarse_selected), AdjustmentData.from_planes(
-            mission, coarse_selected, observations, files, levels), coarse_matching)  # fmt: skip
+        coarse_result = CoarseTies(
+            tuple(coarse_selected),
+            AdjustmentData.from_planes(mission, coarse_selected, observations, files, levels),
+            coarse_matching,
+        )
     thickness = reduce(CellThickness.merged, (s.thickness for s in scans), CellThickness())
-    return TiePlanesResult(tuple(selected), len(ties), ambiguous, len(patches), tuple(observations),
-                           unseen, tuple(files), sum(s.points for s in scans), samples, matching, thickness,
-                           tuple({"file": s.path, **s.geometry.summary()} for s in scans if s.geometry),
-                           tuple(noise.values()), corrections, coarse_result,
-                           tuple(c for s in scans for c in s.cells), segmentation)  # fmt: skip
+    return TiePlanesResult(
+        tuple(selected),
+        len(ties),
+        ambiguous,
+        len(patches),
+        tuple(observations),
+        unseen,
+        tuple(files),
+        sum(s.points for s in scans),
+        samples,
+        matching,
+        thickness,
+        tuple({"file": s.path, **s.geometry.summary()} for s in scans if s.geometry),
+        tuple(noise.values()),
+        corrections,
+        coarse_result,
+        tuple(c for s in scans for c in s.cells),
+        segmentation,
+    )
 
 
-def _one_read(mission: Mission, scans: list[FileScan], jobs: list[ScanJob], ex: Executor
-              ) -> tuple[list[tuple[float, float]], list[FileScan]]:  # fmt: skip
+def _one_read(
+    mission: Mission, scans: list[FileScan], jobs: list[ScanJob], ex: Executor
+) -> tuple[list[tuple[float, float]], list[FileScan]]:
     """The laser-on intervals from the time bins of ``scans`` (read with the points, each file
     split at its own gaps: ``FileScan.own_starts``), and the scans as they would have been with
     the intervals known: where a file's own passes fall in distinct intervals, in order, they
@@ -365,16 +418,23 @@ def _one_read(mission: Mission, scans: list[FileScan], jobs: list[ScanJob], ex: 
         to = {j + 1: int(n) for j, n in enumerate(number)}
         plan = jobs[i].cells
         by_time = plan is not None and not plan.split  # its cells' pass is the interval then
-        cells = [dataclasses.replace(c, pass_number=to[c.pass_number]) if by_time else c
-                 for c in s.cells]  # fmt: skip
-        scans[i] = dataclasses.replace(s, passes=tuple(to[p] for p in s.passes), cells=cells,
-                                       bins=None, own_starts=())  # fmt: skip
+        cells = [
+            dataclasses.replace(c, pass_number=to[c.pass_number]) if by_time else c for c in s.cells
+        ]
+        scans[i] = dataclasses.replace(
+            s, passes=tuple(to[p] for p in s.passes), cells=cells, bins=None, own_starts=()
+        )
     if again:
-        log.info("%d file(s) have gaps that other files fill: read again with the laser-on "
-                 "intervals", len(again))  # fmt: skip
+        log.info(
+            "%d file(s) have gaps that other files fill: read again with the laser-on intervals",
+            len(again),
+        )
         known = tuple(intervals)
-        redone = ex.map(scan_file, [dataclasses.replace(jobs[i], intervals=known, laser_gap=0.0)
-                                    for i in again], progress="planes (read again)")  # fmt: skip
+        redone = ex.map(
+            scan_file,
+            [dataclasses.replace(jobs[i], intervals=known, laser_gap=0.0) for i in again],
+            progress="planes (read again)",
+        )
         for i, s in zip(again, redone, strict=True):
             scans[i] = s
     return intervals, scans
@@ -399,9 +459,17 @@ def adjust(
 
     data = tie_planes.samples if isinstance(tie_planes, TiePlanesResult) else tie_planes
     n = workers or default_workers()
-    return adjust_block(data, segmentation, mission.local_trajectory, mission.accuracy,
-                        mission.calibration, config or mission.config.adjust, process_map(n), n,
-                        lambda fn: while_workers_run(fn).result)  # fmt: skip
+    return adjust_block(
+        data,
+        segmentation,
+        mission.local_trajectory,
+        mission.accuracy,
+        mission.calibration,
+        config or mission.config.adjust,
+        process_map(n),
+        n,
+        lambda fn: while_workers_run(fn).result,
+    )
 
 
 # --- 4. apply ---------------------------------------------------------------------------------
@@ -457,9 +525,20 @@ def apply_corrections(
     intervals = () if segmentation is None else tuple(segmentation.intervals)
     with share_mission(mission), executing(mission, workers, executor) as ex:
         threads = _threads_for(ex, len(chosen))
-        jobs = [(str(mission.path), corrections, str(p), str(corrected_path(folder, p)), tuple(s),
-                 cells, intervals, "" if decoded is None else str(mission.decoded_copy(decoded, p)),
-                 threads) for p, s in chosen.items()]  # fmt: skip
+        jobs = [
+            (
+                str(mission.path),
+                corrections,
+                str(p),
+                str(corrected_path(folder, p)),
+                tuple(s),
+                cells,
+                intervals,
+                "" if decoded is None else str(mission.decoded_copy(decoded, p)),
+                threads,
+            )
+            for p, s in chosen.items()
+        ]
         # the corrected trajectory written here while the workers write the corrected points
         written = while_workers_run(
             lambda: apply_trajectory(mission, corrections, folder / TRAJECTORY_FILE)
@@ -469,11 +548,19 @@ def apply_corrections(
         finally:
             written.cancel()
     traj = written.result()
-    write_calibration(folder / CALIBRATION_FILE, corrections.calibrated(mission.calibration),
-                      "the calibration corrected by mmsqa: nominal calibration with the estimated corrections")  # fmt: skip
-    write_record(folder / RECORD_FILE, mission.config.adjust, project=str(mission.path),
-                 files=[str(d.target) for d in done], points=sum(d.points for d in done),
-                 trajectory=str(traj))  # fmt: skip
+    write_calibration(
+        folder / CALIBRATION_FILE,
+        corrections.calibrated(mission.calibration),
+        "the calibration corrected by mmsqa: nominal calibration with the estimated corrections",
+    )
+    write_record(
+        folder / RECORD_FILE,
+        mission.config.adjust,
+        project=str(mission.path),
+        files=[str(d.target) for d in done],
+        points=sum(d.points for d in done),
+        trajectory=str(traj),
+    )
     return ApplyResult(tuple(done), traj, folder)
 
 
@@ -512,17 +599,39 @@ def _check_free_space(folder: Path, inputs: list[Path]) -> None:
     need = _corrected_room(inputs)
     free = shutil.disk_usage(folder).free
     if free < need:
-        raise OutputError(f"{folder}: the corrected files need about {need / 2**20:,.0f} MB and the disk has "
-                          f"{free / 2**20:,.0f} MB free; free some space or choose another output folder")  # fmt: skip
+        raise OutputError(
+            f"{folder}: the corrected files need about {need / 2**20:,.0f} MB and the disk has "
+            f"{free / 2**20:,.0f} MB free; free some space or choose another output folder"
+        )
 
 
-def _apply_job(job: tuple[str, Corrections, str, str, tuple[str, ...], CellsPlan | None,
-                          tuple[tuple[float, float], ...], str, int]) -> AppliedFile:  # fmt: skip
+def _apply_job(
+    job: tuple[
+        str,
+        Corrections,
+        str,
+        str,
+        tuple[str, ...],
+        CellsPlan | None,
+        tuple[tuple[float, float], ...],
+        str,
+        int,
+    ],
+) -> AppliedFile:
     from .apply import apply_file
 
     project, corrections, path, target, sensors, cells, intervals, decoded, threads = job
-    return apply_file(task_mission(project), corrections, Path(path), Path(target), threads,
-                      sensors, cells, intervals, Path(decoded) if decoded else None)  # fmt: skip
+    return apply_file(
+        task_mission(project),
+        corrections,
+        Path(path),
+        Path(target),
+        threads,
+        sensors,
+        cells,
+        intervals,
+        Path(decoded) if decoded else None,
+    )
 
 
 def _threads_for(executor: Executor, tasks: int) -> int:
@@ -558,8 +667,12 @@ def release_copies(folder: Path | None) -> Callable[[], None]:
         return lambda: None
     import threading
 
-    removal = threading.Thread(target=shutil.rmtree, args=(folder,), kwargs={"ignore_errors": True},
-                               name="mmsqa: removing the decoded copies")  # fmt: skip
+    removal = threading.Thread(
+        target=shutil.rmtree,
+        args=(folder,),
+        kwargs={"ignore_errors": True},
+        name="mmsqa: removing the decoded copies",
+    )
     removal.start()
     return removal.join
 
@@ -589,17 +702,29 @@ def decoded_folder(mission: Mission, root: Path, executor: Executor) -> Path | N
         return None
     Path(root).mkdir(parents=True, exist_ok=True)
     if in_memory(root):
-        log.info("every read decodes the LAZ files: %s is held in memory, and their decoded "
-                 "copies would take %s MB of it", root, f"{need / 2**20:,.0f}")  # fmt: skip
+        log.info(
+            "every read decodes the LAZ files: %s is held in memory, and their decoded "
+            "copies would take %s MB of it",
+            root,
+            f"{need / 2**20:,.0f}",
+        )
         return None
     free = shutil.disk_usage(root).free
     if free < need + outputs + DECODED_HEADROOM:
-        log.info("every read decodes the LAZ files: their decoded copies would take %s MB and "
-                 "%s has %s MB free beside the corrected files", f"{need / 2**20:,.0f}", root,
-                 f"{(free - outputs) / 2**20:,.0f}")  # fmt: skip
+        log.info(
+            "every read decodes the LAZ files: their decoded copies would take %s MB and "
+            "%s has %s MB free beside the corrected files",
+            f"{need / 2**20:,.0f}",
+            root,
+            f"{(free - outputs) / 2**20:,.0f}",
+        )
         return None
-    log.info("the files' decoded points are kept in %s for the later reads (%s MB, removed at "
-             "the end of the run)", folder, f"{need / 2**20:,.0f}")  # fmt: skip
+    log.info(
+        "the files' decoded points are kept in %s for the later reads (%s MB, removed at "
+        "the end of the run)",
+        folder,
+        f"{need / 2**20:,.0f}",
+    )
     return folder
 
 
@@ -617,16 +742,18 @@ def cells_plan(mission: Mission, config: SeparationConfig | None = None) -> Cell
     if not cfg.enabled:
         return None
     try:
-        frame = grid_frame(*extent(mission.paths()), cfg, mission.point_crs.crs,
-                           mission.point_crs.z_to_metre)  # fmt: skip
+        frame = grid_frame(
+            *extent(mission.paths()), cfg, mission.point_crs.crs, mission.point_crs.z_to_metre
+        )
     except ValueError as exc:
         log.warning("no swath separation: %s", exc)
         return None
     return CellsPlan(frame, cfg, _split(mission, cfg))
 
 
-def separation_of(plan: CellsPlan, cells: Sequence[FileCells], when: str, threads: int = 1
-                  ) -> SeparationResult:  # fmt: skip
+def separation_of(
+    plan: CellsPlan, cells: Sequence[FileCells], when: str, threads: int = 1
+) -> SeparationResult:
     """The swath separation of one state ("before", "after") from the files' smooth cells, its
     pairs of files on ``threads`` threads."""
     from .separation import separations
@@ -665,10 +792,20 @@ def swath_separation(
     for k, ((path, sensor), fs) in enumerate(by_source.items()):
         by_time = not split and len(fs) > 1 and segmentation is not None
         channel = mission.channel(sensor)
-        jobs.append(_CellsJob(path, k, sensor, fs[0].pass_number or k + 1, frame, cfg, split,
-                              str(mission.path) if by_time or channel is not None else "",
-                              tuple(segmentation.intervals) if by_time and segmentation else (),
-                              -1 if channel is None else channel))  # fmt: skip
+        jobs.append(
+            _CellsJob(
+                path,
+                k,
+                sensor,
+                fs[0].pass_number or k + 1,
+                frame,
+                cfg,
+                split,
+                str(mission.path) if by_time or channel is not None else "",
+                tuple(segmentation.intervals) if by_time and segmentation else (),
+                -1 if channel is None else channel,
+            )
+        )
     states = [jobs]
     if corrected is not None:
         states.append([j._replace(path=str(corrected_path(corrected, j.path))) for j in jobs])
@@ -725,5 +862,13 @@ def _cells_job(job: _CellsJob) -> list[FileCells]:
                 passes = np.where(np.asarray(chunk.scanner_channel) == job.channel, passes, -1)
             return passes
 
-    return file_cells(Path(job.path), job.file, job.sensor, job.pass_number, job.frame,
-                      job.config, job.split, group)  # fmt: skip
+    return file_cells(
+        Path(job.path),
+        job.file,
+        job.sensor,
+        job.pass_number,
+        job.frame,
+        job.config,
+        job.split,
+        group,
+    )

@@ -69,13 +69,23 @@ def _file_looks(job: tuple[str, int]) -> list[ControlObservation]:
             # GPS seconds of week, as the full run's looks (adjusted standard time converted)
             t = mission.point_times(src, np.asarray(chunk.gps_time)) if timed else np.zeros(len(x))
             # no trajectory: no scanner vectors
-            gather_near(near, tree, reach, local, t, np.zeros((len(x), 3)),
-                        np.asarray(chunk.intensity), offset + np.arange(len(x)))  # fmt: skip
+            gather_near(
+                near,
+                tree,
+                reach,
+                local,
+                t,
+                np.zeros((len(x), 3)),
+                np.asarray(chunk.intensity),
+                offset + np.arange(len(x)),
+            )
             offset += len(x)
     ctrl = mission.control
     assert ctrl is not None
-    shapes = [(ctrl.target_shape(i, cfg.target_shape), ctrl.target_size(i, cfg.target_size))
-              for i in range(len(ctrl))]  # fmt: skip
+    shapes = [
+        (ctrl.target_shape(i, cfg.target_shape), ctrl.target_size(i, cfg.target_size))
+        for i in range(len(ctrl))
+    ]
     return locate_control(ctrl_local, list(ctrl.kind), near, k, cfg, shapes)
 
 
@@ -102,8 +112,20 @@ def _separations(mission: Mission, looks: list[ControlObservation]) -> list[Sepa
         if not o.seen:
             continue
         role = str(ctrl.role[o.control])
-        out.append(Separation(o.control, str(ctrl.ids[o.control]), role, o.kind, o.file, o.time,
-                              o.normal, o.separation, o.separation, False))  # fmt: skip
+        out.append(
+            Separation(
+                o.control,
+                str(ctrl.ids[o.control]),
+                role,
+                o.kind,
+                o.file,
+                o.time,
+                o.normal,
+                o.separation,
+                o.separation,
+                False,
+            )
+        )
     return out
 
 
@@ -120,6 +142,10 @@ def run_strips(mission: Mission, root: Path, executor: Executor) -> StripsResult
     looks = delivered_control(mission, executor)
     seps = _separations(mission, looks)
     summary, verdict = write_strips_report(root / "report", mission, swath, looks, seps)
-    write_record(root / "report" / "run.toml", mission.config, project=str(mission.path),
-                 executor=executor.describe())  # fmt: skip
+    write_record(
+        root / "report" / "run.toml",
+        mission.config,
+        project=str(mission.path),
+        executor=executor.describe(),
+    )
     return StripsResult(swath, tuple(looks), summary, verdict, root)

@@ -199,8 +199,15 @@ class NearPoses:
 
             tr, n = self.trajectory, self.t.size
             position, rotation = np.empty((n, 3)), np.empty((n, 3, 3))
-            near_poses(tr.time, tr.position, tr._dpos, tr._rows, self.t, position,  # type: ignore[attr-defined]
-                       rotation.reshape(n, 9))  # fmt: skip
+            near_poses(
+                tr.time,
+                tr.position,
+                tr._dpos,
+                tr._rows,
+                self.t,
+                position,
+                rotation.reshape(n, 9),
+            )
             self._pose = Pose(position, rotation)
         return self._pose
 
@@ -226,7 +233,7 @@ class NearPoses:
         tr = self.trajectory
         out = np.empty((self.t.size, 3))
         check_rows(self.t.size, v=v)
-        rotate_near(tr.time, tr._rows, self.t, np.ascontiguousarray(v, np.float64), out)  # type: ignore[attr-defined]
+        rotate_near(tr.time, tr._rows, self.t, np.ascontiguousarray(v, np.float64), out)
         return out
 
 
@@ -244,6 +251,12 @@ class LocalTrajectory:
     position: NDArray[np.float64]  #: (N, 3) [m], local ENU
     rotation: NDArray[np.float64]  #: (N, 3, 3) R_local_body
     source: Path | None = field(default=None, compare=False)
+    # derived from the above in __post_init__, for the interpolation (the kernels take arrays)
+    _increments: NDArray[np.float64] = field(init=False, repr=False, compare=False)  #: (N-1, 3)
+    _angles: NDArray[np.float64] = field(init=False, repr=False, compare=False)  #: (N-1,) [rad]
+    _quat: NDArray[np.float64] = field(init=False, repr=False, compare=False)  #: (N-1, 4) xyzw
+    _dpos: NDArray[np.float64] = field(init=False, repr=False, compare=False)  #: (N-1, 3) [m]
+    _rows: NDArray[np.float64] = field(init=False, repr=False, compare=False)  #: (N, 9)
 
     def __post_init__(self) -> None:
         from scipy.spatial.transform import Rotation
@@ -319,13 +332,13 @@ class LocalTrajectory:
     def _motion(self, i: NDArray[np.int64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Velocity and local angular rate over the record intervals ``i``."""
         step = (self.time[i + 1] - self.time[i])[:, None]
-        v = self._dpos[i] / step  # type: ignore[attr-defined]
-        body: NDArray[np.float64] = self._increments[i]  # type: ignore[attr-defined]
+        v = self._dpos[i] / step
+        body: NDArray[np.float64] = self._increments[i]
         return v, np.einsum("nij,nj->ni", self.rotation[i], body) / step
 
     def _position(self, i: NDArray[np.int64], f: NDArray[np.float64]) -> NDArray[np.float64]:
         """Positions interpolated linearly in interval ``i`` at fraction ``f``."""
-        return self.position[i] + f[:, None] * self._dpos[i]  # type: ignore[attr-defined]
+        return self.position[i] + f[:, None] * self._dpos[i]
 
     def to_body(
         self, t: ArrayLike, x: ArrayLike, what: str | Path = "points", check: bool = True
@@ -340,9 +353,14 @@ class LocalTrajectory:
             self.check_times(t, what)
         return self.to_scanner(t, x, np.zeros(3), np.eye(3))
 
-    def to_scanner(self, t: ArrayLike, x: ArrayLike, lever: NDArray[np.float64],
-                   mount: NDArray[np.float64], out: NDArray[np.float64] | None = None
-                   ) -> NDArray[np.float64]:  # fmt: skip
+    def to_scanner(
+        self,
+        t: ArrayLike,
+        x: ArrayLike,
+        lever: NDArray[np.float64],
+        mount: NDArray[np.float64],
+        out: NDArray[np.float64] | None = None,
+    ) -> NDArray[np.float64]:
         """``mount^T (R(t)^T (x - p(t)) - lever)``: local points (M, 3) as the vectors of a frame
         mounted on the body at ``lever`` (3,) [m] with the rotation ``mount`` (3, 3) (body from
         it), into ``out`` if given; ``t`` is not checked. Compiled
@@ -355,15 +373,31 @@ class LocalTrajectory:
         x = np.ascontiguousarray(x, dtype=np.float64)
         out = np.empty((t.size, 3)) if out is None else out
         check_rows(t.size, x=x, out=out)
-        body_vectors(self.time, self.position, self._dpos, self._rows, self._increments,  # type: ignore[attr-defined]
-                     self._angles, t, x, np.asarray(lever, np.float64),  # type: ignore[attr-defined]
-                     np.asarray(mount, np.float64), out)  # fmt: skip
+        body_vectors(
+            self.time,
+            self.position,
+            self._dpos,
+            self._rows,
+            self._increments,
+            self._angles,
+            t,
+            x,
+            np.asarray(lever, np.float64),
+            np.asarray(mount, np.float64),
+            out,
+        )
         return out
 
-    def plain_shift(self, t: ArrayLike, x: ArrayLike, lever: NDArray[np.float64],
-                    matrix: NDArray[np.float64], da: NDArray[np.float64], mount: NDArray[np.float64],
-                    dp: ArrayLike | tuple[NDArray[np.float64], NDArray[np.float64]]
-                    ) -> NDArray[np.float64]:  # fmt: skip
+    def plain_shift(
+        self,
+        t: ArrayLike,
+        x: ArrayLike,
+        lever: NDArray[np.float64],
+        matrix: NDArray[np.float64],
+        da: NDArray[np.float64],
+        mount: NDArray[np.float64],
+        dp: ArrayLike | tuple[NDArray[np.float64], NDArray[np.float64]],
+    ) -> NDArray[np.float64]:
         """How far a lever-arm change ``da`` (3,), a corrected ``mount`` (3, 3) in place of
         the nominal ``matrix`` and the position corrections ``dp`` (M, 3) at times ``t`` move
         the local points ``x`` (M, 3) of a sensor mounted at ``lever`` (3,) (compiled:
@@ -385,22 +419,35 @@ class LocalTrajectory:
         out = np.empty((t.size, 3))
         dp = np.ascontiguousarray(dp, dtype=np.float64)
         check_rows(t.size, x=x, **({"dp": dp} if len(dp) else {}))
-        plain_shift(self.time, self.position, self._dpos, self._rows, self._increments,  # type: ignore[attr-defined]
-                    self._angles, t, np.ascontiguousarray(x, dtype=np.float64),  # type: ignore[attr-defined]
-                    np.asarray(lever, np.float64), np.asarray(matrix, np.float64),
-                    np.asarray(da, np.float64), np.asarray(mount, np.float64),
-                    dp, grid, values, out)  # fmt: skip
+        plain_shift(
+            self.time,
+            self.position,
+            self._dpos,
+            self._rows,
+            self._increments,
+            self._angles,
+            t,
+            np.ascontiguousarray(x, dtype=np.float64),
+            np.asarray(lever, np.float64),
+            np.asarray(matrix, np.float64),
+            np.asarray(da, np.float64),
+            np.asarray(mount, np.float64),
+            dp,
+            grid,
+            values,
+            out,
+        )
         return out
 
     def _slerp(self, i: NDArray[np.int64], f: NDArray[np.float64]) -> NDArray[np.float64]:
         """R_i exp(f w_i) as matrices (M, 3, 3), through quaternions: q = q_i (x) dq."""
-        theta = self._angles[i]  # type: ignore[attr-defined]
-        w_i = self._increments[i]  # type: ignore[attr-defined]
+        theta = self._angles[i]
+        w_i = self._increments[i]
         half = 0.5 * f * theta
         tiny = theta < 1e-9
         scale = np.where(tiny, 0.5 * f, np.sin(half) / np.where(tiny, 1.0, theta))
         dw, dx, dy, dz = np.cos(half), scale * w_i[:, 0], scale * w_i[:, 1], scale * w_i[:, 2]
-        q = self._quat[i]  # type: ignore[attr-defined]
+        q = self._quat[i]
         ax, ay, az, aw = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
         w = aw * dw - ax * dx - ay * dy - az * dz
         x = aw * dx + ax * dw + ay * dz - az * dy

@@ -55,8 +55,13 @@ class Verdict:
         return any(r.kind == "untrustworthy" for r in self.reasons)
 
     def as_dict(self) -> dict[str, Any]:
-        return {"status": self.status, "untrustworthy": self.untrustworthy,
-                "reasons": [{"severity": r.severity, "kind": r.kind, "text": r.text} for r in self.reasons]}  # fmt: skip
+        return {
+            "status": self.status,
+            "untrustworthy": self.untrustworthy,
+            "reasons": [
+                {"severity": r.severity, "kind": r.kind, "text": r.text} for r in self.reasons
+            ],
+        }
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> Verdict:
@@ -99,8 +104,10 @@ def _untrustworthy(s: Mapping[str, Any], cfg: QaConfig) -> list[Reason]:
     out: list[str] = []
     adj = s["adjustment"]
     if adj["tie_planes"] == 0:
-        out.append("no tie plane was found: nothing ties the passes and sensors together, and the "
-                   "corrections rest on the control alone. " + s.get("diagnosis", {}).get("planes", ""))  # fmt: skip
+        out.append(
+            "no tie plane was found: nothing ties the passes and sensors together, and the "
+            "corrections rest on the control alone. " + s.get("diagnosis", {}).get("planes", "")
+        )
     if adj["redundancy"] <= 0:
         out.append(
             f"the adjustment has no redundancy ({adj['redundancy']}): nothing checks its result"
@@ -108,14 +115,18 @@ def _untrustworthy(s: Mapping[str, Any], cfg: QaConfig) -> list[Reason]:
     if not adj["converged"]:
         out.append(f"the adjustment did not converge in {adj['iterations']} iterations")
     if _finite(adj["sigma0"]) and adj["sigma0"] > cfg.max_sigma0:
-        out.append(f"sigma0 is {adj['sigma0']:.2f} (above {cfg.max_sigma0:g}): the model does not fit the data "
-                   "(a calibration file that is not the one the points were made with, two scanners in one "
-                   "sensor group, point times that do not match the trajectory)")  # fmt: skip
+        out.append(
+            f"sigma0 is {adj['sigma0']:.2f} (above {cfg.max_sigma0:g}): the model does not fit the data "
+            "(a calibration file that is not the one the points were made with, two scanners in one "
+            "sensor group, point times that do not match the trajectory)"
+        )
     for p in s.get("calibration", []):
         if p["prior_sigma"] > 0 and abs(p["value"]) > cfg.prior_pull * p["prior_sigma"]:
-            out.append(f"{p['parameter']} is corrected by {p['value']:+.4g} {p['unit']}, {abs(p['value']) / p['prior_sigma']:.1f} "
-                       f"times its a-priori sigma ({p['prior_sigma']:.4g} {p['unit']}): the prior holds it back against "
-                       "the data; the nominal calibration is far off, or the data do not fit together")  # fmt: skip
+            out.append(
+                f"{p['parameter']} is corrected by {p['value']:+.4g} {p['unit']}, {abs(p['value']) / p['prior_sigma']:.1f} "
+                f"times its a-priori sigma ({p['prior_sigma']:.4g} {p['unit']}): the prior holds it back against "
+                "the data; the nominal calibration is far off, or the data do not fit together"
+            )
     out += _scan_geometry(s.get("scan_geometry", []), cfg.scan_plane_tolerance)
     acc = s.get("accuracy", {})
     before, after = acc.get("before"), acc.get("after")
@@ -126,8 +137,10 @@ def _untrustworthy(s: Mapping[str, Any], cfg: QaConfig) -> list[Reason]:
                 1.5 * after[f"rmse_{comp}_survey"] if _finite(after[f"rmse_{comp}_survey"]) else 0.0
             )
             if _finite(a) and _finite(b) and a > WORSE * b and a > floor:
-                out.append(f"the check points are worse after the adjustment than before ({name} RMSE {_cm(b)} -> "
-                           f"{_cm(a)}): the corrections move the data away from the survey")  # fmt: skip
+                out.append(
+                    f"the check points are worse after the adjustment than before ({name} RMSE {_cm(b)} -> "
+                    f"{_cm(a)}): the corrections move the data away from the survey"
+                )
     return [Reason("red", "untrustworthy", t) for t in out]
 
 
@@ -139,18 +152,24 @@ def _scan_geometry(files: list[Mapping[str, Any]], tol: float) -> list[str]:
         others = {k: v for k, v in g.get("other_sensors_mean_abs_deg", {}).items() if _finite(v)}
         best = min(others, key=others.__getitem__) if others else None
         if best is not None and others[best] < tol and others[best] < 0.1 * g["mean_abs_deg"]:
-            out.append(f"{name}: its points fit the scan plane of {best} ({others[best]:.3f} deg off it) and not that of "
-                       f"{g['sensor']} ({g['mean_abs_deg']:.2f} deg): the file is in the wrong sensor group")  # fmt: skip
+            out.append(
+                f"{name}: its points fit the scan plane of {best} ({others[best]:.3f} deg off it) and not that of "
+                f"{g['sensor']} ({g['mean_abs_deg']:.2f} deg): the file is in the wrong sensor group"
+            )
         elif tol < g["tilt_deg"] < ROTATION and g["scatter_deg"] < 0.2 * g["tilt_deg"]:
             # a rotation of the scan plane explains the angles: another mounting than the file's
-            out.append(f"{name}: the beams recovered with the calibration of {g['sensor']} leave its scan plane, turned by "
-                       f"{g['tilt_deg']:.2f} deg (scatter {g['scatter_deg']:.3f} deg about that): the calibration file is "
-                       "not the one the points were georeferenced with")  # fmt: skip
+            out.append(
+                f"{name}: the beams recovered with the calibration of {g['sensor']} leave its scan plane, turned by "
+                f"{g['tilt_deg']:.2f} deg (scatter {g['scatter_deg']:.3f} deg about that): the calibration file is "
+                "not the one the points were georeferenced with"
+            )
         elif g["scatter_deg"] > tol or g["tilt_deg"] > tol:
-            out.append(f"{name}: the beams recovered at the point times leave the scan plane of {g['sensor']} by "
-                       f"{g['mean_abs_deg']:.2f} deg on average, and no rotation of the plane explains it (scatter "
-                       f"{g['scatter_deg']:.2f} deg): the point times do not match the trajectory (a time offset, "
-                       "another trajectory)")  # fmt: skip
+            out.append(
+                f"{name}: the beams recovered at the point times leave the scan plane of {g['sensor']} by "
+                f"{g['mean_abs_deg']:.2f} deg on average, and no rotation of the plane explains it (scatter "
+                f"{g['scatter_deg']:.2f} deg): the point times do not match the trajectory (a time offset, "
+                "another trajectory)"
+            )
     return out
 
 
@@ -165,8 +184,10 @@ def _classes(figures: Mapping[str, Any] | None, cfg: QaConfig) -> list[str]:
         v = math.nan if raw is None else float(raw)
         if limit > 0 and _finite(v) and v > limit:
             assert figures is not None
-            out.append(f"{name} {_cm(v)} (measured {_cm(figures[f'rmse_{comp}_measured'])}, survey "
-                       f"{_cm(figures[f'rmse_{comp}_survey'])}) exceeds the {_cm(limit)} class")  # fmt: skip
+            out.append(
+                f"{name} {_cm(v)} (measured {_cm(figures[f'rmse_{comp}_measured'])}, survey "
+                f"{_cm(figures[f'rmse_{comp}_survey'])}) exceeds the {_cm(limit)} class"
+            )
     return out
 
 
@@ -176,9 +197,11 @@ def _swath_tolerance(s: Mapping[str, Any], cfg: QaConfig, when: str) -> list[str
     for r in _swath_pairs(s, when) if cfg.relative_rmse > 0 else []:
         if r[f"rms_{when}_m"] > cfg.relative_rmse:
             name = "RMSDz" if r["surface"] == "ground" else "RMS"
-            out.append(f"{r['group']} {r['pair']}: the swath separation on smooth {r['surface']} is "
-                       f"{_cm(r[f'rms_{when}_m'])} {name} over {r[f'cells_{when}']} cells, more than the "
-                       f"{_cm(cfg.relative_rmse)} relative tolerance")  # fmt: skip
+            out.append(
+                f"{r['group']} {r['pair']}: the swath separation on smooth {r['surface']} is "
+                f"{_cm(r[f'rms_{when}_m'])} {name} over {r[f'cells_{when}']} cells, more than the "
+                f"{_cm(cfg.relative_rmse)} relative tolerance"
+            )
     return out
 
 
@@ -187,8 +210,10 @@ def _tolerances(s: Mapping[str, Any], cfg: QaConfig) -> list[Reason]:
     if cfg.relative_rmse > 0:
         for r in s.get("pass_pairs", []):
             if _finite(r["rms_after_m"]) and r["rms_after_m"] > cfg.relative_rmse:
-                out.append(f"{r['group']} {r['pair']} disagree by {_cm(r['rms_after_m'])} RMS on {r['tie_planes']} tie "
-                           f"planes, more than the {_cm(cfg.relative_rmse)} relative tolerance")  # fmt: skip
+                out.append(
+                    f"{r['group']} {r['pair']} disagree by {_cm(r['rms_after_m'])} RMS on {r['tie_planes']} tie "
+                    f"planes, more than the {_cm(cfg.relative_rmse)} relative tolerance"
+                )
     out += _swath_tolerance(s, cfg, "after")
     return [Reason("red", "tolerance", t) for t in out]
 
@@ -220,16 +245,20 @@ def judge_strips(s: Mapping[str, Any], cfg: QaConfig) -> Verdict:
 
 def _no_tolerance(cfg: QaConfig) -> list[str]:
     if cfg.horizontal_rmse <= 0 and cfg.vertical_rmse <= 0 and cfg.relative_rmse <= 0:
-        return ["no tolerance is stated in [qa] (horizontal_rmse, vertical_rmse, relative_rmse): the figures "
-                "are reported, not judged"]  # fmt: skip
+        return [
+            "no tolerance is stated in [qa] (horizontal_rmse, vertical_rmse, relative_rmse): the figures "
+            "are reported, not judged"
+        ]
     return []
 
 
 def _few_check_points(figures: Mapping[str, Any] | None, cfg: QaConfig) -> list[str]:
     points = int((figures or {}).get("points", 0))
     if points < cfg.min_check_points:
-        return [f"{points} check points were measured, fewer than the {cfg.min_check_points} a product accuracy "
-                "assessment needs (ASPRS Edition 2)"]  # fmt: skip
+        return [
+            f"{points} check points were measured, fewer than the {cfg.min_check_points} a product accuracy "
+            "assessment needs (ASPRS Edition 2)"
+        ]
     return []
 
 
@@ -245,13 +274,17 @@ def _notes(s: Mapping[str, Any], cfg: QaConfig) -> list[Reason]:
     given = s.get("coverage", {}).get("check_points_given", 0)
     aside = s.get("coverage", {}).get("check_points_set_aside", 0)
     if given and aside / given > cfg.max_set_aside:
-        out.append(f"{aside} of {given} check points are set aside ({aside / given:.0%}, more than "
-                   f"{cfg.max_set_aside:.0%}): see the list of what was set aside and why")  # fmt: skip
+        out.append(
+            f"{aside} of {given} check points are set aside ({aside / given:.0%}, more than "
+            f"{cfg.max_set_aside:.0%}): see the list of what was set aside and why"
+        )
     if not [
         r for r in s.get("pass_pairs", []) if r["group"] == "pass pair" and r["tie_planes"] > 0
     ] and not [r for r in _swath_pairs(s) if r["group"] == "pass pair"]:
-        out.append("relative accuracy not checked: no tie plane is seen in two passes (a single pass, or passes that "
-                   "share no surface)")  # fmt: skip
+        out.append(
+            "relative accuracy not checked: no tie plane is seen in two passes (a single pass, or passes that "
+            "share no surface)"
+        )
     out += list(s.get("input_notes", []))
     out += list(s.get("warnings", []))
     return [Reason("amber", "note", t) for t in out]

@@ -77,19 +77,47 @@ def plan_attitude(
     nan2 = (float("nan"), float("nan"))
     if cfg.attitude is True:
         every = tuple(Stretch(a, b, np.nan, np.nan) for a, b in spline.intervals)
-        return AttitudePlan("on", np.ones(n, bool), every, nan2, nan2,
-                            "estimated everywhere ([adjust] attitude = true)", True)  # fmt: skip
+        return AttitudePlan(
+            "on",
+            np.ones(n, bool),
+            every,
+            nan2,
+            nan2,
+            "estimated everywhere ([adjust] attitude = true)",
+            True,
+        )
     if cfg.attitude is False:
-        return AttitudePlan("off", np.zeros(n, bool), (), nan2, nan2,
-                            "held everywhere ([adjust] attitude = false)", False)  # fmt: skip
+        return AttitudePlan(
+            "off",
+            np.zeros(n, bool),
+            (),
+            nan2,
+            nan2,
+            "held everywhere ([adjust] attitude = false)",
+            False,
+        )
     if accuracy is None or accuracy.attitude_rms is None:
-        return AttitudePlan("auto", np.zeros(n, bool), (), nan2, nan2,
-                            "held everywhere: the accuracy file gives no attitude RMS", False)  # fmt: skip
+        return AttitudePlan(
+            "auto",
+            np.zeros(n, bool),
+            (),
+            nan2,
+            nan2,
+            "held everywhere: the accuracy file gives no attitude RMS",
+            False,
+        )
     t = accuracy.time
     inside = spline.interval_of(t) >= 0
     if not inside.any():
-        return AttitudePlan("auto", np.zeros(n, bool), (), nan2, nan2,
-                            "held everywhere: the accuracy file has no record in laser-on time", False)  # fmt: skip
+        return AttitudePlan(
+            "auto",
+            np.zeros(n, bool),
+            (),
+            nan2,
+            nan2,
+            "held everywhere: the accuracy file has no record in laser-on time",
+            False,
+        )
     rms = accuracy.attitude_rms
     level = rms[:, :2].max(axis=1)
     typical = (float(np.median(level[inside])), float(np.median(rms[inside, 2])))
@@ -100,8 +128,11 @@ def plan_attitude(
         # a record stands for the time to its neighbours: the stretch reaches half way to them
         a = 0.5 * (t[max(i - 1, 0)] + t[i])
         b = 0.5 * (t[j] + t[min(j + 1, t.size - 1)])
-        stretches.append(Stretch(float(a), float(b), float(level[i : j + 1].max()),
-                                 float(rms[i : j + 1, 2].max())))  # fmt: skip
+        stretches.append(
+            Stretch(
+                float(a), float(b), float(level[i : j + 1].max()), float(rms[i : j + 1, 2].max())
+            )
+        )
     estimated = np.zeros(n, bool)
     for j in range(n):
         lo, hi = spline.support(j)

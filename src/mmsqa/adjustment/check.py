@@ -64,8 +64,9 @@ def control_separations(
     if len(data.look_control) == 0:
         return []
     sensor_of_file = np.array([layout.sensors.index(s) for s in data.file_sensor], dtype=np.int64)
-    pts = PointSet.build(data.control_r, data.control_t, sensor_of_file[data.control_file],
-                         trajectory, layout.spline)  # fmt: skip
+    pts = PointSet.build(
+        data.control_r, data.control_t, sensor_of_file[data.control_file], trajectory, layout.spline
+    )
     after, _, _ = point_rows(layout, theta, pts, calibration, derivatives=False)
     out = []
     for lk in range(len(data.look_control)):
@@ -81,10 +82,21 @@ def control_separations(
             b = data.look_centre[lk] - q
             a = b + (after[sel] - data.control_xyz[sel]).mean(axis=0)
         role = str(data.control_role[c])
-        out.append(Separation(c, str(data.control_ids[c]), role, kind, int(data.look_file[lk]),
-                              float(data.look_time[lk]), normal, b, a,
-                              role == "control" and c not in removed,
-                              "removed by the adjustment as an outlier" if c in removed else ""))  # fmt: skip
+        out.append(
+            Separation(
+                c,
+                str(data.control_ids[c]),
+                role,
+                kind,
+                int(data.look_file[lk]),
+                float(data.look_time[lk]),
+                normal,
+                b,
+                a,
+                role == "control" and c not in removed,
+                "removed by the adjustment as an outlier" if c in removed else "",
+            )
+        )
     return _exclude_other_surfaces(out, tolerance)
 
 
@@ -113,8 +125,11 @@ def _exclude_other_surfaces(seps: list[Separation], tolerance: float) -> list[Se
             gap = float(np.linalg.norm(d[0] - d[1]))
             if gap > tolerance:
                 for i in idx:
-                    out[i] = replace(seps[i], excluded=f"its two looks disagree by {100 * gap:.1f} cm: one of "
-                                     "them found another surface or another bright patch")  # fmt: skip
+                    out[i] = replace(
+                        seps[i],
+                        excluded=f"its two looks disagree by {100 * gap:.1f} cm: one of "
+                        "them found another surface or another bright patch",
+                    )
             continue
         med = np.median(d, axis=0)
         for i, v in zip(idx, d, strict=True):

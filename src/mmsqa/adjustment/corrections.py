@@ -62,9 +62,15 @@ class Corrections:
                     a = layout.position + 3 * j + ax
                     v = covariance.entries(a, layout.position + 3 * k + ax)
                     band[:, lag, ax] = np.where(same, v, 0.0)
-        return cls(layout.sensors, pad[layout.sensor_index], std[layout.sensor_index], layout.spline,
-                   layout.position_coefficients(theta).copy(), layout.attitude_coefficients(theta).copy(),
-                   band)  # fmt: skip
+        return cls(
+            layout.sensors,
+            pad[layout.sensor_index],
+            std[layout.sensor_index],
+            layout.spline,
+            layout.position_coefficients(theta).copy(),
+            layout.attitude_coefficients(theta).copy(),
+            band,
+        )
 
     def calibrated(self, nominal: Mapping[str, SensorCalibration]) -> dict[str, SensorCalibration]:
         """The corrected calibration of every sensor: lever arm ``a + da`` and boresight
@@ -74,8 +80,11 @@ class Corrections:
         out = {}
         for name in self.sensors:
             c, n = self.sensor_correction(name), nominal[name]
-            out[name] = SensorCalibration(name, n.lever_arm + c.lever_arm,
-                                          euler_zyx_from_matrix(euler_zyx(c.boresight) @ n.matrix))  # fmt: skip
+            out[name] = SensorCalibration(
+                name,
+                n.lever_arm + c.lever_arm,
+                euler_zyx_from_matrix(euler_zyx(c.boresight) @ n.matrix),
+            )
         return out
 
     def sensor_correction(self, name: str) -> SensorCorrection:
@@ -106,8 +115,9 @@ class Corrections:
             return self._on_grid(coef, t)
         return self._exact(coef, t)
 
-    def position_nodes(self, t: NDArray[np.float64]
-                       ) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:  # fmt: skip
+    def position_nodes(
+        self, t: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
         """Where :meth:`position_at` interpolates the position correction at the times ``t``
         (:meth:`_at`), its nodes (G,) and values (G, 3) there, for a compiled pass to
         interpolate as ``np.interp`` does; None where it evaluates the spline at each time."""
@@ -119,8 +129,9 @@ class Corrections:
         grid, values = self._nodes(coef, t)
         return np.column_stack([np.interp(t, grid, values[:, k]) for k in range(coef.shape[1])])
 
-    def _nodes(self, coef: NDArray[np.float64], t: NDArray[np.float64]
-               ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:  # fmt: skip
+    def _nodes(
+        self, coef: NDArray[np.float64], t: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """The grid's nodes over the times ``t`` and the spline's values there."""
         lo, hi = float(t.min()), float(t.max())
         nodes = [np.array([lo, hi])]
@@ -160,12 +171,19 @@ class Corrections:
     def save(self, path: str | Path) -> None:
         with atomic_path(path) as tmp, open(tmp, "wb") as fh:
             np.savez_compressed(
-                fh, format=np.array(FORMAT), sensors=np.array(self.sensors), sensor=self.sensor,
-                sensor_std=self.sensor_std, intervals=np.array(self.spline.intervals),
-                knots=np.concatenate(self.spline.knots), first=self.spline.first,
+                fh,
+                format=np.array(FORMAT),
+                sensors=np.array(self.sensors),
+                sensor=self.sensor,
+                sensor_std=self.sensor_std,
+                intervals=np.array(self.spline.intervals),
+                knots=np.concatenate(self.spline.knots),
+                first=self.spline.first,
                 knot_counts=np.array([len(k) for k in self.spline.knots]),
-                position=self.position, attitude=self.attitude, position_band=self.position_band,
-            )  # fmt: skip
+                position=self.position,
+                attitude=self.attitude,
+                position_band=self.position_band,
+            )
 
     @classmethod
     def load(cls, path: str | Path) -> Corrections:
@@ -179,9 +197,19 @@ class Corrections:
             if "format" not in z.files or not str(z["format"]).startswith("mmsqa-corrections-"):
                 raise InputError(path, "not an mmsqa corrections file", fix)
             if str(z["format"]) != FORMAT:
-                raise InputError(path, f"written by another version of mmsqa ({z['format']}, this one "
-                                 f"reads {FORMAT})", "Run `mmsqa adjust` again to write it.")  # fmt: skip
+                raise InputError(
+                    path,
+                    f"written by another version of mmsqa ({z['format']}, this one reads {FORMAT})",
+                    "Run `mmsqa adjust` again to write it.",
+                )
             knots = np.split(z["knots"], np.cumsum(z["knot_counts"])[:-1])
             spline = TrajectorySpline(tuple(map(tuple, z["intervals"])), tuple(knots), z["first"])
-            return cls(tuple(str(s) for s in z["sensors"]), z["sensor"], z["sensor_std"], spline,
-                       z["position"], z["attitude"], z["position_band"])  # fmt: skip
+            return cls(
+                tuple(str(s) for s in z["sensors"]),
+                z["sensor"],
+                z["sensor_std"],
+                spline,
+                z["position"],
+                z["attitude"],
+                z["position_band"],
+            )

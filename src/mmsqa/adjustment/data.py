@@ -146,12 +146,18 @@ class AdjustmentData:
             with np.load(path, allow_pickle=False) as z:
                 missing = [f.name for f in fields(cls) if f.name not in z.files]
                 if missing:
-                    raise InputError(path, f"not a tie-samples file: no {', '.join(missing)}",
-                                     "Run `mmsqa planes` again to write it.")  # fmt: skip
+                    raise InputError(
+                        path,
+                        f"not a tie-samples file: no {', '.join(missing)}",
+                        "Run `mmsqa planes` again to write it.",
+                    )
                 return cls(**{f.name: z[f.name] for f in fields(cls)})
         except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
-            raise InputError(path, f"cannot read the tie samples ({exc})",
-                             "Run `mmsqa planes` again to write it.") from exc  # fmt: skip
+            raise InputError(
+                path,
+                f"cannot read the tie samples ({exc})",
+                "Run `mmsqa planes` again to write it.",
+            ) from exc
 
 
 def _cat(parts: list, empty: tuple, dtype: type = np.float64) -> NDArray:

@@ -91,25 +91,33 @@ def diagnose(prob: Problem, ne: Normals, segmentation: Segmentation) -> list[str
         partner = lay.groups[int(np.argmax(corr))]
         if _kind(partner) in ("position", "attitude"):
             if name.startswith("lever arm z"):
-                hint = ("A level vehicle cannot tell a vertical lever arm common to all sensors from "
-                        "the trajectory height; the difference between the sensors is determined")  # fmt: skip
+                hint = (
+                    "A level vehicle cannot tell a vertical lever arm common to all sensors from "
+                    "the trajectory height; the difference between the sensors is determined"
+                )
             elif group.startswith("lever"):
                 hint = "Passes in both directions over the same surfaces would separate them"
             elif group.startswith("boresight"):
                 hint = "Passes in both directions and turns, with planes of several orientations, would separate them"
             else:
                 hint = "Planes seen at different ranges and scan angles would separate them"
-            warnings.append(f"{name}: the tie planes and control cannot tell it from the trajectory {_kind(partner)} "
-                            f"corrections (correlation {corr.max():.2f}); only the GNSS accuracy prior "
-                            f"separates them, so its value rests on that prior. {hint}.")  # fmt: skip
+            warnings.append(
+                f"{name}: the tie planes and control cannot tell it from the trajectory {_kind(partner)} "
+                f"corrections (correlation {corr.max():.2f}); only the GNSS accuracy prior "
+                f"separates them, so its value rests on that prior. {hint}."
+            )
         else:
-            warnings.append(f"{name} is hardly determined by the data: its precision is {ratio:.0%} of its "
-                            "a-priori sigma. Tie planes of several orientations, seen by this sensor at "
-                            "different ranges and from both directions, would determine it.")  # fmt: skip
+            warnings.append(
+                f"{name} is hardly determined by the data: its precision is {ratio:.0%} of its "
+                "a-priori sigma. Tie planes of several orientations, seen by this sensor at "
+                "different ranges and from both directions, would determine it."
+            )
     if not any(g.control >= 0 for g in prob.planes) and not prob.targets:
-        warnings.append("no control point entered the adjustment: the passes are fitted to each other, "
-                        "but their position as a whole rests on the GNSS alone. Control points on planes, "
-                        "or targets, would tie the data to the survey.")  # fmt: skip
+        warnings.append(
+            "no control point entered the adjustment: the passes are fitted to each other, "
+            "but their position as a whole rests on the GNSS alone. Control points on planes, "
+            "or targets, would tie the data to the survey."
+        )
     warnings += _one_direction(prob)
     warnings += _untied_segments(prob, segmentation)
     return warnings
@@ -133,10 +141,12 @@ def _one_direction(prob: Problem) -> list[str]:
     share = both / len(planes)
     if share >= BOTH_WAYS:
         return []
-    return [f"only {share:.0%} of the tie planes are seen from both driving directions: the lever arms and "
-            "boresight angles can hardly be told from trajectory offsets and attitude errors, and their "
-            "estimates rest on the turns and the priors. Drive passes in both directions over the same "
-            "surfaces."]  # fmt: skip
+    return [
+        f"only {share:.0%} of the tie planes are seen from both driving directions: the lever arms and "
+        "boresight angles can hardly be told from trajectory offsets and attitude errors, and their "
+        "estimates rest on the turns and the priors. Drive passes in both directions over the same "
+        "surfaces."
+    ]
 
 
 def _untied_segments(prob: Problem, segmentation: Segmentation) -> list[str]:
@@ -148,9 +158,11 @@ def _untied_segments(prob: Problem, segmentation: Segmentation) -> list[str]:
     for n, seg in enumerate(segmentation.segments, start=1):
         inside = int(((t >= seg.start) & (t <= seg.end)).sum())
         if inside == 0:
-            out.append(f"segment {n} (interval {seg.interval}, {seg.start:.1f}-{seg.end:.1f} s) has no tie "
-                       "planes and no control: its trajectory corrections rest on the GNSS accuracy "
-                       "alone. Tie planes or control in that stretch would determine them.")  # fmt: skip
+            out.append(
+                f"segment {n} (interval {seg.interval}, {seg.start:.1f}-{seg.end:.1f} s) has no tie "
+                "planes and no control: its trajectory corrections rest on the GNSS accuracy "
+                "alone. Tie planes or control in that stretch would determine them."
+            )
     return out
 
 
@@ -192,12 +204,19 @@ def unmodelled_latency(
             continue
         dt, sd = float(step[index[s]]), float(std[s])
         moved = abs(dt) * float(np.median(speed[mine]))
-        log.info("latency probe %s: %+.3f ms (std %.3f ms), %.1f mm at the median speed",
-                 name, 1e3 * dt, 1e3 * sd, 1e3 * moved)  # fmt: skip
+        log.info(
+            "latency probe %s: %+.3f ms (std %.3f ms), %.1f mm at the median speed",
+            name,
+            1e3 * dt,
+            1e3 * sd,
+            1e3 * moved,
+        )
         if abs(dt) > LATENCY_SIGNIFICANCE * sd and moved > cfg.latency_check:
-            out.append(f"the tie planes see a time latency of {name} of {1e3 * dt:+.2f} ms (standard deviation "
-                       f"{1e3 * sd:.2f} ms, {abs(dt) / sd:.0f} of them), which this run does not estimate: at the "
-                       f"vehicle's median speed it moves the points by {1e3 * moved:.0f} mm, which the trajectory "
-                       "corrections take along straight passes but not in turns. Set [adjust] latency = true "
-                       "(a time offset between the scanner's clock and the INS's)")  # fmt: skip
+            out.append(
+                f"the tie planes see a time latency of {name} of {1e3 * dt:+.2f} ms (standard deviation "
+                f"{1e3 * sd:.2f} ms, {abs(dt) / sd:.0f} of them), which this run does not estimate: at the "
+                f"vehicle's median speed it moves the points by {1e3 * moved:.0f} mm, which the trajectory "
+                "corrections take along straight passes but not in turns. Set [adjust] latency = true "
+                "(a time offset between the scanner's clock and the INS's)"
+            )
     return out

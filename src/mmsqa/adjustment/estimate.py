@@ -98,17 +98,25 @@ def build_problem(
     ids, start = np.unique(data.tie_plane[order], return_index=True)
     bounds = [*start, len(order)]
     # plane after plane, so that each plane's points (and a block of planes) are views of them
-    shared = PointSet.build(data.tie_r[order], data.tie_t[order],
-                            sensor_of_file[data.tie_file[order]], traj, spline)  # fmt: skip
+    shared = PointSet.build(
+        data.tie_r[order], data.tie_t[order], sensor_of_file[data.tie_file[order]], traj, spline
+    )
     for k, pid in enumerate(ids):
         span = slice(bounds[k], bounds[k + 1])
-        planes.append(PlaneGroup(f"tie plane {pid}", shared.subset(span), data.tie_file[order[span]],
-                                 np.ones(span.stop - span.start, bool),
-                                 span=(int(span.start), int(span.stop))))  # fmt: skip
+        planes.append(
+            PlaneGroup(
+                f"tie plane {pid}",
+                shared.subset(span),
+                data.tie_file[order[span]],
+                np.ones(span.stop - span.start, bool),
+                span=(int(span.start), int(span.stop)),
+            )
+        )
     targets: list[TargetLook] = []
     used = data.control_role == "control"
-    pts_all = PointSet.build(data.control_r, data.control_t,
-                             sensor_of_file[data.control_file], traj, spline)  # fmt: skip
+    pts_all = PointSet.build(
+        data.control_r, data.control_t, sensor_of_file[data.control_file], traj, spline
+    )
     looks_per_control = np.bincount(data.look_control, minlength=len(data.control_ids))
     for c in np.flatnonzero(used):
         looks = np.flatnonzero(data.look_control == c)
@@ -117,9 +125,17 @@ def build_problem(
         cid = data.control_ids[c]
         if data.control_kind[c] == "plane":
             sel = np.flatnonzero(np.isin(data.control_look, looks))
-            planes.append(PlaneGroup(f"control {cid}", pts_all.subset(sel), data.control_file[sel],
-                                     np.ones(sel.size, bool), int(c), data.control_local[c],
-                                     data.control_sigma[c]))  # fmt: skip
+            planes.append(
+                PlaneGroup(
+                    f"control {cid}",
+                    pts_all.subset(sel),
+                    data.control_file[sel],
+                    np.ones(sel.size, bool),
+                    int(c),
+                    data.control_local[c],
+                    data.control_sigma[c],
+                )
+            )
             continue
         sh, sv = data.control_sigma[c]
         # the survey error is shared by all looks: each look carries it `looks` times, so that
@@ -129,15 +145,34 @@ def build_problem(
             sel = np.flatnonzero(data.control_look == lk)
             cov = data.look_covariance[lk] + cfg.target_sigma**2 * np.eye(3) + survey
             whiten = np.linalg.inv(np.linalg.cholesky(cov))
-            targets.append(TargetLook(int(c), int(data.look_file[lk]), data.look_centre[lk],
-                                      data.control_xyz[sel], pts_all.subset(sel),
-                                      data.control_local[c], whiten))  # fmt: skip
-    return Problem(layout, nominal, planes, targets, cfg.point_sigma, cfg.patch_sigma, 0.0, map,
-                   workers if map else 1, shared)  # fmt: skip
+            targets.append(
+                TargetLook(
+                    int(c),
+                    int(data.look_file[lk]),
+                    data.look_centre[lk],
+                    data.control_xyz[sel],
+                    pts_all.subset(sel),
+                    data.control_local[c],
+                    whiten,
+                )
+            )
+    return Problem(
+        layout,
+        nominal,
+        planes,
+        targets,
+        cfg.point_sigma,
+        cfg.patch_sigma,
+        0.0,
+        map,
+        workers if map else 1,
+        shared,
+    )
 
 
-def _variance_components(prob: Problem, theta: NDArray[np.float64], ne: Normals, cfg: AdjustConfig
-                         ) -> tuple[NDArray[np.float64], Normals, Components | None, list[Iteration]]:  # fmt: skip
+def _variance_components(
+    prob: Problem, theta: NDArray[np.float64], ne: Normals, cfg: AdjustConfig
+) -> tuple[NDArray[np.float64], Normals, Components | None, list[Iteration]]:
     """Estimate the variance components and solve again with them, until they change by less
     than 5 % (:mod:`mmsqa.adjustment.variance`); the robust rounds' removals stand."""
     components, iterations = None, []
@@ -150,8 +185,13 @@ def _variance_components(prob: Problem, theta: NDArray[np.float64], ne: Normals,
         components = comp
         old = np.array([prob.noise_sigma or prob.point_sigma, prob.patch_sigma])
         prob.noise_sigma, prob.patch_sigma = max(comp.point, 1e-5), comp.patch
-        log.info("variance components: point %.2f mm, patch %.2f mm (%.0f and %.0f degrees of freedom)",
-                 1000 * comp.point, 1000 * comp.patch, comp.point_dof, comp.patch_dof)  # fmt: skip
+        log.info(
+            "variance components: point %.2f mm, patch %.2f mm (%.0f and %.0f degrees of freedom)",
+            1000 * comp.point,
+            1000 * comp.patch,
+            comp.point_dof,
+            comp.patch_dof,
+        )
         theta, ne, its, _ = solve(prob, theta, cfg.max_iterations, cfg.tolerance)
         iterations += its
         new = np.array([prob.noise_sigma, prob.patch_sigma])
@@ -201,17 +241,31 @@ def _test(
             )
             if thick and id(g) not in worst:
                 g.removed = True
-                removed.append(Removal("tie plane", g.label, f"its points scatter {r * 1000:.1f} mm about the plane, "
-                                       f"{r / typical:.1f} times the typical {typical * 1000:.1f} mm: "
-                                       "two surfaces matched as one", rnd))  # fmt: skip
+                removed.append(
+                    Removal(
+                        "tie plane",
+                        g.label,
+                        f"its points scatter {r * 1000:.1f} mm about the plane, "
+                        f"{r / typical:.1f} times the typical {typical * 1000:.1f} mm: "
+                        "two surfaces matched as one",
+                        rnd,
+                    )
+                )
         for g, _ in ties:
             if id(g) in worst:
                 m, f = worst[id(g)]
                 g.removed = True
                 sensor = data.file_sensor[f]
-                removed.append(Removal("tie plane", g.label, f"its patch in pass {data.file_pass[f]} of {sensor} lies "
-                                       f"{m * 1000:.1f} mm off the plane of the others ({m / spread:.1f} robust "
-                                       "sigma): a wrong match or a surface that moved", rnd))  # fmt: skip
+                removed.append(
+                    Removal(
+                        "tie plane",
+                        g.label,
+                        f"its patch in pass {data.file_pass[f]} of {sensor} lies "
+                        f"{m * 1000:.1f} mm off the plane of the others ({m / spread:.1f} robust "
+                        "sigma): a wrong match or a surface that moved",
+                        rnd,
+                    )
+                )
         n_points, n_planes = 0, 0
         for g, s in ties:
             if g.removed:
@@ -223,9 +277,14 @@ def _test(
                 n_points += int(bad.sum())
                 n_planes += 1
         if n_points:
-            removed.append(Removal("tie points", f"{n_points} points of {n_planes} tie planes",
-                                   f"further than {thr:g} robust sigma ({thr * scale * 1000:.1f} mm) from their plane",
-                                   rnd))  # fmt: skip
+            removed.append(
+                Removal(
+                    "tie points",
+                    f"{n_points} points of {n_planes} tie planes",
+                    f"further than {thr:g} robust sigma ({thr * scale * 1000:.1f} mm) from their plane",
+                    rnd,
+                )
+            )
     # control planes: a look (file) whose points lie off the plane of the other looks found
     # another surface near the control point (the sidewalk beside a point on the road)
     for g, st in zip(prob.planes, ne.planes, strict=True):
@@ -237,9 +296,15 @@ def _test(
             m = float(st.residual[files == f].mean())
             if abs(m) > cfg.patch_floor * prob.point_sigma and (files != f).sum() >= 4:
                 g.active[idx[files == f]] = False
-                removed.append(Removal("control look", f"{g.label}, the look of pass {data.file_pass[f]} of {data.file_sensor[f]}",
-                                       f"its points lie {m * 1000:+.1f} mm off the plane of the other looks: "
-                                       "another surface near the control point", rnd))  # fmt: skip
+                removed.append(
+                    Removal(
+                        "control look",
+                        f"{g.label}, the look of pass {data.file_pass[f]} of {data.file_sensor[f]}",
+                        f"its points lie {m * 1000:+.1f} mm off the plane of the other looks: "
+                        "another surface near the control point",
+                        rnd,
+                    )
+                )
     # control: the worst standardized residual, one control point per round
     z: list[tuple[float, int, str]] = []
     for g, st in zip(prob.planes, ne.planes, strict=True):
@@ -248,8 +313,13 @@ def _test(
             sig = np.hypot(
                 np.hypot(*st.normal[:2]) * g.survey_sigma[0], st.normal[2] * g.survey_sigma[1]
             )
-            z.append((abs(st.survey_residual) / sig, g.control,
-                      f"the surveyed point lies {st.survey_residual * 1000:+.1f} mm off its lidar plane"))  # fmt: skip
+            z.append(
+                (
+                    abs(st.survey_residual) / sig,
+                    g.control,
+                    f"the surveyed point lies {st.survey_residual * 1000:+.1f} mm off its lidar plane",
+                )
+            )
     by_target: dict[int, list[tuple[TargetLook, np.ndarray]]] = {}
     for tl, r in zip(prob.targets, ne.targets, strict=True):
         if r is not None:
@@ -257,8 +327,14 @@ def _test(
     for c, items in by_target.items():
         zz = np.array([np.abs(tl.whiten @ r).max() for tl, r in items])
         sep = np.median([np.linalg.norm(r) for _, r in items])
-        z.append((float(np.median(zz)), c, f"its lidar centre lies {sep * 1000:.1f} mm from the surveyed position "
-                  f"(median of {len(items)} looks)"))  # fmt: skip
+        z.append(
+            (
+                float(np.median(zz)),
+                c,
+                f"its lidar centre lies {sep * 1000:.1f} mm from the surveyed position "
+                f"(median of {len(items)} looks)",
+            )
+        )
     if z:
         score, c, why = max(z)
         if score > thr:
@@ -269,8 +345,14 @@ def _test(
             for tl in prob.targets:
                 if tl.control == c:
                     tl.removed = True
-            removed.append(Removal("control", f"control {cid}", f"{why} ({score:.1f} sigma): a bad survey, a moved or "
-                                   "misidentified point", rnd))  # fmt: skip
+            removed.append(
+                Removal(
+                    "control",
+                    f"control {cid}",
+                    f"{why} ({score:.1f} sigma): a bad survey, a moved or misidentified point",
+                    rnd,
+                )
+            )
     return removed
 
 
@@ -348,7 +430,7 @@ def adjust_block(
         targets=tuple(
             TargetOutcome(t.control, t.file, t.removed, b, a)
             for t, b, a in zip(prob.targets, before.targets, ne.targets, strict=True)
-        ),  # fmt: skip
+        ),
         separations=separations(),
         corrections=Corrections.from_result(prob.layout, theta, covariance),
         data=data,
@@ -367,8 +449,13 @@ def _after_task(i: int) -> object:
     return _AFTER[i]()
 
 
-def _after_solving(prob: Problem, theta: NDArray[np.float64], cfg: AdjustConfig,
-                   accuracy: TrajectoryAccuracy | None, scale: float) -> tuple[list[str], Normals]:  # fmt: skip
+def _after_solving(
+    prob: Problem,
+    theta: NDArray[np.float64],
+    cfg: AdjustConfig,
+    accuracy: TrajectoryAccuracy | None,
+    scale: float,
+) -> tuple[list[str], Normals]:
     """The latency probe's warnings (:func:`mmsqa.adjustment.diagnose.unmodelled_latency`) and
     the residuals as delivered (``theta`` 0): two formations of the normal equations, each whole
     in one process, side by side through the problem's ``map`` where it forms its blocks on
@@ -380,8 +467,10 @@ def _after_solving(prob: Problem, theta: NDArray[np.float64], cfg: AdjustConfig,
 
     whole = dataclasses.replace(prob, map=None)
     whole._blocks = getattr(prob, "_blocks", None)  # type: ignore[attr-defined]
-    tasks = (lambda: unmodelled_latency(whole, theta, cfg, accuracy, scale),
-             lambda: evaluate(whole, np.zeros(prob.layout.size)))  # fmt: skip
+    tasks = (
+        lambda: unmodelled_latency(whole, theta, cfg, accuracy, scale),
+        lambda: evaluate(whole, np.zeros(prob.layout.size)),
+    )
     if prob.map is None or not forms_in_processes(prob):
         return tasks[0](), tasks[1]()
     _AFTER = tasks
@@ -393,16 +482,24 @@ def _after_solving(prob: Problem, theta: NDArray[np.float64], cfg: AdjustConfig,
 
 
 def _plane_outcomes(prob: Problem, before: Normals, after: Normals) -> tuple[PlaneOutcome, ...]:
-    return tuple(PlaneOutcome(g.label, g.control, g.removed, g.file[g.active], b, a)
-                 for g, b, a in zip(prob.planes, before.planes, after.planes, strict=True))  # fmt: skip
+    return tuple(
+        PlaneOutcome(g.label, g.control, g.removed, g.file[g.active], b, a)
+        for g, b, a in zip(prob.planes, before.planes, after.planes, strict=True)
+    )
 
 
-def _separations(prob: Problem, data: AdjustmentData, theta: np.ndarray,
-                 trajectory: LocalTrajectory, cfg: AdjustConfig) -> list:  # fmt: skip
+def _separations(
+    prob: Problem,
+    data: AdjustmentData,
+    theta: np.ndarray,
+    trajectory: LocalTrajectory,
+    cfg: AdjustConfig,
+) -> list:
     """Every look at every control and check point, before and after; the control points the
     adjustment removed as outliers are set aside."""
     removed = {g.control for g in prob.planes if g.removed and g.control >= 0}
     removed |= {t.control for t in prob.targets if t.removed}
     tolerance = max(cfg.look_tolerance, LOOK_SIGMAS * prob.point_sigma)
-    return control_separations(data, prob.layout, theta, prob.calibration, trajectory, removed,
-                               tolerance)  # fmt: skip
+    return control_separations(
+        data, prob.layout, theta, prob.calibration, trajectory, removed, tolerance
+    )

@@ -121,11 +121,20 @@ class Layout:
         names: list[str] = []
         groups: list[str] = []
         sigma: list[float] = []
-        on = {"boresight": cfg.boresight, "lever_arm": cfg.lever_arm,
-              "range_offset": cfg.range_offset, "scan_scale": cfg.scan_scale, "latency": cfg.latency}  # fmt: skip
-        given = {"boresight": np.radians(cfg.boresight_sigma), "lever_arm": cfg.lever_arm_sigma,
-                 "range_offset": cfg.range_offset_sigma, "scan_scale": cfg.scan_scale_sigma,
-                 "latency": cfg.latency_sigma}  # fmt: skip
+        on = {
+            "boresight": cfg.boresight,
+            "lever_arm": cfg.lever_arm,
+            "range_offset": cfg.range_offset,
+            "scan_scale": cfg.scan_scale,
+            "latency": cfg.latency,
+        }
+        given = {
+            "boresight": np.radians(cfg.boresight_sigma),
+            "lever_arm": cfg.lever_arm_sigma,
+            "range_offset": cfg.range_offset_sigma,
+            "scan_scale": cfg.scan_scale_sigma,
+            "latency": cfg.latency_sigma,
+        }
         index = np.full((len(sensors), N_SENSOR), -1, np.int64)
         blocks: list[tuple[int, sp.csr_matrix]] = []
         for s, name in enumerate(sensors):
@@ -145,8 +154,9 @@ class Layout:
             if keep.size == 0:
                 continue
             start[which] = len(names)
-            block = trajectory_prior(spline, accuracy, which, cfg, keep,
-                                     which == "position" or plan.bias)  # fmt: skip
+            block = trajectory_prior(
+                spline, accuracy, which, cfg, keep, which == "position" or plan.bias
+            )
             blocks.append((len(names), block))
             if which == "attitude":
                 attitude_index[keep] = len(names) + 3 * np.arange(keep.size)
@@ -177,8 +187,19 @@ class Layout:
                 (ones, (np.repeat(z, z.size), np.tile(z, z.size))), shape=(size, size)
             )
             prior = prior + zz
-        return cls(tuple(sensors), spline, index, position, attitude, tuple(names), tuple(groups),
-                   prior, own, plan, attitude_index)  # fmt: skip
+        return cls(
+            tuple(sensors),
+            spline,
+            index,
+            position,
+            attitude,
+            tuple(names),
+            tuple(groups),
+            prior,
+            own,
+            plan,
+            attitude_index,
+        )
 
     @property
     def calibration_index(self) -> NDArray[np.int64]:
@@ -274,8 +295,12 @@ def trajectory_prior(
     k = np.arange(n)
     for ax in range(3):
         d = 1.0 / sig[:, ax]
-        a = sp.diags([diag * d * d, off * d[:-1] * d[1:], off * d[:-1] * d[1:]], [0, 1, -1],
-                     shape=(n, n), format="coo")  # fmt: skip
+        a = sp.diags(
+            [diag * d * d, off * d[:-1] * d[1:], off * d[:-1] * d[1:]],
+            [0, 1, -1],
+            shape=(n, n),
+            format="coo",
+        )
         rows.append(3 * a.row + ax)
         cols.append(3 * a.col + ax)
         vals.append(a.data)
@@ -308,18 +333,39 @@ class PointSet:
     rate: NDArray[np.float64]  #: (N, 3) its angular rate [rad/s], local frame
 
     @classmethod
-    def build(cls, r: ArrayLike, t: ArrayLike, sensor: ArrayLike, trajectory: LocalTrajectory,
-              spline: TrajectorySpline) -> PointSet:  # fmt: skip
+    def build(
+        cls,
+        r: ArrayLike,
+        t: ArrayLike,
+        sensor: ArrayLike,
+        trajectory: LocalTrajectory,
+        spline: TrajectorySpline,
+    ) -> PointSet:
         cols, w = spline.basis(t)
         v, rate = trajectory.motion_at(t)
-        return cls(np.asarray(r, float), np.asarray(t, float), np.asarray(sensor, np.int64),
-                   trajectory.pose_at(t), cols, w, v, rate)  # fmt: skip
+        return cls(
+            np.asarray(r, float),
+            np.asarray(t, float),
+            np.asarray(sensor, np.int64),
+            trajectory.pose_at(t),
+            cols,
+            w,
+            v,
+            rate,
+        )
 
     def subset(self, idx: NDArray[np.int64] | slice) -> PointSet:
         """The points ``idx``: copies for an index array, views for a slice."""
-        return PointSet(self.r[idx], self.t[idx], self.sensor[idx],
-                        Pose(self.pose.position[idx], self.pose.rotation[idx]),
-                        self.cols[idx], self.weights[idx], self.velocity[idx], self.rate[idx])  # fmt: skip
+        return PointSet(
+            self.r[idx],
+            self.t[idx],
+            self.sensor[idx],
+            Pose(self.pose.position[idx], self.pose.rotation[idx]),
+            self.cols[idx],
+            self.weights[idx],
+            self.velocity[idx],
+            self.rate[idx],
+        )
 
     def point_velocity(
         self, sel: NDArray[np.int64], calibration: SensorCalibration
@@ -327,8 +373,11 @@ class PointSet:
         """``v + w x (x - p)`` of the points ``sel`` [m/s] (:mod:`mmsqa.georeference`), with
         ``x - p`` from the nominal calibration: the corrections change it by millimetres in
         metres, far below what a latency of milliseconds needs."""
-        arm = np.einsum("nij,nj->ni", self.pose.rotation[sel],
-                        calibration.lever_arm + self.r[sel] @ calibration.matrix.T)  # fmt: skip
+        arm = np.einsum(
+            "nij,nj->ni",
+            self.pose.rotation[sel],
+            calibration.lever_arm + self.r[sel] @ calibration.matrix.T,
+        )
         return self.velocity[sel] + np.cross(self.rate[sel], arm)
 
 
@@ -357,18 +406,31 @@ def point_rows(
         pose = Pose(*(np.take(a, sel, axis=0) for a in (pts.pose.position, pts.pose.rotation)))
         corr = layout.sensor_correction(theta, s)
         late = layout.sensor_index[s, LATENCY] < layout.size
-        part = georeference_partials(np.take(pts.r, sel, axis=0), pose, calibration[name], corr,
-                                     np.take(dp, sel, axis=0), np.take(dth, sel, axis=0),
-                                     attitude=derivatives and layout.attitude >= 0,
-                                     point_velocity=pts.point_velocity(sel, calibration[name]) if late else None)  # fmt: skip
+        part = georeference_partials(
+            np.take(pts.r, sel, axis=0),
+            pose,
+            calibration[name],
+            corr,
+            np.take(dp, sel, axis=0),
+            np.take(dth, sel, axis=0),
+            attitude=derivatives and layout.attitude >= 0,
+            point_velocity=pts.point_velocity(sel, calibration[name]) if late else None,
+        )
         x[sel] = part.point
         if not derivatives:
             continue
         cols[sel, :N_SENSOR] = layout.sensor_index[s]
         # the sensor's derivatives in the order of SENSOR_PARAMS, put in place at once
         jac[sel, :, :N_SENSOR] = np.concatenate(
-            [part.boresight, part.lever_arm, part.range_offset[:, :, None],
-             part.scan_scale[:, :, None], part.latency[:, :, None]], axis=2)  # fmt: skip
+            [
+                part.boresight,
+                part.lever_arm,
+                part.range_offset[:, :, None],
+                part.scan_scale[:, :, None],
+                part.latency[:, :, None],
+            ],
+            axis=2,
+        )
         if layout.attitude >= 0:
             base = N_SENSOR + 3 * (DEGREE + 1)
             for j in range(DEGREE + 1):

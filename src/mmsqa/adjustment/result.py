@@ -35,8 +35,16 @@ from .solve import Iteration, PlaneResidual
 from .sparse import Covariance
 from .variance import Components
 
-__all__ = ["RemovalKind", "Removal", "PlaneOutcome", "TargetOutcome", "SensorEstimate",
-           "AdjustSummary", "AdjustmentResult", "rms"]  # fmt: skip
+__all__ = [
+    "RemovalKind",
+    "Removal",
+    "PlaneOutcome",
+    "TargetOutcome",
+    "SensorEstimate",
+    "AdjustSummary",
+    "AdjustmentResult",
+    "rms",
+]
 
 RemovalKind = Literal["tie plane", "tie points", "control look", "control"]
 
@@ -191,8 +199,11 @@ class AdjustmentResult:
         out: dict[str, dict[str, float]] = {}
         for when in ("before", "after"):
             tie = [s.residual for p in self.tie_planes if (s := getattr(p, when)) is not None]
-            ctrl = [s.survey_residual for p in self.control_planes
-                    if (s := getattr(p, when)) is not None]  # fmt: skip
+            ctrl = [
+                s.survey_residual
+                for p in self.control_planes
+                if (s := getattr(p, when)) is not None
+            ]
             tgt = [np.linalg.norm(r) for t in self.targets if (r := getattr(t, when)) is not None]
             out.setdefault("tie plane points", {})[when] = (
                 rms(np.concatenate(tie)) if tie else float("nan")
@@ -207,10 +218,18 @@ class AdjustmentResult:
         for s, name in enumerate(c.sensors):
             v, e = c.sensor[s], c.sensor_std[s]
             out[name] = SensorEstimate(
-                name, _triple(np.degrees(v[BORESIGHT])), _triple(np.degrees(e[BORESIGHT])),
-                _triple(v[LEVER_ARM]), _triple(e[LEVER_ARM]), float(v[RANGE_OFFSET]), float(e[RANGE_OFFSET]),
-                float(v[SCAN_SCALE]), float(e[SCAN_SCALE]), float(v[LATENCY]), float(e[LATENCY]),
-            )  # fmt: skip
+                name,
+                _triple(np.degrees(v[BORESIGHT])),
+                _triple(np.degrees(e[BORESIGHT])),
+                _triple(v[LEVER_ARM]),
+                _triple(e[LEVER_ARM]),
+                float(v[RANGE_OFFSET]),
+                float(e[RANGE_OFFSET]),
+                float(v[SCAN_SCALE]),
+                float(e[SCAN_SCALE]),
+                float(v[LATENCY]),
+                float(e[LATENCY]),
+            )
         return out
 
     def prior_pulls(self, limit: float) -> list[tuple[str, str, float]]:
@@ -254,5 +273,5 @@ class AdjustmentResult:
                     float(np.degrees(st.heading_rms)),
                 )
                 for st in self.layout.attitude_plan.stretches
-            ),  # fmt: skip
+            ),
         )

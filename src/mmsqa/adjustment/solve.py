@@ -43,8 +43,17 @@ from ..trajectory import Pose
 from .model import Layout, PointSet, point_rows
 from .sparse import Factor
 
-__all__ = ["Problem", "PlaneGroup", "TargetLook", "PlaneResidual", "BlockMap", "Beside", "solve",
-           "Iteration", "evaluate"]  # fmt: skip
+__all__ = [
+    "Problem",
+    "PlaneGroup",
+    "TargetLook",
+    "PlaneResidual",
+    "BlockMap",
+    "Beside",
+    "solve",
+    "Iteration",
+    "evaluate",
+]
 
 log = logging.getLogger(__name__)
 
@@ -205,12 +214,19 @@ def _blocks(prob: Problem) -> list[Block]:
             ):  # consecutive views of the shared points: a view of them, not a copy
                 pts = prob.shared.subset(slice(known[0][0], known[-1][1]))
             else:
-                pts = PointSet(np.concatenate([p.r for p in sets]), np.concatenate([p.t for p in sets]),
-                               np.concatenate([p.sensor for p in sets]),
-                               Pose(np.concatenate([p.pose.position for p in sets]),
-                                    np.concatenate([p.pose.rotation for p in sets])),
-                               np.concatenate([p.cols for p in sets]), np.concatenate([p.weights for p in sets]),
-                               np.concatenate([p.velocity for p in sets]), np.concatenate([p.rate for p in sets]))  # fmt: skip
+                pts = PointSet(
+                    np.concatenate([p.r for p in sets]),
+                    np.concatenate([p.t for p in sets]),
+                    np.concatenate([p.sensor for p in sets]),
+                    Pose(
+                        np.concatenate([p.pose.position for p in sets]),
+                        np.concatenate([p.pose.rotation for p in sets]),
+                    ),
+                    np.concatenate([p.cols for p in sets]),
+                    np.concatenate([p.weights for p in sets]),
+                    np.concatenate([p.velocity for p in sets]),
+                    np.concatenate([p.rate for p in sets]),
+                )
             offsets = np.concatenate([[0], np.cumsum([len(p.t) for p in sets])])
             blocks.append((current, pts, offsets))
             current, size = [], 0
@@ -234,14 +250,27 @@ def _plane_normals(
     sigma = np.zeros(2) if g.survey_sigma is None else np.asarray(g.survey_sigma, np.float64)
     if g.survey is not None:
         assert g.survey_sigma is not None, "a control plane carries its survey sigma"
-    solved, cost, nobs, unit, centroid, residual, offset, uniq, reduced, vector, full = plane_normals(
-        np.ascontiguousarray(x), np.ascontiguousarray(cols), np.ascontiguousarray(jac),
-        np.ascontiguousarray(g.file[idx], dtype=np.int64), survey, sigma, 1.0 / own**2, own**2,
-        prob.patch_sigma**2)  # fmt: skip
+    solved, cost, nobs, unit, centroid, residual, offset, uniq, reduced, vector, full = (
+        plane_normals(
+            np.ascontiguousarray(x),
+            np.ascontiguousarray(cols),
+            np.ascontiguousarray(jac),
+            np.ascontiguousarray(g.file[idx], dtype=np.int64),
+            survey,
+            sigma,
+            1.0 / own**2,
+            own**2,
+            prob.patch_sigma**2,
+        )
+    )
     if not solved:
         return 0.0, 0, None, None
-    return (float(cost), int(nobs), PlaneResidual(unit, centroid, residual, float(offset)),
-            (uniq, reduced, vector, full))  # fmt: skip
+    return (
+        float(cost),
+        int(nobs),
+        PlaneResidual(unit, centroid, residual, float(offset)),
+        (uniq, reduced, vector, full),
+    )
 
 
 def _block_normals(

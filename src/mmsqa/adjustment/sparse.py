@@ -47,8 +47,13 @@ class Covariance:
         return np.sqrt(self.diagonal)
 
     def scaled(self, factor: float) -> Covariance:
-        return Covariance(self.size, self.diagonal * factor, self.keys, self.values * factor,
-                          {k: v * factor for k, v in self.columns.items()})  # fmt: skip
+        return Covariance(
+            self.size,
+            self.diagonal * factor,
+            self.keys,
+            self.values * factor,
+            {k: v * factor for k, v in self.columns.items()},
+        )
 
     def entries(self, rows: NDArray[np.int64], cols: NDArray[np.int64]) -> NDArray[np.float64]:
         """The entries at (rows, cols), any shape; NaN where the pattern holds none (two

@@ -109,9 +109,22 @@ def _add_point(cnt: Any, s: Any, ss: Any, c: int, x: float, y: float, z: float) 
 
 
 @kernel
-def chunk_cells(keys: Any, rel: Any, start: int, t: int, table: Any, ids: Any, m: int,
-                stamp: Any, local: Any, touched: Any, chunk: int, pc: Any, ps: Any, pss: Any,
-                ) -> tuple[int, int, int]:  # fmt: skip
+def chunk_cells(
+    keys: Any,
+    rel: Any,
+    start: int,
+    t: int,
+    table: Any,
+    ids: Any,
+    m: int,
+    stamp: Any,
+    local: Any,
+    touched: Any,
+    chunk: int,
+    pc: Any,
+    ps: Any,
+    pss: Any,
+) -> tuple[int, int, int]:
     """A chunk's points (their cells' ``keys`` and positions ``rel`` (N, 3) in them) from point
     ``start`` on, among the distinct keys of the chunks before, by a hash table kept from chunk
     to chunk (:class:`mmsqa.separation._Sums`): ``table`` (a power of two slots, at most half

@@ -26,8 +26,9 @@ def scaled_xyz(x: Any, y: Any, z: Any, scales: Any, offsets: Any) -> Any:
 
 
 @kernel
-def shifted_integers(raw: Any, d: Any, scale: float, offset: float, stored: Any, scaled: Any
-                     ) -> None:  # fmt: skip
+def shifted_integers(
+    raw: Any, d: Any, scale: float, offset: float, stored: Any, scaled: Any
+) -> None:
     """The stored integers ``raw`` (N,) moved by ``d`` (N,) [CRS units] on the grid of
     ``scale``: ``round(raw + d / scale)`` (half to even, as np.round) into ``stored`` (N,),
     and the coordinate each gives, ``stored * scale + offset``, into ``scaled`` (N,)."""

@@ -114,8 +114,9 @@ def _far_from(total: float) -> float:
 
 
 @kernel
-def disc_loglik(address: int, bright: Any, dark: Any, cells: Any, radius: float,
-                sigma: float) -> Any:  # fmt: skip
+def disc_loglik(
+    address: int, bright: Any, dark: Any, cells: Any, radius: float, sigma: float
+) -> Any:
     """For every candidate centre ``cells`` (M, 2): the sum over the ``bright`` points (P, 2) of
     ``log_ndtr((radius - d) / sigma)`` and then over the ``dark`` ones of
     ``log_ndtr((d - radius) / sigma)``, ``d`` the point's distance from the candidate
@@ -145,8 +146,7 @@ def disc_loglik(address: int, bright: Any, dark: Any, cells: Any, radius: float,
 
 
 @kernel
-def _margin(px: float, py: float, cx: float, cy: float, half: float, ca: float,
-            sa: float) -> float:  # fmt: skip
+def _margin(px: float, py: float, cx: float, cy: float, half: float, ca: float, sa: float) -> float:
     """How far inside a square of half side ``half`` turned by (cos, sin) ``ca``, ``sa`` centred
     at (cx, cy) the point (px, py) lies (negative outside), as ``control._square_margin``."""
     dx, dy = px - cx, py - cy
@@ -156,8 +156,16 @@ def _margin(px: float, py: float, cx: float, cy: float, half: float, ca: float,
 
 
 @kernel
-def square_loglik(address: int, bright: Any, dark: Any, cells: Any, half: float, ca: float,
-                  sa: float, sigma: float) -> Any:  # fmt: skip
+def square_loglik(
+    address: int,
+    bright: Any,
+    dark: Any,
+    cells: Any,
+    half: float,
+    ca: float,
+    sa: float,
+    sigma: float,
+) -> Any:
     """As :func:`disc_loglik` for a square of half side ``half`` turned by (cos, sin) ``ca``,
     ``sa``: ``log_ndtr(margin / sigma)`` of the bright points, ``log_ndtr(-margin / sigma)``
     of the dark ones."""

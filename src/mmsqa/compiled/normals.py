@@ -57,8 +57,17 @@ def _solve3(a: Any, b: Any) -> tuple[bool, Any]:
 
 
 @kernel
-def plane_normals(x: Any, cols: Any, jac: Any, file: Any, survey: Any, survey_sigma: Any,
-                  w: float, own_var: float, patch_var: float) -> tuple[Any, ...]:  # fmt: skip
+def plane_normals(
+    x: Any,
+    cols: Any,
+    jac: Any,
+    file: Any,
+    survey: Any,
+    survey_sigma: Any,
+    w: float,
+    own_var: float,
+    patch_var: float,
+) -> tuple[Any, ...]:
     """A plane's contribution from its active points ``x`` (m, 3) [m], their parameter indices
     ``cols`` (m, C) and derivatives ``jac`` (m, 3, C), their files ``file`` (m,) (a patch: its
     points share an error of variance ``patch_var`` beside their own ``own_var``; ``w`` is
@@ -208,6 +217,9 @@ def plane_normals(x: Any, cols: Any, jac: Any, file: Any, survey: Any, survey_si
     for i in range(m):
         residual[i] = (f[i] + (h[i, 0] * dp[0] + h[i, 1] * dp[1] + h[i, 2] * dp[2])) / scale
     if survey[0] == survey[0]:
-        offset = (unit[0] * (survey[0] - centroid[0]) + unit[1] * (survey[1] - centroid[1])
-                  + unit[2] * (survey[2] - centroid[2]))  # fmt: skip
+        offset = (
+            unit[0] * (survey[0] - centroid[0])
+            + unit[1] * (survey[1] - centroid[1])
+            + unit[2] * (survey[2] - centroid[2])
+        )
     return True, cost, nobs, unit, centroid, residual, offset, uniq, reduced, vector, full

@@ -23,8 +23,9 @@ BRUTE_PAIRS = 2048
 
 
 @kernel
-def shared_cells(small: Any, big: Any, reach: float, brute_pairs: int = BRUTE_PAIRS
-                 ) -> tuple[Any, int, int]:  # fmt: skip
+def shared_cells(
+    small: Any, big: Any, reach: float, brute_pairs: int = BRUTE_PAIRS
+) -> tuple[Any, int, int]:
     """(which cells of ``small`` (k, 2) lie inside ``big``'s box grown by ``reach``, how many,
     how many of them have a cell of ``big`` (m, 2) closer than ``reach``: ``dx dx + dy dy <
     reach^2``). Up to ``brute_pairs`` pairs of the inside cells and ``big`` every pair is
@@ -109,8 +110,13 @@ def box_pairs(lo: Any, hi: Any, files: Any) -> Any:
                 break  # this box and all after it begin beyond i's end
             if files[i] == files[j]:
                 continue
-            if (lo[i, 1] <= hi[j, 1] and lo[j, 1] <= hi[i, 1] and lo[i, 2] <= hi[j, 2]
-                    and lo[j, 2] <= hi[i, 2] and lo[i, 0] <= hi[j, 0]):  # fmt: skip
+            if (
+                lo[i, 1] <= hi[j, 1]
+                and lo[j, 1] <= hi[i, 1]
+                and lo[i, 2] <= hi[j, 2]
+                and lo[j, 2] <= hi[i, 2]
+                and lo[i, 0] <= hi[j, 0]
+            ):
                 found.append((min(i, j), max(i, j)))
     out = np.empty((len(found), 2), np.int64)
     for k in range(len(found)):
@@ -138,8 +144,9 @@ def _in_plane(cells: Any, normal: Any) -> Any:
 
 
 @kernel
-def pair_overlaps(pairs: Any, cells: Any, at: Any, normals: Any, cell: float, min_area: float,
-                  min_fraction: float) -> Any:  # fmt: skip
+def pair_overlaps(
+    pairs: Any, cells: Any, at: Any, normals: Any, cell: float, min_area: float, min_fraction: float
+) -> Any:
     """Which candidate ``pairs`` (P, 2) of patches overlap in the plane of the first one
     (``mmsqa.planes.match._overlap``, pair by pair): the cells of patch ``i`` are
     ``cells[at[i]:at[i + 1]]``, its plane's normal ``normals[i]``; the smaller patch's cells

@@ -81,8 +81,9 @@ def choose_triples(u32: Any, n: int, tries: int) -> tuple[Any, bool]:
 
 
 @kernel
-def best_plane_try(xyz: Any, triples: Any, through: Any, reach: float, inlier: float,
-                   near: float) -> Any:  # fmt: skip
+def best_plane_try(
+    xyz: Any, triples: Any, through: Any, reach: float, inlier: float, near: float
+) -> Any:
     """The inlier mask of the best of the planes through the point ``triples`` (tries, 3):
     the most points within ``inlier`` [m]; with ``through`` (3,; NaN: none), only planes
     within ``reach`` of it, scored by their inliers within ``near`` of it along the plane."""

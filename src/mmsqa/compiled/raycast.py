@@ -17,8 +17,20 @@ __all__ = ["nearest_rect_hits"]
 
 
 @kernel
-def nearest_rect_hits(dn: Any, on: Any, ou: Any, ov: Any, du: Any, dv: Any, cn: Any, cu: Any,
-                      cv: Any, half_u: Any, half_v: Any, max_range: float) -> tuple[Any, Any]:  # fmt: skip
+def nearest_rect_hits(
+    dn: Any,
+    on: Any,
+    ou: Any,
+    ov: Any,
+    du: Any,
+    dv: Any,
+    cn: Any,
+    cu: Any,
+    cv: Any,
+    half_u: Any,
+    half_v: Any,
+    max_range: float,
+) -> tuple[Any, Any]:
     """For rays i and rectangles j, given ``dn = d @ n^T``, ``on = o @ n^T``, ``ou = o @ u^T``,
     ``ov = o @ v^T``, ``du = d @ u^T``, ``dv = d @ v^T`` (N, R) and each rectangle's ``c . n``,
     ``c . u``, ``c . v`` and half sides (R,): the distance ``t = (c . n - o . n) / (d . n)`` of

@@ -65,9 +65,19 @@ def plane_normal(n: float, s: Any, ss: Any) -> tuple[Any, Any]:
 
 
 @kernel
-def grow_regions(order: Any, first: Any, nbrs: Any, normals: Any, centroid: Any, cells: Any,
-                 cnt: Any, s: Any, ss: Any, cos_max: float, distance: float
-                 ) -> tuple[Any, Any, Any]:  # fmt: skip
+def grow_regions(
+    order: Any,
+    first: Any,
+    nbrs: Any,
+    normals: Any,
+    centroid: Any,
+    cells: Any,
+    cnt: Any,
+    s: Any,
+    ss: Any,
+    cos_max: float,
+    distance: float,
+) -> tuple[Any, Any, Any]:
     """Grow regions from the planar cells in ``order`` (seeds, thinnest first) over their
     planar neighbours (``nbrs[first[i]:first[i + 1]]``, breadth first): a neighbour joins
     while its normal is within ``cos_max`` of the region's plane and its centroid within
@@ -134,8 +144,18 @@ def grow_regions(order: Any, first: Any, nbrs: Any, normals: Any, centroid: Any,
 
 
 @kernel
-def _trimmed(grown: Any, cells: Any, cnt: Any, s: Any, ss: Any, normals: Any, centroid: Any,
-             min_cells: int, cos_keep: float, half_distance: float) -> Any:  # fmt: skip
+def _trimmed(
+    grown: Any,
+    cells: Any,
+    cnt: Any,
+    s: Any,
+    ss: Any,
+    normals: Any,
+    centroid: Any,
+    min_cells: int,
+    cos_keep: float,
+    half_distance: float,
+) -> Any:
     """The cells of a region that fit its final plane: at most three refits, each dropping the
     cells that lean more than ``cos_keep`` from it or lie farther than ``half_distance`` [m] off it.
 
@@ -159,8 +179,11 @@ def _trimmed(grown: Any, cells: Any, cnt: Any, s: Any, ss: Any, normals: Any, ce
         for i in range(members.size):
             j = members[i]
             cos = normals[j, 0] * normal[0] + normals[j, 1] * normal[1] + normals[j, 2] * normal[2]
-            off = ((centroid[j, 0] - centre[0]) * normal[0] + (centroid[j, 1] - centre[1]) * normal[1]
-                   + (centroid[j, 2] - centre[2]) * normal[2])  # fmt: skip
+            off = (
+                (centroid[j, 0] - centre[0]) * normal[0]
+                + (centroid[j, 1] - centre[1]) * normal[1]
+                + (centroid[j, 2] - centre[2]) * normal[2]
+            )
             ok[i] = abs(cos) >= cos_keep and abs(off) <= half_distance
         if ok.all():
             break
@@ -198,10 +221,27 @@ def point_moments(pts: Any, k: int) -> tuple[Any, Any]:
 
 
 @kernel
-def finish_regions(joined: Any, starts: Any, cells: Any, cnt: Any, s: Any, ss: Any, normals: Any,
-                   centroid: Any, by_region: Any, first: Any, inv: Any, xyz: Any, t: Any,
-                   min_cells: int, cos_keep: float, half_distance: float, min_points: int,
-                   max_thickness: float, samples: int) -> tuple[Any, ...]:  # fmt: skip
+def finish_regions(
+    joined: Any,
+    starts: Any,
+    cells: Any,
+    cnt: Any,
+    s: Any,
+    ss: Any,
+    normals: Any,
+    centroid: Any,
+    by_region: Any,
+    first: Any,
+    inv: Any,
+    xyz: Any,
+    t: Any,
+    min_cells: int,
+    cos_keep: float,
+    half_distance: float,
+    min_points: int,
+    max_thickness: float,
+    samples: int,
+) -> tuple[Any, ...]:
     """The patches of the grown regions (``joined[starts[r]:starts[r + 1]]``, planar cells) of
     one tile: each region trimmed to its final plane (:func:`_trimmed`), its points in the cells
     kept (``by_region[first[r]:first[r + 1]]``, in order, those whose cell ``inv`` is kept), its
@@ -237,8 +277,9 @@ def finish_regions(joined: Any, starts: Any, cells: Any, cnt: Any, s: Any, ss: A
         grown = joined[starts[rid] : starts[rid + 1]]
         if grown.size < min_cells:
             continue
-        members = _trimmed(grown, cells, cnt, s, ss, normals, centroid, min_cells, cos_keep,
-                           half_distance)  # fmt: skip
+        members = _trimmed(
+            grown, cells, cnt, s, ss, normals, centroid, min_cells, cos_keep, half_distance
+        )
         if members.size < min_cells:
             continue
         for j in members:
@@ -298,6 +339,15 @@ def finish_regions(joined: Any, starts: Any, cells: Any, cnt: Any, s: Any, ss: A
         kept[a : a + members.size] = members
         kept_at[found + 1] = a + members.size
         found += 1
-    return (region[:found], count[:found], sums[:found], outer[:found], t_min[:found],
-            t_max[:found], kept[: kept_at[found]], kept_at[: found + 1], picks[: pick_at[found]],
-            pick_at[: found + 1])  # fmt: skip
+    return (
+        region[:found],
+        count[:found],
+        sums[:found],
+        outer[:found],
+        t_min[:found],
+        t_max[:found],
+        kept[: kept_at[found]],
+        kept_at[: found + 1],
+        picks[: pick_at[found]],
+        pick_at[: found + 1],
+    )

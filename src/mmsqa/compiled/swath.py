@@ -18,9 +18,20 @@ __all__ = ["pair_separations"]
 
 
 @kernel
-def pair_separations(a_rows: Any, a_keys: Any, a_step: Any, a_normal: Any, a_centroid: Any,
-                     b_rows: Any, b_keys: Any, b_normal: Any, b_centroid: Any,
-                     cos_max: float, up: float, side: float) -> tuple[Any, Any, Any]:  # fmt: skip
+def pair_separations(
+    a_rows: Any,
+    a_keys: Any,
+    a_step: Any,
+    a_normal: Any,
+    a_centroid: Any,
+    b_rows: Any,
+    b_keys: Any,
+    b_normal: Any,
+    b_centroid: Any,
+    cos_max: float,
+    up: float,
+    side: float,
+) -> tuple[Any, Any, Any]:
     """For each owning cell of ``a`` (its rows, sorted keys and steps to the neighbour along
     its normal's axis) the owning cell of ``b`` at the same key, else at the key one step
     back, else one step on (``b_keys`` sorted); where one is found and the unit normals agree
@@ -53,9 +64,11 @@ def pair_separations(a_rows: Any, a_keys: Any, a_step: Any, a_normal: Any, a_cen
         s0, s1, s2 = n0 + m0, n1 + m1, n2 + m2
         length = np.sqrt(s0 * s0 + s1 * s1 + s2 * s2)
         s0, s1, s2 = s0 / length, s1 / length, s2 / length
-        d = ((b_centroid[found, 0] - a_centroid[i, 0]) * s0
-             + (b_centroid[found, 1] - a_centroid[i, 1]) * s1
-             + (b_centroid[found, 2] - a_centroid[i, 2]) * s2)  # fmt: skip
+        d = (
+            (b_centroid[found, 0] - a_centroid[i, 0]) * s0
+            + (b_centroid[found, 1] - a_centroid[i, 1]) * s1
+            + (b_centroid[found, 2] - a_centroid[i, 2]) * s2
+        )
         rows[m] = i
         dist[m] = d
         kind[m] = 0 if abs(s2) >= up else (1 if abs(s2) <= side else 2)

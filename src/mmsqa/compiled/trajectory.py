@@ -44,8 +44,18 @@ def locate_from(time: Any, t: float, i: int) -> tuple[int, float]:
 
 
 @kernel
-def _body(position: Any, dpos: Any, rows: Any, increments: Any, angles: Any, i: int, f: float,
-          x: Any, k: int, lever: Any) -> tuple[float, float, float]:  # fmt: skip
+def _body(
+    position: Any,
+    dpos: Any,
+    rows: Any,
+    increments: Any,
+    angles: Any,
+    i: int,
+    f: float,
+    x: Any,
+    k: int,
+    lever: Any,
+) -> tuple[float, float, float]:
     """``R(t)^T (x_k - p(t)) - lever`` at the fraction ``f`` of the records' interval ``i``
     (:func:`body_vectors`)."""
     d0 = x[k, 0] - position[i, 0] - f * dpos[i, 0]
@@ -70,8 +80,19 @@ def _body(position: Any, dpos: Any, rows: Any, increments: Any, angles: Any, i: 
 
 
 @kernel
-def body_vectors(time: Any, position: Any, dpos: Any, rows: Any, increments: Any, angles: Any,
-                 t: Any, x: Any, lever: Any, mount: Any, out: Any) -> None:  # fmt: skip
+def body_vectors(
+    time: Any,
+    position: Any,
+    dpos: Any,
+    rows: Any,
+    increments: Any,
+    angles: Any,
+    t: Any,
+    x: Any,
+    lever: Any,
+    mount: Any,
+    out: Any,
+) -> None:
     """``mount^T (R(t)^T (x - p(t)) - lever)`` of every point into ``out`` (N, 3): the
     body-frame vector (``lever`` 0, ``mount`` I) or the scanner-frame vector of equation (1)
     inverted. ``R(t) = R_i exp(f K_i)`` is applied by Rodrigues' formula to ``R_i^T (x - p)``
@@ -86,8 +107,9 @@ def body_vectors(time: Any, position: Any, dpos: Any, rows: Any, increments: Any
 
 
 @kernel
-def near_poses(time: Any, position: Any, dpos: Any, rows: Any, t: Any, p_out: Any, r_out: Any
-               ) -> None:  # fmt: skip
+def near_poses(
+    time: Any, position: Any, dpos: Any, rows: Any, t: Any, p_out: Any, r_out: Any
+) -> None:
     """Positions (linear) and rotation matrices interpolated element by element
     (``r0 + f (r1 - r0)``, as (N, 9)) at the times ``t``."""
     i = 0
@@ -167,9 +189,24 @@ def _interp(grid: Any, values: Any, slopes: Any, x: float, j: int, c: int) -> fl
 
 
 @kernel
-def plain_shift(time: Any, position: Any, dpos: Any, rows: Any, increments: Any, angles: Any,
-                t: Any, x: Any, lever: Any, matrix: Any, da: Any, mount: Any, dp: Any,
-                grid: Any, values: Any, out: Any) -> None:  # fmt: skip
+def plain_shift(
+    time: Any,
+    position: Any,
+    dpos: Any,
+    rows: Any,
+    increments: Any,
+    angles: Any,
+    t: Any,
+    x: Any,
+    lever: Any,
+    matrix: Any,
+    da: Any,
+    mount: Any,
+    dp: Any,
+    grid: Any,
+    values: Any,
+    out: Any,
+) -> None:
     """How far a sensor's corrections move the points ``x`` (N, 3) at times ``t`` into ``out``
     (N, 3), where they are a lever-arm change ``da``, a corrected ``mount`` (the boresight's
     rotation times the nominal ``matrix``) and the trajectory's position correction ``dp``

@@ -77,9 +77,25 @@ class ControlSet:
 
 
 #: header names other tools write, and the column each means
-ALIASES = {"p": "id", "point": "id", "pt": "id", "name": "id", "n": "y", "northing": "y",
-           "north": "y", "e": "x", "easting": "x", "east": "x", "h": "z", "height": "z",
-           "elevation": "z", "elev": "z", "d": "description", "desc": "description", "code": "description"}  # fmt: skip
+ALIASES = {
+    "p": "id",
+    "point": "id",
+    "pt": "id",
+    "name": "id",
+    "n": "y",
+    "northing": "y",
+    "north": "y",
+    "e": "x",
+    "easting": "x",
+    "east": "x",
+    "h": "z",
+    "height": "z",
+    "elevation": "z",
+    "elev": "z",
+    "d": "description",
+    "desc": "description",
+    "code": "description",
+}
 PNEZD = ("id", "y", "x", "z", "description")
 
 
@@ -185,8 +201,11 @@ def read_control(
         )
     col = {name: header.index(name) for name in header if name != "skip"}
     if ("kind" not in col or "role" not in col) and "description" not in col:
-        raise InputError(path, "the file has neither kind and role columns nor a description to tell them from",
-                         "Add the columns kind (plane, target) and role (control, check), or a description")  # fmt: skip
+        raise InputError(
+            path,
+            "the file has neither kind and role columns nor a description to tell them from",
+            "Add the columns kind (plane, target) and role (control, check), or a description",
+        )
     is_target, is_check = re.compile(target_words, re.I), re.compile(check_words, re.I)
     ids, xyz, kinds, roles, sh, sv, shapes, sizes = [], [], [], [], [], [], [], []
     for lineno, row in enumerate(rows[start:], start=start + 1):
@@ -230,8 +249,11 @@ def read_control(
             )
         shape = row[col["shape"]].strip().lower() if "shape" in col else ""
         if shape and shape not in SHAPES:
-            raise InputError(path, f"line {lineno} (id {pid}): shape {shape!r} is not one of {SHAPES}",
-                             "Leave it empty for the project's [planes] target_shape")  # fmt: skip
+            raise InputError(
+                path,
+                f"line {lineno} (id {pid}): shape {shape!r} is not one of {SHAPES}",
+                "Leave it empty for the project's [planes] target_shape",
+            )
         text_size = row[col["size"]].strip() if "size" in col else ""
         try:
             size = float(text_size) if text_size else math.nan

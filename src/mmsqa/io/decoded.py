@@ -23,8 +23,15 @@ from typing import BinaryIO
 import laspy
 import numpy as np
 
-__all__ = ["copy_of", "copy_size", "is_complete", "in_memory", "DecodedWriter", "read_records",
-           "DECODED_FOLDER"]  # fmt: skip
+__all__ = [
+    "copy_of",
+    "copy_size",
+    "is_complete",
+    "in_memory",
+    "DecodedWriter",
+    "read_records",
+    "DECODED_FOLDER",
+]
 
 #: the folder of a run's decoded copies, in its output folder (removed when the run ends, and
 #: by the next run into the folder when a run was killed: :func:`mmsqa.io.lock.output_lock`)
@@ -78,8 +85,9 @@ def is_complete(copy: Path, header: laspy.LasHeader) -> bool:
         return False
 
 
-def read_records(fh: BinaryIO, header: laspy.LasHeader, start: int, count: int
-                 ) -> laspy.ScaleAwarePointRecord:  # fmt: skip
+def read_records(
+    fh: BinaryIO, header: laspy.LasHeader, start: int, count: int
+) -> laspy.ScaleAwarePointRecord:
     """``count`` records (fewer at the end) from record ``start`` of an open copy, as laspy's
     reader gives them (a fresh array: a caller may change it)."""
     fmt = header.point_format

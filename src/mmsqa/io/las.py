@@ -127,8 +127,13 @@ def xyz_of(points: laspy.ScaleAwarePointRecord) -> NDArray[np.float64]:
     compiled pass (the same numbers)."""
     from ..compiled.las import scaled_xyz
 
-    return scaled_xyz(np.asarray(points.X), np.asarray(points.Y), np.asarray(points.Z),
-                      np.asarray(points.scales, np.float64), np.asarray(points.offsets, np.float64))  # fmt: skip
+    return scaled_xyz(
+        np.asarray(points.X),
+        np.asarray(points.Y),
+        np.asarray(points.Z),
+        np.asarray(points.scales, np.float64),
+        np.asarray(points.offsets, np.float64),
+    )
 
 
 def extent(paths: Iterable[str | Path]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -160,8 +165,14 @@ class LasSource:
     _next: int = 0  #: the copy's next point to read (``read``)
 
     @classmethod
-    def open(cls, path: str | Path, only: tuple[str, ...] = (), threads: bool = True,
-             decoded: Path | None = None, keep: bool = False) -> LasSource:  # fmt: skip
+    def open(
+        cls,
+        path: str | Path,
+        only: tuple[str, ...] = (),
+        threads: bool = True,
+        decoded: Path | None = None,
+        keep: bool = False,
+    ) -> LasSource:
         """Open ``path``; ``only`` names the dimensions to decompress besides x and y (e.g.
         ``("gps_time",)``; their LAZ layers: x, y, the return numbers and the scanner channel
         are one), which makes reading a few dimensions of a LAS 1.4 LAZ file much faster.
@@ -302,17 +313,23 @@ class LasSource:
         try:
             points = read_records(self._copy, self.header, start, count)
         except OSError as exc:
-            raise InputError(self.path, f"its decoded copy cannot be read ({exc})",
-                             "Run again; [execution] decoded_copy = false decodes every read") from None  # fmt: skip
+            raise InputError(
+                self.path,
+                f"its decoded copy cannot be read ({exc})",
+                "Run again; [execution] decoded_copy = false decodes every read",
+            ) from None
         self._next = min(start, self.point_count) + len(points)
         return points
 
     def require_scanner_channel(self, sensor: str) -> None:
         """An error when the points have no scanner channel for ``sensor`` to be taken by."""
         if "scanner_channel" not in self.header.point_format.dimension_names:
-            raise InputError(self.path, f"sensor {sensor} takes its points by scanner channel, and point format "
-                             f"{self.header.point_format.id} has none",
-                             "Export with point format 6-10 (LAS 1.4), or one file per scanner with no channel set")  # fmt: skip
+            raise InputError(
+                self.path,
+                f"sensor {sensor} takes its points by scanner channel, and point format "
+                f"{self.header.point_format.id} has none",
+                "Export with point format 6-10 (LAS 1.4), or one file per scanner with no channel set",
+            )
 
     def require_gps_time(self) -> None:
         if not self.has_gps_time:
@@ -368,8 +385,10 @@ class LasSink:
             raise self._failed(err) from err
 
     def _failed(self, err: BaseException) -> OutputError:
-        return OutputError(f"{self.path}: the file could not be written ({err}); nothing was left under "
-                           "this name. Free disk space or choose another output folder, and run again")  # fmt: skip
+        return OutputError(
+            f"{self.path}: the file could not be written ({err}); nothing was left under "
+            "this name. Free disk space or choose another output folder, and run again"
+        )
 
     def __exit__(
         self,

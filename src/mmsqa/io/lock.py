@@ -36,8 +36,10 @@ def output_lock(folder: str | Path) -> Iterator[None]:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             holder = os.pread(fd, 4096, 0).decode("utf-8", "replace").strip() or "another process"
-            raise OutputError(f"{folder}: another mmsqa run is writing into this folder ({holder}); wait for it to end, "
-                              "or give this one another output folder (--out)") from None  # fmt: skip
+            raise OutputError(
+                f"{folder}: another mmsqa run is writing into this folder ({holder}); wait for it to end, "
+                "or give this one another output folder (--out)"
+            ) from None
         now = dt.datetime.now(dt.UTC).isoformat(timespec="seconds")
         os.ftruncate(fd, 0)
         os.pwrite(fd, f"pid {os.getpid()}, started {now}: {' '.join(sys.argv)}".encode(), 0)

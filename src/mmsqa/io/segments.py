@@ -91,17 +91,26 @@ def read_segments(
         ):
             raise InputError(path, f"line {n}: times must be finite numbers")
         if not 1 <= k <= len(intervals):
-            raise InputError(path, f"line {n}: interval {k} does not exist",
-                             f"The mission has laser-on intervals 1 to {len(intervals)}")  # fmt: skip
+            raise InputError(
+                path,
+                f"line {n}: interval {k} does not exist",
+                f"The mission has laser-on intervals 1 to {len(intervals)}",
+            )
         if b <= a:
             raise InputError(path, f"line {n}: the segment ends ({b}) before it starts ({a})")
         lo, hi = intervals[k - 1]
         if a < lo - EDGE_TOLERANCE or b > hi + EDGE_TOLERANCE:
-            raise InputError(path, f"line {n}: segment {a}-{b} s is not inside laser-on interval {k} "
-                             f"({_fmt(lo)} to {_fmt(hi)} s)")  # fmt: skip
+            raise InputError(
+                path,
+                f"line {n}: segment {a}-{b} s is not inside laser-on interval {k} "
+                f"({_fmt(lo)} to {_fmt(hi)} s)",
+            )
         if b - a < shortest - 1e-3:  # the file holds milliseconds
-            raise InputError(path, f"line {n}: the segment lasts {b - a:.3f} s, less than the minimum "
-                             f"{shortest} s", "Join it with a neighbour, or lower segment.shortest")  # fmt: skip
+            raise InputError(
+                path,
+                f"line {n}: the segment lasts {b - a:.3f} s, less than the minimum {shortest} s",
+                "Join it with a neighbour, or lower segment.shortest",
+            )
         if segments:
             pn, prev = segments[-1]
             if k < prev.interval or (k == prev.interval and a < prev.start):
@@ -111,20 +120,34 @@ def read_segments(
                 )
             if k == prev.interval and abs(a - prev.end) > 1e-6:
                 kind = "a gap" if a > prev.end else "an overlap"
-                raise InputError(path, f"line {n}: {kind} between {prev.end} and {a} s after the segment on line {pn}",
-                                 "A segment must start where the one before it ends")  # fmt: skip
+                raise InputError(
+                    path,
+                    f"line {n}: {kind} between {prev.end} and {a} s after the segment on line {pn}",
+                    "A segment must start where the one before it ends",
+                )
         segments.append((n, Segment(k, a, b)))
     for k, (lo, hi) in enumerate(intervals, start=1):
         mine = [(n, s) for n, s in segments if s.interval == k]
         if not mine:
-            raise InputError(path, f"laser-on interval {k} ({_fmt(lo)} to {_fmt(hi)} s) has no segment",
-                             "Add at least one row covering it")  # fmt: skip
+            raise InputError(
+                path,
+                f"laser-on interval {k} ({_fmt(lo)} to {_fmt(hi)} s) has no segment",
+                "Add at least one row covering it",
+            )
         if abs(mine[0][1].start - lo) > EDGE_TOLERANCE:
-            raise InputError(path, f"line {mine[0][0]}: interval {k} starts at {_fmt(lo)} s, its first segment at "
-                             f"{mine[0][1].start} s", "The first segment of an interval starts where the interval does")  # fmt: skip
+            raise InputError(
+                path,
+                f"line {mine[0][0]}: interval {k} starts at {_fmt(lo)} s, its first segment at "
+                f"{mine[0][1].start} s",
+                "The first segment of an interval starts where the interval does",
+            )
         if abs(mine[-1][1].end - hi) > EDGE_TOLERANCE:
-            raise InputError(path, f"line {mine[-1][0]}: interval {k} ends at {_fmt(hi)} s, its last segment at "
-                             f"{mine[-1][1].end} s", "The last segment of an interval ends where the interval does")  # fmt: skip
+            raise InputError(
+                path,
+                f"line {mine[-1][0]}: interval {k} ends at {_fmt(hi)} s, its last segment at "
+                f"{mine[-1][1].end} s",
+                "The last segment of an interval ends where the interval does",
+            )
     # the file holds times to the millisecond: the interval ends themselves are exact
     snapped = []
     for _, seg in segments:

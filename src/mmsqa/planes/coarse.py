@@ -35,8 +35,10 @@ class Agreement:
     def text(self) -> str:
         if not self.planes:
             return "no coarse tie plane"
-        return (f"{self.planes} coarse tie planes: 90 % of their {self.patches} patches within "
-                f"{100 * self.offset:.1f} cm and {self.angle:.2f} deg of their common plane")  # fmt: skip
+        return (
+            f"{self.planes} coarse tie planes: 90 % of their {self.patches} patches within "
+            f"{100 * self.offset:.1f} cm and {self.angle:.2f} deg of their common plane"
+        )
 
 
 def coarse_planes_config(fine: PlanesConfig, coarse: CoarseConfig) -> PlanesConfig:
@@ -69,5 +71,6 @@ def agreement(ties: Sequence[TiePlane]) -> Agreement:
             angles.append(np.degrees(np.arccos(min(1.0, abs(float(common.normal @ plane.normal))))))
     if not offsets:
         return Agreement(0, 0, float("nan"), float("nan"))
-    return Agreement(len(ties), len(offsets), float(np.quantile(offsets, 0.9)),
-                     float(np.quantile(angles, 0.9)))  # fmt: skip
+    return Agreement(
+        len(ties), len(offsets), float(np.quantile(offsets, 0.9)), float(np.quantile(angles, 0.9))
+    )

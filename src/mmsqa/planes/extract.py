@@ -30,8 +30,15 @@ from ..compiled.regions import finish_regions, grow_regions
 from ..config import PlanesConfig
 from .fit import PlaneFit, fit_plane
 
-__all__ = ["Patch", "extract_patches", "TileBuffer", "Tile", "CellThickness", "CellMoments",
-           "cell_moments"]  # fmt: skip
+__all__ = [
+    "Patch",
+    "extract_patches",
+    "TileBuffer",
+    "Tile",
+    "CellThickness",
+    "CellMoments",
+    "cell_moments",
+]
 
 #: the points of one tile: local (N, 3) [m], times (N,) [s], scanner vectors (N, 3) [m] and
 #: their indices in the file (N,)
@@ -74,8 +81,9 @@ class Patch:
         return float(len(self.cells)) * self.cell_area
 
 
-def _cell_stats(xyz: NDArray, origin: NDArray, inv: NDArray, m: int
-                ) -> tuple[NDArray, NDArray, NDArray]:  # fmt: skip
+def _cell_stats(
+    xyz: NDArray, origin: NDArray, inv: NDArray, m: int
+) -> tuple[NDArray, NDArray, NDArray]:
     """Count, sums and sums of outer products (m, 3, 3) of the points ``xyz - origin`` per
     cell (compiled: :func:`mmsqa.compiled.cells.binned_sums`)."""
     from ..compiled.cells import binned_sums
@@ -155,9 +163,9 @@ def extract_patches(
     first_nbr, nbrs = _planar_neighbours(ukeys[cells], dims)
     cos_max = np.cos(np.radians(cfg.max_angle))
     # the growing loop, compiled (mmsqa.compiled.regions: the same decisions, number by number)
-    region, joined, starts = grow_regions(order, first_nbr, nbrs,
-                                          normals, centroid, cells, cnt, s,
-                                          ss, cos_max, cfg.region_distance)  # fmt: skip
+    region, joined, starts = grow_regions(
+        order, first_nbr, nbrs, normals, centroid, cells, cnt, s, ss, cos_max, cfg.region_distance
+    )
     cell_region = np.full(m, -1)
     cell_region[cells] = region
     # the points region by region, in their order (a stable sort by counting, compiled)
@@ -165,17 +173,45 @@ def extract_patches(
     # each region trimmed, its plane fitted to its points, those close to it kept, their sums
     # and an evenly-timed sample of them: compiled (mmsqa.compiled.regions.finish_regions)
     found, n_pts, sums, outer, t_min, t_max, kept, kept_at, picks, pick_at = finish_regions(
-        joined, starts, cells, cnt, s, ss, normals, centroid, by_region, first, inv, xyz, t,
-        cfg.min_cells, np.cos(np.radians(cfg.max_angle / 3.0)), 0.5 * cfg.region_distance,
-        cfg.min_points, cfg.max_thickness, cfg.samples_per_patch)  # fmt: skip
+        joined,
+        starts,
+        cells,
+        cnt,
+        s,
+        ss,
+        normals,
+        centroid,
+        by_region,
+        first,
+        inv,
+        xyz,
+        t,
+        cfg.min_cells,
+        np.cos(np.radians(cfg.max_angle / 3.0)),
+        0.5 * cfg.region_distance,
+        cfg.min_points,
+        cfg.max_thickness,
+        cfg.samples_per_patch,
+    )
     patches = []
     for i in range(found.size):
         pick = picks[pick_at[i] : pick_at[i + 1]]
-        patches.append(Patch(file=file_index, n=int(n_pts[i]), s=sums[i].copy(),
-                             ss=outer[i].copy(), cells=centroid[kept[kept_at[i] : kept_at[i + 1]]] + origin,
-                             t_min=float(t_min[i]), t_max=float(t_max[i]), sample_xyz=xyz[pick],
-                             sample_t=t[pick], sample_r=r[pick], sample_index=index[pick],
-                             cell_area=size * size))  # fmt: skip
+        patches.append(
+            Patch(
+                file=file_index,
+                n=int(n_pts[i]),
+                s=sums[i].copy(),
+                ss=outer[i].copy(),
+                cells=centroid[kept[kept_at[i] : kept_at[i + 1]]] + origin,
+                t_min=float(t_min[i]),
+                t_max=float(t_max[i]),
+                sample_xyz=xyz[pick],
+                sample_t=t[pick],
+                sample_r=r[pick],
+                sample_index=index[pick],
+                cell_area=size * size,
+            )
+        )
     return patches
 
 
@@ -187,9 +223,16 @@ def _planar_neighbours(
     (dx, dy, dz) from (-1, -1, -1) to (1, 1, 1): cell ``i``'s are
     ``nbrs[first[i]:first[i + 1]]``. Found for all cells at once, not by a lookup per
     neighbour in the growing loop."""
-    offsets = np.array([dx * dims[1] * dims[2] + dy * dims[2] + dz
-                        for dx in (-1, 0, 1) for dy in (-1, 0, 1) for dz in (-1, 0, 1)
-                        if dx or dy or dz], np.int64)  # fmt: skip
+    offsets = np.array(
+        [
+            dx * dims[1] * dims[2] + dy * dims[2] + dz
+            for dx in (-1, 0, 1)
+            for dy in (-1, 0, 1)
+            for dz in (-1, 0, 1)
+            if dx or dy or dz
+        ],
+        np.int64,
+    )
     wanted = keys[:, None] + offsets[None, :]
     at = np.minimum(np.searchsorted(keys, wanted), keys.size - 1)
     found = keys[at] == wanted
@@ -260,8 +303,11 @@ class TileBuffer:
             self.last[k] = float(t[sel].max())
             self.count[k] = self.count.get(k, 0) + sel.size
         now = float(t.max()) if t.size else 0.0
-        done = [k for k, last in self.last.items()
-                if now - last > self.cfg.tile_idle or self.count[k] >= self.cfg.tile_points]  # fmt: skip
+        done = [
+            k
+            for k, last in self.last.items()
+            if now - last > self.cfg.tile_idle or self.count[k] >= self.cfg.tile_points
+        ]
         for k in done:
             yield self._pop(k)
 
@@ -273,5 +319,9 @@ class TileBuffer:
         parts = self.parts.pop(k)
         self.last.pop(k)
         self.count.pop(k)
-        return (np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts]),
-                np.concatenate([p[2] for p in parts]), np.concatenate([p[3] for p in parts]))  # fmt: skip
+        return (
+            np.concatenate([p[0] for p in parts]),
+            np.concatenate([p[1] for p in parts]),
+            np.concatenate([p[2] for p in parts]),
+            np.concatenate([p[3] for p in parts]),
+        )

@@ -119,8 +119,9 @@ PIECES = 8  #: the pieces the candidate pairs are cut into (contiguous: the orde
 _FORKED: tuple[list[Patch], list[PlaneFit], NDArray[np.int64], PlanesConfig] | None = None
 
 
-def _corresponding(patches: list[Patch], planes: list[PlaneFit], pairs: NDArray[np.int64],
-                   cfg: PlanesConfig) -> list[tuple[int, int]]:  # fmt: skip
+def _corresponding(
+    patches: list[Patch], planes: list[PlaneFit], pairs: NDArray[np.int64], cfg: PlanesConfig
+) -> list[tuple[int, int]]:
     """The candidate ``pairs`` whose patches correspond (the module's tests), in their order."""
     cos_max = np.cos(np.radians(cfg.match_angle))
     good: list[tuple[int, int]] = []
@@ -145,8 +146,9 @@ def _corresponding(patches: list[Patch], planes: list[PlaneFit], pairs: NDArray[
     near_pairs = pairs[near]
     cells = np.concatenate([p.cells for p in patches])
     at = np.concatenate([[0], np.cumsum([len(p.cells) for p in patches])])
-    overlap = pair_overlaps(near_pairs, cells, at, normal, cfg.cell_size, cfg.match_overlap,
-                            cfg.match_overlap_fraction)  # fmt: skip
+    overlap = pair_overlaps(
+        near_pairs, cells, at, normal, cfg.cell_size, cfg.match_overlap, cfg.match_overlap_fraction
+    )
     good.extend(map(tuple, near_pairs[overlap].tolist()))
     return good
 
@@ -160,8 +162,9 @@ def _forked_piece(k: int) -> list[tuple[int, int]]:
     return _corresponding(patches, planes, _piece(pairs, k), cfg)
 
 
-def match_patches(patches: list[Patch], cfg: PlanesConfig, map: PairMap | None = None
-                  ) -> tuple[list[TiePlane], int]:  # fmt: skip
+def match_patches(
+    patches: list[Patch], cfg: PlanesConfig, map: PairMap | None = None
+) -> tuple[list[TiePlane], int]:
     """Tie planes from the patches of all files; returns them and the number of ambiguous groups.
     ``map``: tests the candidate pairs of a large mission in pieces on forked processes (the
     same pairs in the same order as here)."""

@@ -50,15 +50,25 @@ from .extract import CellThickness, cell_moments
 if TYPE_CHECKING:
     from ..adjustment.corrections import Corrections
 
-__all__ = ["NoiseJob", "SensorNoise", "probe_file", "sensor_noise", "derived_config",
-           "matching_config"]  # fmt: skip
+__all__ = [
+    "NoiseJob",
+    "SensorNoise",
+    "probe_file",
+    "sensor_noise",
+    "derived_config",
+    "matching_config",
+]
 
 WINDOWS = 8  #: places sampled per file
 WINDOW_SECONDS = 0.5  #: scanning time per place [s] (several turns of a spinning sensor)
 WINDOW_POINTS = 150_000  #: at most this many points per place
 NOISE_QUANTILE = 0.25
-FACTORS = {"cell_thickness": 5.0, "max_thickness": 6.0, "region_distance": 8.0,
-           "control_inlier": 6.0}  # fmt: skip
+FACTORS = {
+    "cell_thickness": 5.0,
+    "max_thickness": 6.0,
+    "region_distance": 8.0,
+    "control_inlier": 6.0,
+}
 ANGLE_FACTOR = 6.0
 CONSISTENCY_SHARE = 0.25
 PIECE = 8192  #: a window is read in pieces of this many points until it spans WINDOW_SECONDS
@@ -132,9 +142,17 @@ class SensorNoise:
     def row(self, cfg: PlanesConfig) -> dict[str, Any]:
         """For the report: the noise and the thresholds it gave (lengths [m], angles [deg])."""
         d = derived_config(cfg, self.noise)
-        return {"sensor": self.sensor, "noise_m": self.noise, "measured": not self.given,
-                "cells": self.cells, "files": self.files,
-                **{k: getattr(d, k) for k in (*FACTORS, "max_angle", "match_angle", "match_consistency")}}  # fmt: skip
+        return {
+            "sensor": self.sensor,
+            "noise_m": self.noise,
+            "measured": not self.given,
+            "cells": self.cells,
+            "files": self.files,
+            **{
+                k: getattr(d, k)
+                for k in (*FACTORS, "max_angle", "match_angle", "match_consistency")
+            },
+        }
 
 
 def sensor_noise(

@@ -71,9 +71,14 @@ def store_samples(patches: list[Patch], path: Path) -> None:
     for p in patches:
         p.stored = (start, start + len(p.sample_t))
         start = p.stored[1]
-    arrays: dict[str, NDArray[Any]] = {name: np.concatenate([getattr(p, name) for p in patches]) if patches else empty
-              for name, empty in (("sample_xyz", np.zeros((0, 3))), ("sample_r", np.zeros((0, 3))),
-                                  ("sample_index", np.zeros(0, np.int64)))}  # fmt: skip
+    arrays: dict[str, NDArray[Any]] = {
+        name: np.concatenate([getattr(p, name) for p in patches]) if patches else empty
+        for name, empty in (
+            ("sample_xyz", np.zeros((0, 3))),
+            ("sample_r", np.zeros((0, 3))),
+            ("sample_index", np.zeros(0, np.int64)),
+        )
+    }
     path.parent.mkdir(parents=True, exist_ok=True)
     with atomic_path(path) as tmp, open(tmp, "wb") as fh:
         np.savez(
@@ -86,8 +91,9 @@ def store_samples(patches: list[Patch], path: Path) -> None:
         p.sample_xyz, p.sample_r, p.sample_index = (np.zeros_like(arrays[n][:0]) for n in arrays)
 
 
-def load_samples(patches: list[Patch], folder: Path, kind: str = "",
-                 stores: Sequence[int] | None = None) -> None:  # fmt: skip
+def load_samples(
+    patches: list[Patch], folder: Path, kind: str = "", stores: Sequence[int] | None = None
+) -> None:
     """Put back the samples of ``patches`` that :func:`store_samples` wrote into ``folder``, one
     file's store read at a time; ``stores``: the file (store) of each ``Patch.file`` when those
     are sources (a pass of a file: :func:`mmsqa.stages.extract_tie_planes`), the same numbers by
@@ -185,8 +191,16 @@ def scan_file(job: ScanJob) -> FileScan:
     # scanned once for each); with it, every dimension is decoded
     copy = mission.decoded_copy(job.decoded, path) if job.decoded else None
     keep = [p for _, p in mission.all_files()].index(path) == k
-    for batch in stream_points(mission, sensor, path, workers=job.threads, scanner=everyone, only=only,
-                               decoded=copy, keep=keep):  # fmt: skip
+    for batch in stream_points(
+        mission,
+        sensor,
+        path,
+        workers=job.threads,
+        scanner=everyone,
+        only=only,
+        decoded=copy,
+        keep=keep,
+    ):
         n = len(batch.time)
         index = np.arange(offset, offset + n)
         offset += n
@@ -198,8 +212,9 @@ def scan_file(job: ScanJob) -> FileScan:
             )
         if bins is not None and stream is not None:
             if n:  # the accuracy file must cover the lasers' times: said at the first chunk
-                check_accuracy_covers_times(mission, float(batch.time.min()),
-                                            float(batch.time.max()), Path(path).name)  # fmt: skip
+                check_accuracy_covers_times(
+                    mission, float(batch.time.min()), float(batch.time.max()), Path(path).name
+                )
             bins.add(batch.time)
             passes = stream.of(batch.time)
         else:
@@ -220,10 +235,21 @@ def scan_file(job: ScanJob) -> FileScan:
             if tree is not None:
                 # the pass's i-th point is the batch's sel[i] (itself where the batch is one pass)
                 at = None if isinstance(sel, slice) else sel
-                vectors = r if everyone else (
-                    lambda i, at=at, b=batch: b.scanner_at(i if at is None else at[i]))  # fmt: skip
-                gather_near(near.setdefault(int(p), {}), tree, reach, local[sel], t, vectors,
-                            intensity[sel], index[sel])  # fmt: skip
+                vectors = (
+                    r
+                    if everyone
+                    else (lambda i, at=at, b=batch: b.scanner_at(i if at is None else at[i]))
+                )
+                gather_near(
+                    near.setdefault(int(p), {}),
+                    tree,
+                    reach,
+                    local[sel],
+                    t,
+                    vectors,
+                    intensity[sel],
+                    index[sel],
+                )
     for buffer in tiles.values():
         for tile in buffer.flush():
             extract(tile)
@@ -233,8 +259,14 @@ def scan_file(job: ScanJob) -> FileScan:
             patch.sample_r = scanner_vectors(traj, calib, patch.sample_t, patch.sample_xyz)
     ctrl = mission.control
     kinds = [] if ctrl is None else list(ctrl.kind)
-    shapes = [] if ctrl is None else [(ctrl.target_shape(i, cfg.target_shape), ctrl.target_size(i, cfg.target_size))
-                                      for i in range(len(ctrl))]  # fmt: skip
+    shapes = (
+        []
+        if ctrl is None
+        else [
+            (ctrl.target_shape(i, cfg.target_shape), ctrl.target_size(i, cfg.target_size))
+            for i in range(len(ctrl))
+        ]
+    )
     looks = [
         o for p in sorted(near) for o in locate_control(ctrl_local, kinds, near[p], k, cfg, shapes)
     ]
@@ -250,13 +282,31 @@ def scan_file(job: ScanJob) -> FileScan:
         store_samples(patches, sample_store(Path(job.store), k))
         store_samples(coarse, sample_store(Path(job.store), k, "coarse"))
     cells = [] if swath is None or job.cells is None else swath.cells(k, sensor, job.cells.config)
-    return FileScan(k, sensor, str(path), offset, patches, looks, thickness, geometry, coarse,
-                    tuple(sorted(tiles)), cells, bins,
-                    () if stream is None else tuple(stream.starts))  # fmt: skip
+    return FileScan(
+        k,
+        sensor,
+        str(path),
+        offset,
+        patches,
+        looks,
+        thickness,
+        geometry,
+        coarse,
+        tuple(sorted(tiles)),
+        cells,
+        bins,
+        () if stream is None else tuple(stream.starts),
+    )
 
 
-def _delivered(mission: Mission, sensor: str, t: NDArray[np.float64], xyz: NDArray[np.float64],
-               r: NDArray[np.float64], corrections: Corrections) -> NDArray[np.float64]:  # fmt: skip
+def _delivered(
+    mission: Mission,
+    sensor: str,
+    t: NDArray[np.float64],
+    xyz: NDArray[np.float64],
+    r: NDArray[np.float64],
+    corrections: Corrections,
+) -> NDArray[np.float64]:
     """Corrected points back where they were delivered: the corrections' shift taken off (the
     shift depends on the point only through the scanner vector and, with attitude corrections,
     through a rotation of micro-radians: one step is exact to micrometres)."""
@@ -265,8 +315,9 @@ def _delivered(mission: Mission, sensor: str, t: NDArray[np.float64], xyz: NDArr
     return xyz - correction_shift_of(mission, sensor, t, xyz, corrections, r)
 
 
-def _delivered_look(mission: Mission, sensor: str, o: ControlObservation,
-                    corrections: Corrections) -> ControlObservation:  # fmt: skip
+def _delivered_look(
+    mission: Mission, sensor: str, o: ControlObservation, corrections: Corrections
+) -> ControlObservation:
     """A look located on the corrected geometry, in the delivered coordinates: its points back,
     its centre and separation moved by their mean shift."""
     if not o.seen or len(o.sample_t) == 0:
@@ -274,5 +325,6 @@ def _delivered_look(mission: Mission, sensor: str, o: ControlObservation,
     back = _delivered(mission, sensor, o.sample_t, o.sample_xyz, o.sample_r, corrections)
     move = (back - o.sample_xyz).mean(axis=0)
     along = move if o.kind == "target" else o.normal * (o.normal @ move)  # a plane: its offset
-    return dataclasses.replace(o, sample_xyz=back, centroid=o.centroid + move,
-                               separation=o.separation + along)  # fmt: skip
+    return dataclasses.replace(
+        o, sample_xyz=back, centroid=o.centroid + move, separation=o.separation + along
+    )

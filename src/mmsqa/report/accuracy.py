@@ -57,22 +57,40 @@ def _components(
     return xy, z, h1, zp
 
 
-def _figures(horizontal: list[float], vertical: list[float], h_points: set[int], v_points: set[int],
-             sigma: NDArray[np.float64]) -> dict[str, float]:  # fmt: skip
+def _figures(
+    horizontal: list[float],
+    vertical: list[float],
+    h_points: set[int],
+    v_points: set[int],
+    sigma: NDArray[np.float64],
+) -> dict[str, float]:
     """RMSE_H and RMSE_V measured, the checkpoints' survey RMSE, and combined (Edition 2)."""
     h1 = float(np.sqrt(2.0) * rms(horizontal)) if horizontal else float("nan")
     v1 = rms(vertical)
     hfc = float(np.sqrt(2.0) * rms(sigma[sorted(h_points), 0])) if h_points else float("nan")
     vfc = rms(sigma[sorted(v_points), 1]) if v_points else float("nan")
     h, v = float(np.hypot(h1, hfc)), float(np.hypot(v1, vfc))
-    return {"rmse_h": h, "rmse_h_measured": h1, "rmse_h_survey": hfc, "points_h": float(len(h_points)),
-            "rmse_v": v, "rmse_v_measured": v1, "rmse_v_survey": vfc, "points_v": float(len(v_points)),
-            "mean_v": float(np.mean(vertical)) if vertical else float("nan"),
-            "rmse_3d": float(np.hypot(h, v))}  # fmt: skip
+    return {
+        "rmse_h": h,
+        "rmse_h_measured": h1,
+        "rmse_h_survey": hfc,
+        "points_h": float(len(h_points)),
+        "rmse_v": v,
+        "rmse_v_measured": v1,
+        "rmse_v_survey": vfc,
+        "points_v": float(len(v_points)),
+        "mean_v": float(np.mean(vertical)) if vertical else float("nan"),
+        "rmse_3d": float(np.hypot(h, v)),
+    }
 
 
-def accuracy(seps: Sequence[Separation], when: str, role: str, survey_sigma: NDArray[np.float64],
-             all_looks: bool = False) -> dict[str, Any]:  # fmt: skip
+def accuracy(
+    seps: Sequence[Separation],
+    when: str,
+    role: str,
+    survey_sigma: NDArray[np.float64],
+    all_looks: bool = False,
+) -> dict[str, Any]:
     """Edition 2 accuracy [m] of the looks of one role, ``before`` or ``after`` the adjustment:
     over all check points that measure each component, and for targets and plane points apart.
     ``survey_sigma``: (C, 2) horizontal (per axis) and vertical survey sigma of every control
@@ -83,16 +101,26 @@ def accuracy(seps: Sequence[Separation], when: str, role: str, survey_sigma: NDA
     xy, z, h1, zp = _components(sel, when)
     hp = {s.control for s in tg} | {s.control for s in pl if abs(s.normal[2]) < 0.2}
     vp = {s.control for s in tg} | {s.control for s in pl if abs(s.normal[2]) > 0.9}
-    out: dict[str, Any] = {"points": float(len({s.control for s in sel})), "looks": float(len(sel)),
-                           **_figures(xy + h1, z + zp, hp, vp, survey_sigma)}  # fmt: skip
+    out: dict[str, Any] = {
+        "points": float(len({s.control for s in sel})),
+        "looks": float(len(sel)),
+        **_figures(xy + h1, z + zp, hp, vp, survey_sigma),
+    }
     txy, tz, _, _ = _components(tg, when)
     t_points = {s.control for s in tg}
-    out["targets"] = {"points": float(len(t_points)), "looks": float(len(tg)),
-                      "rmse_x": rms(txy[0::2]), "rmse_y": rms(txy[1::2]),
-                      **_figures(txy, tz, t_points, t_points, survey_sigma)}  # fmt: skip
+    out["targets"] = {
+        "points": float(len(t_points)),
+        "looks": float(len(tg)),
+        "rmse_x": rms(txy[0::2]),
+        "rmse_y": rms(txy[1::2]),
+        **_figures(txy, tz, t_points, t_points, survey_sigma),
+    }
     _, _, ph, pz = _components(pl, when)
-    out["planes"] = {"points": float(len({s.control for s in pl})), "looks": float(len(pl)),
-                     **_figures(ph, pz, hp - t_points, vp - t_points, survey_sigma)}  # fmt: skip
+    out["planes"] = {
+        "points": float(len({s.control for s in pl})),
+        "looks": float(len(pl)),
+        **_figures(ph, pz, hp - t_points, vp - t_points, survey_sigma),
+    }
     return out
 
 
@@ -123,6 +151,13 @@ def pass_pair_residuals(
                     acc.setdefault(pair_group, {}).setdefault(when, []).append(d)
     rows: list[dict[str, object]] = []
     for (group, key), diffs in sorted(acc.items()):
-        rows.append({"group": group, "pair": key, "tie_planes": len(diffs.get("after", [])),
-                     "rms_before_m": rms(diffs.get("before", [])), "rms_after_m": rms(diffs.get("after", []))})  # fmt: skip
+        rows.append(
+            {
+                "group": group,
+                "pair": key,
+                "tie_planes": len(diffs.get("after", [])),
+                "rms_before_m": rms(diffs.get("before", [])),
+                "rms_after_m": rms(diffs.get("after", [])),
+            }
+        )
     return rows

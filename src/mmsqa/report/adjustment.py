@@ -28,9 +28,15 @@ from ..segmentation import Segmentation
 
 __all__ = ["write_adjust_outputs", "group_correlations"]
 
-UNITS = {"boresight": ("deg", np.degrees(1.0)), "lever": ("m", 1.0), "range": ("m", 1.0),
-         "scan": ("-", 1.0), "latency": ("s", 1.0), "position": ("m", 1.0),
-         "attitude": ("deg", np.degrees(1.0))}  # fmt: skip
+UNITS = {
+    "boresight": ("deg", np.degrees(1.0)),
+    "lever": ("m", 1.0),
+    "range": ("m", 1.0),
+    "scan": ("-", 1.0),
+    "latency": ("s", 1.0),
+    "position": ("m", 1.0),
+    "attitude": ("deg", np.degrees(1.0)),
+}
 
 
 def group_correlations(result: AdjustmentResult) -> list[dict[str, Any]]:
@@ -53,10 +59,16 @@ def group_correlations(result: AdjustmentResult) -> list[dict[str, Any]]:
     order = np.lexsort((-corr[keep], pair))  # by pair of groups, the largest first
     pair, at = np.unique(pair[order], return_index=True)
     pick = np.flatnonzero(keep)[order[at]]
-    out = [{"group_a": names[p // len(names)], "group_b": names[p % len(names)],
-            "max_abs_correlation": float(corr[k]), "parameter_a": result.layout.names[first[k]],
-            "parameter_b": result.layout.names[second[k]]}
-           for p, k in zip(pair, pick, strict=True)]  # fmt: skip
+    out = [
+        {
+            "group_a": names[p // len(names)],
+            "group_b": names[p % len(names)],
+            "max_abs_correlation": float(corr[k]),
+            "parameter_a": result.layout.names[first[k]],
+            "parameter_b": result.layout.names[second[k]],
+        }
+        for p, k in zip(pair, pick, strict=True)
+    ]
     out.sort(key=lambda r: -r["max_abs_correlation"])
     return out
 
@@ -72,8 +84,16 @@ def write_adjust_outputs(
     rows = []
     for i, (name, group) in enumerate(zip(lay.names, lay.groups, strict=True)):
         unit, scale = UNITS[group.split()[0]]
-        rows.append({"parameter": name, "group": group, "unit": unit, "value": result.theta[i] * scale,
-                     "std": std[i] * scale, "prior_sigma": lay.sigma[i] * scale})  # fmt: skip
+        rows.append(
+            {
+                "parameter": name,
+                "group": group,
+                "unit": unit,
+                "value": result.theta[i] * scale,
+                "std": std[i] * scale,
+                "prior_sigma": lay.sigma[i] * scale,
+            }
+        )
     write_csv(folder / "parameters.csv", rows)
     write_csv(folder / "correlations.csv", group_correlations(result))
     corrections = result.corrections
@@ -86,29 +106,70 @@ def write_adjust_outputs(
         corrections.attitude_at(times),
     )
     iv = corrections.spline.interval_of(times) + 1
-    write_csv(folder / "trajectory-corrections.csv", [
-        {"time": t, "interval": int(k), "de_m": p[0], "dn_m": p[1], "du_m": p[2], "std_e_m": s[0],
-         "std_n_m": s[1], "std_u_m": s[2], "droll_e_deg": np.degrees(a[0]), "dpitch_n_deg": np.degrees(a[1]),
-         "dheading_u_deg": np.degrees(a[2])}
-        for t, k, p, s, a in zip(times, iv, dp, sp, da, strict=True)])  # fmt: skip
-    write_csv(folder / "separations.csv", [
-        {"id": s.id, "role": s.role, "kind": s.kind, "file": s.file, "time": s.time, "used": s.used,
-         "before_e_m": s.before[0], "before_n_m": s.before[1], "before_u_m": s.before[2],
-         "before_m": float(np.linalg.norm(s.before)), "after_e_m": s.after[0], "after_n_m": s.after[1],
-         "after_u_m": s.after[2], "after_m": float(np.linalg.norm(s.after)), "excluded": s.excluded}
-        for s in result.separations])  # fmt: skip
-    write_csv(folder / "removed.csv", [{"round": r.round, "kind": r.kind, "what": r.what, "reason": r.reason}
-                                       for r in result.removed], ["round", "kind", "what", "reason"])  # fmt: skip
+    write_csv(
+        folder / "trajectory-corrections.csv",
+        [
+            {
+                "time": t,
+                "interval": int(k),
+                "de_m": p[0],
+                "dn_m": p[1],
+                "du_m": p[2],
+                "std_e_m": s[0],
+                "std_n_m": s[1],
+                "std_u_m": s[2],
+                "droll_e_deg": np.degrees(a[0]),
+                "dpitch_n_deg": np.degrees(a[1]),
+                "dheading_u_deg": np.degrees(a[2]),
+            }
+            for t, k, p, s, a in zip(times, iv, dp, sp, da, strict=True)
+        ],
+    )
+    write_csv(
+        folder / "separations.csv",
+        [
+            {
+                "id": s.id,
+                "role": s.role,
+                "kind": s.kind,
+                "file": s.file,
+                "time": s.time,
+                "used": s.used,
+                "before_e_m": s.before[0],
+                "before_n_m": s.before[1],
+                "before_u_m": s.before[2],
+                "before_m": float(np.linalg.norm(s.before)),
+                "after_e_m": s.after[0],
+                "after_n_m": s.after[1],
+                "after_u_m": s.after[2],
+                "after_m": float(np.linalg.norm(s.after)),
+                "excluded": s.excluded,
+            }
+            for s in result.separations
+        ],
+    )
+    write_csv(
+        folder / "removed.csv",
+        [
+            {"round": r.round, "kind": r.kind, "what": r.what, "reason": r.reason}
+            for r in result.removed
+        ],
+        ["round", "kind", "what", "reason"],
+    )
     corrections.save(folder / "corrections.npz")
 
     summary = asdict(result.summary())
     doc: dict[str, Any] = {
         "adjustment": {k: v for k, v in summary.items() if k not in ("residuals", "warnings")}
     }
-    doc["sensors"] = {name: {k: v for k, v in asdict(e).items() if k != "name"}
-                      for name, e in result.sensor_estimates().items()}  # fmt: skip
-    doc["residuals"] = {g: {"rms_before_m": d["before"], "rms_after_m": d["after"]}
-                        for g, d in summary["residuals"].items()}  # fmt: skip
+    doc["sensors"] = {
+        name: {k: v for k, v in asdict(e).items() if k != "name"}
+        for name, e in result.sensor_estimates().items()
+    }
+    doc["residuals"] = {
+        g: {"rms_before_m": d["before"], "rms_after_m": d["after"]}
+        for g, d in summary["residuals"].items()
+    }
     doc["separations"] = {role: result.separation_stats(role) for role in ("control", "check")}
     by_round = defaultdict(list)
     for r in result.removed:

@@ -15,9 +15,16 @@ from ..trajectory import TrajectoryAccuracy
 if TYPE_CHECKING:
     from ..mission import Mission
 
-__all__ = ["segmentation_pngs", "segmentation_png", "segmentation_pages", "drawn_segmentation_pngs",
-           "keep_segmentation_pngs",
-           "segment_title", "figure_pages", "INTERVALS_PER_FIGURE"]  # fmt: skip
+__all__ = [
+    "segmentation_pngs",
+    "segmentation_png",
+    "segmentation_pages",
+    "drawn_segmentation_pngs",
+    "keep_segmentation_pngs",
+    "segment_title",
+    "figure_pages",
+    "INTERVALS_PER_FIGURE",
+]
 
 INTERVALS_PER_FIGURE = 8
 
@@ -50,21 +57,29 @@ def segmentation_pngs(
     kept = drawn_segmentation_pngs(seg, accuracy, rows, title)
     if kept is not None:
         return kept
-    pages = [segmentation_png(seg, accuracy, rows, page, title)
-             for page in segmentation_pages(seg)]  # fmt: skip
+    pages = [segmentation_png(seg, accuracy, rows, page, title) for page in segmentation_pages(seg)]
     keep_segmentation_pngs(seg, accuracy, rows, title, pages)
     return pages
 
 
-def keep_segmentation_pngs(seg: Segmentation, accuracy: TrajectoryAccuracy | None,
-                           rows: Sequence[Mapping[str, Any]], title: str, pages: Sequence[bytes]) -> None:  # fmt: skip
+def keep_segmentation_pngs(
+    seg: Segmentation,
+    accuracy: TrajectoryAccuracy | None,
+    rows: Sequence[Mapping[str, Any]],
+    title: str,
+    pages: Sequence[bytes],
+) -> None:
     """Remember ``pages`` as the figures of these (drawn elsewhere: the files another process
     wrote), for :func:`segmentation_pngs` and :func:`drawn_segmentation_pngs` to hand out."""
     _LAST[:] = [(seg, accuracy, [dict(r) for r in rows], title, tuple(pages))]
 
 
-def drawn_segmentation_pngs(seg: Segmentation, accuracy: TrajectoryAccuracy | None,
-                            rows: Sequence[Mapping[str, Any]], title: str = "") -> list[bytes] | None:  # fmt: skip
+def drawn_segmentation_pngs(
+    seg: Segmentation,
+    accuracy: TrajectoryAccuracy | None,
+    rows: Sequence[Mapping[str, Any]],
+    title: str = "",
+) -> list[bytes] | None:
     """The figures :func:`segmentation_pngs` drew last, if they were of these; else None."""
     for last_seg, last_accuracy, last_rows, last_title, last_pages in _LAST:
         if (
@@ -79,12 +94,19 @@ def drawn_segmentation_pngs(seg: Segmentation, accuracy: TrajectoryAccuracy | No
 def segmentation_pages(seg: Segmentation) -> list[range]:
     """The laser-on intervals (0-based indices) of each page of the segmentation figures."""
     n = len(seg.intervals)
-    return [range(first, min(first + INTERVALS_PER_FIGURE, n))
-            for first in range(0, n, INTERVALS_PER_FIGURE)]  # fmt: skip
+    return [
+        range(first, min(first + INTERVALS_PER_FIGURE, n))
+        for first in range(0, n, INTERVALS_PER_FIGURE)
+    ]
 
 
-def segmentation_png(seg: Segmentation, accuracy: TrajectoryAccuracy | None,
-                     rows: Sequence[Mapping[str, Any]], page: range, title: str = "") -> bytes:  # fmt: skip
+def segmentation_png(
+    seg: Segmentation,
+    accuracy: TrajectoryAccuracy | None,
+    rows: Sequence[Mapping[str, Any]],
+    page: range,
+    title: str = "",
+) -> bytes:
     """One page of the segmentation figures (:func:`segmentation_figure`) as PNG bytes."""
     import matplotlib.pyplot as plt
 
@@ -152,8 +174,11 @@ def segmentation_figure(
         ax.set_ylim(-0.14 * top, top)
         ax.set_xlim(0, b - a)
         ax.set_ylabel("RMS [m]")
-        ax.set_title(f"laser-on interval {k + 1}: {a:.1f} to {b:.1f} s (GPS seconds of week)",
-                     fontsize=10, loc="left")  # fmt: skip
+        ax.set_title(
+            f"laser-on interval {k + 1}: {a:.1f} to {b:.1f} s (GPS seconds of week)",
+            fontsize=10,
+            loc="left",
+        )
         ax.grid(alpha=0.3)
     axes[-1, 0].set_xlabel("time since interval start [s]")
     handles = [

@@ -47,8 +47,9 @@ def _pairs(edges: NDArray[np.float64]) -> list[tuple[float, float]]:
     return list(zip(edges[:-1].tolist(), edges[1:].tolist(), strict=True))
 
 
-def _lines(mission: Mission, traj: LocalTrajectory, times: Sequence[NDArray[np.float64]]
-           ) -> list[Any]:  # fmt: skip
+def _lines(
+    mission: Mission, traj: LocalTrajectory, times: Sequence[NDArray[np.float64]]
+) -> list[Any]:
     """A line in the project CRS along the trajectory through each of ``times`` (the poses
     and coordinates of all of them at once)."""
     import shapely
@@ -60,8 +61,15 @@ def _lines(mission: Mission, traj: LocalTrajectory, times: Sequence[NDArray[np.f
     return list(shapely.linestrings(xyz, indices=np.repeat(np.arange(len(times)), lengths)))
 
 
-def _write_layer(path: Path, layer: str, geometry: list[Any], rows: Sequence[dict[str, Any]],
-                 crs: str, kind: str, append: bool) -> None:  # fmt: skip
+def _write_layer(
+    path: Path,
+    layer: str,
+    geometry: list[Any],
+    rows: Sequence[dict[str, Any]],
+    crs: str,
+    kind: str,
+    append: bool,
+) -> None:
     import shapely
     from pyogrio.raw import write
 
@@ -78,12 +86,26 @@ def _write_layer(path: Path, layer: str, geometry: list[Any], rows: Sequence[dic
         else:
             columns.append(np.array(["" if v is None else str(v) for v in values], dtype=object))
     wkb = shapely.to_wkb(np.array(geometry, dtype=object), output_dimension=3)
-    write(str(path), wkb, columns, names, layer=layer, driver="GPKG", geometry_type=kind, crs=crs,
-          append=append)  # fmt: skip
+    write(
+        str(path),
+        wkb,
+        columns,
+        names,
+        layer=layer,
+        driver="GPKG",
+        geometry_type=kind,
+        crs=crs,
+        append=append,
+    )
 
 
-def write_geopackage(folder: Path, mission: Mission, segment: SegmentResult, adj: AdjustmentResult,
-                     set_aside: Sequence[dict[str, Any]] = ()) -> Path:  # fmt: skip
+def write_geopackage(
+    folder: Path,
+    mission: Mission,
+    segment: SegmentResult,
+    adj: AdjustmentResult,
+    set_aside: Sequence[dict[str, Any]] = (),
+) -> Path:
     """Write ``folder``/qa.gpkg (atomically: every layer into a temporary file, then renamed)."""
     import shapely
 
@@ -95,34 +117,59 @@ def write_geopackage(folder: Path, mission: Mission, segment: SegmentResult, adj
     # coordinates and corrections at once: the same numbers as piece by piece; past 20,000
     # pieces, 5.5 hours of lasers, the corrections come from their 5 ms grid, within a micrometre)
     seg = segment.segmentation
-    pieces = [(k, t0, t1) for k, (a, b) in enumerate(seg.intervals, start=1)
-              for t0, t1 in _pairs(np.append(np.arange(a, b, PIECE), b))]  # fmt: skip
+    pieces = [
+        (k, t0, t1)
+        for k, (a, b) in enumerate(seg.intervals, start=1)
+        for t0, t1 in _pairs(np.append(np.arange(a, b, PIECE), b))
+    ]
     times = np.array([np.linspace(t0, t1, 6) for _, t0, t1 in pieces]).reshape(-1, 6)
     mids = np.array([0.5 * (t0 + t1) for _, t0, t1 in pieces])
     d, s = 1000 * corr.position_at(mids), 1000 * corr.position_std_at(mids)
-    rows = [{"interval": k, "start": float(t0), "end": float(t1),
-             "de_mm": d[i, 0], "dn_mm": d[i, 1], "du_mm": d[i, 2],
-             "std_e_mm": s[i, 0], "std_n_mm": s[i, 1], "std_u_mm": s[i, 2]}
-            for i, (k, t0, t1) in enumerate(pieces)]  # fmt: skip
+    rows = [
+        {
+            "interval": k,
+            "start": float(t0),
+            "end": float(t1),
+            "de_mm": d[i, 0],
+            "dn_mm": d[i, 1],
+            "du_mm": d[i, 2],
+            "std_e_mm": s[i, 0],
+            "std_n_mm": s[i, 1],
+            "std_u_mm": s[i, 2],
+        }
+        for i, (k, t0, t1) in enumerate(pieces)
+    ]
     layers.append(("trajectory", _lines(mission, traj, list(times)), rows, "LineString Z"))
     # the segments
-    spans = [np.linspace(s.start, s.end, max(2, int((s.end - s.start) / PIECE) + 1))
-             for s in seg.segments]  # fmt: skip
-    layers.append(("segments", _lines(mission, traj, spans), [dict(r) for r in segment.rows],
-                   "LineString Z"))  # fmt: skip
+    spans = [
+        np.linspace(s.start, s.end, max(2, int((s.end - s.start) / PIECE) + 1))
+        for s in seg.segments
+    ]
+    layers.append(
+        ("segments", _lines(mission, traj, spans), [dict(r) for r in segment.rows], "LineString Z")
+    )
     # the tie planes at their centroids
     states, rows = [], []
     for p in adj.tie_planes:
         state = p.after or p.before
         if state is None:
             continue
-        rms = {w: (np.nan if s is None else 1000 * float(np.sqrt(np.mean(s.residual**2))))
-               for w, s in (("before", p.before), ("after", p.after))}  # fmt: skip
+        rms = {
+            w: (np.nan if s is None else 1000 * float(np.sqrt(np.mean(s.residual**2))))
+            for w, s in (("before", p.before), ("after", p.after))
+        }
         states.append(state)
-        rows.append({"label": p.label, "removed": bool(p.removed), "points": int(len(p.files)),
-                     "files": " ".join(str(f) for f in np.unique(p.files)),
-                     "rms_before_mm": rms["before"], "rms_after_mm": rms["after"],
-                     "normal_up": float(state.normal[2])})  # fmt: skip
+        rows.append(
+            {
+                "label": p.label,
+                "removed": bool(p.removed),
+                "points": int(len(p.files)),
+                "files": " ".join(str(f) for f in np.unique(p.files)),
+                "rms_before_mm": rms["before"],
+                "rms_after_mm": rms["after"],
+                "normal_up": float(state.normal[2]),
+            }
+        )
     points: list[Any] = []
     if states:
         points = list(shapely.points(_crs(mission, np.array([st.centroid for st in states]))))
@@ -135,12 +182,27 @@ def write_geopackage(folder: Path, mission: Mission, segment: SegmentResult, adj
         for i, pid in enumerate(ctrl.ids):
             looks = [s for s in adj.separations if s.control == i]
             kept = [s for s in looks if not s.excluded]
-            rms = {w: (1000 * float(np.sqrt(np.mean([np.sum(getattr(s, w) ** 2) for s in kept]))) if kept else np.nan)
-                   for w in ("before", "after")}  # fmt: skip
+            rms = {
+                w: (
+                    1000 * float(np.sqrt(np.mean([np.sum(getattr(s, w) ** 2) for s in kept])))
+                    if kept
+                    else np.nan
+                )
+                for w in ("before", "after")
+            }
             geoms.append(shapely.points(ctrl.xyz[i]))
-            rows.append({"id": pid, "role": str(ctrl.role[i]), "kind": str(ctrl.kind[i]), "looks": len(looks),
-                         "looks_used": len(kept), "separation_before_mm": rms["before"],
-                         "separation_after_mm": rms["after"], "set_aside": why.get(pid, "")})  # fmt: skip
+            rows.append(
+                {
+                    "id": pid,
+                    "role": str(ctrl.role[i]),
+                    "kind": str(ctrl.kind[i]),
+                    "looks": len(looks),
+                    "looks_used": len(kept),
+                    "separation_before_mm": rms["before"],
+                    "separation_after_mm": rms["after"],
+                    "set_aside": why.get(pid, ""),
+                }
+            )
     layers.append(("control", geoms, rows, "Point Z"))
     target = Path(folder) / GPKG_FILE
     target.parent.mkdir(parents=True, exist_ok=True)

@@ -39,16 +39,26 @@ def tie_plane_rows(stage: TiePlanesResult) -> list[dict[str, Any]]:
     for t in stage.ties:
         pl = t.plane
         files = sorted(t.files)
-        rows.append({
-            "id": t.id, "class": orientation_class(pl.normal),
-            "cx": pl.centroid[0], "cy": pl.centroid[1], "cz": pl.centroid[2],
-            "nx": pl.normal[0], "ny": pl.normal[1], "nz": pl.normal[2],
-            "files": len(files), "passes": len({stage.files[f].pass_number for f in files}),
-            "sensors": ";".join(sorted({stage.files[f].sensor for f in files})),
-            "points": t.points, "area_m2": sum(p.area for p in t.patches),
-            "thickness_mm": 1000 * float(np.mean([p.plane.thickness for p in t.patches])),
-            "t_min": t.t_min, "t_max": t.t_max,
-        })  # fmt: skip
+        rows.append(
+            {
+                "id": t.id,
+                "class": orientation_class(pl.normal),
+                "cx": pl.centroid[0],
+                "cy": pl.centroid[1],
+                "cz": pl.centroid[2],
+                "nx": pl.normal[0],
+                "ny": pl.normal[1],
+                "nz": pl.normal[2],
+                "files": len(files),
+                "passes": len({stage.files[f].pass_number for f in files}),
+                "sensors": ";".join(sorted({stage.files[f].sensor for f in files})),
+                "points": t.points,
+                "area_m2": sum(p.area for p in t.patches),
+                "thickness_mm": 1000 * float(np.mean([p.plane.thickness for p in t.patches])),
+                "t_min": t.t_min,
+                "t_max": t.t_max,
+            }
+        )
     return rows
 
 
@@ -88,8 +98,15 @@ def _map(mission: Mission, stage: TiePlanesResult, path: Path) -> None:
     classes = sorted({orientation_class(t.plane.normal) for t in stage.ties})
     cmap = plt.get_cmap("tab10")
     for i, cls in enumerate(classes):
-        pts = np.vstack([p.cells for t in stage.ties if orientation_class(t.plane.normal) == cls
-                         for p in t.patches[:1]] or [np.zeros((0, 3))])  # fmt: skip
+        pts = np.vstack(
+            [
+                p.cells
+                for t in stage.ties
+                if orientation_class(t.plane.normal) == cls
+                for p in t.patches[:1]
+            ]
+            or [np.zeros((0, 3))]
+        )
         ax.scatter(pts[:, 0], pts[:, 1], s=2, color=cmap(i % 10), label=f"{cls}")
     ctrl = mission.control_local()
     if len(ctrl):
@@ -132,15 +149,26 @@ def control_summary_rows(mission: Mission, stage: TiePlanesResult) -> list[dict[
         bad = [o for o in mine if not o.seen and o.points > 0]
         verdict = "located" if good else ("seen badly" if bad else "not seen")
         problems = sorted({o.problem.split(" (")[0] for o in bad})
-        rows.append({"id": cid, "kind": mission.control.kind[c], "role": mission.control.role[c],
-                     "verdict": verdict, "looks_located": len(good), "looks_bad": len(bad),
-                     "passes": " ".join(str(p) for p in sorted({stage.files[o.file].pass_number for o in good})),
-                     "problems": "; ".join(problems)})  # fmt: skip
+        rows.append(
+            {
+                "id": cid,
+                "kind": mission.control.kind[c],
+                "role": mission.control.role[c],
+                "verdict": verdict,
+                "looks_located": len(good),
+                "looks_bad": len(bad),
+                "passes": " ".join(
+                    str(p) for p in sorted({stage.files[o.file].pass_number for o in good})
+                ),
+                "problems": "; ".join(problems),
+            }
+        )
     return rows
 
 
-def write_planes_outputs(stage: TiePlanesResult, mission: Mission, segmentation: Segmentation,
-                         folder: Path) -> None:  # fmt: skip
+def write_planes_outputs(
+    stage: TiePlanesResult, mission: Mission, segmentation: Segmentation, folder: Path
+) -> None:
     """Write the planes stage's outputs into ``folder``."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
@@ -148,22 +176,54 @@ def write_planes_outputs(stage: TiePlanesResult, mission: Mission, segmentation:
     write_csv(folder / "tie-counts.csv", count_rows(stage, segmentation))
     ids = [] if mission.control is None else list(mission.control.ids)
     roles = [] if mission.control is None else list(mission.control.role)
-    rows = [{"id": ids[o.control], "kind": o.kind, "role": roles[o.control], "sensor": stage.files[o.file].sensor,
-             "pass": stage.files[o.file].pass_number, "seen": o.seen, "problem": o.problem, "points": o.points,
-             "separation_m": float(np.linalg.norm(o.separation)) if o.seen else None,
-             "time": o.time} for o in stage.control]  # fmt: skip
+    rows = [
+        {
+            "id": ids[o.control],
+            "kind": o.kind,
+            "role": roles[o.control],
+            "sensor": stage.files[o.file].sensor,
+            "pass": stage.files[o.file].pass_number,
+            "seen": o.seen,
+            "problem": o.problem,
+            "points": o.points,
+            "separation_m": float(np.linalg.norm(o.separation)) if o.seen else None,
+            "time": o.time,
+        }
+        for o in stage.control
+    ]
     for cid in stage.unseen:
         if not any(r["id"] == cid for r in rows):
             rows.append(
                 {"id": cid, "seen": False, "problem": "no lidar points around it in any file"}
             )
-    write_csv(folder / "control-in-lidar.csv", rows,
-                ["id", "kind", "role", "sensor", "pass", "seen", "problem", "points", "separation_m", "time"])  # fmt: skip
+    write_csv(
+        folder / "control-in-lidar.csv",
+        rows,
+        [
+            "id",
+            "kind",
+            "role",
+            "sensor",
+            "pass",
+            "seen",
+            "problem",
+            "points",
+            "separation_m",
+            "time",
+        ],
+    )
     write_csv(folder / "control-summary.csv", control_summary_rows(mission, stage))
     # every sensor's measured noise and the thresholds it gave (mmsqa.planes.noise)
     write_csv(folder / "noise.csv", [n.row(mission.config.planes) for n in stage.noise])
     stage.samples.save(folder / "tie-samples.npz")
     _map(mission, stage, folder / "tie-planes.png")
-    write_record(folder / "planes-run.toml", stage.config, project=str(mission.path), patches=stage.patches,
-                 tie_planes_found=stage.candidates, tie_planes_selected=len(stage.ties),
-                 ambiguous=stage.ambiguous, control_unseen=list(stage.unseen))  # fmt: skip
+    write_record(
+        folder / "planes-run.toml",
+        stage.config,
+        project=str(mission.path),
+        patches=stage.patches,
+        tie_planes_found=stage.candidates,
+        tie_planes_selected=len(stage.ties),
+        ambiguous=stage.ambiguous,
+        control_unseen=list(stage.unseen),
+    )

@@ -93,8 +93,13 @@ def _fmt(v: object, unit: float = 1.0, digits: int = 1) -> str:
 
 
 def _table(rows: Sequence[Sequence[object]], head: list[str]) -> str:
-    out = ["<table><tr>" + "".join(f'<th class="{"l" if i == 0 else ""}">{html.escape(h)}</th>'
-                                    for i, h in enumerate(head)) + "</tr>"]  # fmt: skip
+    out = [
+        "<table><tr>"
+        + "".join(
+            f'<th class="{"l" if i == 0 else ""}">{html.escape(h)}</th>' for i, h in enumerate(head)
+        )
+        + "</tr>"
+    ]
     for r in rows:
         out.append(
             "<tr>"
@@ -109,21 +114,33 @@ def verdict_html(verdict: dict[str, Any]) -> str:
     from ..verdict import Verdict
 
     v = Verdict.from_dict(verdict)
-    items = "".join(f"<li><b>{html.escape(r.severity)}</b> ({html.escape(r.kind)}): {html.escape(r.text)}</li>"
-                    for r in v.reasons)  # fmt: skip
+    items = "".join(
+        f"<li><b>{html.escape(r.severity)}</b> ({html.escape(r.kind)}): {html.escape(r.text)}</li>"
+        for r in v.reasons
+    )
     body = (
         f"<ul>{items}</ul>"
         if items
         else "<p>Every stated tolerance is met, with enough check points.</p>"
     )
-    return (f"{VERDICT_START}<div id='verdict' class='verdict {v.status}'><h2>QA verdict: "
-            f"{html.escape(v.headline())}</h2>{body}</div>{VERDICT_END}")  # fmt: skip
+    return (
+        f"{VERDICT_START}<div id='verdict' class='verdict {v.status}'><h2>QA verdict: "
+        f"{html.escape(v.headline())}</h2>{body}</div>{VERDICT_END}"
+    )
 
 
-def write_report(folder: Path, mission: Mission, segment: SegmentResult, adjustment: AdjustmentResult,
-                 applied: ApplyResult | None = None, tie_planes: TiePlanesResult | None = None,
-                 inputs: tuple[dict[str, Any], ...] = (), rounds: Sequence[Round] = (),
-                 separation: Sequence[SeparationResult] = (), workers: int = 1) -> QaSummary:  # fmt: skip
+def write_report(
+    folder: Path,
+    mission: Mission,
+    segment: SegmentResult,
+    adjustment: AdjustmentResult,
+    applied: ApplyResult | None = None,
+    tie_planes: TiePlanesResult | None = None,
+    inputs: tuple[dict[str, Any], ...] = (),
+    rounds: Sequence[Round] = (),
+    separation: Sequence[SeparationResult] = (),
+    workers: int = 1,
+) -> QaSummary:
     """Write ``report.html``, ``summary.json``, ``check-accuracy.csv``, ``set-aside.csv``,
     ``pass-pairs.csv``, ``qa.gpkg`` (:mod:`mmsqa.report.gis`) and, with the swath
     ``separation`` measured, its GeoTIFFs and ``separation.csv`` into ``folder``; return the
@@ -131,15 +148,22 @@ def write_report(folder: Path, mission: Mission, segment: SegmentResult, adjustm
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     swath = write_separation_outputs(folder, mission, separation, mission.config.separation)
-    summary = summarize(mission, adjustment, applied, tie_planes, inputs=inputs, rounds=rounds,
-                        swath=swath)  # fmt: skip
+    summary = summarize(
+        mission, adjustment, applied, tie_planes, inputs=inputs, rounds=rounds, swath=swath
+    )
     write_csv(folder / "pass-pairs.csv", list(summary.pass_pairs))
     rows = []
     for role, by_when in (("check", summary.accuracy), ("control", summary.control_accuracy)):
         for w, d in by_when.items():
             for part, figures in (("all", d), ("targets", d["targets"]), ("planes", d["planes"])):
-                rows.append({"role": role, "when": w, "points_of": part,
-                             **{k: v for k, v in figures.items() if not isinstance(v, dict)}})  # fmt: skip
+                rows.append(
+                    {
+                        "role": role,
+                        "when": w,
+                        "points_of": part,
+                        **{k: v for k, v in figures.items() if not isinstance(v, dict)},
+                    }
+                )
     write_csv(folder / "check-accuracy.csv", rows)
     write_csv(
         folder / "set-aside.csv", list(summary.set_aside), ["id", "role", "kind", "what", "reason"]
@@ -190,31 +214,78 @@ def _noise_and_rounds(summary: dict[str, Any]) -> list[str]:
     parts = []
     if summary["noise"]:
         parts.append("<h2>Sensor noise and the thresholds it gave</h2>")
-        parts.append("<p>Measured on cells sampled across every file, on the geometry of the last round; each "
-                     "threshold is its setting or a multiple of the noise, whichever is larger "
-                     "(<code>mmsqa.planes.noise</code>).</p>")  # fmt: skip
-        parts.append(_table([[html.escape(r["sensor"]), _fmt(r["noise_m"], 1000, 1) + ("" if r["measured"] else " (given)"),
-                              f"{r['cells']:,}", _fmt(r["cell_thickness"], 1000, 1), _fmt(r["max_thickness"], 1000, 1),
-                              _fmt(r["region_distance"], 1000, 1), _fmt(r["control_inlier"], 1000, 1),
-                              f"{r['max_angle']:.2f}", f"{r['match_consistency']:.2f}"] for r in summary["noise"]],
-                            ["sensor", "noise [mm]", "cells", "cell thickness [mm]", "patch thickness [mm]",
-                             "region distance [mm]", "control inlier [mm]", "max angle [deg]",
-                             "match consistency [deg]"]))  # fmt: skip
+        parts.append(
+            "<p>Measured on cells sampled across every file, on the geometry of the last round; each "
+            "threshold is its setting or a multiple of the noise, whichever is larger "
+            "(<code>mmsqa.planes.noise</code>).</p>"
+        )
+        parts.append(
+            _table(
+                [
+                    [
+                        html.escape(r["sensor"]),
+                        _fmt(r["noise_m"], 1000, 1) + ("" if r["measured"] else " (given)"),
+                        f"{r['cells']:,}",
+                        _fmt(r["cell_thickness"], 1000, 1),
+                        _fmt(r["max_thickness"], 1000, 1),
+                        _fmt(r["region_distance"], 1000, 1),
+                        _fmt(r["control_inlier"], 1000, 1),
+                        f"{r['max_angle']:.2f}",
+                        f"{r['match_consistency']:.2f}",
+                    ]
+                    for r in summary["noise"]
+                ],
+                [
+                    "sensor",
+                    "noise [mm]",
+                    "cells",
+                    "cell thickness [mm]",
+                    "patch thickness [mm]",
+                    "region distance [mm]",
+                    "control inlier [mm]",
+                    "max angle [deg]",
+                    "match consistency [deg]",
+                ],
+            )
+        )
     if summary["rounds"]:
         # a few tall rows: kept on one page with their heading (Chromium leaves a heading
         # stranded above a row that does not fit, break-after notwithstanding)
         parts.append("<div class='keep'><h2>Rounds: coarse to fine</h2>")
         rows = []
         for r in summary["rounds"]:
-            est = "; ".join(f"{html.escape(s)}: boresight [{', '.join(f'{v:+.3f}' for v in e['boresight_deg'])}] deg, "
-                            f"lever arm [{', '.join(f'{1000 * v:+.0f}' for v in e['lever_arm_m'])}] mm"
-                            for s, e in r["estimates"].items())  # fmt: skip
+            est = "; ".join(
+                f"{html.escape(s)}: boresight [{', '.join(f'{v:+.3f}' for v in e['boresight_deg'])}] deg, "
+                f"lever arm [{', '.join(f'{1000 * v:+.0f}' for v in e['lever_arm_m'])}] mm"
+                for s, e in r["estimates"].items()
+            )
             noise = ", ".join(f"{html.escape(s)} {1000 * v:.1f} mm" for s, v in r["noise"].items())
-            rows.append([r["number"], r["kind"], html.escape(r["why"]), r["tie_planes"], noise,
-                         f"{r['priors']['boresight_sigma']:.3g} deg, {1000 * r['priors']['lever_arm_sigma']:.0f} mm",
-                         est])  # fmt: skip
-        parts.append(_table(rows, ["round", "kind", "why", "tie planes", "noise", "boresight, lever-arm prior",
-                                   "calibration corrections"]) + "</div>")  # fmt: skip
+            rows.append(
+                [
+                    r["number"],
+                    r["kind"],
+                    html.escape(r["why"]),
+                    r["tie_planes"],
+                    noise,
+                    f"{r['priors']['boresight_sigma']:.3g} deg, {1000 * r['priors']['lever_arm_sigma']:.0f} mm",
+                    est,
+                ]
+            )
+        parts.append(
+            _table(
+                rows,
+                [
+                    "round",
+                    "kind",
+                    "why",
+                    "tie planes",
+                    "noise",
+                    "boresight, lever-arm prior",
+                    "calibration corrections",
+                ],
+            )
+            + "</div>"
+        )
     return parts
 
 
@@ -229,20 +300,30 @@ def _html(
     figs = figures if figures is not None else _Drawn()
     seps, corr, pairs = res.separations, res.corrections, summary["pass_pairs"]
     st = summary["separations"]
-    parts = [f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>mmsqa QA report: "
-             f"{html.escape(mission.config.project.name)}</title><style>{CSS}</style></head><body>",
-             verdict_html(summary["verdict"]),
-             f"<h1>QA report: {html.escape(mission.config.project.name)}</h1>",
-             f"<p>Post-mission quality assurance and self-calibration (Kersting &amp; Friess 2016), "
-             f"mmsqa {html.escape(summary['provenance']['versions']['mmsqa'])}. Project file "
-             f"<code>{html.escape(str(mission.path))}</code>.</p>"]  # fmt: skip
+    parts = [
+        f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>mmsqa QA report: "
+        f"{html.escape(mission.config.project.name)}</title><style>{CSS}</style></head><body>",
+        verdict_html(summary["verdict"]),
+        f"<h1>QA report: {html.escape(mission.config.project.name)}</h1>",
+        f"<p>Post-mission quality assurance and self-calibration (Kersting &amp; Friess 2016), "
+        f"mmsqa {html.escape(summary['provenance']['versions']['mmsqa'])}. Project file "
+        f"<code>{html.escape(str(mission.path))}</code>.</p>",
+    ]
     # --- summary
     rows = []
     for role in ("control", "check"):
         s = st[role]
         if s["looks"]:
-            rows.append([f"{role} points ({int(s['looks'])} looks)", _fmt(s["rms_before"], 100), _fmt(s["rms_after"], 100),
-                         _fmt(s["mean_after"], 100), _fmt(s["min_after"], 100), _fmt(s["max_after"], 100)])  # fmt: skip
+            rows.append(
+                [
+                    f"{role} points ({int(s['looks'])} looks)",
+                    _fmt(s["rms_before"], 100),
+                    _fmt(s["rms_after"], 100),
+                    _fmt(s["mean_after"], 100),
+                    _fmt(s["min_after"], 100),
+                    _fmt(s["max_after"], 100),
+                ]
+            )
     for r in pairs:
         if r["group"] == "sensor pair":
             rows.append(
@@ -257,14 +338,20 @@ def _html(
             )
     a = summary["adjustment"]
     parts.append("<h2>Summary</h2>")
-    parts.append(f"<p class='{'ok' if a['converged'] else 'warn'}'>The adjustment "
-                 f"{'converged' if a['converged'] else 'did not converge'} in {a['iterations']} iterations; "
-                 f"sigma0 {a['sigma0']:.3f} (a-posteriori point noise {1000 * a['point_sigma_a_posteriori_m']:.1f} mm), "
-                 f"redundancy {a['redundancy']:,}, {a['tie_planes']} tie planes."
-                 + (f" Variance components estimated from the residuals: a tie point's own error "
-                    f"{1000 * a['point_sigma_estimated_m']:.2f} mm, the error the points of one patch share "
-                    f"{1000 * a['patch_sigma_estimated_m']:.2f} mm; the standard deviations rest on them."
-                    if _finite(a["point_sigma_estimated_m"]) else "") + "</p>")  # fmt: skip
+    parts.append(
+        f"<p class='{'ok' if a['converged'] else 'warn'}'>The adjustment "
+        f"{'converged' if a['converged'] else 'did not converge'} in {a['iterations']} iterations; "
+        f"sigma0 {a['sigma0']:.3f} (a-posteriori point noise {1000 * a['point_sigma_a_posteriori_m']:.1f} mm), "
+        f"redundancy {a['redundancy']:,}, {a['tie_planes']} tie planes."
+        + (
+            f" Variance components estimated from the residuals: a tie point's own error "
+            f"{1000 * a['point_sigma_estimated_m']:.2f} mm, the error the points of one patch share "
+            f"{1000 * a['patch_sigma_estimated_m']:.2f} mm; the standard deviations rest on them."
+            if _finite(a["point_sigma_estimated_m"])
+            else ""
+        )
+        + "</p>"
+    )
     parts.append(
         _table(
             rows,
@@ -275,23 +362,39 @@ def _html(
         parts.append(f"<div class='warn'>{html.escape(w)}</div>")
     # --- segmentation
     parts.append("<h2>Trajectory segmentation (Figures 2–3)</h2>")
-    parts.append(f"<p>{len(segment.segmentation.segments)} segments in {len(segment.segmentation.intervals)} laser-on "
-                 "intervals, split where the position RMS jumps; the strip shows where control is in reach.</p>")  # fmt: skip
+    parts.append(
+        f"<p>{len(segment.segmentation.segments)} segments in {len(segment.segmentation.intervals)} laser-on "
+        "intervals, split where the position RMS jumps; the strip shows where control is in reach.</p>"
+    )
     seg_args = (segment.segmentation, mission.accuracy, segment.rows)
     kept = drawn_segmentation_pngs(*seg_args, segment_title(mission))
     for k, page in enumerate(segmentation_pages(segment.segmentation)):
-        draw = (lambda k=k: kept[k]) if kept is not None else (
-            lambda page=page: segmentation_png(*seg_args, page, segment_title(mission)))  # fmt: skip
+        draw = (
+            (lambda k=k: kept[k])
+            if kept is not None
+            else (lambda page=page: segmentation_png(*seg_args, page, segment_title(mission)))
+        )
         parts.append(figs.add(draw, "segmentation"))
     # --- corrections over time
     parts.append("<h2>Estimated trajectory corrections (Figure 4)</h2>")
     if a.get("attitude"):
         parts.append(f"<p>Trajectory attitude: {html.escape(a['attitude'])}.</p>")
     if a.get("attitude_stretches") and _finite(a["attitude_stretches"][0][2]):
-        parts.append(_table([[f"{s0:.1f}", f"{s1:.1f}", f"{s1 - s0:.1f}", f"{lv:.4f}", f"{hd:.4f}"]
-                             for s0, s1, lv, hd in a["attitude_stretches"]],
-                            ["attitude estimated from [s]", "to [s]", "length [s]",
-                             "largest roll/pitch RMS [deg]", "largest heading RMS [deg]"]))  # fmt: skip
+        parts.append(
+            _table(
+                [
+                    [f"{s0:.1f}", f"{s1:.1f}", f"{s1 - s0:.1f}", f"{lv:.4f}", f"{hd:.4f}"]
+                    for s0, s1, lv, hd in a["attitude_stretches"]
+                ],
+                [
+                    "attitude estimated from [s]",
+                    "to [s]",
+                    "length [s]",
+                    "largest roll/pitch RMS [deg]",
+                    "largest heading RMS [deg]",
+                ],
+            )
+        )
     parts.append(
         figs.add(
             lambda: qa_figures.position_corrections(corr, segment.segmentation),
@@ -309,12 +412,14 @@ def _html(
         )
     # --- check points
     parts.append("<h2>Independent check points (ASPRS Edition 2)</h2>")
-    parts.append("<p>Check points never enter the adjustment. Accuracy after the ASPRS Positional Accuracy "
-                 "Standards, Edition 2 (2023): RMSE<sub>H</sub> (radial) and RMSE<sub>V</sub> measured against the "
-                 "check points, their own survey RMSE, and the two combined in quadrature (the product's accuracy); "
-                 "RMSE<sub>3D</sub> of the combined. Targets measure all three components, points on vertical planes "
-                 "one horizontal component, points on horizontal planes the vertical. Looks set aside (listed below) "
-                 "are left out; the last line counts every look.</p>")  # fmt: skip
+    parts.append(
+        "<p>Check points never enter the adjustment. Accuracy after the ASPRS Positional Accuracy "
+        "Standards, Edition 2 (2023): RMSE<sub>H</sub> (radial) and RMSE<sub>V</sub> measured against the "
+        "check points, their own survey RMSE, and the two combined in quadrature (the product's accuracy); "
+        "RMSE<sub>3D</sub> of the combined. Targets measure all three components, points on vertical planes "
+        "one horizontal component, points on horizontal planes the vertical. Looks set aside (listed below) "
+        "are left out; the last line counts every look.</p>"
+    )
     acc_rows: list[list[object]] = []
     acc = summary["accuracy"]
     for w, label in (("before", "before"), ("after", "after"), ("all looks", "after, every look")):
@@ -322,38 +427,102 @@ def _html(
         for part, fig in (("all", d), ("targets", d["targets"]), ("planes", d["planes"])):
             if part != "all" and w == "all looks":
                 continue
-            acc_rows.append([f"{label}: {part}", int(fig["points"]), int(fig["looks"]), _fmt(fig["rmse_h_measured"], 100),
-                         _fmt(fig["rmse_h_survey"], 100), _fmt(fig["rmse_h"], 100), _fmt(fig["rmse_v_measured"], 100),
-                         _fmt(fig["rmse_v_survey"], 100), _fmt(fig["rmse_v"], 100), _fmt(fig["rmse_3d"], 100)])  # fmt: skip
-    parts.append(_table(acc_rows, ["check points", "points", "looks", "RMSE_H measured [cm]", "survey [cm]", "RMSE_H [cm]",
-                               "RMSE_V measured [cm]", "survey [cm]", "RMSE_V [cm]", "RMSE_3D [cm]"]))  # fmt: skip
+            acc_rows.append(
+                [
+                    f"{label}: {part}",
+                    int(fig["points"]),
+                    int(fig["looks"]),
+                    _fmt(fig["rmse_h_measured"], 100),
+                    _fmt(fig["rmse_h_survey"], 100),
+                    _fmt(fig["rmse_h"], 100),
+                    _fmt(fig["rmse_v_measured"], 100),
+                    _fmt(fig["rmse_v_survey"], 100),
+                    _fmt(fig["rmse_v"], 100),
+                    _fmt(fig["rmse_3d"], 100),
+                ]
+            )
+    parts.append(
+        _table(
+            acc_rows,
+            [
+                "check points",
+                "points",
+                "looks",
+                "RMSE_H measured [cm]",
+                "survey [cm]",
+                "RMSE_H [cm]",
+                "RMSE_V measured [cm]",
+                "survey [cm]",
+                "RMSE_V [cm]",
+                "RMSE_3D [cm]",
+            ],
+        )
+    )
     # --- set aside
     parts.append("<h2>Set aside, and why</h2>")
     if summary["set_aside"]:
-        parts.append("<p>Control and check points, or single looks at them, left out of the figures: each on "
-                     "evidence that does not depend on its surveyed position (not located, its looks disagree with "
-                     "each other, removed by the adjustment as an outlier).</p>")  # fmt: skip
-        parts.append(_table([[html.escape(r["id"]), r["role"], r["kind"], html.escape(r["what"]), html.escape(r["reason"])]
-                             for r in summary["set_aside"]], ["point", "role", "kind", "what", "why"]))  # fmt: skip
+        parts.append(
+            "<p>Control and check points, or single looks at them, left out of the figures: each on "
+            "evidence that does not depend on its surveyed position (not located, its looks disagree with "
+            "each other, removed by the adjustment as an outlier).</p>"
+        )
+        parts.append(
+            _table(
+                [
+                    [
+                        html.escape(r["id"]),
+                        r["role"],
+                        r["kind"],
+                        html.escape(r["what"]),
+                        html.escape(r["reason"]),
+                    ]
+                    for r in summary["set_aside"]
+                ],
+                ["point", "role", "kind", "what", "why"],
+            )
+        )
     else:
         parts.append("<p>Nothing.</p>")
     # --- pass pairs
     if pairs:
         parts.append("<h2>Pass to pass and sensor to sensor</h2>")
         parts.append(figs.add(lambda: qa_figures.pass_pairs(pairs), "pass pairs"))
-        parts.append(_table([[f"{r['group']} {r['pair']}", r["tie_planes"], _fmt(r["rms_before_m"], 1000),
-                              _fmt(r["rms_after_m"], 1000)] for r in pairs],
-                            ["pair", "tie planes", "RMS before [mm]", "RMS after [mm]"]))  # fmt: skip
+        parts.append(
+            _table(
+                [
+                    [
+                        f"{r['group']} {r['pair']}",
+                        r["tie_planes"],
+                        _fmt(r["rms_before_m"], 1000),
+                        _fmt(r["rms_after_m"], 1000),
+                    ]
+                    for r in pairs
+                ],
+                ["pair", "tie planes", "RMS before [mm]", "RMS after [mm]"],
+            )
+        )
     parts += _swath_section(summary["swath_separation"], separation, figs)
     # --- calibration
     parts.append("<h2>Calibration corrections and their precision</h2>")
     rows = []
     for name, s in summary["sensors"].items():
-        for what, key, scale, digits, unit in (("boresight", "boresight_deg", 1.0, 4, "deg"),
-                                               ("lever arm", "lever_arm_m", 1000.0, 1, "mm")):  # fmt: skip
+        for what, key, scale, digits, unit in (
+            ("boresight", "boresight_deg", 1.0, 4, "deg"),
+            ("lever arm", "lever_arm_m", 1000.0, 1, "mm"),
+        ):
             for k, ax in enumerate("xyz"):
-                rows.append([f"{name} {what} {ax}", _fmt(s[key][k], scale, digits),
-                             _fmt(s[key.replace("_deg", "_std_deg").replace("_m", "_std_m")][k], scale, digits), unit])  # fmt: skip
+                rows.append(
+                    [
+                        f"{name} {what} {ax}",
+                        _fmt(s[key][k], scale, digits),
+                        _fmt(
+                            s[key.replace("_deg", "_std_deg").replace("_m", "_std_m")][k],
+                            scale,
+                            digits,
+                        ),
+                        unit,
+                    ]
+                )
         for what, key, std_key, scale, digits, unit in (
             ("range offset", "range_offset_m", "range_offset_std_m", 1000.0, 1, "mm"),
             ("scan scale", "scan_scale", "scan_scale_std", 1e6, 0, "ppm"),
@@ -372,18 +541,42 @@ def _html(
     parts.append(f"<p>{PRECISION_CAVEAT}</p>")
     from .adjustment import group_correlations
 
-    corr_rows = [r for r in group_correlations(res) if not (r["group_a"].split()[0] in ("position", "attitude")
-                                                          and r["group_b"].split()[0] in ("position", "attitude"))][:12]  # fmt: skip
+    corr_rows = [
+        r
+        for r in group_correlations(res)
+        if not (
+            r["group_a"].split()[0] in ("position", "attitude")
+            and r["group_b"].split()[0] in ("position", "attitude")
+        )
+    ][:12]
     parts.append("<p>Largest correlations between a calibration group and any other group:</p>")
-    parts.append(_table([[html.escape(r["group_a"]), html.escape(r["group_b"]), f"{r['max_abs_correlation']:.2f}"]
-                         for r in corr_rows], ["group", "with", "|correlation|"]))  # fmt: skip
+    parts.append(
+        _table(
+            [
+                [
+                    html.escape(r["group_a"]),
+                    html.escape(r["group_b"]),
+                    f"{r['max_abs_correlation']:.2f}",
+                ]
+                for r in corr_rows
+            ],
+            ["group", "with", "|correlation|"],
+        )
+    )
     # --- noise and rounds
     parts += _noise_and_rounds(summary)
     # --- removed
     parts.append("<h2>Removed observations</h2>")
     if res.removed:
-        parts.append(_table([[r.round, r.kind, html.escape(r.what), html.escape(r.reason)] for r in res.removed],
-                            ["round", "kind", "what", "why"]))  # fmt: skip
+        parts.append(
+            _table(
+                [
+                    [r.round, r.kind, html.escape(r.what), html.escape(r.reason)]
+                    for r in res.removed
+                ],
+                ["round", "kind", "what", "why"],
+            )
+        )
     else:
         parts.append("<p>None.</p>")
     # --- map
@@ -391,53 +584,101 @@ def _html(
     parts.append(figs.add(lambda: qa_figures.residual_map(res, mission), "residual map"))
     if summary["inputs"]:
         parts.append("<h2>Inputs</h2>")
-        parts.append(_table([[html.escape(r["what"]), f"<code>{html.escape(r['path'])}</code>", f"{r['bytes']:,}",
-                              f"<code>{r['sha256']}</code>"] for r in summary["inputs"]],
-                            ["input", "file", "bytes", "SHA-256"]))  # fmt: skip
+        parts.append(
+            _table(
+                [
+                    [
+                        html.escape(r["what"]),
+                        f"<code>{html.escape(r['path'])}</code>",
+                        f"{r['bytes']:,}",
+                        f"<code>{r['sha256']}</code>",
+                    ]
+                    for r in summary["inputs"]
+                ],
+                ["input", "file", "bytes", "SHA-256"],
+            )
+        )
     parts.append(
         "<h2>Provenance</h2><pre>"
         + html.escape(json.dumps(summary["provenance"], indent=1))
         + "</pre>"
     )
     # a check a browser runs: every figure decoded and laid out (the report's tests read it)
-    parts.append("<p id='figures-check' style='color:#888;font-size:0.8em'></p><script>window.addEventListener('load',"
-                 "function(){var im=document.images,ok=0;for(var i=0;i<im.length;i++){if(im[i].complete&&"
-                 "im[i].naturalWidth>0&&im[i].getBoundingClientRect().width>0)ok++;}var top=document.elementFromPoint(60,40);"
-                 "var first=top&&top.closest('#verdict')?'verdict':'other';document.getElementById("
-                 "'figures-check').textContent='figures visible: '+ok+' of '+im.length+'; at the top: '+first;});"
-                 "</script>")  # fmt: skip
+    parts.append(
+        "<p id='figures-check' style='color:#888;font-size:0.8em'></p><script>window.addEventListener('load',"
+        "function(){var im=document.images,ok=0;for(var i=0;i<im.length;i++){if(im[i].complete&&"
+        "im[i].naturalWidth>0&&im[i].getBoundingClientRect().width>0)ok++;}var top=document.elementFromPoint(60,40);"
+        "var first=top&&top.closest('#verdict')?'verdict':'other';document.getElementById("
+        "'figures-check').textContent='figures visible: '+ok+' of '+im.length+'; at the top: '+first;});"
+        "</script>"
+    )
     parts.append("</body></html>")
     return "\n".join(_kept_with_headings(parts))
 
 
-def _swath_section(swath: dict[str, Any], results: Sequence[SeparationResult],
-                   figs: _Figures) -> list[str]:  # fmt: skip
+def _swath_section(
+    swath: dict[str, Any], results: Sequence[SeparationResult], figs: _Figures
+) -> list[str]:
     """The swath separation: the images in their bands and the RMS per pair and surface."""
     if not swath:
         return []
-    parts = ["<h2>Swath separation on smooth surfaces</h2>",
-             f"<p>Where two passes (or two sensors of one pass) both see a smooth surface in a "
-             f"{swath['cell_m']:g} m cell (points within {1000 * swath['max_rms_m']:g} mm RMS of their plane: "
-             "vegetation, edges and corners are left out), the distance between their planes along the normal; "
-             "on the ground that is the height difference whose RMS is the USGS RMSDz. Each pixel shows the "
-             "largest over every pair, in the bands "
-             f"{', '.join(band_labels(swath['bands_m']))}. GeoTIFFs in the project CRS: "
-             f"{', '.join(f'<code>{n}</code>' for n in swath['images'])}.</p>"]  # fmt: skip
+    parts = [
+        "<h2>Swath separation on smooth surfaces</h2>",
+        f"<p>Where two passes (or two sensors of one pass) both see a smooth surface in a "
+        f"{swath['cell_m']:g} m cell (points within {1000 * swath['max_rms_m']:g} mm RMS of their plane: "
+        "vegetation, edges and corners are left out), the distance between their planes along the normal; "
+        "on the ground that is the height difference whose RMS is the USGS RMSDz. Each pixel shows the "
+        "largest over every pair, in the bands "
+        f"{', '.join(band_labels(swath['bands_m']))}. GeoTIFFs in the project CRS: "
+        f"{', '.join(f'<code>{n}</code>' for n in swath['images'])}.</p>",
+    ]
     if results:
         parts.append(
             figs.add(lambda: separation_figure(results, swath["bands_m"]), "swath separation")
         )
     if any(r.when == "after" for r in results) or not results:
-        parts.append(_table([[f"{r['group']} {r['pair']}", r["surface"], r["cells_before"], _fmt(r["rms_before_m"], 1000),
-                              r["cells_after"], _fmt(r["rms_after_m"], 1000), _fmt(r["max_abs_after_m"], 1000)]
-                             for r in swath["pairs"]],
-                            ["pair", "surface", "cells before", "RMS before [mm]", "cells after", "RMS after [mm]",
-                             "largest after [mm]"]))  # fmt: skip
+        parts.append(
+            _table(
+                [
+                    [
+                        f"{r['group']} {r['pair']}",
+                        r["surface"],
+                        r["cells_before"],
+                        _fmt(r["rms_before_m"], 1000),
+                        r["cells_after"],
+                        _fmt(r["rms_after_m"], 1000),
+                        _fmt(r["max_abs_after_m"], 1000),
+                    ]
+                    for r in swath["pairs"]
+                ],
+                [
+                    "pair",
+                    "surface",
+                    "cells before",
+                    "RMS before [mm]",
+                    "cells after",
+                    "RMS after [mm]",
+                    "largest after [mm]",
+                ],
+            )
+        )
     else:  # as delivered only
-        parts.append(_table([[f"{r['group']} {r['pair']}", r["surface"], r["cells_before"], _fmt(r["rms_before_m"], 1000),
-                              _fmt(r["mean_before_m"], 1000), _fmt(r["max_abs_before_m"], 1000)]
-                             for r in swath["pairs"]],
-                            ["pair", "surface", "cells", "RMS [mm]", "mean [mm]", "largest [mm]"]))  # fmt: skip
+        parts.append(
+            _table(
+                [
+                    [
+                        f"{r['group']} {r['pair']}",
+                        r["surface"],
+                        r["cells_before"],
+                        _fmt(r["rms_before_m"], 1000),
+                        _fmt(r["mean_before_m"], 1000),
+                        _fmt(r["max_abs_before_m"], 1000),
+                    ]
+                    for r in swath["pairs"]
+                ],
+                ["pair", "surface", "cells", "RMS [mm]", "mean [mm]", "largest [mm]"],
+            )
+        )
     return parts
 
 

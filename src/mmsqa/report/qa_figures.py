@@ -16,8 +16,14 @@ from ..adjustment.result import AdjustmentResult
 from ..mission import Mission
 from ..segmentation import Segmentation
 
-__all__ = ["position_corrections", "separation_over_time", "separation_histograms", "pass_pairs",
-           "residual_map", "residual_figure"]  # fmt: skip
+__all__ = [
+    "position_corrections",
+    "separation_over_time",
+    "separation_histograms",
+    "pass_pairs",
+    "residual_map",
+    "residual_figure",
+]
 
 
 def _plt() -> Any:
@@ -86,8 +92,14 @@ def separation_over_time(seps: Sequence[Separation]) -> bytes:
         for role, marker, colour in (("control", "o", "tab:blue"), ("check", "^", "tab:orange")):
             sel = [s for s in seps if s.role == role]
             if sel:
-                ax.scatter([s.time - t0 for s in sel], [100 * signed_separation(s, when) for s in sel], s=14,
-                           marker=marker, color=colour, label=f"{role} points")  # fmt: skip
+                ax.scatter(
+                    [s.time - t0 for s in sel],
+                    [100 * signed_separation(s, when) for s in sel],
+                    s=14,
+                    marker=marker,
+                    color=colour,
+                    label=f"{role} points",
+                )
         ax.axhline(0, color="black", lw=0.6)
         ax.set_ylabel("separation [cm]")
         ax.set_title(f"{when} the adjustment", loc="left", fontsize=9)
@@ -113,8 +125,12 @@ def separation_histograms(seps: Sequence[Separation]) -> bytes:
             ),
         )
         ax.hist(v, bins=np.linspace(-lim, lim, 41), color="tab:blue" if when == "after" else "grey")
-        ax.set_title(f"{when}: RMS {np.sqrt(np.mean(v**2)):.1f} cm, mean {v.mean():+.1f} cm, "
-                     f"min {v.min():+.1f}, max {v.max():+.1f} cm", fontsize=9, loc="left")  # fmt: skip
+        ax.set_title(
+            f"{when}: RMS {np.sqrt(np.mean(v**2)):.1f} cm, mean {v.mean():+.1f} cm, "
+            f"min {v.min():+.1f}, max {v.max():+.1f} cm",
+            fontsize=9,
+            loc="left",
+        )
         ax.set_xlabel("separation [cm]")
         ax.grid(alpha=0.3)
     axes[0].set_ylabel("looks (pass, sensor)")
@@ -175,8 +191,16 @@ def residual_figure(result: AdjustmentResult, mission: Mission) -> Any:
             res.append(1000 * np.sqrt(np.mean(p.after.residual**2)))
     cent = on_map(np.array(centroids).reshape(-1, 3)) - origin
     top = max(5.0, float(np.percentile(res, 95))) if res else 5.0
-    sc = ax.scatter(cent[:, 0], cent[:, 1], c=res, s=8, cmap="viridis", norm=Normalize(0, top),
-                    zorder=2, label="tie planes")  # fmt: skip
+    sc = ax.scatter(
+        cent[:, 0],
+        cent[:, 1],
+        c=res,
+        s=8,
+        cmap="viridis",
+        norm=Normalize(0, top),
+        zorder=2,
+        label="tie planes",
+    )
     fig.colorbar(sc, ax=ax, label="tie plane residual RMS after [mm]", shrink=0.5, pad=0.01)
     seps = result.separations
     if seps:
@@ -193,9 +217,18 @@ def residual_figure(result: AdjustmentResult, mission: Mission) -> Any:
         for r, marker in (("control", "^"), ("check", "s")):
             sel = np.array([role[c] == r for c in ids])
             if sel.any():
-                sc2 = ax.scatter(pts[sel, 0], pts[sel, 1], c=v[sel], s=55, marker=marker,
-                                 cmap="magma_r", norm=norm, edgecolor="black", zorder=3,
-                                 label=f"{r} points")  # fmt: skip
+                sc2 = ax.scatter(
+                    pts[sel, 0],
+                    pts[sel, 1],
+                    c=v[sel],
+                    s=55,
+                    marker=marker,
+                    cmap="magma_r",
+                    norm=norm,
+                    edgecolor="black",
+                    zorder=3,
+                    label=f"{r} points",
+                )
         for c, (x, y) in zip(ids, pts, strict=True):
             ax.annotate(name[c], (x, y), xytext=(3, 3), textcoords="offset points", fontsize=6)
         fig.colorbar(
@@ -203,8 +236,16 @@ def residual_figure(result: AdjustmentResult, mission: Mission) -> Any:
         )
     span = float(np.ptp(xy[:, 0])) if len(xy) else 100.0
     bar = 10 ** np.floor(np.log10(max(span / 5, 1.0)))
-    ax.add_artist(AnchoredSizeBar(ax.transData, bar, f"{bar:g} {crs.crs.axis_info[0].unit_name}",
-                                  "lower right", frameon=False, size_vertical=bar / 50))  # fmt: skip
+    ax.add_artist(
+        AnchoredSizeBar(
+            ax.transData,
+            bar,
+            f"{bar:g} {crs.crs.axis_info[0].unit_name}",
+            "lower right",
+            frameon=False,
+            size_vertical=bar / 50,
+        )
+    )
     ax.set_aspect("equal")
     ax.set_xlabel(f"east − {origin[0]:,.0f} ({crs.crs.name})")
     ax.set_ylabel(f"north − {origin[1]:,.0f}")

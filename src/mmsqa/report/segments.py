@@ -43,7 +43,12 @@ def write_segment_outputs(result: SegmentResult, mission: Mission, folder: Path)
     figures = figure_pages(folder / "segments.png", len(pngs))
     for path, png in zip(figures, pngs, strict=True):
         atomic_write_bytes(path, png)
-    write_record(folder / "segment-run.toml", result.config, project=str(mission.path),
-                 edited=str(edited) if edited else "", intervals=len(seg.intervals),
-                 segments=len(seg.segments))  # fmt: skip
+    write_record(
+        folder / "segment-run.toml",
+        result.config,
+        project=str(mission.path),
+        edited=str(edited) if edited else "",
+        intervals=len(seg.intervals),
+        segments=len(seg.segments),
+    )
     return figures

@@ -23,10 +23,18 @@ def separation_rows(results: Sequence[SeparationResult]) -> list[dict[str, Any]]
     by: dict[tuple[str, str, str], dict[str, Any]] = {}
     for r in results:
         for p in r.pairs:
-            row = by.setdefault((p.group, p.pair, p.surface),
-                                {"group": p.group, "pair": p.pair, "surface": p.surface})  # fmt: skip
-            row.update({f"cells_{r.when}": p.cells, f"rms_{r.when}_m": p.rms,
-                        f"mean_{r.when}_m": p.mean, f"max_abs_{r.when}_m": p.max_abs})  # fmt: skip
+            row = by.setdefault(
+                (p.group, p.pair, p.surface),
+                {"group": p.group, "pair": p.pair, "surface": p.surface},
+            )
+            row.update(
+                {
+                    f"cells_{r.when}": p.cells,
+                    f"rms_{r.when}_m": p.rms,
+                    f"mean_{r.when}_m": p.mean,
+                    f"max_abs_{r.when}_m": p.max_abs,
+                }
+            )
     order = {"pass pair": 0, "sensor pair": 1}
     rows = sorted(
         by.values(), key=lambda r: (r["surface"] != "ground", order[r["group"]], r["pair"])
@@ -39,8 +47,9 @@ def separation_rows(results: Sequence[SeparationResult]) -> list[dict[str, Any]]
     return rows
 
 
-def write_separation_outputs(folder: Path, mission: Mission, results: Sequence[SeparationResult],
-                             cfg: SeparationConfig) -> dict[str, Any]:  # fmt: skip
+def write_separation_outputs(
+    folder: Path, mission: Mission, results: Sequence[SeparationResult], cfg: SeparationConfig
+) -> dict[str, Any]:
     """Write ``separation-<surface>-<when>.tif`` and ``separation.csv`` into ``folder``; return
     what the summary holds of them (empty without results)."""
     if not results:
@@ -54,8 +63,13 @@ def write_separation_outputs(folder: Path, mission: Mission, results: Sequence[S
             images.append(name)
     rows = separation_rows(results)
     write_csv(folder / "separation.csv", rows)
-    return {"cell_m": cfg.cell, "max_rms_m": cfg.max_rms, "bands_m": list(cfg.bands),
-            "pairs": rows, "images": images}  # fmt: skip
+    return {
+        "cell_m": cfg.cell,
+        "max_rms_m": cfg.max_rms,
+        "bands_m": list(cfg.bands),
+        "pairs": rows,
+        "images": images,
+    }
 
 
 def band_labels(bands: Sequence[float]) -> list[str]:
@@ -78,8 +92,14 @@ def separation_figure(results: Sequence[SeparationResult], bands: Sequence[float
     colours = [plt.get_cmap("RdYlGn_r")(v) for v in np.linspace(0.05, 0.95, len(bands) + 1)]
     cmap = ListedColormap(colours)
     norm = BoundaryNorm([0.0, *bands, np.inf], len(colours))
-    fig, axes = plt.subplots(len(CLASSES), len(results), figsize=(11, 3.2 * len(CLASSES)),
-                             squeeze=False, sharex=True, sharey=True)  # fmt: skip
+    fig, axes = plt.subplots(
+        len(CLASSES),
+        len(results),
+        figsize=(11, 3.2 * len(CLASSES)),
+        squeeze=False,
+        sharex=True,
+        sharey=True,
+    )
     for col, r in enumerate(results):
         im = r.images
         h, w = im.images[CLASSES[0]].shape

@@ -77,8 +77,10 @@ class QaSummary:
         out["sensors"] = {
             k: {f: v for f, v in e.items() if f != "name"} for k, e in out["sensors"].items()
         }
-        out["removed"] = [{"round": r.round, "kind": r.kind, "what": r.what, "reason": r.reason}
-                          for r in self.removed]  # fmt: skip
+        out["removed"] = [
+            {"round": r.round, "kind": r.kind, "what": r.what, "reason": r.reason}
+            for r in self.removed
+        ]
         return dict(plain(out))
 
 
@@ -106,15 +108,21 @@ def summarize(
         accuracy=check,
         control_accuracy=control,
         separations={role: adjustment.separation_stats(role) for role in ("control", "check")},
-        pass_pairs=tuple(pass_pair_residuals(adjustment.tie_planes, data.file_pass, data.file_sensor)),
+        pass_pairs=tuple(
+            pass_pair_residuals(adjustment.tie_planes, data.file_pass, data.file_sensor)
+        ),
         sensors=adjustment.sensor_estimates(),
         calibration=_calibration(adjustment),
         removed=adjustment.removed,
         set_aside=set_aside,
         coverage=_coverage(mission, adjustment, tie_planes),
-        diagnosis={} if tie_planes is None else {k: v for k, v in (("planes", planes_diagnosis(tie_planes)),) if v},
+        diagnosis={}
+        if tie_planes is None
+        else {k: v for k, v in (("planes", planes_diagnosis(tie_planes)),) if v},
         scan_geometry=() if tie_planes is None else tie_planes.geometry,
-        noise=() if tie_planes is None else tuple(n.row(mission.config.planes) for n in tie_planes.noise),
+        noise=()
+        if tie_planes is None
+        else tuple(n.row(mission.config.planes) for n in tie_planes.noise),
         rounds=tuple(r.row() for r in rounds),
         warnings=adjustment.warnings,
         input_notes=tuple(input_notes(mission)),
@@ -122,7 +130,7 @@ def summarize(
         corrected_files=() if applied is None else tuple(str(f.target) for f in applied.files),
         swath_separation=swath or {},
         provenance=provenance(),
-    )  # fmt: skip
+    )
     # the verdict judges the summary as summary.json holds it (so that it can be judged again
     # from that file alone): the document first, with a placeholder verdict
     interim = QaSummary(verdict=Verdict("red", ()), **doc)
@@ -138,8 +146,16 @@ def _calibration(adj: AdjustmentResult) -> tuple[dict[str, Any], ...]:
     for i in lay.calibration_index:
         group = lay.groups[i]
         unit, scale = UNITS[group.split()[0]]
-        rows.append({"parameter": lay.names[i], "group": group, "unit": unit, "value": float(adj.theta[i] * scale),
-                     "std": float(std[i] * scale), "prior_sigma": float(lay.own_sigma[i] * scale)})  # fmt: skip
+        rows.append(
+            {
+                "parameter": lay.names[i],
+                "group": group,
+                "unit": unit,
+                "value": float(adj.theta[i] * scale),
+                "std": float(std[i] * scale),
+                "prior_sigma": float(lay.own_sigma[i] * scale),
+            }
+        )
     return tuple(rows)
 
 
@@ -148,8 +164,17 @@ def _set_aside(
 ) -> tuple[dict[str, Any], ...]:
     """Looks left out of the figures (with the adjustment's or the screening's reason), and
     control points that no look located (with the reasons their looks gave)."""
-    out = [{"id": s.id, "role": s.role, "kind": s.kind, "what": f"the look of file {s.file} at {s.time:.1f} s",
-            "reason": s.excluded} for s in adj.separations if s.excluded]  # fmt: skip
+    out = [
+        {
+            "id": s.id,
+            "role": s.role,
+            "kind": s.kind,
+            "what": f"the look of file {s.file} at {s.time:.1f} s",
+            "reason": s.excluded,
+        }
+        for s in adj.separations
+        if s.excluded
+    ]
     if mission.control is not None:
         located = {s.control for s in adj.separations}
         for c, cid in enumerate(mission.control.ids):
@@ -159,8 +184,15 @@ def _set_aside(
             why = sorted({o.problem.split(":")[0] for o in looks if o.problem}) or [
                 "no lidar points around it in any file"
             ]
-            out.append({"id": cid, "role": str(mission.control.role[c]), "kind": str(mission.control.kind[c]),
-                        "what": f"the point ({len(looks)} looks, none located)", "reason": "; ".join(why)})  # fmt: skip
+            out.append(
+                {
+                    "id": cid,
+                    "role": str(mission.control.role[c]),
+                    "kind": str(mission.control.kind[c]),
+                    "what": f"the point ({len(looks)} looks, none located)",
+                    "reason": "; ".join(why),
+                }
+            )
     return tuple(out)
 
 
@@ -201,27 +233,37 @@ def planes_diagnosis(ties: TiePlanesResult) -> str:
     if ties.patches == 0:
         th = ties.thickness
         if th.cells == 0:
-            return (f"{ties.points:,} points gave no cell with {cfg.min_cell_points} points or more spread over "
-                    f"two directions: the points are too sparse for cell_size {cfg.cell_size:g} m; a larger "
-                    "[planes] cell_size would do")  # fmt: skip
+            return (
+                f"{ties.points:,} points gave no cell with {cfg.min_cell_points} points or more spread over "
+                f"two directions: the points are too sparse for cell_size {cfg.cell_size:g} m; a larger "
+                "[planes] cell_size would do"
+            )
         q10, q50 = th.quantile(0.1), th.quantile(0.5)
         if cfg.from_data:
             measured = ", ".join(f"{n.sensor} {1000 * n.noise:.1f} mm" for n in ties.noise)
-            change = (f"The thresholds were raised to the measured noise ({measured}); the cells are thicker "
-                      "still: a mounting far off smears each pass (set [coarse] mode = \"always\" and wider "
-                      "[coarse] priors), or the sensor needs larger cells ([planes] cell_size)")  # fmt: skip
+            change = (
+                f"The thresholds were raised to the measured noise ({measured}); the cells are thicker "
+                'still: a mounting far off smears each pass (set [coarse] mode = "always" and wider '
+                "[coarse] priors), or the sensor needs larger cells ([planes] cell_size)"
+            )
         else:
-            change = ("[planes] from_data is off: the thresholds are taken as given. Switch it on to raise "
-                      f"them to the measured noise, or set cell_thickness to about {1.5 * q10:.3f} m and "
-                      "region_distance and max_thickness alike")  # fmt: skip
-        return (f"{ties.points:,} points gave no planar patch: the thinnest tenth of the {th.cells:,} cells are "
-                f"{1000 * q10:.1f} mm thick and half are thicker than {1000 * q50:.1f} mm, against [planes] "
-                f"cell_thickness {1000 * cfg.cell_thickness:.1f} mm. {change}")  # fmt: skip
-    return (f"{ties.patches} planar patches were found, but no two files share one within match_distance "
-            f"{cfg.match_distance:g} m, match_angle {cfg.match_angle:.3g} deg and an overlap of {cfg.match_overlap:g} m^2 "
-            f"({100 * cfg.match_overlap_fraction:.0f} % of the smaller patch): passes that do not cover the same surfaces, "
-            "or passes further apart than match_distance (and than the coarse round's [coarse] match_distance "
-            "when it ran)")  # fmt: skip
+            change = (
+                "[planes] from_data is off: the thresholds are taken as given. Switch it on to raise "
+                f"them to the measured noise, or set cell_thickness to about {1.5 * q10:.3f} m and "
+                "region_distance and max_thickness alike"
+            )
+        return (
+            f"{ties.points:,} points gave no planar patch: the thinnest tenth of the {th.cells:,} cells are "
+            f"{1000 * q10:.1f} mm thick and half are thicker than {1000 * q50:.1f} mm, against [planes] "
+            f"cell_thickness {1000 * cfg.cell_thickness:.1f} mm. {change}"
+        )
+    return (
+        f"{ties.patches} planar patches were found, but no two files share one within match_distance "
+        f"{cfg.match_distance:g} m, match_angle {cfg.match_angle:.3g} deg and an overlap of {cfg.match_overlap:g} m^2 "
+        f"({100 * cfg.match_overlap_fraction:.0f} % of the smaller patch): passes that do not cover the same surfaces, "
+        "or passes further apart than match_distance (and than the coarse round's [coarse] match_distance "
+        "when it ran)"
+    )
 
 
 def input_checksums(mission: Mission) -> tuple[dict[str, Any], ...]:

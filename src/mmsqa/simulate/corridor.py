@@ -105,8 +105,9 @@ def _legs(cfg: SimulationConfig) -> list[Leg]:
     ]
 
 
-def _tilted_rect(scene: Scene, leg: Leg, u0: float, u1: float, v0: float, v1: float, z_at: Surface,
-                 kind: str) -> int:  # fmt: skip
+def _tilted_rect(
+    scene: Scene, leg: Leg, u0: float, u1: float, v0: float, v1: float, z_at: Surface, kind: str
+) -> int:
     """A rectangle on the plane z = z_at(u, v) (affine) over leg coordinates [u0,u1] x [v0,v1]."""
     uc, vc = 0.5 * (u0 + u1), 0.5 * (v0 + v1)
     c = leg.point(uc, vc, 0.0)
@@ -126,8 +127,15 @@ def _tilted_rect(scene: Scene, leg: Leg, u0: float, u1: float, v0: float, v1: fl
     )
 
 
-def _vertical_rect(scene: Scene, leg: Leg, p0: tuple[float, float], p1: tuple[float, float], z0: float,
-                   z1: float, kind: str) -> int:  # fmt: skip
+def _vertical_rect(
+    scene: Scene,
+    leg: Leg,
+    p0: tuple[float, float],
+    p1: tuple[float, float],
+    z0: float,
+    z1: float,
+    kind: str,
+) -> int:
     """A vertical rectangle from leg point p0=(u, v) to p1=(u, v), heights z0..z1 (absolute)."""
     a, b = leg.point(*p0), leg.point(*p1)
     c = 0.5 * (a + b)

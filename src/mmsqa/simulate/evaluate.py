@@ -31,8 +31,10 @@ class TruthError:
 
     def text(self) -> str:
         after = f"{1000 * self.after:.1f} mm" if np.isfinite(self.after) else "no corrected files"
-        return (f"against the simulated truth, every point ({self.points:,}): {1000 * self.before:.1f} mm "
-                f"RMS 3-D before, {after} after")  # fmt: skip
+        return (
+            f"against the simulated truth, every point ({self.points:,}): {1000 * self.before:.1f} mm "
+            f"RMS 3-D before, {after} after"
+        )
 
 
 def point_errors(mission: Mission, corrected: Path | None) -> TruthError:
@@ -44,7 +46,10 @@ def point_errors(mission: Mission, corrected: Path | None) -> TruthError:
         (corrected / p.name).is_file() for p in mission.paths()
     )
     for path in mission.paths():
-        with LasSource.open(truth_folder / path.name, threads=False) as truth, LasSource.open(path, threads=False) as src:  # fmt: skip
+        with (
+            LasSource.open(truth_folder / path.name, threads=False) as truth,
+            LasSource.open(path, threads=False) as src,
+        ):
             fixed = (
                 LasSource.open(Path(corrected or "") / path.name, threads=False)
                 if have_after
@@ -52,8 +57,12 @@ def point_errors(mission: Mission, corrected: Path | None) -> TruthError:
             )
             try:
                 # the same points in the same order; without corrected files, None beside each
-                parts = zip(truth.chunks(), src.chunks(), fixed.chunks() if fixed else repeat(None),
-                            strict=False)  # fmt: skip
+                parts = zip(
+                    truth.chunks(),
+                    src.chunks(),
+                    fixed.chunks() if fixed else repeat(None),
+                    strict=False,
+                )
                 for t, d, c in parts:
                     true_xyz = xyz_of(t)
                     before += float(((xyz_of(d) - true_xyz) ** 2).sum())

@@ -169,8 +169,13 @@ relative_rmse = {cfg.qa_relative_rmse}
     return path
 
 
-def _select_control(cfg: SimulationConfig, corridor: Corridor, rng: np.random.Generator, crs: PointCrs,
-                    frame: LocalFrame) -> tuple[ControlSet, ControlSet, list[int]]:  # fmt: skip
+def _select_control(
+    cfg: SimulationConfig,
+    corridor: Corridor,
+    rng: np.random.Generator,
+    crs: PointCrs,
+    frame: LocalFrame,
+) -> tuple[ControlSet, ControlSet, list[int]]:
     cands = corridor.control
     planes = [c for c in cands if c[0] == "plane"]
     targets = [c for c in cands if c[0] == "target"]
@@ -192,8 +197,14 @@ def _select_control(cfg: SimulationConfig, corridor: Corridor, rng: np.random.Ge
     sig = np.full(n, cfg.survey_sigma)
     # the targets' shapes and sizes in the control file, where they are not all the default discs
     targets_of = corridor.scene.targets
-    shape = np.array([("square" if targets_of[c[3]][3] is not None else "disc")
-                      if c[0] == "target" and cfg.target_shape != "disc" else "" for c in chosen])  # fmt: skip
+    shape = np.array(
+        [
+            ("square" if targets_of[c[3]][3] is not None else "disc")
+            if c[0] == "target" and cfg.target_shape != "disc"
+            else ""
+            for c in chosen
+        ]
+    )
     size = np.where(shape != "", 2 * TARGET_RADIUS, np.nan)
     surveyed = ControlSet(ids, to_crs(noisy_local), kinds, roles, sig, sig, None, shape, size)
     truth = ControlSet(ids, to_crs(true_local), kinds, roles, sig, sig, None, shape, size)
@@ -271,7 +282,7 @@ def _simulate_into(
             euler_zyx(errs.attitude) @ true_local.rotation
             if errs.attitude.any()
             else true_local.rotation,
-        ),  # fmt: skip
+        ),
         frame,
         crs.geodetic,
         wander,

@@ -119,30 +119,54 @@ def _city() -> SimulationConfig:
     )
 
 
-def _sixteen_beams(lever_arm: tuple[float, float, float], boresight_deg: tuple[float, float, float],
-                   max_range: float) -> ScannerSpec:  # fmt: skip
-    return ScannerSpec("V1", lever_arm, boresight_deg, line_rate=10.0, angle_step_deg=0.4,
-                       max_range=max_range, range_noise=0.015, beams_deg=SIXTEEN_BEAMS)  # fmt: skip
+def _sixteen_beams(
+    lever_arm: tuple[float, float, float],
+    boresight_deg: tuple[float, float, float],
+    max_range: float,
+) -> ScannerSpec:
+    return ScannerSpec(
+        "V1",
+        lever_arm,
+        boresight_deg,
+        line_rate=10.0,
+        angle_step_deg=0.4,
+        max_range=max_range,
+        range_noise=0.015,
+        beams_deg=SIXTEEN_BEAMS,
+    )
 
 
 #: a fresh installation: the mounting known to 1.5 degrees and 10 cm; two opposite passes, a few
 #: targets and plane points as control
-FRESH: dict[str, Any] = dict(passes=2, boresight_error_deg=1.5, lever_arm_error=0.10,
-                             control_planes=30, control_targets=6)  # fmt: skip
+FRESH: dict[str, Any] = dict(
+    passes=2, boresight_error_deg=1.5, lever_arm_error=0.10, control_planes=30, control_targets=6
+)
 
 
 def _spinning() -> SimulationConfig:
     """A car with one 16-beam spinning sensor, tilted forward 20 degrees from upright (its spin
     axis is the scanner's x: boresight phi 70 degrees), on a fresh installation."""
-    return SimulationConfig(preset="spinning", legs=((120.0, 30.0, 0.010), (80.0, 0.0, 0.004)), speed=6.0,
-                            scanners=(_sixteen_beams((0.2, 0.0, -0.9), (0.0, 70.0, 0.0), 50.0),), **FRESH)  # fmt: skip
+    return SimulationConfig(
+        preset="spinning",
+        legs=((120.0, 30.0, 0.010), (80.0, 0.0, 0.004)),
+        speed=6.0,
+        scanners=(_sixteen_beams((0.2, 0.0, -0.9), (0.0, 70.0, 0.0), 50.0),),
+        **FRESH,
+    )
 
 
 def _uav() -> SimulationConfig:
     """A UAV 25 m above the street with a 16-beam sensor spinning about its flight direction (the
     beams sweep across the track), two opposite lines, on a fresh installation."""
-    return SimulationConfig(preset="uav", legs=((140.0, 0.0, 0.010),), speed=5.0, altitude=25.0, outage_peak=0.10,
-                            scanners=(_sixteen_beams((0.0, 0.0, 0.15), (0.0, 0.0, 0.0), 80.0),), **FRESH)  # fmt: skip
+    return SimulationConfig(
+        preset="uav",
+        legs=((140.0, 0.0, 0.010),),
+        speed=5.0,
+        altitude=25.0,
+        outage_peak=0.10,
+        scanners=(_sixteen_beams((0.0, 0.0, 0.15), (0.0, 0.0, 0.0), 80.0),),
+        **FRESH,
+    )
 
 
 PRESETS = {

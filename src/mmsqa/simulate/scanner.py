@@ -52,8 +52,9 @@ def fire(spec: ScannerSpec, t0: float, t1: float, phase: float = 0.0) -> Pulses:
     if beams.size == 1 and beams[0] == 0.0:
         return Pulses(time, theta, np.zeros_like(theta))
     # the beams of a firing leave one after another within a couple of microseconds: one time
-    return Pulses(np.repeat(time, beams.size), np.repeat(theta, beams.size),
-                  np.tile(beams, time.size))  # fmt: skip
+    return Pulses(
+        np.repeat(time, beams.size), np.repeat(theta, beams.size), np.tile(beams, time.size)
+    )
 
 
 def unit_beams(

@@ -76,8 +76,16 @@ class Scene:
         self.kinds[sid] = kind
         return sid
 
-    def add_rect(self, centre: ArrayLike, u: ArrayLike, v: ArrayLike, half_u: float, half_v: float, kind: str,
-                 refl: float) -> int:  # fmt: skip
+    def add_rect(
+        self,
+        centre: ArrayLike,
+        u: ArrayLike,
+        v: ArrayLike,
+        half_u: float,
+        half_v: float,
+        kind: str,
+        refl: float,
+    ) -> int:
         """A rectangle spanned by orthonormal ``u``, ``v`` with half-sizes [m]; returns its id."""
         uu = np.asarray(u, float)
         uu = uu / np.linalg.norm(uu)
@@ -94,8 +102,9 @@ class Scene:
         r.refl.append(refl)
         return sid
 
-    def add_cylinder(self, cx: float, cy: float, z0: float, z1: float, radius: float, kind: str,
-                     refl: float) -> int:  # fmt: skip
+    def add_cylinder(
+        self, cx: float, cy: float, z0: float, z1: float, radius: float, kind: str, refl: float
+    ) -> int:
         sid = self._new_id(kind)
         self._cyl.append((cx, cy, z0, z1, radius, sid, refl))
         return sid
@@ -200,8 +209,13 @@ class Scene:
         t, _, _ = self._cast_rects(o, d, np.flatnonzero(ground), 2000.0)
         return np.where(np.isfinite(t), 1000.0 - t, np.nan)
 
-    def _cast_rects(self, o: NDArray[np.float64], d: NDArray[np.float64], idx: NDArray[np.int64],
-                    max_range: float) -> tuple[NDArray[np.float64], NDArray[np.int32], NDArray[np.float64]]:  # fmt: skip
+    def _cast_rects(
+        self,
+        o: NDArray[np.float64],
+        d: NDArray[np.float64],
+        idx: NDArray[np.int64],
+        max_range: float,
+    ) -> tuple[NDArray[np.float64], NDArray[np.int32], NDArray[np.float64]]:
         n = len(o)
         best = np.full(n, np.inf)
         bid = np.full(n, -1, dtype=np.int32)
@@ -213,17 +227,33 @@ class Scene:
         c, nrm, u, v = self.rc[idx], self.rn[idx], self.ru[idx], self.rv[idx]
         # the (N, R) products by BLAS, as before; the distances, the tests and the nearest hit
         # in one compiled pass (the same operations: the same hits to the bit)
-        best, k = nearest_rect_hits(d @ nrm.T, o @ nrm.T, o @ u.T, o @ v.T, d @ u.T, d @ v.T,
-                                    (c * nrm).sum(1), (c * u).sum(1), (c * v).sum(1),
-                                    np.ascontiguousarray(self.rhalf[idx, 0]),
-                                    np.ascontiguousarray(self.rhalf[idx, 1]), float(max_range))  # fmt: skip
+        best, k = nearest_rect_hits(
+            d @ nrm.T,
+            o @ nrm.T,
+            o @ u.T,
+            o @ v.T,
+            d @ u.T,
+            d @ v.T,
+            (c * nrm).sum(1),
+            (c * u).sum(1),
+            (c * v).sum(1),
+            np.ascontiguousarray(self.rhalf[idx, 0]),
+            np.ascontiguousarray(self.rhalf[idx, 1]),
+            float(max_range),
+        )
         hit = np.isfinite(best)
         bid = np.where(hit, self.rid[idx][k], -1).astype(np.int32)
         brefl = np.where(hit, self.rrefl[idx][k], 0.0)
         return best, bid, brefl
 
-    def cast(self, o: NDArray[np.float64], d: NDArray[np.float64], max_range: float, pass_no: int,
-             rng: np.random.Generator) -> RayHits:  # fmt: skip
+    def cast(
+        self,
+        o: NDArray[np.float64],
+        d: NDArray[np.float64],
+        max_range: float,
+        pass_no: int,
+        rng: np.random.Generator,
+    ) -> RayHits:
         """Cast rays from origins ``o`` (N, 3) along unit directions ``d`` (N, 3)."""
         n = len(o)
         centre = o.mean(axis=0)
