@@ -25,11 +25,11 @@ import time
 import numpy as np
 
 from mmsqa.adjustment.data import AdjustmentData
-from mmsqa.config import AdjustConfig
-from mmsqa.georeference import SensorCalibration, georeference, inverse_georeference
-from mmsqa.rotation import euler_zyx
-from mmsqa.segmentation import Segment, Segmentation
-from mmsqa.trajectory import LocalTrajectory, Pose, TrajectoryAccuracy
+from mmsqa.core.georeference import SensorCalibration, georeference, inverse_georeference
+from mmsqa.core.rotation import euler_zyx
+from mmsqa.core.trajectory import LocalTrajectory, Pose, TrajectoryAccuracy
+from mmsqa.project.settings import AdjustConfig
+from mmsqa.segmentation.segments import Segment, Segmentation
 
 SPEED = 8.0  #: [m/s]
 GAP = 20.0  #: [s] laser off between passes
@@ -186,7 +186,7 @@ def main() -> None:
     args = ap.parse_args()
     from mmsqa.adjustment import solve as solve_module
     from mmsqa.adjustment.estimate import adjust_block
-    from mmsqa.parallel import default_workers, process_map
+    from mmsqa.runtime.parallel import default_workers, process_map
 
     rng = np.random.default_rng(1)
     t0 = time.perf_counter()

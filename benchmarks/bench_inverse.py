@@ -24,8 +24,8 @@ from common import CITY, ensure_mission, plain_read, run_phase
 
 
 def _mmsqa(mission: Path, chunk: int) -> dict:
-    from mmsqa.mission import load_mission
-    from mmsqa.pointstream import stream_points
+    from mmsqa.project.mission import load_mission
+    from mmsqa.runtime.pointstream import stream_points
 
     m = load_mission(mission)
     _ = m.local_trajectory  # built once per mission, as in every stage
@@ -38,8 +38,8 @@ def _mmsqa(mission: Path, chunk: int) -> dict:
 
 
 def _one_file(job: tuple[str, str, str, int]) -> int:
-    from mmsqa.mission import load_mission
-    from mmsqa.pointstream import stream_points
+    from mmsqa.project.mission import load_mission
+    from mmsqa.runtime.pointstream import stream_points
 
     mission, sensor, path, chunk = job
     m = load_mission(mission)
@@ -47,8 +47,8 @@ def _one_file(job: tuple[str, str, str, int]) -> int:
 
 
 def _mmsqa_parallel(mission: Path, chunk: int) -> dict:
-    from mmsqa.mission import load_mission
-    from mmsqa.parallel import default_workers, map_processes
+    from mmsqa.project.mission import load_mission
+    from mmsqa.runtime.parallel import default_workers, map_processes
 
     m = load_mission(mission)
     jobs = [(str(mission), s, str(p), chunk) for s, p in m.all_files()]

@@ -23,9 +23,9 @@ from common import CITY, ensure_mission, plain_read, run_phase
 
 
 def _planes(mission: Path) -> dict:
-    from mmsqa.mission import load_mission
-    from mmsqa.parallel import default_workers
-    from mmsqa.stages import extract_tie_planes
+    from mmsqa.planes.stage import extract_tie_planes
+    from mmsqa.project.mission import load_mission
+    from mmsqa.runtime.parallel import default_workers
 
     m = load_mission(mission)
     t0 = time.perf_counter()

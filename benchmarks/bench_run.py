@@ -31,7 +31,7 @@ from common import HERE, PeakMemory, ensure_mission, run_phase
 def _floor(mission: Path, workers: int, memory: str) -> dict:
     import laspy
 
-    from mmsqa.mission import load_mission
+    from mmsqa.project.mission import load_mission
 
     backend = laspy.LazBackend.LazrsParallel if workers != 1 else laspy.LazBackend.Lazrs
     m = load_mission(mission)
@@ -54,9 +54,9 @@ def _floor(mission: Path, workers: int, memory: str) -> dict:
 
 
 def _run(mission: Path, workers: int, memory: str) -> dict:
-    from mmsqa.mission import load_mission
     from mmsqa.pipeline import run
-    from mmsqa.stages import executor_for
+    from mmsqa.project.mission import load_mission
+    from mmsqa.runtime.executing import executor_for
 
     m = load_mission(mission)
     ex = executor_for(m, workers or None, None, memory or None)

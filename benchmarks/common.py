@@ -40,7 +40,7 @@ def plain_read(
     chunks, touching the dimensions ``dims`` the measured stage needs."""
     import laspy
 
-    from mmsqa.mission import load_mission
+    from mmsqa.project.mission import load_mission
 
     n = 0
     t0 = time.perf_counter()

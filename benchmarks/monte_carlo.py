@@ -40,12 +40,12 @@ def normalised_errors(
 ) -> dict[str, list[float]]:
     from scipy.spatial.transform import Rotation
 
+    from mmsqa.adjustment.rounds import tie_and_adjust
     from mmsqa.io.calibration import read_calibration
     from mmsqa.io.sbet import read_sbet
-    from mmsqa.mission import load_mission
-    from mmsqa.parallel import LocalExecutor, closing
-    from mmsqa.rounds import tie_and_adjust
-    from mmsqa.stages import segment
+    from mmsqa.project.mission import load_mission
+    from mmsqa.runtime.parallel import LocalExecutor, closing
+    from mmsqa.segmentation.stage import segment
 
     mission = load_mission(project)
     if settings:
@@ -60,7 +60,7 @@ def normalised_errors(
     for s, name in enumerate(corr.sensors):
         nominal, true = mission.calibration[name], true_cal[name]
         want = Rotation.from_matrix(true.matrix @ nominal.matrix.T).as_rotvec()
-        from mmsqa.rotation import euler_zyx
+        from mmsqa.core.rotation import euler_zyx
 
         got = Rotation.from_matrix(euler_zyx(corr.sensor[s, 0:3])).as_rotvec()
         bore = (got - want) / corr.sensor_std[s, 0:3]

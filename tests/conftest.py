@@ -33,7 +33,7 @@ def small_mission(tmp_path_factory) -> Path:
 @pytest.fixture(scope="session")
 def mission(small_mission):
     """The small simulated mission, loaded."""
-    from mmsqa.mission import load_mission
+    from mmsqa.project.mission import load_mission
 
     return load_mission(small_mission)
 

@@ -21,16 +21,16 @@ class Written:
 
 def segmented(mission: Any, folder: Path, edited: Path | None = None) -> Written:
     from mmsqa.report.segments import write_segment_outputs
-    from mmsqa.stages import segment
+    from mmsqa.segmentation.stage import segment
 
     result = segment(mission, edited=edited)
     return Written(result, Path(folder), write_segment_outputs(result, mission, Path(folder)))
 
 
 def planes_written(mission: Any, folder: Path, segmentation: Any = None, **kw: Any) -> Written:
+    from mmsqa.planes.stage import extract_tie_planes
     from mmsqa.report.planes import write_planes_outputs
-    from mmsqa.segmentation import segment_mission
-    from mmsqa.stages import extract_tie_planes
+    from mmsqa.segmentation.segments import segment_mission
 
     segmentation = segmentation or segment_mission(mission)
     result = extract_tie_planes(mission, segmentation, store=Path(folder) / ".patch-samples", **kw)
@@ -39,8 +39,8 @@ def planes_written(mission: Any, folder: Path, segmentation: Any = None, **kw: A
 
 
 def adjusted(mission: Any, samples: Any, segmentation: Any, folder: Path, **kw: Any) -> Written:
+    from mmsqa.adjustment.stage import adjust
     from mmsqa.pipeline import write_adjustment
-    from mmsqa.stages import adjust
 
     result = adjust(mission, samples, segmentation, **kw)
     write_adjustment(result, mission, segmentation, Path(folder))
@@ -54,9 +54,9 @@ def simulated_run(
     the mission, the run's result and its points' errors against the truth."""
     import dataclasses
 
-    from mmsqa.mission import load_mission
-    from mmsqa.parallel import LocalExecutor
     from mmsqa.pipeline import run
+    from mmsqa.project.mission import load_mission
+    from mmsqa.runtime.parallel import LocalExecutor
     from mmsqa.simulate.evaluate import point_errors
     from mmsqa.simulate.mission import simulate
     from mmsqa.simulate.presets import preset

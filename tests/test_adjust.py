@@ -18,12 +18,12 @@ from scipy.spatial.transform import Rotation
 from mmsqa.adjustment.data import AdjustmentData
 from mmsqa.adjustment.model import Layout, PointSet, point_rows
 from mmsqa.adjustment.spline import TrajectorySpline
-from mmsqa.config import AdjustConfig
+from mmsqa.adjustment.stage import adjust
+from mmsqa.core.rotation import euler_zyx
 from mmsqa.io.calibration import read_calibration
 from mmsqa.io.sbet import read_sbet
-from mmsqa.rotation import euler_zyx
-from mmsqa.segmentation import segment_mission
-from mmsqa.stages import adjust
+from mmsqa.project.settings import AdjustConfig
+from mmsqa.segmentation.segments import segment_mission
 
 #: every test here runs a stage or more on the simulated mission
 pytestmark = pytest.mark.slow
@@ -352,8 +352,8 @@ def test_tie_samples_file_is_checked(tmp_path):
 
 
 def test_unknown_adjust_key_is_an_error(tmp_path):
-    from mmsqa.config import load_project
     from mmsqa.errors import ConfigError
+    from mmsqa.project.settings import load_project
 
     p = tmp_path / "project.toml"
     p.write_text("[adjust]\nboresight_sigmaa = 0.1\n")
@@ -439,7 +439,7 @@ def test_planted_outliers_are_removed_and_the_figures_hold(
 def test_one_direction_ambiguity_is_flagged(tmp_path_factory, adjusted):
     """All passes one way: the lever-arm/offset ambiguity is reported, not silently solved; with
     passes both ways (the main mission) it is not."""
-    from mmsqa.mission import load_mission
+    from mmsqa.project.mission import load_mission
     from mmsqa.simulate.mission import simulate
     from mmsqa.simulate.presets import preset
 
@@ -597,7 +597,7 @@ def test_the_adjustment_does_not_depend_on_the_number_of_workers(
     The blocks of tie planes are views of the problem's points, not copies."""
     import pickle
 
-    import mmsqa.parallel
+    import mmsqa.runtime.parallel
     from mmsqa.adjustment import solve as solve_module
     from mmsqa.adjustment.estimate import build_problem
 
@@ -609,8 +609,10 @@ def test_the_adjustment_does_not_depend_on_the_number_of_workers(
     from mmsqa.adjustment import estimate
 
     forked = []
-    real = mmsqa.parallel.map_processes
-    monkeypatch.setattr(mmsqa.parallel, "map_processes", lambda *a: forked.append(1) or real(*a))
+    real = mmsqa.runtime.parallel.map_processes
+    monkeypatch.setattr(
+        mmsqa.runtime.parallel, "map_processes", lambda *a: forked.append(1) or real(*a)
+    )
     measured = []  # where the control and check points were measured, and beside what
     looks = estimate._separations
     monkeypatch.setattr(

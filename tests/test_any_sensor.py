@@ -10,8 +10,8 @@ import dataclasses
 import numpy as np
 import pytest
 
-from mmsqa.config import AdjustConfig, PlanesConfig
 from mmsqa.planes.noise import FACTORS, derived_config
+from mmsqa.project.settings import AdjustConfig, PlanesConfig
 
 
 def test_thresholds_follow_the_noise_with_the_settings_as_floors():
@@ -43,8 +43,8 @@ def test_the_noise_is_measured_across_the_whole_of_every_file(mission, monkeypat
     road carry less of the range noise), from places spread from the first eighth of every file
     to its last."""
     from mmsqa.io.las import LasSource
-    from mmsqa.parallel import LocalExecutor
-    from mmsqa.stages import measure_noise
+    from mmsqa.planes.stage import measure_noise
+    from mmsqa.runtime.parallel import LocalExecutor
 
     starts: dict[str, list[float]] = {}
     original = LasSource.window
@@ -77,8 +77,8 @@ def test_a_given_noise_is_taken_as_it_is(mission):
 def test_a_multi_beam_sensors_beams_sweep_cones_about_its_spin_axis():
     """The simulator's beam at scan angle theta and elevation e: the georeferencing model's scan
     angle is theta, its angle out of the plane x = 0 is e."""
-    from mmsqa.georeference import scan_angle
-    from mmsqa.scangeometry import out_of_plane
+    from mmsqa.core.georeference import scan_angle
+    from mmsqa.planes.scangeometry import out_of_plane
     from mmsqa.simulate.scanner import unit_beams
 
     theta = np.radians(np.linspace(-179, 179, 50))
@@ -102,7 +102,7 @@ def test_a_multi_beam_sensor_fires_all_its_beams_at_every_step():
 
 
 def _cone_vectors(beams_deg, tilt_deg=0.0, rng=None):
-    from mmsqa.rotation import rot_y
+    from mmsqa.core.rotation import rot_y
     from mmsqa.simulate.scanner import unit_beams
 
     rng = rng or np.random.default_rng(1)
@@ -113,8 +113,8 @@ def _cone_vectors(beams_deg, tilt_deg=0.0, rng=None):
 
 
 def test_the_beams_of_a_multi_beam_sensor_are_found_and_a_profile_scanner_has_one():
-    from mmsqa.georeference import scan_angle
-    from mmsqa.scangeometry import find_beams, out_of_plane
+    from mmsqa.core.georeference import scan_angle
+    from mmsqa.planes.scangeometry import find_beams, out_of_plane
 
     def beams_in(r):
         return np.degrees(find_beams(out_of_plane(r), scan_angle(r)))
@@ -134,7 +134,7 @@ def test_the_peaks_of_a_histogram_are_scipys():
     flat tops, ties and peaks closer than the distance."""
     from scipy.signal import find_peaks as scipy_peaks
 
-    from mmsqa.scangeometry import find_peaks
+    from mmsqa.planes.scangeometry import find_peaks
 
     rng = np.random.default_rng(5)
     for trial in range(300):
@@ -151,8 +151,8 @@ def test_the_peaks_of_a_histogram_are_scipys():
 
 @pytest.mark.parametrize("tilt", [0.0, 0.3])
 def test_the_cones_of_a_multi_beam_sensor_show_a_mounting_turned_under_them(tilt):
-    from mmsqa.georeference import SensorCalibration
-    from mmsqa.scangeometry import ScanGeometry
+    from mmsqa.core.georeference import SensorCalibration
+    from mmsqa.planes.scangeometry import ScanGeometry
 
     g = ScanGeometry("V1")
     cal = {"V1": SensorCalibration("V1", np.zeros(3), np.zeros(3))}
@@ -223,7 +223,7 @@ def test_a_prior_that_holds_the_estimate_back_is_widened_until_the_data_decide()
     from test_solver import CFG, SEGMENTATION, _data, _estimated_minus_wanted
 
     from mmsqa.adjustment.estimate import adjust_block
-    from mmsqa.rounds import widen_held_priors
+    from mmsqa.adjustment.rounds import widen_held_priors
 
     data, traj, nominal = _data()
     tight = dataclasses.replace(CFG, boresight_sigma=0.02)

@@ -110,10 +110,19 @@ def test_no_import_circle():
 @pytest.mark.parametrize(
     "core, above",
     [
-        ("mmsqa.adjustment.solve", ("mmsqa.parallel", "mmsqa.planes.extract", "mmsqa.mission")),
-        ("mmsqa.adjustment.estimate", ("mmsqa.parallel", "mmsqa.mission", "mmsqa.pipeline")),
-        ("mmsqa.georeference", ("mmsqa.mission", "mmsqa.pointstream")),
-        ("mmsqa.control", ("mmsqa.planes.extract", "mmsqa.planes.scan", "mmsqa.mission")),
+        (
+            "mmsqa.adjustment.solve",
+            ("mmsqa.runtime.parallel", "mmsqa.planes.extract", "mmsqa.project.mission"),
+        ),
+        (
+            "mmsqa.adjustment.estimate",
+            ("mmsqa.runtime.parallel", "mmsqa.project.mission", "mmsqa.pipeline"),
+        ),
+        ("mmsqa.core.georeference", ("mmsqa.project.mission", "mmsqa.runtime.pointstream")),
+        (
+            "mmsqa.planes.control",
+            ("mmsqa.planes.extract", "mmsqa.planes.scan", "mmsqa.project.mission"),
+        ),
     ],
 )
 def test_the_pure_core_does_not_reach_up(core, above):
@@ -141,6 +150,6 @@ def test_the_verbs_are_flat():
         "run",
     ):
         assert callable(getattr(mmsqa, verb)), verb
-    assert mmsqa.adjust.__module__ == "mmsqa.stages"  # the verb, not the subpackage
+    assert mmsqa.adjust.__module__ == "mmsqa.adjustment.stage"  # the verb, not the subpackage
     importlib.import_module("mmsqa.adjustment.estimate")  # importing the subpackage ...
     assert callable(mmsqa.adjust)  # ... does not rebind the verb

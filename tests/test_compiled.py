@@ -4,9 +4,9 @@ numbers to the bit (the same operations in the same order; no AVX-512 libm here)
 import numpy as np
 import pytest
 
-from mmsqa.georeference import SensorCalibration, scanner_vectors
-from mmsqa.rotation import euler_zyx
-from mmsqa.trajectory import LocalTrajectory
+from mmsqa.core.georeference import SensorCalibration, scanner_vectors
+from mmsqa.core.rotation import euler_zyx
+from mmsqa.core.trajectory import LocalTrajectory
 
 
 def _trajectory(n=400, rate=200.0):
@@ -118,7 +118,7 @@ def test_plain_shift_is_the_correction_shift_from_the_scanner_vectors():
     summed in the order of the axes (numpy's BLAS sums in its own): within 1e-13 m of the
     numpy numbers (shifts of centimetres, the difference of two mounts' vectors of up to a
     hundred metres: a few units in their last place)."""
-    from mmsqa.georeference import SensorCorrection, correction_shift
+    from mmsqa.core.georeference import SensorCorrection, correction_shift
 
     traj = _trajectory()
     t, x = _points(traj)
@@ -174,7 +174,7 @@ def test_plain_shift_interpolates_the_position_correction_as_np_interp_does():
 
 def test_turned_derivatives_are_einsums_numbers():
     from mmsqa.compiled.partials import turned_derivatives
-    from mmsqa.rotation import euler_zyx_derivatives
+    from mmsqa.core.rotation import euler_zyx_derivatives
 
     rng = np.random.default_rng(12)
     rot = euler_zyx(rng.normal(0, 1, (5000, 3)))
@@ -215,7 +215,7 @@ def _near_control_numpy(control, reach, local):
 
 
 def test_the_points_near_control_are_those_of_the_numpy_grid():
-    from mmsqa.control import _near_control
+    from mmsqa.planes.control import _near_control
 
     rng = np.random.default_rng(14)
     local = np.column_stack(
@@ -772,7 +772,7 @@ def test_the_cubic_at_the_points_is_the_designs_product_to_rounding():
     summed in an order of its own (so to rounding, not to the bit); written into ``out``, also
     through a strided view (the x, y, z columns of a chunk)."""
     from mmsqa.compiled.polynomial import cubic_local
-    from mmsqa.frames import _cubic_design
+    from mmsqa.core.frames import _cubic_design
 
     rng = np.random.default_rng(8)
     xyz = np.column_stack(
@@ -994,8 +994,8 @@ def test_a_targets_likelihood_is_the_numpy_sum_with_the_far_terms_left_out():
     terms are not worked out; the bound they are left out by holds for SciPy's numbers."""
     from scipy.special import log_ndtr
 
-    from mmsqa import control
     from mmsqa.compiled import likelihood
+    from mmsqa.planes import control
 
     address = likelihood.log_ndtr_address()
     assert address != 0  # this SciPy exports it: the compiled path is the one tested
@@ -1025,8 +1025,8 @@ def test_a_targets_likelihood_is_the_numpy_sum_with_the_far_terms_left_out():
 def test_a_scipy_without_the_exported_log_ndtr_takes_the_numpy_steps(monkeypatch):
     """Where SciPy does not export log_ndtr (the address 0), the centre's likelihood is the
     numpy steps', the same numbers."""
-    from mmsqa import control
     from mmsqa.compiled import likelihood
+    from mmsqa.planes import control
 
     r, bright, dark, cells, angle = next(_target_scenes(1))
     fast = (

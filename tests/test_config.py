@@ -2,8 +2,8 @@
 
 import pytest
 
-from mmsqa.config import ProjectConfig, from_mapping, load_project
 from mmsqa.errors import ConfigError
+from mmsqa.project.settings import ProjectConfig, from_mapping, load_project
 
 MINIMAL = """
 [project]
@@ -76,7 +76,7 @@ def test_project_errors(tmp_path, text, message):
 
 def test_a_project_without_a_trajectory_is_strips_as_delivered(tmp_path):
     """No [trajectory] (and no [calibration]) is no error: mmsqa run checks such strips as
-    delivered (mmsqa.strips); the adjustment asks for a trajectory with a message that says so."""
+    delivered (mmsqa.qa.strips); the adjustment asks for a trajectory with a message that says so."""
     cfg = _load(tmp_path, MINIMAL.replace('[trajectory]\nfile = "t.sbet"\n', ""))
     assert cfg.trajectory is None and cfg.separation.passes == "auto"
 
@@ -85,8 +85,8 @@ def test_the_adjustment_of_strips_without_a_trajectory_is_a_clear_error(small_mi
     import dataclasses
 
     from mmsqa.errors import InputError
-    from mmsqa.mission import load_mission
     from mmsqa.pipeline import run
+    from mmsqa.project.mission import load_mission
 
     strips = dataclasses.replace(load_mission(small_mission), trajectory=None)
     with pytest.raises(

@@ -121,8 +121,9 @@ def test_a_copy_lost_while_it_is_read_is_a_clear_error(laz, tmp_path):
 def test_the_copies_folder_is_off_when_asked_on_a_small_disk_and_never_an_old_one(
     mission, tmp_path, monkeypatch, caplog
 ):
-    from mmsqa.parallel import LocalExecutor
-    from mmsqa.stages import DECODED_FOLDER, decoded_folder
+    from mmsqa.io.decoded import DECODED_FOLDER
+    from mmsqa.runtime.executing import decoded_folder
+    from mmsqa.runtime.parallel import LocalExecutor
 
     stale = tmp_path / DECODED_FOLDER
     stale.mkdir()
@@ -135,7 +136,7 @@ def test_the_copies_folder_is_off_when_asked_on_a_small_disk_and_never_an_old_on
     assert decoded_folder(mission, tmp_path, object()) is None  # a cluster's executor
     usage = shutil.disk_usage(tmp_path)
     monkeypatch.setattr(shutil, "disk_usage", lambda p: usage._replace(free=50 * 2**20))
-    with caplog.at_level(logging.INFO, logger="mmsqa.stages"):
+    with caplog.at_level(logging.INFO, logger="mmsqa.runtime.executing"):
         assert decoded_folder(mission, tmp_path, ex) is None
     assert "every read decodes the LAZ files: their decoded copies would take" in caplog.text
 
@@ -158,11 +159,11 @@ def test_a_folder_held_in_memory_is_told_by_its_mount():
 
 def test_no_copies_on_a_file_system_held_in_memory(mission, tmp_path, monkeypatch, caplog):
     import mmsqa.io.decoded
-    from mmsqa.parallel import LocalExecutor
-    from mmsqa.stages import decoded_folder
+    from mmsqa.runtime.executing import decoded_folder
+    from mmsqa.runtime.parallel import LocalExecutor
 
     monkeypatch.setattr(mmsqa.io.decoded, "in_memory", lambda folder, mounts=None: True)
-    with caplog.at_level(logging.INFO, logger="mmsqa.stages"):
+    with caplog.at_level(logging.INFO, logger="mmsqa.runtime.executing"):
         assert decoded_folder(mission, tmp_path, LocalExecutor(1)) is None
     assert "is held in memory, and their decoded copies would take" in caplog.text
 
@@ -171,8 +172,8 @@ def test_no_copies_on_a_file_system_held_in_memory(mission, tmp_path, monkeypatc
 def test_the_scan_gives_the_same_from_the_copy_it_writes(mission, tmp_path):
     """The planes stage's scan writes the file's copy as it reads it, and gives the same
     patches and looks at the control as without, and as from the copy."""
-    from mmsqa.mission import share_mission
     from mmsqa.planes.scan import ScanJob, scan_file
+    from mmsqa.project.mission import share_mission
 
     folder = tmp_path / "decoded"
     _, path = mission.all_files()[0]

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from mmsqa.errors import ConfigError, InputError
-from mmsqa.mission import load_mission
+from mmsqa.project.mission import load_mission
 
 CHANNELS = {"S1": 0, "S2": 1}  #: the simulator writes each scanner's index as its channel
 
@@ -139,7 +139,7 @@ def test_a_channel_on_a_point_format_without_one_is_refused(copy):
 
 
 def test_the_pass_of_a_time_is_its_laser_on_interval():
-    from mmsqa.segmentation import pass_of
+    from mmsqa.segmentation.segments import pass_of
 
     intervals = [(10.0, 20.0), (30.0, 40.0)]
     t = np.array([9.9, 10.0, 15.0, 20.0, 25.0, 30.0, 40.0, 40.1])
@@ -150,7 +150,7 @@ def test_the_pass_of_a_time_is_its_laser_on_interval():
 def test_each_sensor_streams_its_own_points_of_a_file_of_two(copy):
     """Pass 1 of both scanners in one file, one after the other (not interleaved in time):
     each sensor's stream holds its points and only those, in chunks that are never empty."""
-    from mmsqa.pointstream import stream_points
+    from mmsqa.runtime.pointstream import stream_points
 
     sources = [copy / "lidar" / f"pass01_{s}.laz" for s in ("S1", "S2")]
     _merge(sources, copy / "lidar" / "pass01_both.laz", in_time_order=False)

@@ -82,8 +82,8 @@ def test_a_disk_too_small_for_the_corrected_files_refuses_with_the_numbers(
     small_mission, mission, planes, tmp_path, small_disk, capsys
 ):
     """`mmsqa apply` onto a 4 MB disk for 15 MB of corrected files: refused before writing."""
-    from mmsqa.segmentation import segment_mission
-    from mmsqa.stages import adjust
+    from mmsqa.adjustment.stage import adjust
+    from mmsqa.segmentation.segments import segment_mission
 
     corrections = adjust(mission, planes.samples, segment_mission(mission)).corrections
     saved = tmp_path / "corrections.npz"

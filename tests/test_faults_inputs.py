@@ -23,7 +23,7 @@ import numpy as np
 import pytest
 from conftest import pass_one
 
-from mmsqa.gpstime import ADJUSTED_OFFSET, SECONDS_PER_WEEK
+from mmsqa.core.gpstime import ADJUSTED_OFFSET, SECONDS_PER_WEEK
 from mmsqa.io.sbet import SBET_DTYPE
 from mmsqa.io.smrmsg import SMRMSG_DTYPE
 

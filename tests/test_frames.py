@@ -2,8 +2,14 @@ import numpy as np
 import pyproj
 import pytest
 
+from mmsqa.core.frames import (
+    LocalFrame,
+    PointCrs,
+    crs_from_user,
+    ecef_to_geodetic,
+    geodetic_to_ecef,
+)
 from mmsqa.errors import CrsError
-from mmsqa.frames import LocalFrame, PointCrs, crs_from_user, ecef_to_geodetic, geodetic_to_ecef
 
 
 def _frame(code="EPSG:25832", lat=48.15, lon=11.58, h=565.0):
@@ -90,7 +96,7 @@ def test_fast_crs_to_local_equals_pyproj():
 
 
 def test_fast_crs_to_local_falls_back_to_pyproj_when_the_fit_is_poor(monkeypatch):
-    import mmsqa.frames as frames
+    import mmsqa.core.frames as frames
 
     crs, frame = _frame()
     rng = np.random.default_rng(6)
@@ -118,7 +124,7 @@ def test_a_crs_without_a_geodetic_datum_is_refused():
     """A vertical CRS alone has no datum to put points on the ellipsoid with."""
     import pyproj
 
-    from mmsqa.frames import geodetic_of
+    from mmsqa.core.frames import geodetic_of
 
     with pytest.raises(CrsError, match="has no geodetic datum.*projected or geographic CRS"):
         geodetic_of(pyproj.CRS.from_epsg(5703))  # NAVD88 height

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from mmsqa.georeference import (
+from mmsqa.core.georeference import (
     SensorCalibration,
     SensorCorrection,
     georeference,
@@ -11,8 +11,8 @@ from mmsqa.georeference import (
     inverse_georeference,
     scan_angle,
 )
-from mmsqa.rotation import euler_zyx, rot_x
-from mmsqa.trajectory import Pose
+from mmsqa.core.rotation import euler_zyx, rot_x
+from mmsqa.core.trajectory import Pose
 
 
 @pytest.fixture
@@ -116,8 +116,8 @@ def test_correction_shift_is_equation_2_minus_equation_1():
     with the corrections minus without, to a nanometre with the exact pose; with the rotation
     interpolated element by element (a vehicle turning at 30 deg/s, 200 Hz trajectory) to well
     under a micrometre."""
-    from mmsqa.georeference import correction_shift
-    from mmsqa.trajectory import LocalTrajectory
+    from mmsqa.core.georeference import correction_shift
+    from mmsqa.core.trajectory import LocalTrajectory
 
     rng = np.random.default_rng(5)
     t = 100.0 + np.arange(400) / 200.0
@@ -147,8 +147,8 @@ def test_correction_shift_is_equation_2_minus_equation_1():
 def test_the_production_inverse_is_the_model_inverse():
     """``scanner_vectors`` (the reader's path: no rotation matrices formed) gives what
     ``inverse_georeference`` gives at the trajectory's interpolated poses, to a nanometre."""
-    from mmsqa.georeference import scanner_vectors
-    from mmsqa.trajectory import LocalTrajectory
+    from mmsqa.core.georeference import scanner_vectors
+    from mmsqa.core.trajectory import LocalTrajectory
 
     rng = np.random.default_rng(8)
     t = 50.0 + np.arange(300) / 200.0
@@ -171,7 +171,7 @@ def test_the_production_inverse_is_the_model_inverse():
 
 
 def test_the_sensor_vector_names_its_parts():
-    from mmsqa.georeference import BORESIGHT, LATENCY, LEVER_ARM, RANGE_OFFSET, SCAN_SCALE
+    from mmsqa.core.georeference import BORESIGHT, LATENCY, LEVER_ARM, RANGE_OFFSET, SCAN_SCALE
 
     c = SensorCorrection([0.01, 0.02, 0.03], [1e-4, 2e-4, 3e-4], 0.004, 5e-5, 0.003)
     v = c.vector()
@@ -187,7 +187,7 @@ def test_the_sensor_vector_names_its_parts():
 
 def _turning_trajectory():
     """A vehicle at 8 m/s turning at 30 deg/s and rocking, 200 Hz."""
-    from mmsqa.trajectory import LocalTrajectory
+    from mmsqa.core.trajectory import LocalTrajectory
 
     t = 100.0 + np.arange(400) / 200.0
     ang = np.column_stack([0.02 * np.sin(t), 0.03 * np.cos(2 * t), np.radians(30.0) * (t - t[0])])
@@ -227,7 +227,7 @@ def test_a_latency_moves_a_point_as_the_pose_a_moment_later_would():
 def test_the_latency_derivative_and_shift(setup):
     """d x / d latency is the point velocity (the model is linear in it), against finite
     differences; the correction shift with a latency is equation (2) minus equation (1)."""
-    from mmsqa.georeference import correction_shift
+    from mmsqa.core.georeference import correction_shift
 
     r, pose, sensor, corr, dp, dth = setup
     u = np.random.default_rng(2).normal(0, 8.0, (len(r), 3))

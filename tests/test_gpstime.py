@@ -3,7 +3,7 @@ import datetime as dt
 import numpy as np
 import pytest
 
-from mmsqa.gpstime import (
+from mmsqa.core.gpstime import (
     SECONDS_PER_WEEK,
     gps_seconds_from_utc,
     unwrap_week_seconds,

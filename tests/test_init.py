@@ -4,8 +4,8 @@ several."""
 
 from __future__ import annotations
 
-from mmsqa.config import load_project
-from mmsqa.init import write_project_template
+from mmsqa.project.init import write_project_template
+from mmsqa.project.settings import load_project
 
 
 def _touch(folder, *names):
@@ -64,7 +64,7 @@ def test_every_commented_default_uncommented_reads_back_as_the_default(tmp_path)
     import dataclasses
     import tomllib
 
-    from mmsqa.config import ProjectConfig
+    from mmsqa.project.settings import ProjectConfig
 
     text = write_project_template(tmp_path).read_text()
     defaults = {}

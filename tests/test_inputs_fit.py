@@ -13,11 +13,11 @@ import numpy as np
 import pytest
 from conftest import INPUTS
 
-from mmsqa.georeference import SensorCalibration
+from mmsqa.core.georeference import SensorCalibration
 from mmsqa.io.calibration import read_calibration, write_calibration
-from mmsqa.mission import load_mission
 from mmsqa.pipeline import run
-from mmsqa.scangeometry import ScanGeometry
+from mmsqa.planes.scangeometry import ScanGeometry
+from mmsqa.project.mission import load_mission
 
 pytestmark = pytest.mark.slow
 
@@ -75,7 +75,7 @@ def test_two_scanners_in_one_sensor_group(small_mission, tmp_path):
 def test_the_scan_plane_fit_measures_a_rotation_and_a_scatter():
     """Beams in the scan plane, turned by 0.3 deg about the scanner's z axis: a tilt of 0.3 deg
     and no scatter; with noise out of the plane, a scatter and no tilt."""
-    from mmsqa.rotation import euler_zyx
+    from mmsqa.core.rotation import euler_zyx
 
     theta = np.linspace(-2.5, 2.5, 5000)
     r = np.column_stack([np.zeros_like(theta), -np.sin(theta), np.cos(theta)]) * 10.0

@@ -6,8 +6,8 @@ import pyproj
 import pytest
 from conftest import shared_file
 
+from mmsqa.core.frames import PointCrs
 from mmsqa.errors import CrsError, InputError, OutputError
-from mmsqa.frames import PointCrs
 from mmsqa.io.las import LasSink, LasSource, xyz_of
 
 

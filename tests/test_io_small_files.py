@@ -3,12 +3,12 @@
 import numpy as np
 import pytest
 
-from mmsqa.config import AsciiTrajectoryFormat
+from mmsqa.core.georeference import SensorCalibration
 from mmsqa.errors import ConfigError, InputError
-from mmsqa.georeference import SensorCalibration
 from mmsqa.io.ascii_trajectory import read_ascii_trajectory
 from mmsqa.io.calibration import read_calibration, write_calibration
 from mmsqa.io.control import read_control, write_control
+from mmsqa.project.settings import AsciiTrajectoryFormat
 
 GOOD = "id,x,y,z,kind,role\nP1,691834.2,5336170.8,566.85,plane,control\nT1,691900,5336180,567,target,check\n"
 

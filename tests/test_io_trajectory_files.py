@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 from conftest import shared_file
 
+from mmsqa.core.trajectory import ARCMIN
 from mmsqa.errors import InputError
 from mmsqa.io.sbet import RECORD_SIZE, read_sbet, write_sbet
 from mmsqa.io.smrmsg import read_smrmsg, write_smrmsg
-from mmsqa.trajectory import ARCMIN
 
 
 def test_leeward_sbet_values():

@@ -8,8 +8,8 @@ scan_angle_rank the scanner recorded (facts stated in ../shared/data/README.md).
 import numpy as np
 from conftest import shared_file
 
-from mmsqa.frames import LocalFrame
-from mmsqa.georeference import SensorCalibration, inverse_georeference
+from mmsqa.core.frames import LocalFrame
+from mmsqa.core.georeference import SensorCalibration, inverse_georeference
 from mmsqa.io.las import LasSource, xyz_of
 from mmsqa.io.sbet import read_sbet
 

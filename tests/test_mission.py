@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from mmsqa.errors import ConfigError, CrsError, InputError, TimeRangeError
-from mmsqa.info import format_info, mission_info
-from mmsqa.mission import load_mission
-from mmsqa.pointstream import stream_points
+from mmsqa.project.info import format_info, mission_info
+from mmsqa.project.mission import load_mission
+from mmsqa.runtime.pointstream import stream_points
 
 
 def test_load_and_info(copy):
@@ -116,8 +116,8 @@ def test_settings_from_python_are_checked_as_the_project_files_are(mission):
 
 
 def test_two_files_of_one_name_are_not_corrected_into_one_folder(mission, tmp_path):
+    from mmsqa.apply.stage import apply_corrections
     from mmsqa.errors import OutputError
-    from mmsqa.stages import apply_corrections
 
     (_, a), _ = mission.all_files()[:2]
     out = tmp_path / "corrected"
@@ -131,7 +131,7 @@ def test_a_stage_that_needs_the_trajectory_says_so_when_there_is_none(mission):
     itself."""
     import dataclasses
 
-    from mmsqa.stages import segment
+    from mmsqa.segmentation.stage import segment
 
     bare = dataclasses.replace(mission, trajectory=None)
     with pytest.raises(
@@ -147,9 +147,9 @@ def test_a_stage_that_needs_the_trajectory_says_so_when_there_is_none(mission):
 def test_an_accuracy_file_that_does_not_cover_the_laser_on_times_is_refused(copy):
     """Held at its ends, a short accuracy file would be taken for the trajectory's accuracy
     over the rest: refused before any work, with both time ranges."""
+    from mmsqa.core.trajectory import TrajectoryAccuracy
     from mmsqa.io.smrmsg import read_smrmsg, write_smrmsg
-    from mmsqa.stages import segment
-    from mmsqa.trajectory import TrajectoryAccuracy
+    from mmsqa.segmentation.stage import segment
 
     acc = read_smrmsg(copy / "trajectory.smrmsg")
     keep = slice(0, len(acc.time) // 10)
@@ -170,7 +170,7 @@ def test_an_accuracy_file_that_does_not_cover_the_laser_on_times_is_refused(copy
 def test_the_inputs_notes_name_unused_sensors_and_far_control(copy):
     import csv
 
-    from mmsqa.checks import input_notes
+    from mmsqa.project.checks import input_notes
 
     text = (copy / "project.toml").read_text()
     (copy / "project.toml").write_text(
@@ -194,7 +194,7 @@ def test_the_inputs_notes_name_unused_sensors_and_far_control(copy):
 def test_control_with_easting_and_northing_swapped_is_said_to_be_so(copy):
     import csv
 
-    from mmsqa.checks import far_control
+    from mmsqa.project.checks import far_control
 
     rows = list(csv.DictReader((copy / "control.csv").open()))
     rows[0]["x"], rows[0]["y"] = rows[0]["y"], rows[0]["x"]
@@ -241,7 +241,7 @@ def test_a_disk_too_small_for_the_corrected_files_is_refused_before_writing(
 ):
     import shutil as sh
 
-    import mmsqa.stages as stages
+    import mmsqa.apply.stage as stages
     from mmsqa.errors import OutputError
 
     monkeypatch.setattr(

@@ -9,8 +9,8 @@ from __future__ import annotations
 import pytest
 from helpers import simulated_run
 
-from mmsqa.mission import load_mission
-from mmsqa.parallel import LocalExecutor
+from mmsqa.project.mission import load_mission
+from mmsqa.runtime.parallel import LocalExecutor
 from mmsqa.simulate.mission import simulate
 
 pytestmark = pytest.mark.slow
@@ -63,9 +63,10 @@ def test_a_latency_is_recovered_where_the_street_turns_and_warned_of_when_not_es
     probed, std 0.07 ms: test_outputs_of_a_run's verdict is green)."""
     import tomllib
 
-    from mmsqa.parallel import closing
-    from mmsqa.rounds import tie_and_adjust
-    from mmsqa.stages import adjust, segment
+    from mmsqa.adjustment.rounds import tie_and_adjust
+    from mmsqa.adjustment.stage import adjust
+    from mmsqa.runtime.parallel import closing
+    from mmsqa.segmentation.stage import segment
 
     folder = tmp_path_factory.mktemp("latency") / "mission"
     sim = simulate(folder, seed=7, preset_name="latency", show_progress=False)

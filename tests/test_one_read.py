@@ -11,8 +11,8 @@ import laspy
 import numpy as np
 import pytest
 
-from mmsqa.mission import load_mission
-from mmsqa.segmentation import StreamPasses, TimeBins, segment_mission
+from mmsqa.project.mission import load_mission
+from mmsqa.segmentation.segments import StreamPasses, TimeBins, segment_mission
 
 
 def test_a_stream_is_split_where_its_times_jump_by_more_than_the_gap_forward_or_back():
@@ -77,7 +77,8 @@ def _segmenter(mission, made):
 def test_the_planes_read_finds_the_intervals_and_the_tie_planes_of_a_read_that_knew_them(
     mission, planes
 ):
-    from mmsqa.stages import cells_plan, extract_tie_planes
+    from mmsqa.planes.stage import extract_tie_planes
+    from mmsqa.qa.swath import cells_plan
 
     made: list = []
     got = extract_tie_planes(
@@ -94,7 +95,7 @@ def test_a_file_whose_gap_another_file_fills_is_read_again(small_mission, tmp_pa
     """A stretch of seconds cut out of one scanner's file while the other scanner's goes on:
     the file has a gap of its own, the mission none; the file is read again with the intervals,
     and the tie planes are those of a read that knew them."""
-    from mmsqa.stages import extract_tie_planes
+    from mmsqa.planes.stage import extract_tie_planes
 
     folder = tmp_path / "m"
     shutil.copytree(small_mission, folder, ignore=shutil.ignore_patterns("truth"))
@@ -105,7 +106,7 @@ def test_a_file_whose_gap_another_file_fills_is_read_again(small_mission, tmp_pa
     las.write(path)
     mission = load_mission(folder)
     made: list = []
-    with caplog.at_level(logging.INFO, logger="mmsqa.stages"):
+    with caplog.at_level(logging.INFO, logger="mmsqa.planes.stage"):
         got = extract_tie_planes(mission, _segmenter(mission, made), workers=2)
     assert "1 file(s) have gaps that other files fill" in caplog.text
     seg = segment_mission(mission)
@@ -116,10 +117,10 @@ def test_a_file_whose_gap_another_file_fills_is_read_again(small_mission, tmp_pa
 def test_an_accuracy_file_short_of_the_points_is_refused_at_the_first_chunk_it_misses(copy):
     """Without a read of the times first, the planes stage's read checks every chunk: the
     same error as the segment stage's, naming the file whose points it does not cover."""
+    from mmsqa.core.trajectory import TrajectoryAccuracy
     from mmsqa.errors import InputError
     from mmsqa.io.smrmsg import read_smrmsg, write_smrmsg
-    from mmsqa.stages import extract_tie_planes
-    from mmsqa.trajectory import TrajectoryAccuracy
+    from mmsqa.planes.stage import extract_tie_planes
 
     acc = read_smrmsg(copy / "trajectory.smrmsg")
     keep = slice(0, len(acc.time) // 10)

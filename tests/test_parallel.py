@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-from mmsqa.parallel import default_workers, map_processes
+from mmsqa.runtime.parallel import default_workers, map_processes
 
 
 def test_map_processes_equals_a_plain_map():
@@ -17,8 +17,8 @@ def test_map_processes_equals_a_plain_map():
 def test_stream_is_the_same_with_one_or_more_threads(small_mission):
     import numpy as np
 
-    from mmsqa.mission import load_mission
-    from mmsqa.pointstream import stream_points
+    from mmsqa.project.mission import load_mission
+    from mmsqa.runtime.pointstream import stream_points
 
     m = load_mission(small_mission)
     sensor, path = m.all_files()[0]
@@ -28,7 +28,7 @@ def test_stream_is_the_same_with_one_or_more_threads(small_mission):
 
 
 def test_memory_budget_sets_the_number_of_workers():
-    from mmsqa.parallel import MAIN_MEMORY, WORKER_MEMORY, LocalExecutor, parse_memory
+    from mmsqa.runtime.parallel import MAIN_MEMORY, WORKER_MEMORY, LocalExecutor, parse_memory
 
     assert parse_memory("4GB") == 4 * 2**30
     assert parse_memory("512 MB") == 512 * 2**20
@@ -43,7 +43,7 @@ def test_a_memory_budget_that_is_not_a_size_is_refused():
     import pytest
 
     from mmsqa.errors import ConfigError
-    from mmsqa.parallel import parse_memory
+    from mmsqa.runtime.parallel import parse_memory
 
     with pytest.raises(ConfigError, match="'four gigs' is not a size.*like 4GB"):
         parse_memory("four gigs")
@@ -53,7 +53,7 @@ def test_a_memory_budget_too_small_for_one_worker_is_refused():
     import pytest
 
     from mmsqa.errors import ConfigError
-    from mmsqa.parallel import LocalExecutor
+    from mmsqa.runtime.parallel import LocalExecutor
 
     with pytest.raises(ConfigError, match="holds no worker.*need 1.7 GB"):
         LocalExecutor(memory=2**30)
@@ -62,8 +62,8 @@ def test_a_memory_budget_too_small_for_one_worker_is_refused():
 def test_the_project_file_sets_the_execution(small_mission, tmp_path):
     import shutil
 
-    from mmsqa.mission import load_mission
-    from mmsqa.stages import executor_for
+    from mmsqa.project.mission import load_mission
+    from mmsqa.runtime.executing import executor_for
 
     project = tmp_path / "project.toml"
     text = (
@@ -92,9 +92,11 @@ def test_results_are_the_same_on_one_process_and_on_a_dask_cluster(mission, plan
     import pytest
 
     distributed = pytest.importorskip("distributed")
-    from mmsqa.parallel import DaskExecutor, LocalExecutor
-    from mmsqa.segmentation import segment_mission
-    from mmsqa.stages import adjust, apply_corrections, extract_tie_planes
+    from mmsqa.adjustment.stage import adjust
+    from mmsqa.apply.stage import apply_corrections
+    from mmsqa.planes.stage import extract_tie_planes
+    from mmsqa.runtime.parallel import DaskExecutor, LocalExecutor
+    from mmsqa.segmentation.segments import segment_mission
 
     corr = adjust(mission, planes.samples, segment_mission(mission)).corrections
     with distributed.LocalCluster(
@@ -134,7 +136,7 @@ def test_a_scheduler_that_does_not_answer_is_named(monkeypatch):
     import pytest
 
     from mmsqa.errors import ConfigError
-    from mmsqa.parallel import DaskExecutor
+    from mmsqa.runtime.parallel import DaskExecutor
 
     pytest.importorskip("distributed")
     with socket.socket() as s:  # a port that nothing listens on
@@ -150,7 +152,7 @@ def test_a_scheduler_without_the_dask_package_says_what_to_install(monkeypatch):
     import pytest
 
     from mmsqa.errors import ConfigError
-    from mmsqa.parallel import DaskExecutor
+    from mmsqa.runtime.parallel import DaskExecutor
 
     monkeypatch.setitem(sys.modules, "distributed", None)  # as if not installed
     with pytest.raises(ConfigError, match=r"needs the package 'distributed'.*mmsqa\[dask\]"):
@@ -159,7 +161,7 @@ def test_a_scheduler_without_the_dask_package_says_what_to_install(monkeypatch):
 
 _STARTS_POOLS = """
 import math, sys
-from mmsqa.parallel import install_stop_handlers, map_processes
+from mmsqa.runtime.parallel import install_stop_handlers, map_processes
 install_stop_handlers()  # as the command line does
 print("ready", flush=True)  # the test signals only once the handlers are in place
 try:
@@ -198,7 +200,7 @@ def test_sigterm_while_process_pools_start_always_unwinds():
 
 
 def test_the_budget_is_checked_again_against_what_the_main_process_holds(monkeypatch, caplog):
-    import mmsqa.parallel as par
+    import mmsqa.runtime.parallel as par
 
     ex = par.LocalExecutor(workers=4, memory=par.MAIN_MEMORY + 3 * par.WORKER_MEMORY + 1)
     assert ex.workers == 3
@@ -218,8 +220,8 @@ def test_workers_share_the_stage_mission(mission, tmp_path):
     instead of loading it for every file); another project is loaded anew."""
     import shutil
 
-    from mmsqa.mission import share_mission, task_mission
-    from mmsqa.parallel import LocalExecutor
+    from mmsqa.project.mission import share_mission, task_mission
+    from mmsqa.runtime.parallel import LocalExecutor
 
     with share_mission(mission):
         assert task_mission(str(mission.path)) is mission
@@ -234,7 +236,7 @@ def test_workers_share_the_stage_mission(mission, tmp_path):
 
 def _trajectory_id(project: str) -> int:
     from mmsqa.compiled import _first
-    from mmsqa.mission import task_mission
+    from mmsqa.project.mission import task_mission
 
     m = task_mission(project)
     # computed before the fork, not in the worker: the trajectory in the local frame, the
@@ -255,7 +257,7 @@ def test_control_local_is_a_copy_of_the_coordinates_computed_once(mission):
 
 
 def test_closures_called_on_forked_processes_come_back_in_order():
-    from mmsqa.parallel import call_forked
+    from mmsqa.runtime.parallel import call_forked
 
     values = [3.0, 1.0, 4.0, 1.5]
     thunks = [lambda v=v: (v, math.sqrt(v)) for v in values]  # closures: never pickled
@@ -267,7 +269,7 @@ def test_background_outputs_are_there_after_the_join_and_their_error_comes_back(
     import os
 
     from mmsqa.errors import OutputError
-    from mmsqa.parallel import Background
+    from mmsqa.runtime.parallel import Background
 
     def write(name):
         (tmp_path / name).write_text(str(os.getpid()))
@@ -304,10 +306,10 @@ def test_a_task_alone_takes_every_core_and_gives_the_same(mission):
     """A stage of one file runs it in the main process, which then decodes (lazrs' threaded
     codec) and works out its blocks of points on every core the workers would have had; tasks
     in forked workers take one thread. The scan gives the same patches and looks either way."""
-    from mmsqa.mission import share_mission
-    from mmsqa.parallel import LocalExecutor
     from mmsqa.planes.scan import ScanJob, scan_file
-    from mmsqa.stages import _threads_for
+    from mmsqa.project.mission import share_mission
+    from mmsqa.runtime.executing import threads_for as _threads_for
+    from mmsqa.runtime.parallel import LocalExecutor
 
     assert LocalExecutor(2).threads_for(1) == 2 and LocalExecutor(2).threads_for(3) == 1
     assert LocalExecutor(1).threads_for(1) == 1
@@ -328,7 +330,7 @@ def test_one_worker_works_out_the_blocks_in_the_calling_thread():
     pool's does; with more workers they run on a pool."""
     import threading
 
-    from mmsqa.pointstream import block_pool
+    from mmsqa.runtime.pointstream import block_pool
 
     here = threading.get_ident()
     with block_pool(1) as pool:
@@ -354,12 +356,12 @@ def test_work_beside_the_workers_runs_once_here_while_they_work(caplog):
     to wait for, ``result()`` does it; cancelled, it is not done."""
     import logging
 
-    from mmsqa.parallel import while_workers_run
+    from mmsqa.runtime.parallel import while_workers_run
 
     _SET_UP.clear()
     imported = while_workers_run(lambda: _SET_UP.append("imported") or "value")
     failing = while_workers_run(lambda: 1 / 0)
-    with caplog.at_level(logging.DEBUG, logger="mmsqa.parallel"):
+    with caplog.at_level(logging.DEBUG, logger="mmsqa.runtime.parallel"):
         assert map_processes(_set_up_here, range(4), workers=2) == [0, 0, 0, 0]
     assert _SET_UP == ["imported"] and imported.result() == "value"
     assert "work beside the workers failed: division by zero" in caplog.text

@@ -125,7 +125,7 @@ def test_square_targets_are_located_as_well_as_discs(tmp_path, run, small_missio
     """The same mission with square targets (60 cm sides, turned at random on their surface,
     named in the control file): located as well as the discs (median 2.1 cm, 49 looks), each
     with its covariance; taken for discs (the control file's shape left out) they are not."""
-    from mmsqa.mission import load_mission
+    from mmsqa.project.mission import load_mission
     from mmsqa.simulate.mission import simulate
     from mmsqa.simulate.presets import preset
 
@@ -162,7 +162,7 @@ def test_square_targets_are_located_as_well_as_discs(tmp_path, run, small_missio
 
 
 def mmsqa_extract(m):
-    from mmsqa.stages import extract_tie_planes
+    from mmsqa.planes.stage import extract_tie_planes
 
     return extract_tie_planes(m, workers=2)
 
@@ -172,7 +172,7 @@ def test_target_centre_and_its_covariance_from_few_points():
     (the small mission's density, 5 to 12 points on the disc), at random phase and line direction:
     the located centre is off by about 1.5 cm per axis, without bias, and the covariance that the
     fit reports matches the errors."""
-    from mmsqa.control import _disc_centre
+    from mmsqa.planes.control import _disc_centre
 
     rng = np.random.default_rng(3)
     radius, errors, z = 0.3, [], []
@@ -253,7 +253,7 @@ def _patch(file, centre, normal, size=4.0, n=200, seed=0):
 
 
 def test_a_wall_and_the_recess_beside_it_do_not_match():
-    from mmsqa.config import PlanesConfig
+    from mmsqa.project.settings import PlanesConfig
 
     cfg = PlanesConfig()
     wall = _patch(0, [0, 0, 2], [0, 1, 0])
@@ -322,8 +322,8 @@ def test_a_full_tile_is_handed_over_before_the_vehicle_leaves_it():
     the rest of the visit makes a tile of its own; every point comes out exactly once."""
     import dataclasses
 
-    from mmsqa.config import PlanesConfig
     from mmsqa.planes.extract import TileBuffer
+    from mmsqa.project.settings import PlanesConfig
 
     cfg = dataclasses.replace(PlanesConfig(), tile_points=2500)
     buf = TileBuffer(cfg)
@@ -365,7 +365,7 @@ def test_a_target_that_is_not_there_is_not_located(small_mission, mission, plane
     points stand out of the road's own intensity. The real targets are located as before."""
     from helpers import planes_written
 
-    from mmsqa.mission import load_mission
+    from mmsqa.project.mission import load_mission
 
     ghosts = _with_invisible_targets(small_mission, tmp_path)
     m = load_mission(tmp_path)
@@ -386,9 +386,9 @@ def test_a_target_that_is_not_there_is_not_located(small_mission, mission, plane
     assert {r["verdict"] for r in summary if r["id"] in ghosts} <= {"not seen", "seen badly"}
     # the check statistics stay those of the data: per component within 1.5 times the 1 cm
     # survey sigma, and every ghost is listed as set aside, with its reason
+    from mmsqa.adjustment.stage import adjust
     from mmsqa.report.summary import summarize
-    from mmsqa.segmentation import segment_mission
-    from mmsqa.stages import adjust
+    from mmsqa.segmentation.segments import segment_mission
 
     adj = adjust(m, got.samples, segment_mission(m))
     s = summarize(m, adj, tie_planes=got.result)
@@ -403,7 +403,7 @@ def test_a_target_that_is_not_there_is_not_located(small_mission, mission, plane
 
 
 def test_the_disc_evidence_tells_a_disc_from_scattered_bright_points():
-    from mmsqa.control import EVIDENCE, INSIDE_BRIGHT, _contrast, _disc_evidence
+    from mmsqa.planes.control import EVIDENCE, INSIDE_BRIGHT, _contrast, _disc_evidence
 
     rng = np.random.default_rng(4)
     rel = np.column_stack([rng.uniform(-0.6, 0.6, (400, 2)), np.zeros(400)])
@@ -421,8 +421,8 @@ def test_a_point_at_a_step_is_not_located_on_either_surface():
     """A plane point surveyed where a 15 cm curb runs past it: the lidar shows two parallel
     surfaces at the point, and which was surveyed cannot be told from the data; a point on the
     road a metre from the curb is located."""
-    from mmsqa.config import PlanesConfig
-    from mmsqa.control import _observe
+    from mmsqa.planes.control import _observe
+    from mmsqa.project.settings import PlanesConfig
 
     rng = np.random.default_rng(2)
     g = np.arange(-1.0, 1.0, 0.05)
@@ -439,7 +439,7 @@ def test_a_point_at_a_step_is_not_located_on_either_surface():
 
 @pytest.mark.parametrize("spread", [5.0, 500.0])  # a grid the points fill, one they do not
 def test_the_occupied_cells_are_numpys_unique_whichever_way_they_are_found(spread):
-    from mmsqa.cellgrid import occupied
+    from mmsqa.core.cellgrid import occupied
 
     rng = np.random.default_rng(2)
     key3 = np.floor(rng.uniform(0, spread, (20000, 3))).astype(np.int64)
@@ -474,7 +474,7 @@ def test_the_planar_neighbours_are_those_a_lookup_per_offset_finds_in_its_order(
 def test_the_points_gathered_near_the_control_are_all_within_reach_and_no_more():
     from scipy.spatial import cKDTree
 
-    from mmsqa.control import NearControl, gather_near
+    from mmsqa.planes.control import NearControl, gather_near
 
     rng = np.random.default_rng(4)
     control = np.array([[10.0, 5.0, 1.0], [10.4, 5.3, 0.0], [80.0, -20.0, 2.0], [500.0, 0, 0]])
@@ -496,8 +496,8 @@ def test_the_points_gathered_near_the_control_are_all_within_reach_and_no_more()
 def test_scanner_vectors_of_a_few_points_are_those_of_the_whole_chunk(mission):
     """The planes stage works out the scanner vectors of its samples alone (on demand): they
     must be the numbers the whole chunk's inversion gives them, to the bit."""
-    from mmsqa.pointstream import stream_points
-    from mmsqa.scangeometry import SAMPLE, ScanGeometry
+    from mmsqa.planes.scangeometry import SAMPLE, ScanGeometry
+    from mmsqa.runtime.pointstream import stream_points
 
     sensor, path = mission.all_files()[0]
     every = next(iter(stream_points(mission, sensor, path, workers=2)))
@@ -560,8 +560,8 @@ def test_a_tie_plane_sees_a_segment_when_one_of_its_samples_lies_in_it():
 
 
 def test_pairs_tested_in_pieces_on_forked_processes_make_the_same_tie_planes(planes, monkeypatch):
-    from mmsqa.parallel import process_map
     from mmsqa.planes import match
+    from mmsqa.runtime.parallel import process_map
 
     patches = [p for t in planes.ties for p in t.patches]
     here, _ = match.match_patches(patches, planes.config)
@@ -576,7 +576,7 @@ def test_pairs_tested_in_pieces_on_forked_processes_make_the_same_tie_planes(pla
 def test_the_target_likelihood_terms_for_all_points_at_once_are_those_point_by_point():
     from scipy.special import log_ndtr
 
-    from mmsqa.control import _added, _distances, _square_margin
+    from mmsqa.planes.control import _added, _distances, _square_margin
 
     rng = np.random.default_rng(10)
     pts, cells = rng.normal(0, 0.2, (40, 2)), rng.normal(0, 0.1, (300, 2))

@@ -65,15 +65,17 @@ def test_the_reference_lists_the_exit_codes_of_the_command_line():
 
 
 def test_the_settings_reference_is_the_codes():
-    """docs/settings.md is what ``python -m mmsqa.settings_doc`` writes: every key of every
+    """docs/settings.md is what ``python -m mmsqa.project.settings_doc`` writes: every key of every
     section, with its default and meaning, as the config declares them."""
     import dataclasses
 
-    from mmsqa.config import PlanesConfig
-    from mmsqa.settings_doc import settings_reference
+    from mmsqa.project.settings import PlanesConfig
+    from mmsqa.project.settings_doc import settings_reference
 
     text = (ROOT / "docs" / "settings.md").read_text()
-    assert text == settings_reference(), "run: python -m mmsqa.settings_doc > docs/settings.md"
+    assert text == settings_reference(), (
+        "run: python -m mmsqa.project.settings_doc > docs/settings.md"
+    )
     for f in dataclasses.fields(PlanesConfig):
         assert f"| `{f.name}` |" in text
 
@@ -86,7 +88,7 @@ def test_the_references_segment_table_shows_the_defaults_and_its_qa_table_real_k
     import re
     import tomllib
 
-    from mmsqa.config import QaConfig, SegmentConfig
+    from mmsqa.project.settings import QaConfig, SegmentConfig
 
     text = REFERENCE.read_text()
     blocks = [tomllib.loads(b) for b in re.findall(r"```toml\n(.*?)```", text, re.S)]

@@ -1,9 +1,9 @@
-"""The one rotation convention (mmsqa.rotation), pinned down by what each angle does."""
+"""The one rotation convention (mmsqa.core.rotation), pinned down by what each angle does."""
 
 import numpy as np
 import pytest
 
-from mmsqa.rotation import (
+from mmsqa.core.rotation import (
     ecef_from_enu,
     ecef_from_ned,
     euler_zyx,

@@ -16,8 +16,8 @@ import numpy as np
 import pyproj
 import pytest
 
-from mmsqa.mission import load_mission
 from mmsqa.pipeline import run as run_mission
+from mmsqa.project.mission import load_mission
 
 #: every test here runs a stage or more on the simulated mission
 pytestmark = pytest.mark.slow
@@ -29,7 +29,7 @@ CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 def run(mission, tmp_path_factory):
     # one local worker, the tasks in this process: the whole run on the single-process path,
     # and the adjustment must follow it rather than take every core
-    from mmsqa.parallel import LocalExecutor
+    from mmsqa.runtime.parallel import LocalExecutor
 
     return run_mission(mission, tmp_path_factory.mktemp("run"), executor=LocalExecutor(1))
 
@@ -109,7 +109,7 @@ def test_the_swath_separation_gathered_on_the_side_is_the_one_read_from_the_file
     """The run gathers the separation's cells where the planes stage and apply read the points;
     reading every input and every corrected file again for it gives the same numbers, to the
     last bit, and the same images."""
-    from mmsqa.stages import swath_separation
+    from mmsqa.qa.swath import swath_separation
 
     read = swath_separation(
         mission, run.tie_planes.files, run.applied.folder, segmentation=run.segment.segmentation
@@ -387,7 +387,7 @@ def test_the_geopackage_opens_in_the_project_crs(run, mission):
 
 
 def test_apply_refuses_to_overwrite_an_input(mission, run):
-    from mmsqa.apply import apply_file
+    from mmsqa.apply.correct import apply_file
     from mmsqa.errors import OutputError
 
     _, path = mission.all_files()[0]
@@ -398,9 +398,9 @@ def test_apply_refuses_to_overwrite_an_input(mission, run):
 def test_the_cells_apply_gathers_are_those_of_the_corrected_file_read_back(mission, run, tmp_path):
     """Apply gathers the corrected points' cells from the integers it writes, scaled as laspy
     scales them: the same cells, to the bit, as the corrected file streamed again."""
-    from mmsqa.apply import apply_file
-    from mmsqa.separation import file_cells
-    from mmsqa.stages import cells_plan
+    from mmsqa.apply.correct import apply_file
+    from mmsqa.qa.separation import file_cells
+    from mmsqa.qa.swath import cells_plan
 
     plan = cells_plan(mission)
     assert plan is not None and not plan.split
@@ -425,10 +425,9 @@ def test_apply_reads_a_files_decoded_copy_to_the_same_bytes(mission, run, tmp_pa
     it reads is the copy's: a copy whose X is one unit more gives X one unit more, the rest the
     same (but for a unit where the millimetre moved rounds the shift the other way). The run's
     own copies are gone when it ends."""
-    from mmsqa.apply import apply_file
-    from mmsqa.io.decoded import read_records
+    from mmsqa.apply.correct import apply_file
+    from mmsqa.io.decoded import DECODED_FOLDER, read_records
     from mmsqa.io.las import LasSource
-    from mmsqa.stages import DECODED_FOLDER
 
     assert not (run.folder / DECODED_FOLDER).exists()
     sensor, path = mission.all_files()[0]
@@ -471,9 +470,9 @@ def test_cli_apply_checks_its_file_arguments(small_mission, run, capsys):
 
 
 def test_init_writes_a_project_that_loads(small_mission, tmp_path):
-    from mmsqa.config import load_project
     from mmsqa.errors import OutputError
-    from mmsqa.init import write_project_template
+    from mmsqa.project.init import write_project_template
+    from mmsqa.project.settings import load_project
 
     data = tmp_path / "survey"
     shutil.copytree(
@@ -496,9 +495,9 @@ def test_corrected_trajectory_keeps_the_imu_fields(run, mission, tmp_path):
     import dataclasses
     import shutil
 
-    from mmsqa.apply import apply_trajectory
+    from mmsqa.apply.correct import apply_trajectory
     from mmsqa.io.sbet import read_sbet, write_sbet
-    from mmsqa.mission import load_mission
+    from mmsqa.project.mission import load_mission
 
     copy = tmp_path / "m"
     shutil.copytree(mission.root, copy, ignore=shutil.ignore_patterns("mmsqa-out", "truth"))

@@ -53,7 +53,7 @@ def test_a_run_that_finds_no_tie_plane_is_red_and_corrects_nothing(mission, tmp_
     """Settings no data can meet (cells thinner than 0.5 mm against 5 mm range noise, taken as
     given, not raised to the measured noise): no tie plane, a red verdict that says what was
     measured against which threshold, and no corrected files unless forced."""
-    from mmsqa.stages import corrected_paths
+    from mmsqa.apply.stage import corrected_paths
 
     strict = mission.with_settings(planes={"cell_thickness": 0.0005, "from_data": False})
     # an earlier (forced) run's corrected files in the folder: they do not stay beside a red verdict

@@ -4,12 +4,12 @@ import numpy as np
 import pytest
 from helpers import segmented
 
-from mmsqa.config import SegmentConfig
+from mmsqa.core.trajectory import TrajectoryAccuracy
 from mmsqa.errors import ConfigError, InputError
 from mmsqa.io.segments import format_segments, read_segments, write_segments
+from mmsqa.project.settings import SegmentConfig
 from mmsqa.report.figures import figure_pages, segmentation_figure, segmentation_pngs
-from mmsqa.segmentation import Segment, Segmentation, laser_on_intervals, split_interval
-from mmsqa.trajectory import TrajectoryAccuracy
+from mmsqa.segmentation.segments import Segment, Segmentation, laser_on_intervals, split_interval
 
 CFG = SegmentConfig()
 
@@ -108,7 +108,7 @@ def test_multipath_that_doubles_the_rms_is_poor_gnss_against_the_missions_good_l
     """A 6 s episode from 2.6 to 4.8 cm total RMS, below poor_rms: poor against the mission's
     good level (poor_ratio times its median), so cut into pieces of at most poor_max_duration;
     without the good level (or against a level it does not exceed poor_ratio times) it is not."""
-    from mmsqa.segmentation import good_level
+    from mmsqa.segmentation.segments import good_level
 
     t = np.arange(0.0, 61.0)
     rms = np.where((t >= 27.0) & (t < 33.0), 0.048, 0.026)
@@ -144,7 +144,7 @@ def test_segment_table_and_flags(stage):
 
 
 def test_segments_without_control_are_flagged(stage, mission):
-    from mmsqa.segmentation import describe_segments
+    from mmsqa.segmentation.segments import describe_segments
 
     rows = describe_segments(stage.segmentation, mission.accuracy, [], None, 10)
     assert all(r["flag"] == "no control" for r in rows)
@@ -383,7 +383,7 @@ def test_format_lists_the_intervals(stage):
 def test_segment_config_errors(small_mission, tmp_path, section, message):
     p = tmp_path / "project.toml"
     p.write_text((small_mission / "project.toml").read_text() + "\n" + section)
-    from mmsqa.config import load_project
+    from mmsqa.project.settings import load_project
 
     with pytest.raises(ConfigError, match=message):
         load_project(p)

@@ -4,12 +4,12 @@ import laspy
 import numpy as np
 import pytest
 
-from mmsqa.georeference import georeference
+from mmsqa.core.georeference import georeference
 from mmsqa.io.calibration import read_calibration
 from mmsqa.io.control import read_control
 from mmsqa.io.las import LasSource, xyz_of
 from mmsqa.io.sbet import read_sbet
-from mmsqa.pointstream import stream_points
+from mmsqa.runtime.pointstream import stream_points
 
 
 def test_layout_and_formats(small_mission, mission):

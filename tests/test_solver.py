@@ -14,10 +14,10 @@ from scipy.spatial.transform import Rotation
 from mmsqa.adjustment.data import AdjustmentData
 from mmsqa.adjustment.estimate import adjust_block, build_problem
 from mmsqa.adjustment.solve import normal_equations
-from mmsqa.config import AdjustConfig
-from mmsqa.georeference import SensorCalibration, georeference, scanner_vectors
-from mmsqa.segmentation import Segment, Segmentation
-from mmsqa.trajectory import LocalTrajectory
+from mmsqa.core.georeference import SensorCalibration, georeference, scanner_vectors
+from mmsqa.core.trajectory import LocalTrajectory
+from mmsqa.project.settings import AdjustConfig
+from mmsqa.segmentation.segments import Segment, Segmentation
 
 SPEED = 5.0  #: [m/s]
 NOISE = 0.002  #: [m] point noise
@@ -122,7 +122,7 @@ def _data(
 
 def _compose(delta: np.ndarray, boresight: np.ndarray) -> np.ndarray:
     """The boresight angles of euler_zyx(delta) @ euler_zyx(boresight)."""
-    from mmsqa.rotation import euler_zyx, euler_zyx_from_matrix
+    from mmsqa.core.rotation import euler_zyx, euler_zyx_from_matrix
 
     return euler_zyx_from_matrix(euler_zyx(delta) @ euler_zyx(boresight))
 
@@ -137,7 +137,7 @@ CFG = AdjustConfig(
 
 def _estimated_minus_wanted(result, nominal) -> np.ndarray:
     """The estimated boresight correction minus the one that takes nominal to true [deg]."""
-    from mmsqa.rotation import euler_zyx
+    from mmsqa.core.rotation import euler_zyx
 
     got = Rotation.from_matrix(
         euler_zyx(result.corrections.sensor_correction("S1").boresight)
@@ -186,7 +186,7 @@ def test_the_map_does_not_change_the_result(workers, monkeypatch):
     """The blocks of planes go through the ``map`` the caller gives (here forced for a tiny
     problem); the result is the same bit for bit."""
     from mmsqa.adjustment import solve as solve_module
-    from mmsqa.parallel import process_map
+    from mmsqa.runtime.parallel import process_map
 
     monkeypatch.setattr(solve_module, "BLOCK", 200)
     monkeypatch.setattr(solve_module, "PARALLEL_FROM", 0)

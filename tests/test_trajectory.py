@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
+from mmsqa.core.rotation import euler_zyx
+from mmsqa.core.trajectory import LocalTrajectory, Trajectory, TrajectoryAccuracy
 from mmsqa.errors import InputError
-from mmsqa.rotation import euler_zyx
-from mmsqa.trajectory import LocalTrajectory, Trajectory, TrajectoryAccuracy
 
 
 def _local(n=50, rate=200.0):

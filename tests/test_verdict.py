@@ -8,8 +8,8 @@ import dataclasses
 
 import pytest
 
-from mmsqa.config import QaConfig
-from mmsqa.verdict import Verdict, judge
+from mmsqa.project.settings import QaConfig
+from mmsqa.qa.verdict import Verdict, judge
 
 CONTRACT = QaConfig(
     horizontal_rmse=0.03, vertical_rmse=0.02, relative_rmse=0.01, min_check_points=30

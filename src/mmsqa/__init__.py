@@ -22,31 +22,26 @@ except PackageNotFoundError:  # running from a source tree without installing
     __version__ = "0.0.0+unknown"
 
 from .adjustment.result import AdjustmentResult, Removal, SensorEstimate
-from .errors import ConfigError, CrsError, InputError, MmsqaError, OutputError, TimeRangeError
-from .georeference import (
+from .adjustment.stage import adjust
+from .apply.stage import ApplyResult, apply_corrections
+from .core.georeference import (
     SensorCalibration,
     SensorCorrection,
     georeference,
     georeference_partials,
     inverse_georeference,
 )
-from .info import mission_info
-from .mission import Mission, load_mission
+from .core.trajectory import LocalTrajectory, Pose, Trajectory, TrajectoryAccuracy
+from .errors import ConfigError, CrsError, InputError, MmsqaError, OutputError, TimeRangeError
 from .pipeline import RunResult, run
-from .pointstream import stream_points
+from .planes.stage import TiePlanesResult, extract_tie_planes
+from .project.info import mission_info
+from .project.mission import Mission, load_mission
+from .qa.verdict import Verdict, judge
 from .report.qa import write_report
 from .report.summary import QaSummary
-from .stages import (
-    ApplyResult,
-    SegmentResult,
-    TiePlanesResult,
-    adjust,
-    apply_corrections,
-    extract_tie_planes,
-    segment,
-)
-from .trajectory import LocalTrajectory, Pose, Trajectory, TrajectoryAccuracy
-from .verdict import Verdict, judge
+from .runtime.pointstream import stream_points
+from .segmentation.stage import SegmentResult, segment
 
 
 def simulate_mission(*args: Any, **kwargs: Any) -> Any:  # heavy module, imported on use

@@ -13,17 +13,17 @@ from typing import TYPE_CHECKING
 from . import __version__
 from .errors import MmsqaError
 from .io.lock import output_lock
-from .provenance import versions
+from .project.provenance import versions
 from .simulate.presets import PRESETS
 
 if TYPE_CHECKING:
     from .adjustment.result import SensorEstimate
-    from .mission import Mission
-    from .parallel import Executor
     from .pipeline import RunResult
-    from .segmentation import Segmentation
-    from .strips import StripsResult
-    from .verdict import Verdict
+    from .project.mission import Mission
+    from .qa.strips import StripsResult
+    from .qa.verdict import Verdict
+    from .runtime.parallel import Executor
+    from .segmentation.segments import Segmentation
 
 __all__ = ["main", "versions"]
 
@@ -61,8 +61,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def _cmd_info(args: argparse.Namespace) -> int:
-    from .info import format_info, mission_info
-    from .mission import load_mission
+    from .project.info import format_info, mission_info
+    from .project.mission import load_mission
 
     info = mission_info(load_mission(args.mission))
     if args.json:
@@ -73,10 +73,10 @@ def _cmd_info(args: argparse.Namespace) -> int:
 
 
 def _cmd_segment(args: argparse.Namespace) -> int:
-    from .mission import load_mission
     from .pipeline import output_folder
+    from .project.mission import load_mission
     from .report.segments import write_segment_outputs
-    from .stages import segment
+    from .segmentation.stage import segment
 
     mission = load_mission(args.mission)
     stage = segment(mission, edited=args.segments)
@@ -108,7 +108,7 @@ def _cmd_segment(args: argparse.Namespace) -> int:
 def _segmentation(mission: Mission, segments: Path | None) -> Segmentation:
     """The edited segments file if one is given, else the automatic segmentation."""
     from .io.segments import read_segments
-    from .segmentation import laser_on_intervals, segment_mission
+    from .segmentation.segments import laser_on_intervals, segment_mission
 
     cfg = mission.config.segment
     if segments:
@@ -118,8 +118,8 @@ def _segmentation(mission: Mission, segments: Path | None) -> Segmentation:
 
 def _executor(mission: Mission, args: argparse.Namespace) -> AbstractContextManager[Executor]:
     """The executor the options ask for, as a context that closes it (a Dask client it connected)."""
-    from .parallel import closing
-    from .stages import executor_for
+    from .runtime.executing import executor_for
+    from .runtime.parallel import closing
 
     return closing(executor_for(mission, args.workers, args.scheduler, args.memory))
 
@@ -140,10 +140,10 @@ def _add_execution(p: argparse.ArgumentParser) -> None:
 
 
 def _cmd_planes(args: argparse.Namespace) -> int:
-    from .mission import load_mission
     from .pipeline import output_folder
+    from .planes.stage import extract_tie_planes
+    from .project.mission import load_mission
     from .report.planes import write_planes_outputs
-    from .stages import extract_tie_planes
 
     mission = load_mission(args.mission)
     seg = _segmentation(mission, args.segments)
@@ -164,10 +164,11 @@ def _cmd_planes(args: argparse.Namespace) -> int:
 
 def _cmd_adjust(args: argparse.Namespace) -> int:
     from .adjustment.data import AdjustmentData
-    from .mission import load_mission
+    from .adjustment.stage import adjust
     from .pipeline import log_adjustment_warnings, output_folder, write_adjustment
+    from .planes.stage import extract_tie_planes
+    from .project.mission import load_mission
     from .report.planes import write_planes_outputs
-    from .stages import adjust, extract_tie_planes
 
     mission = load_mission(args.mission)
     seg = _segmentation(mission, args.segments)
@@ -215,9 +216,9 @@ def _print_sensors(estimates: dict[str, SensorEstimate]) -> None:
 
 def _cmd_apply(args: argparse.Namespace) -> int:
     from .adjustment.corrections import Corrections
-    from .mission import load_mission
+    from .apply.stage import apply_corrections
     from .pipeline import output_folder
-    from .stages import apply_corrections
+    from .project.mission import load_mission
 
     mission = load_mission(args.mission)
     corrections = Corrections.load(args.corrections)
@@ -330,8 +331,8 @@ def _exit(verdict: Verdict, strict: bool) -> int:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from .mission import load_mission
     from .pipeline import run
+    from .project.mission import load_mission
 
     mission = load_mission(args.project)
     if mission.trajectory is None:
@@ -372,8 +373,8 @@ def _print_strips(result: StripsResult) -> None:
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
-    from .mission import load_mission
     from .pipeline import run
+    from .project.mission import load_mission
     from .simulate.mission import simulate
 
     sim = simulate(
@@ -421,7 +422,7 @@ def _add_verdict(p: argparse.ArgumentParser, force: bool = True) -> None:
 
 
 def _cmd_init(args: argparse.Namespace) -> int:
-    from .init import write_project_template
+    from .project.init import write_project_template
 
     path = write_project_template(args.folder, args.force)
     print(f"wrote {path}; check the FILL IN lines, then: mmsqa run {path}")
@@ -641,7 +642,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.command is None:
         parser.print_help()
         return EXIT_ERROR
-    from .parallel import install_stop_handlers
+    from .runtime.parallel import install_stop_handlers
 
     install_stop_handlers()  # Ctrl-C and SIGTERM unwind: temporary outputs are removed
     try:

@@ -1,4 +1,5 @@
-"""The procedure, as the paper's method section reads: each stage computes (:mod:`mmsqa.stages`)
+"""The procedure, as the paper's method section reads: each stage computes (its package's
+``stage`` module: :mod:`mmsqa.segmentation.stage`, :mod:`mmsqa.planes.stage`, ...)
 and its writer puts the result into its folder of the run (:mod:`mmsqa.report`)."""
 
 from __future__ import annotations
@@ -11,27 +12,19 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .adjustment.result import AdjustmentResult
-from .mission import Mission
-from .parallel import Background, Executor, Pending, check_stop, default_workers
-from .provenance import write_record
+from .adjustment.rounds import Round, tie_and_adjust
+from .apply.stage import ApplyResult, apply_corrections, corrected_paths
+from .planes.stage import TiePlanesResult
+from .project.mission import Mission
+from .project.provenance import write_record
+from .qa.separation import SeparationResult
+from .qa.strips import StripsResult
+from .qa.swath import cells_plan, separation_of
 from .report.summary import QaSummary
-from .rounds import Round, tie_and_adjust
-from .segmentation import Segmentation
-from .separation import SeparationResult
-from .stages import (
-    ApplyResult,
-    SegmentResult,
-    TiePlanesResult,
-    apply_corrections,
-    cells_plan,
-    corrected_paths,
-    decoded_copies,
-    executing,
-    release_copies,
-    segment,
-    separation_of,
-)
-from .strips import StripsResult
+from .runtime.executing import decoded_copies, executing, release_copies
+from .runtime.parallel import Background, Executor, Pending, check_stop, default_workers
+from .segmentation.segments import Segmentation
+from .segmentation.stage import SegmentResult, segment
 
 __all__ = [
     "RunResult",
@@ -79,8 +72,8 @@ def run(
     writes no corrected files, unless ``force``. A mission without a trajectory:
     :func:`run_without_trajectory`."""
     mission.require_trajectory("the adjustment (mmsqa run does the QA of strips without one)")
-    from .checks import far_control, input_notes
     from .io.lock import output_lock
+    from .project.checks import far_control, input_notes
     from .report.figures import keep_segmentation_pngs, segment_title
     from .report.planes import write_planes_outputs
     from .report.qa import write_report
@@ -264,11 +257,11 @@ def run_without_trajectory(
     workers: int | None = None,
     executor: Executor | None = None,
 ) -> StripsResult:
-    """The QA of strips delivered without a trajectory (:mod:`mmsqa.strips`): the swath
+    """The QA of strips delivered without a trajectory (:mod:`mmsqa.qa.strips`): the swath
     separation and the check points as delivered, and a report that says what could not be
     checked."""
     from .io.lock import output_lock
-    from .strips import run_strips
+    from .qa.strips import run_strips
 
     root = Path(out) if out is not None else mission.root / mission.config.project.output
     with executing(mission, workers, executor) as ex, output_lock(root):

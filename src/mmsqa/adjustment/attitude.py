@@ -17,7 +17,7 @@ attitude bias (that is the boresight's). ``true`` estimates every coefficient, w
 ``false`` none.
 
 Angles: the accuracy file's roll, pitch and heading RMS [rad]; the corrections are rotations about
-east, north, up (:mod:`mmsqa.georeference`).
+east, north, up (:mod:`mmsqa.core.georeference`).
 """
 
 from __future__ import annotations
@@ -27,8 +27,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from ..config import AdjustConfig
-from ..trajectory import TrajectoryAccuracy
+from ..core.trajectory import TrajectoryAccuracy
+from ..project.settings import AdjustConfig
 from .spline import TrajectorySpline
 
 __all__ = ["AttitudePlan", "Stretch", "plan_attitude"]

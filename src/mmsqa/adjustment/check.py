@@ -19,8 +19,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from ..core.trajectory import LocalTrajectory
 from ..planes.fit import fit_plane
-from ..trajectory import LocalTrajectory
 from .data import AdjustmentData
 from .model import Layout, PointSet, point_rows
 

@@ -2,7 +2,7 @@
 (``corrections.npz``) and read back by ``mmsqa apply`` to correct the points of the mission.
 
 Units: lever arm and position [m], boresight and attitude [rad]; frames as in
-:mod:`mmsqa.georeference` (lever arm and boresight in the body frame, position and attitude in
+:mod:`mmsqa.core.georeference` (lever arm and boresight in the body frame, position and attitude in
 the local ENU frame).
 """
 
@@ -16,8 +16,8 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..core.georeference import SensorCalibration, SensorCorrection
 from ..errors import InputError
-from ..georeference import SensorCalibration, SensorCorrection
 from ..io.atomic import atomic_path
 from .model import Layout
 from .sparse import Covariance
@@ -75,7 +75,7 @@ class Corrections:
     def calibrated(self, nominal: Mapping[str, SensorCalibration]) -> dict[str, SensorCalibration]:
         """The corrected calibration of every sensor: lever arm ``a + da`` and boresight
         ``dB B`` (the range offset and scan scale are scanner corrections, not in it)."""
-        from ..rotation import euler_zyx, euler_zyx_from_matrix
+        from ..core.rotation import euler_zyx, euler_zyx_from_matrix
 
         out = {}
         for name in self.sensors:

@@ -21,9 +21,9 @@ from ..errors import InputError
 from ..io.atomic import atomic_path
 
 if TYPE_CHECKING:
-    from ..control import ControlObservation
-    from ..mission import Mission
+    from ..planes.control import ControlObservation
     from ..planes.match import TiePlane
+    from ..project.mission import Mission
 
 __all__ = ["AdjustmentData"]
 

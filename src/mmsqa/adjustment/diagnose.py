@@ -32,10 +32,10 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
-from ..config import AdjustConfig
-from ..georeference import LATENCY
-from ..segmentation import Segmentation
-from ..trajectory import TrajectoryAccuracy
+from ..core.georeference import LATENCY
+from ..core.trajectory import TrajectoryAccuracy
+from ..project.settings import AdjustConfig
+from ..segmentation.segments import Segmentation
 from .model import Layout
 from .solve import Normals, Problem, normal_equations
 from .sparse import Covariance, Factor

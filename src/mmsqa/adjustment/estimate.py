@@ -28,10 +28,10 @@ from collections.abc import Callable, Mapping
 import numpy as np
 from numpy.typing import NDArray
 
-from ..config import AdjustConfig
-from ..georeference import SensorCalibration
-from ..segmentation import Segmentation
-from ..trajectory import LocalTrajectory, TrajectoryAccuracy
+from ..core.georeference import SensorCalibration
+from ..core.trajectory import LocalTrajectory, TrajectoryAccuracy
+from ..project.settings import AdjustConfig
+from ..segmentation.segments import Segmentation
 from .check import control_separations
 from .corrections import Corrections
 from .data import AdjustmentData

@@ -29,8 +29,7 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import ArrayLike, NDArray
 
-from ..config import AdjustConfig
-from ..georeference import (
+from ..core.georeference import (
     BORESIGHT,
     LATENCY,
     LEVER_ARM,
@@ -41,13 +40,14 @@ from ..georeference import (
     SensorCorrection,
     georeference_partials,
 )
-from ..trajectory import LocalTrajectory, Pose, TrajectoryAccuracy
+from ..core.trajectory import LocalTrajectory, Pose, TrajectoryAccuracy
+from ..project.settings import AdjustConfig
 from .attitude import AttitudePlan, plan_attitude
 from .spline import DEGREE, TrajectorySpline
 
 __all__ = ["Layout", "point_rows", "SENSOR_PARAMS"]
 
-#: the parameters of one sensor, in the order of :data:`mmsqa.georeference.BORESIGHT` ...:
+#: the parameters of one sensor, in the order of :data:`mmsqa.core.georeference.BORESIGHT` ...:
 #: name, group, unit
 SENSOR_PARAMS = (
     ("boresight x", "boresight", "rad"),
@@ -370,7 +370,7 @@ class PointSet:
     def point_velocity(
         self, sel: NDArray[np.int64], calibration: SensorCalibration
     ) -> NDArray[np.float64]:
-        """``v + w x (x - p)`` of the points ``sel`` [m/s] (:mod:`mmsqa.georeference`), with
+        """``v + w x (x - p)`` of the points ``sel`` [m/s] (:mod:`mmsqa.core.georeference`), with
         ``x - p`` from the nominal calibration: the corrections change it by millimetres in
         metres, far below what a latency of milliseconds needs."""
         arm = np.einsum(

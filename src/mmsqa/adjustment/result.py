@@ -18,8 +18,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from ..config import AdjustConfig
-from ..georeference import (
+from ..core.georeference import (
     BORESIGHT,
     LATENCY,
     LEVER_ARM,
@@ -27,6 +26,7 @@ from ..georeference import (
     SCAN_SCALE,
     SensorCalibration,
 )
+from ..project.settings import AdjustConfig
 from .check import Separation, separation_stats
 from .corrections import Corrections
 from .data import AdjustmentData

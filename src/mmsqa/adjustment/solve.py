@@ -38,8 +38,8 @@ from threadpoolctl import threadpool_limits
 
 from ..compiled.cells import unique_inverse
 from ..compiled.partials import mean_columns
-from ..georeference import SensorCalibration
-from ..trajectory import Pose
+from ..core.georeference import SensorCalibration
+from ..core.trajectory import Pose
 from .model import Layout, PointSet, point_rows
 from .sparse import Factor
 
@@ -96,11 +96,11 @@ class TargetLook:
 
 #: how the blocks of planes are mapped: ``map(fn, indices)`` returns ``[fn(i) for i in
 #: indices]``, in order, run in this process or in processes forked at the call, which inherit
-#: the problem (only an index goes out): :func:`mmsqa.parallel.process_map`
+#: the problem (only an index goes out): :func:`mmsqa.runtime.parallel.process_map`
 BlockMap = Callable[[Callable[[int], Any], Sequence[int]], list[Any]]
 #: ``beside(fn)``: ``fn`` run in this process the next time a :data:`BlockMap`'s forked
 #: processes work and it only waits for them; returns the call that gives its value (run then
-#: if no processes gave it the time): :func:`mmsqa.parallel.while_workers_run`
+#: if no processes gave it the time): :func:`mmsqa.runtime.parallel.while_workers_run`
 Beside = Callable[[Callable[[], Any]], Callable[[], Any]]
 
 

@@ -19,7 +19,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.interpolate import BSpline
 
-from ..segmentation import Segmentation
+from ..segmentation.segments import Segmentation
 
 __all__ = ["TrajectorySpline", "DEGREE"]
 

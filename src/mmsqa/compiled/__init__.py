@@ -56,5 +56,5 @@ def _first(x: float) -> float:
 def load_runtime() -> None:
     """Set numba's code generator up in this process: the first kernel a process loads (from
     the cache) costs a third of a second, each one after it a few milliseconds. A process that
-    forks workers does it once for all of them (:mod:`mmsqa.parallel`)."""
+    forks workers does it once for all of them (:mod:`mmsqa.runtime.parallel`)."""
     _first(0.0)

@@ -127,7 +127,7 @@ def chunk_cells(
 ) -> tuple[int, int, int]:
     """A chunk's points (their cells' ``keys`` and positions ``rel`` (N, 3) in them) from point
     ``start`` on, among the distinct keys of the chunks before, by a hash table kept from chunk
-    to chunk (:class:`mmsqa.separation._Sums`): ``table`` (a power of two slots, at most half
+    to chunk (:class:`mmsqa.qa.separation._Sums`): ``table`` (a power of two slots, at most half
     of them taken: -1 or an id), ``ids`` (each id's key; ``m`` of them so far), and per id the
     ``chunk`` that last touched it (``stamp``) and its index among that chunk's cells
     (``local``; ``touched`` holds their ids, ``t`` of them so far). By that index, the chunk's
@@ -293,7 +293,7 @@ def row_norms(a: Any) -> Any:
 def near_squares(local: Any, control: Any, reach: float) -> Any:
     """The indices of the points ``local`` (N, 3), in order, that lie in the square of side
     ``reach`` of a ``control`` point (C, 3) or in one of the eight beside it, on the grid of
-    :func:`mmsqa.control._near_control` (``floor(x / reach)``), in two passes over the points
+    :func:`mmsqa.planes.control._near_control` (``floor(x / reach)``), in two passes over the points
     and no array of them; with True, or False where that grid would be larger than
     ``4 N + 65536`` squares (scattered points: no indices then)."""
     n = local.shape[0]

@@ -1,4 +1,4 @@
-"""The adjustment's derivatives point by point (:func:`mmsqa.georeference.georeference_partials`):
+"""The adjustment's derivatives point by point (:func:`mmsqa.core.georeference.georeference_partials`):
 the products of three factors that ``numpy.einsum`` evaluates one index at a time, in its order
 of operations (the same numbers, to the bit: tested)."""
 

@@ -1,5 +1,5 @@
-"""The CRS -> local frame polynomial of :meth:`mmsqa.frames.PointCrs.to_local`, evaluated point
-by point: what building the (20, N) design of monomials (:func:`mmsqa.frames._cubic_design`)
+"""The CRS -> local frame polynomial of :meth:`mmsqa.core.frames.PointCrs.to_local`, evaluated point
+by point: what building the (20, N) design of monomials (:func:`mmsqa.core.frames._cubic_design`)
 and three vector-matrix products did, in one pass, with no array of monomials and no fresh
 array of results. The monomials are those of the design; they are summed in four partial sums
 (the terms without ``w``, then ``w`` times the sum of those with it), where BLAS sums them in an

@@ -1,4 +1,4 @@
-"""The tries of a robust plane fit (:func:`mmsqa.control.fit_plane_robust`), compiled: every
+"""The tries of a robust plane fit (:func:`mmsqa.planes.control.fit_plane_robust`), compiled: every
 candidate plane through three points scored against all points in one loop, not three array
 passes per try.
 

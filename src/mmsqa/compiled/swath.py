@@ -1,4 +1,4 @@
-"""The swath separation of two files' smooth cells (:func:`mmsqa.separation.separations`), cell
+"""The swath separation of two files' smooth cells (:func:`mmsqa.qa.separation.separations`), cell
 by cell: the cell of the other file that owns the same surface, whether their normals agree,
 and the distance between their planes along the mean normal. What the numpy steps did (a
 search per offset, gathers, ``einsum``, ``norm``) in one pass; the dot products are summed in

@@ -1,4 +1,4 @@
-"""The trajectory's interpolation point by point (:class:`mmsqa.trajectory.LocalTrajectory`):
+"""The trajectory's interpolation point by point (:class:`mmsqa.core.trajectory.LocalTrajectory`):
 where each time falls between the records, the body-frame vectors of points, the poses near a
 time, and apply's correction shift made of them. The formulas and their order are those of the
 numpy code they replaced (the docstrings of ``LocalTrajectory.to_body`` and ``pose_near``; the
@@ -213,7 +213,7 @@ def plain_shift(
     (N, 3) at the points' times, or where ``grid`` has nodes, its ``values`` (G, 3) there
     (finite) interpolated at them as ``np.interp`` interpolates (the same bits; ``dp`` is not
     read):
-    :func:`mmsqa.georeference.correction_shift` without scanner
+    :func:`mmsqa.core.georeference.correction_shift` without scanner
     or attitude corrections or a latency, ``dp + R (da + mount r - matrix r)``, in one pass and
     none of its (N, 3) steps stored. ``r`` as :func:`body_vectors` recovers it (``lever``, the
     nominal lever arm), ``R`` as :func:`rotate_near` forms it, in their order of operations;

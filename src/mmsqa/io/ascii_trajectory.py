@@ -1,8 +1,8 @@
-"""ASCII trajectories with a configurable column layout (:class:`mmsqa.config.AsciiTrajectoryFormat`).
+"""ASCII trajectories with a configurable column layout (:class:`mmsqa.project.settings.AsciiTrajectoryFormat`).
 
 Positions are geodetic (``lat``, ``lon`` and ellipsoidal ``height``) or projected (``x``, ``y``, ``z``
 in the format's CRS, heights ellipsoidal); attitude is roll, pitch, true heading in the
-convention of :mod:`mmsqa.rotation`. Optional ``rms_north``, ``rms_east``, ``rms_down`` columns [m]
+convention of :mod:`mmsqa.core.rotation`. Optional ``rms_north``, ``rms_east``, ``rms_down`` columns [m]
 give the position accuracy the segmentation needs.
 """
 
@@ -13,11 +13,11 @@ from pathlib import Path
 import numpy as np
 import pyproj
 
-from ..config import AsciiTrajectoryFormat
+from ..core.frames import crs_from_user, geodetic_of
+from ..core.gpstime import ADJUSTED_OFFSET, SECONDS_PER_WEEK, unwrap_week_seconds
+from ..core.trajectory import Trajectory, TrajectoryAccuracy
 from ..errors import InputError
-from ..frames import crs_from_user, geodetic_of
-from ..gpstime import ADJUSTED_OFFSET, SECONDS_PER_WEEK, unwrap_week_seconds
-from ..trajectory import Trajectory, TrajectoryAccuracy
+from ..project.settings import AsciiTrajectoryFormat
 
 __all__ = ["read_ascii_trajectory"]
 

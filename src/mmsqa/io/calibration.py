@@ -4,7 +4,7 @@
     lever_arm_m = [0.90, -0.55, -0.45]     # body frame: x forward, y right, z down [m]
     boresight_deg = [0.0, -10.0, 45.0]     # omega, phi, kappa [deg]: B = Rz(kappa) Ry(phi) Rx(omega)
 
-The scanner frame and the boresight convention are those of :mod:`mmsqa.georeference`.
+The scanner frame and the boresight convention are those of :mod:`mmsqa.core.georeference`.
 """
 
 from __future__ import annotations
@@ -14,9 +14,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ..config import read_toml
+from ..core.georeference import SensorCalibration
 from ..errors import ConfigError
-from ..georeference import SensorCalibration
+from ..project.settings import read_toml
 from .atomic import atomic_write_text
 
 __all__ = ["read_calibration", "write_calibration"]

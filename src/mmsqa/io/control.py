@@ -7,7 +7,7 @@ the project's ``[planes] target_shape`` and ``target_size``),
 or the common PNEZD layout (point, northing, easting, height, description; with a header line
 such as ``P,N,E,Z,D`` or none), or any column order ``[control] columns`` names; kind and role
 then follow from the description (:func:`read_control`). Comma or tab separated. In the project
-CRS (its units), or in ``[control] crs`` (:mod:`mmsqa.mission` transforms it). ``kind`` is ``plane`` (a point surveyed on a planar surface) or
+CRS (its units), or in ``[control] crs`` (:mod:`mmsqa.project.mission` transforms it). ``kind`` is ``plane`` (a point surveyed on a planar surface) or
 ``target`` (the centre of a target); ``role`` is ``control`` (enters the adjustment) or ``check``
 (an independent check point, never used in the adjustment).
 """

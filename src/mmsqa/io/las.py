@@ -21,8 +21,8 @@ import numpy as np
 import pyproj
 from numpy.typing import NDArray
 
+from ..core.frames import PointCrs
 from ..errors import CrsError, InputError, OutputError
-from ..frames import PointCrs
 from .atomic import atomic_path
 
 __all__ = ["LasSource", "LasSink", "xyz_of", "extent", "DEFAULT_CHUNK"]

@@ -11,9 +11,9 @@ from pathlib import Path
 
 import numpy as np
 
+from ..core.gpstime import unwrap_week_seconds
+from ..core.trajectory import Trajectory
 from ..errors import InputError
-from ..gpstime import unwrap_week_seconds
-from ..trajectory import Trajectory
 from .atomic import atomic_path
 from .records import read_records
 

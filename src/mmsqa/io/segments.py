@@ -19,7 +19,7 @@ import io
 from pathlib import Path
 
 from ..errors import InputError
-from ..segmentation import Segment, Segmentation
+from ..segmentation.segments import Segment, Segmentation
 from .atomic import atomic_write_text
 
 __all__ = ["read_segments", "write_segments", "format_segments", "EDGE_TOLERANCE"]

@@ -10,8 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..gpstime import unwrap_week_seconds
-from ..trajectory import ARCMIN, TrajectoryAccuracy
+from ..core.gpstime import unwrap_week_seconds
+from ..core.trajectory import ARCMIN, TrajectoryAccuracy
 from .atomic import atomic_path
 from .records import read_records
 

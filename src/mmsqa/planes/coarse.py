@@ -1,4 +1,4 @@
-"""The coarse round's planes (:mod:`mmsqa.rounds`): its settings, and how well the passes agree
+"""The coarse round's planes (:mod:`mmsqa.adjustment.rounds`): its settings, and how well the passes agree
 on the large surfaces they share."""
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..config import CoarseConfig, PlanesConfig
+from ..project.settings import CoarseConfig, PlanesConfig
 from .match import TiePlane, common_plane
 
 __all__ = ["Agreement", "coarse_planes_config", "agreement"]

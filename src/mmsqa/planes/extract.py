@@ -23,11 +23,11 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from ..cellgrid import column_min, occupied
 from ..compiled.cells import cell_keys, grouped_order, tile_keys, unique_inverse
 from ..compiled.eigen import symmetric_eigh
 from ..compiled.regions import finish_regions, grow_regions
-from ..config import PlanesConfig
+from ..core.cellgrid import column_min, occupied
+from ..project.settings import PlanesConfig
 from .fit import PlaneFit, fit_plane
 
 __all__ = [

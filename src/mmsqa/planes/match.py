@@ -24,7 +24,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 from ..compiled.overlap import box_pairs, pair_overlaps
-from ..config import PlanesConfig
+from ..project.settings import PlanesConfig
 from .extract import Patch
 from .fit import PlaneFit, fit_plane
 
@@ -106,7 +106,7 @@ def _consistent(members: list[Patch], cfg: PlanesConfig) -> list[Patch]:
 
 
 #: a map over pieces of the candidate pairs in forked processes, which inherit the patches
-#: (only a piece's number goes out): :func:`mmsqa.parallel.process_map`
+#: (only a piece's number goes out): :func:`mmsqa.runtime.parallel.process_map`
 PairMap = Callable[
     [Callable[[int], list[tuple[int, int]]], Sequence[int]], list[list[tuple[int, int]]]
 ]

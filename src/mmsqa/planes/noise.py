@@ -30,7 +30,7 @@ adjust ``point_sigma``      ``2 s`` (:func:`mmsqa.adjustment.estimate.point_sigm
 The factors were fitted on simulated missions of known range noise: a 5 mm profile scanner
 measures s = 2 mm (its thresholds stay at the settings); a 15 mm multi-beam sensor measures
 s = 4 mm on its true geometry and 9 mm with a mounting 1.5 degrees off, which the first round of
-a coarse-to-fine run (:mod:`mmsqa.rounds`) has to work with.
+a coarse-to-fine run (:mod:`mmsqa.adjustment.rounds`) has to work with.
 """
 
 from __future__ import annotations
@@ -44,7 +44,7 @@ from typing import TYPE_CHECKING, Any
 import laspy
 import numpy as np
 
-from ..config import PlanesConfig
+from ..project.settings import PlanesConfig
 from .extract import CellThickness, cell_moments
 
 if TYPE_CHECKING:
@@ -91,7 +91,7 @@ class NoiseJob:
 def probe_file(job: NoiseJob) -> tuple[str, CellThickness]:
     """The RMS of the planar cells at ``WINDOWS`` places spread over one file (a worker task)."""
     from ..io.las import LasSource, xyz_of
-    from ..mission import task_mission
+    from ..project.mission import task_mission
 
     mission = task_mission(job.project)
     sensor, path = mission.all_files()[job.file]
@@ -120,7 +120,7 @@ def probe_file(job: NoiseJob) -> tuple[str, CellThickness]:
             xyz = np.concatenate([xyz_of(p) for p in pieces])[keep]
             local = mission.point_crs.to_local(mission.frame, xyz[:, 0], xyz[:, 1], xyz[:, 2])
             if job.corrections is not None:
-                from ..pointstream import corrected_local
+                from ..runtime.pointstream import corrected_local
 
                 t = mission.point_times(src, gps[keep])
                 local = corrected_local(mission, sensor, t, local, job.corrections)

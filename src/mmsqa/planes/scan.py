@@ -15,17 +15,17 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..adjustment.corrections import Corrections
-from ..checks import check_accuracy_covers_times
-from ..config import PlanesConfig
-from ..control import ControlObservation, NearControl, gather_near, locate_control
-from ..georeference import scanner_vectors
+from ..core.georeference import scanner_vectors
 from ..io.las import LasSource
-from ..mission import Mission
-from ..pointstream import corrected_local, correction_shift_of
-from ..scangeometry import SAMPLE, ScanGeometry
-from ..segmentation import StreamPasses, TimeBins, pass_of
-from ..separation import CellsPlan, CellSums, FileCells, pass_groups, require_split
+from ..project.checks import check_accuracy_covers_times
+from ..project.mission import Mission
+from ..project.settings import PlanesConfig
+from ..qa.separation import CellsPlan, CellSums, FileCells, pass_groups, require_split
+from ..runtime.pointstream import corrected_local, correction_shift_of
+from ..segmentation.segments import StreamPasses, TimeBins, pass_of
+from .control import ControlObservation, NearControl, gather_near, locate_control
 from .extract import CellThickness, Patch, Tile, TileBuffer, extract_patches
+from .scangeometry import SAMPLE, ScanGeometry
 
 __all__ = ["ScanJob", "FileScan", "scan_file", "store_samples", "load_samples", "sample_store"]
 
@@ -38,7 +38,7 @@ class ScanJob:
     file: int  #: index of the file in ``Mission.all_files()``
     store: str = ""  #: folder of the sample store; empty: the samples stay in the patches
     config: PlanesConfig | None = None  #: the settings; None: the mission's [planes]
-    #: also extract the patches of a coarse round with these settings (:mod:`mmsqa.rounds`)
+    #: also extract the patches of a coarse round with these settings (:mod:`mmsqa.adjustment.rounds`)
     coarse: PlanesConfig | None = None
     #: extract on the geometry these corrections give (a later round); None: as delivered. The
     #: samples handed on keep the delivered coordinates: the adjustment starts from those
@@ -55,7 +55,7 @@ class ScanJob:
     #: from its copy, or its copy written as it is read; empty: the file is decoded
     decoded: str = ""
     #: threads for decoding and the blocks of points (more than one only for a task that runs
-    #: in the main process: :meth:`mmsqa.parallel.LocalExecutor.threads_for`)
+    #: in the main process: :meth:`mmsqa.runtime.parallel.LocalExecutor.threads_for`)
     threads: int = 1
     #: the file's path, for messages (what a worker that died was working on)
     name: str = ""
@@ -96,7 +96,7 @@ def load_samples(
 ) -> None:
     """Put back the samples of ``patches`` that :func:`store_samples` wrote into ``folder``, one
     file's store read at a time; ``stores``: the file (store) of each ``Patch.file`` when those
-    are sources (a pass of a file: :func:`mmsqa.stages.extract_tie_planes`), the same numbers by
+    are sources (a pass of a file: :func:`mmsqa.planes.stage.extract_tie_planes`), the same numbers by
     default."""
     by_file: dict[int, list[Patch]] = {}
     for p in patches:
@@ -130,7 +130,7 @@ class FileScan:
     control: list[ControlObservation]  #: every look at a control point in this file
     thickness: CellThickness = field(default_factory=CellThickness)  #: how thick its cells are
     geometry: ScanGeometry | None = (
-        None  #: do its points fit its scanner (:mod:`mmsqa.scangeometry`)
+        None  #: do its points fit its scanner (:mod:`mmsqa.planes.scangeometry`)
     )
     coarse: list[Patch] = field(default_factory=list)  #: its patches for a coarse round
     #: the passes (laser-on intervals, 1-based; 0: outside them) its points fall in
@@ -149,8 +149,8 @@ def scan_file(job: ScanJob) -> FileScan:
     With ``job.store``, the patches' samples go to a store there (:func:`store_samples`)."""
     from scipy.spatial import cKDTree
 
-    from ..mission import task_mission
-    from ..pointstream import stream_points
+    from ..project.mission import task_mission
+    from ..runtime.pointstream import stream_points
 
     mission = task_mission(job.project)
     k = job.file

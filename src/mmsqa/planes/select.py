@@ -17,8 +17,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..config import PlanesConfig
-from ..segmentation import Segmentation
+from ..project.settings import PlanesConfig
+from ..segmentation.segments import Segmentation
 from .match import TiePlane
 
 __all__ = ["orientation_class", "select_tie_planes", "quality", "sample_times", "sees"]

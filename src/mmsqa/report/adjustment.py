@@ -24,7 +24,7 @@ import numpy as np
 
 from ..adjustment.result import AdjustmentResult
 from ..io.serialize import write_csv, write_toml
-from ..segmentation import Segmentation
+from ..segmentation.segments import Segmentation
 
 __all__ = ["write_adjust_outputs", "group_correlations"]
 

@@ -9,11 +9,11 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ..segmentation import Segmentation
-from ..trajectory import TrajectoryAccuracy
+from ..core.trajectory import TrajectoryAccuracy
+from ..segmentation.segments import Segmentation
 
 if TYPE_CHECKING:
-    from ..mission import Mission
+    from ..project.mission import Mission
 
 __all__ = [
     "segmentation_pngs",

@@ -24,11 +24,11 @@ from numpy.typing import NDArray
 
 from ..adjustment.result import AdjustmentResult
 from ..io.atomic import atomic_path
-from ..mission import Mission
+from ..project.mission import Mission
 
 if TYPE_CHECKING:  # the stages' results; the report is below the stages
-    from ..stages import SegmentResult
-    from ..trajectory import LocalTrajectory
+    from ..core.trajectory import LocalTrajectory
+    from ..segmentation.stage import SegmentResult
 
 __all__ = ["write_geopackage", "GPKG_FILE", "LAYERS"]
 

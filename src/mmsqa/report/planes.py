@@ -23,13 +23,13 @@ import numpy as np
 
 from ..io.atomic import atomic_path
 from ..io.serialize import write_csv
-from ..mission import Mission
 from ..planes.select import orientation_class, sample_times, sees
-from ..provenance import write_record
-from ..segmentation import Segmentation
+from ..project.mission import Mission
+from ..project.provenance import write_record
+from ..segmentation.segments import Segmentation
 
 if TYPE_CHECKING:
-    from ..stages import TiePlanesResult
+    from ..planes.stage import TiePlanesResult
 
 __all__ = ["write_planes_outputs", "tie_plane_rows", "count_rows"]
 

@@ -23,9 +23,9 @@ import numpy as np
 from ..adjustment.result import AdjustmentResult
 from ..io.atomic import atomic_write_text
 from ..io.serialize import write_csv, write_json
-from ..mission import Mission
-from ..parallel import call_forked
-from ..separation import SeparationResult
+from ..project.mission import Mission
+from ..qa.separation import SeparationResult
+from ..runtime.parallel import call_forked
 from . import qa_figures
 from .figures import drawn_segmentation_pngs, segment_title, segmentation_pages, segmentation_png
 from .gis import write_geopackage
@@ -33,8 +33,10 @@ from .separation import band_labels, separation_figure, write_separation_outputs
 from .summary import QaSummary, summarize
 
 if TYPE_CHECKING:  # the stages' results; the report module is below the stages
-    from ..rounds import Round
-    from ..stages import ApplyResult, SegmentResult, TiePlanesResult
+    from ..adjustment.rounds import Round
+    from ..apply.stage import ApplyResult
+    from ..planes.stage import TiePlanesResult
+    from ..segmentation.stage import SegmentResult
 
 __all__ = ["write_report", "verdict_html", "VERDICT_START", "VERDICT_END"]
 
@@ -111,7 +113,7 @@ def _table(rows: Sequence[Sequence[object]], head: list[str]) -> str:
 
 def verdict_html(verdict: dict[str, Any]) -> str:
     """The verdict block: the status and every reason, between the markers."""
-    from ..verdict import Verdict
+    from ..qa.verdict import Verdict
 
     v = Verdict.from_dict(verdict)
     items = "".join(

@@ -13,8 +13,8 @@ from numpy.typing import NDArray
 from ..adjustment.check import Separation, signed_separation
 from ..adjustment.corrections import Corrections
 from ..adjustment.result import AdjustmentResult
-from ..mission import Mission
-from ..segmentation import Segmentation
+from ..project.mission import Mission
+from ..segmentation.segments import Segmentation
 
 __all__ = [
     "position_corrections",

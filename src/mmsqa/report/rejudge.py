@@ -11,12 +11,12 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from ..config import QaConfig, from_mapping, to_mapping
 from ..errors import InputError
 from ..io.atomic import atomic_write_text
 from ..io.lock import output_lock
 from ..io.serialize import write_json
-from ..verdict import Verdict, judge, judge_strips
+from ..project.settings import QaConfig, from_mapping, to_mapping
+from ..qa.verdict import Verdict, judge, judge_strips
 from .qa import VERDICT_END, VERDICT_START, verdict_html
 
 __all__ = ["judge_again"]
@@ -55,7 +55,7 @@ def _judge_again(folder: Path, changes: Mapping[str, Any] | None) -> Verdict:
         ) from exc
     recorded = record.get("config", {}).get("qa", {})
     qa = from_mapping(QaConfig, {**recorded, **(changes or {})}, "mmsqa report", "qa")
-    # strips delivered without a trajectory have their own rules (mmsqa.strips)
+    # strips delivered without a trajectory have their own rules (mmsqa.qa.strips)
     verdict = (judge if summary.get("trajectory", True) else judge_strips)(summary, qa)
     summary["verdict"] = {**verdict.as_dict(), "qa": to_mapping(qa)}
     write_json(summary_path, summary)

@@ -16,12 +16,12 @@ from typing import TYPE_CHECKING
 from ..io.atomic import atomic_write_bytes
 from ..io.segments import write_segments
 from ..io.serialize import write_csv
-from ..mission import Mission
-from ..provenance import write_record
+from ..project.mission import Mission
+from ..project.provenance import write_record
 from .figures import figure_pages, segment_title, segmentation_pngs
 
 if TYPE_CHECKING:
-    from ..stages import SegmentResult
+    from ..segmentation.stage import SegmentResult
 
 __all__ = ["write_segment_outputs"]
 

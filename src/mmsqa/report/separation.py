@@ -1,5 +1,5 @@
 """The swath separation's outputs: GeoTIFFs in the project CRS, the statistics as CSV and in the
-summary, and the report's figure (:mod:`mmsqa.separation`)."""
+summary, and the report's figure (:mod:`mmsqa.qa.separation`)."""
 
 from __future__ import annotations
 
@@ -10,10 +10,10 @@ from typing import Any
 
 import numpy as np
 
-from ..config import SeparationConfig
 from ..io.serialize import write_csv
-from ..mission import Mission
-from ..separation import CLASSES, SeparationResult, write_geotiff
+from ..project.mission import Mission
+from ..project.settings import SeparationConfig
+from ..qa.separation import CLASSES, SeparationResult, write_geotiff
 
 __all__ = ["write_separation_outputs", "separation_figure", "separation_rows", "band_labels"]
 

@@ -1,4 +1,4 @@
-"""The report of a QA without a trajectory (:mod:`mmsqa.strips`): what was checked as delivered,
+"""The report of a QA without a trajectory (:mod:`mmsqa.qa.strips`): what was checked as delivered,
 what could not be and why; ``summary.json``, ``check-accuracy.csv``, the swath separation's
 GeoTIFFs and CSV, ``report.html``."""
 
@@ -12,13 +12,13 @@ from typing import Any
 import numpy as np
 
 from ..adjustment.check import Separation, separation_stats
-from ..control import ControlObservation
 from ..io.atomic import atomic_write_text
 from ..io.serialize import plain, write_csv, write_json
-from ..mission import Mission
-from ..provenance import provenance
-from ..separation import SeparationResult
-from ..verdict import Verdict, judge_strips
+from ..planes.control import ControlObservation
+from ..project.mission import Mission
+from ..project.provenance import provenance
+from ..qa.separation import SeparationResult
+from ..qa.verdict import Verdict, judge_strips
 from .accuracy import accuracy
 from .separation import write_separation_outputs
 from .summary import input_checksums

@@ -1,6 +1,6 @@
 """What the QA report states, computed from the results (nothing is written here): the figures
 before and after, what was set aside and why, what the data covered, the diagnosis where a
-stage found nothing, the inputs with their checksums, and the verdict (:mod:`mmsqa.verdict`).
+stage found nothing, the inputs with their checksums, and the verdict (:mod:`mmsqa.qa.verdict`).
 ``report/summary.json`` is :meth:`QaSummary.as_dict`; the verdict can be judged again from it
 alone (``mmsqa report``)."""
 
@@ -15,17 +15,18 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..adjustment.result import AdjustmentResult, AdjustSummary, Removal, SensorEstimate
-from ..checks import input_notes
-from ..config import QaConfig
 from ..io.serialize import plain
-from ..mission import Mission
-from ..provenance import provenance
-from ..verdict import Verdict, judge
+from ..project.checks import input_notes
+from ..project.mission import Mission
+from ..project.provenance import provenance
+from ..project.settings import QaConfig
+from ..qa.verdict import Verdict, judge
 from .accuracy import accuracy, pass_pair_residuals
 
 if TYPE_CHECKING:  # the stages' results; the report is below the stages
-    from ..rounds import Round
-    from ..stages import ApplyResult, TiePlanesResult
+    from ..adjustment.rounds import Round
+    from ..apply.stage import ApplyResult
+    from ..planes.stage import TiePlanesResult
 
 __all__ = ["QaSummary", "summarize", "input_checksums", "planes_diagnosis"]
 

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from ..io.las import LasSource, xyz_of
-from ..mission import Mission
+from ..project.mission import Mission
 
 __all__ = ["TruthError", "point_errors"]
 

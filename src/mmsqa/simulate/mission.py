@@ -36,10 +36,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .. import __version__
+from ..core.frames import LocalFrame, PointCrs, crs_from_user
+from ..core.georeference import SensorCalibration, georeference
+from ..core.gpstime import ADJUSTED_OFFSET, SECONDS_PER_WEEK, gps_seconds_from_utc
+from ..core.rotation import euler_zyx
+from ..core.trajectory import LocalTrajectory, Pose, Trajectory, TrajectoryAccuracy
 from ..errors import OutputError
-from ..frames import LocalFrame, PointCrs, crs_from_user
-from ..georeference import SensorCalibration, georeference
-from ..gpstime import ADJUSTED_OFFSET, SECONDS_PER_WEEK, gps_seconds_from_utc
 from ..io.atomic import atomic_write_text
 from ..io.calibration import write_calibration
 from ..io.control import ControlSet, write_control
@@ -47,10 +49,8 @@ from ..io.las import LasSink
 from ..io.sbet import write_sbet
 from ..io.serialize import write_toml
 from ..io.smrmsg import write_smrmsg
-from ..progress import progress
-from ..provenance import provenance
-from ..rotation import euler_zyx
-from ..trajectory import LocalTrajectory, Pose, Trajectory, TrajectoryAccuracy
+from ..project.provenance import provenance
+from ..runtime.progress import progress
 from .corridor import TARGET_RADIUS, Corridor, build_corridor
 from .motion import drive
 from .perturb import TrajectoryErrors, trajectory_errors
@@ -266,7 +266,7 @@ def _simulate_into(
     sow = gps0 - week * SECONDS_PER_WEEK + motion.time
     wander = 0.4 + 1e-4 * motion.time
 
-    from ..frames import ecef_to_geodetic
+    from ..core.frames import ecef_to_geodetic
 
     lat, lon, h = ecef_to_geodetic(frame.geocentric, crs.geodetic, frame.to_ecef(motion.position))
     plain = Trajectory(sow, lat, lon, h, motion.roll, motion.pitch, motion.heading)

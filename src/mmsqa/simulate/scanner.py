@@ -1,7 +1,7 @@
 """Scanners: pulse times and beam angles of a rotating-mirror profile scanner or a spinning
 multi-beam sensor, and the rays they send out from a moving vehicle.
 
-Scanner frame as in :mod:`mmsqa.georeference`: x is the axis the beam turns about (a profile
+Scanner frame as in :mod:`mmsqa.core.georeference`: x is the axis the beam turns about (a profile
 scanner's mirror axis, a multi-beam sensor's spin axis). A beam at scan angle theta and elevation
 ``e`` (its angle out of the plane x = 0) points along
 ``(sin e, -sin theta cos e, cos theta cos e)``: a profile scanner's single beam has e = 0, so it
@@ -17,8 +17,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from ..georeference import SensorCalibration
-from ..trajectory import Pose
+from ..core.georeference import SensorCalibration
+from ..core.trajectory import Pose
 from .presets import ScannerSpec
 
 __all__ = ["Pulses", "fire", "beam_directions", "unit_beams"]

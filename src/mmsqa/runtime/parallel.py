@@ -27,10 +27,10 @@ from multiprocessing.connection import Connection
 from multiprocessing.connection import wait as wait_ready
 from typing import Any, Generic, Protocol, TypeVar
 
-from .errors import ConfigError, WorkerError
-from .runtime.ends import describe_item, how_it_ended, oom_kills
-from .runtime.forkpool import GRACE, POLL, die_with_parent, fork_map
-from .runtime.signals import (
+from ..errors import ConfigError, WorkerError
+from .ends import describe_item, how_it_ended, oom_kills
+from .forkpool import GRACE, POLL, die_with_parent, fork_map
+from .signals import (
     check_stop,
     clear_stop,
     deferred,
@@ -81,7 +81,7 @@ def before_fork() -> None:
     """Set up here, once, what every forked process would otherwise set up for itself:
     numba's code generator (:func:`mmsqa.compiled.load_runtime`, a third of a second a
     process; a run forks some thirty)."""
-    from .compiled import load_runtime
+    from ..compiled import load_runtime
 
     load_runtime()
 

@@ -2,7 +2,7 @@
 other, made where the planes stage reads each file (no read of its own).
 
 A profile scanner's beam lies in its scan plane, ``x = 0`` of the scanner frame
-(:mod:`mmsqa.georeference`). The scanner vectors recovered from the delivered points with the
+(:mod:`mmsqa.core.georeference`). The scanner vectors recovered from the delivered points with the
 given trajectory, times and calibration lie in that plane to the delivered coordinates' last
 digit (a few thousandths of a degree), whatever the trajectory's own errors, because the points
 were made from the same trajectory. So the angle ``alpha = atan2(r_x, hypot(r_y, r_z))`` out of
@@ -37,7 +37,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from .georeference import SensorCalibration, scan_angle
+from ..core.georeference import SensorCalibration, scan_angle
 
 __all__ = ["ScanGeometry", "SCAN_PLANE_TOLERANCE", "out_of_plane", "find_beams"]
 

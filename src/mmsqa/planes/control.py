@@ -28,8 +28,8 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.special import log_ndtr
 
-from .config import PlanesConfig
-from .planes.fit import PlaneFit, fit_plane, plane_basis
+from ..project.settings import PlanesConfig
+from .fit import PlaneFit, fit_plane, plane_basis
 
 __all__ = ["ControlObservation", "NearControl", "gather_near", "locate_control", "fit_plane_robust"]
 
@@ -58,7 +58,7 @@ COARSE_STEP, FINE_STEP = 0.005, 0.002  #: grids of candidate target centres [m]
 
 @dataclass
 class NearControl:
-    """Lidar points of one file around one control point (for :mod:`mmsqa.control`)."""
+    """Lidar points of one file around one control point (for :mod:`mmsqa.planes.control`)."""
 
     xyz: list = field(default_factory=list)  #: local [m]
     t: list = field(default_factory=list)  #: [s]
@@ -112,7 +112,7 @@ def _near_control(control: NDArray, reach: float, local: NDArray) -> NDArray[np.
     point's (its own and the eight beside it): all that can lie within ``reach`` of one, found
     on a grid over the chunk before the tree is asked about the few (a chunk holds a million
     points, a control point's reach a few hundred)."""
-    from .compiled.cells import near_squares
+    from ..compiled.cells import near_squares
 
     if len(local) == 0 or len(control) == 0:
         return np.zeros(0, np.int64)
@@ -161,7 +161,7 @@ def fit_plane_robust(
     scored by its support right at the point (within ``NEAR`` along the plane): a control point
     lies on its plane, and the wall behind a point on the ground, or the road beside a point on
     the sidewalk, may have more points in all."""
-    from .compiled.ransac import best_plane_try, choose_triples
+    from ..compiled.ransac import best_plane_try, choose_triples
 
     # the tries' points: numpy's choice of three, drawn from the generator's raw stream in one
     # pass (compiled: the same triples; five 32-bit draws a try, and the rare rejection)
@@ -283,7 +283,7 @@ def _disc_loglik(bright: NDArray, dark: NDArray, cells: NDArray, radius: float) 
     """The log-likelihood of every candidate centre ``cells`` (M, 2) of a disc of ``radius``
     from the ``bright`` points inside it and the ``dark`` ones outside (P, 2), in the plane
     (compiled: :mod:`mmsqa.compiled.likelihood`, the numpy steps' numbers)."""
-    from .compiled.likelihood import disc_loglik, log_ndtr_address
+    from ..compiled.likelihood import disc_loglik, log_ndtr_address
 
     if address := log_ndtr_address():
         return disc_loglik(
@@ -298,7 +298,7 @@ def _square_loglik(
     bright: NDArray, dark: NDArray, cells: NDArray, half: float, angle: float
 ) -> NDArray:
     """As :func:`_disc_loglik` for a square of half side ``half`` turned by ``angle`` [rad]."""
-    from .compiled.likelihood import log_ndtr_address, square_loglik
+    from ..compiled.likelihood import log_ndtr_address, square_loglik
 
     if address := log_ndtr_address():
         return square_loglik(

@@ -19,7 +19,10 @@ import fnmatch
 import re
 from pathlib import Path
 
-from .config import (
+from ..errors import OutputError
+from ..io.atomic import atomic_write_text
+from ..io.serialize import toml_value
+from .settings import (
     AdjustConfig,
     CoarseConfig,
     ExecutionSection,
@@ -28,9 +31,6 @@ from .config import (
     SegmentConfig,
     TimeSection,
 )
-from .errors import OutputError
-from .io.atomic import atomic_write_text
-from .io.serialize import toml_value
 
 __all__ = ["write_project_template"]
 
@@ -90,8 +90,8 @@ def _channels(path: Path) -> list[int]:
     a file that cannot be read: the run will say why)."""
     import numpy as np
 
-    from .errors import InputError
-    from .io.las import LasSource
+    from ..errors import InputError
+    from ..io.las import LasSource
 
     try:
         with LasSource.open(path, only=("z",), threads=False) as src:

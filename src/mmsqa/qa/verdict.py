@@ -8,7 +8,7 @@
 * **red, fails the tolerances**: the data improved, but RMSE_H, RMSE_V (ASPRS Edition 2, with
   the checkpoints' survey accuracy) or the relative accuracy between passes exceed ``[qa]``:
   on the tie planes, or as the swath separation on smooth ground (RMSDz) or facades
-  (:mod:`mmsqa.separation`, pairs with ``MIN_CELLS`` cells).
+  (:mod:`mmsqa.qa.separation`, pairs with ``MIN_CELLS`` cells).
 * **amber**: meets what was stated, with reasons to look: no tolerance given, fewer check
   points than ``min_check_points``, many looks set aside, a component or the relative accuracy
   not checked, a warning of the adjustment (what the data cannot determine).
@@ -24,7 +24,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, Literal
 
-from .config import QaConfig
+from ..project.settings import QaConfig
 
 __all__ = ["Reason", "Verdict", "judge", "judge_strips", "STATUS_ORDER"]
 
@@ -145,7 +145,7 @@ def _untrustworthy(s: Mapping[str, Any], cfg: QaConfig) -> list[Reason]:
 
 
 def _scan_geometry(files: list[Mapping[str, Any]], tol: float) -> list[str]:
-    """Files whose recovered beams leave their scanner's scan plane (:mod:`mmsqa.scangeometry`)."""
+    """Files whose recovered beams leave their scanner's scan plane (:mod:`mmsqa.planes.scangeometry`)."""
     out = []
     for g in files:
         name = g["file"].rsplit("/", 1)[-1]
@@ -229,7 +229,7 @@ def _swath_pairs(s: Mapping[str, Any], when: str = "after") -> list[Mapping[str,
 
 
 def judge_strips(s: Mapping[str, Any], cfg: QaConfig) -> Verdict:
-    """The verdict on strips delivered without a trajectory (:mod:`mmsqa.strips`): at best
+    """The verdict on strips delivered without a trajectory (:mod:`mmsqa.qa.strips`): at best
     amber (nothing could be calibrated); red where the check points as delivered or the swath
     separation exceed ``[qa]``; every thing not checked is a reason to look."""
     red = _classes(s.get("accuracy", {}).get("delivered"), cfg)

@@ -1,6 +1,6 @@
 """Trajectory data (geodetic, as delivered) and its interpolation in the local frame.
 
-Attitude convention (see :mod:`mmsqa.rotation`): roll, pitch, heading [rad] give
+Attitude convention (see :mod:`mmsqa.core.rotation`): roll, pitch, heading [rad] give
 ``R_ned_body = euler_zyx((roll, pitch, heading))`` relative to the local-level north-east-down frame
 *at the vehicle*; heading is the true heading (clockwise from true north). The SBET wander angle
 describes the wander-azimuth frame of the SBET *velocities* only; it does not enter the attitude
@@ -20,7 +20,7 @@ import numpy as np
 import pyproj
 from numpy.typing import ArrayLike, NDArray
 
-from .errors import InputError, TimeRangeError
+from ..errors import InputError, TimeRangeError
 from .frames import LocalFrame, ecef_to_geodetic, geodetic_to_ecef
 from .rotation import euler_zyx, euler_zyx_from_matrix, matrix_to_rotvec
 
@@ -195,7 +195,7 @@ class NearPoses:
 
     def _formed(self) -> Pose:
         if self._pose is None:
-            from .compiled.trajectory import near_poses
+            from ..compiled.trajectory import near_poses
 
             tr, n = self.trajectory, self.t.size
             position, rotation = np.empty((n, 3)), np.empty((n, 3, 3))
@@ -225,8 +225,8 @@ class NearPoses:
 
     def rotate(self, v: NDArray[np.float64]) -> NDArray[np.float64]:
         """``R v`` of every vector ``v`` (N, 3): the same numbers as :meth:`Pose.rotate`."""
-        from .compiled import check_rows
-        from .compiled.trajectory import rotate_near
+        from ..compiled import check_rows
+        from ..compiled.trajectory import rotate_near
 
         if self._pose is not None:
             return self._pose.rotate(v)
@@ -324,7 +324,7 @@ class LocalTrajectory:
     def point_velocity(self, t: ArrayLike, x: ArrayLike) -> NDArray[np.float64]:
         """How fast the points ``x`` (M, 3) [m], fixed to the vehicle, move in the local frame at
         times ``t`` [s]: ``v + w x (x - p)`` [m/s] (:meth:`motion_at`). What a time error of the
-        points does to them, to first order (a latency: :mod:`mmsqa.georeference`)."""
+        points does to them, to first order (a latency: :mod:`mmsqa.core.georeference`)."""
         i, f = self._locate(np.asarray(t, dtype=np.float64))
         v, w = self._motion(i)
         return v + np.cross(w, np.asarray(x, dtype=np.float64) - self._position(i, f))
@@ -366,8 +366,8 @@ class LocalTrajectory:
         it), into ``out`` if given; ``t`` is not checked. Compiled
         (:func:`mmsqa.compiled.trajectory.body_vectors`): ``R(t)^T`` applied as
         ``exp(f K)^T R_i^T (x - p)`` with Rodrigues' formula, ``u - a (w x u) + b w x (w x u)``."""
-        from .compiled import check_rows
-        from .compiled.trajectory import body_vectors
+        from ..compiled import check_rows
+        from ..compiled.trajectory import body_vectors
 
         t = np.ascontiguousarray(t, dtype=np.float64)
         x = np.ascontiguousarray(x, dtype=np.float64)
@@ -405,8 +405,8 @@ class LocalTrajectory:
         be nodes (G,) and values (G, 3) of the position correction, interpolated at ``t`` in the
         same pass as ``np.interp`` interpolates them
         (:meth:`mmsqa.adjustment.corrections.Corrections.position_nodes`)."""
-        from .compiled import check_rows
-        from .compiled.trajectory import plain_shift
+        from ..compiled import check_rows
+        from ..compiled.trajectory import plain_shift
 
         t = np.ascontiguousarray(t, dtype=np.float64)
         if isinstance(dp, tuple) and not all(np.isfinite(a).all() for a in dp):

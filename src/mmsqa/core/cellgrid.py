@@ -1,7 +1,7 @@
 """Points binned into integer cells: which cells a set of cell keys occupies (counted on the
 dense grid where that is compact, else by a hash table), and the bounds of tall narrow arrays
 column by column. Shared by the planes' cells (:mod:`mmsqa.planes.extract`), the swath separation's
-(:mod:`mmsqa.separation`) and the grid around the control (:mod:`mmsqa.control`).
+(:mod:`mmsqa.qa.separation`) and the grid around the control (:mod:`mmsqa.planes.control`).
 """
 
 from __future__ import annotations
@@ -34,7 +34,7 @@ def occupied(flat: NDArray[np.int64], size: int) -> tuple[NDArray[np.int64], NDA
     dense grid where it is not much larger than the points (no sort), else by a hash table
     (:func:`mmsqa.compiled.cells.unique_inverse`)."""
     if size > 8 * flat.size + 65536:
-        from .compiled.cells import unique_inverse
+        from ..compiled.cells import unique_inverse
 
         return unique_inverse(np.ascontiguousarray(flat, np.int64))
     taken = np.bincount(flat, minlength=size) > 0

@@ -5,10 +5,10 @@ the trajectory corrections all act through the sensor's pose at each point's tim
 no trajectory is checked, as delivered:
 
 * the **relative accuracy**: the swath separation between passes on smooth ground and facades
-  (:mod:`mmsqa.separation`; passes told apart by ``point_source_id``, the flight line's, unless
+  (:mod:`mmsqa.qa.separation`; passes told apart by ``point_source_id``, the flight line's, unless
   ``[separation] passes`` says otherwise);
 * the **check points**: every look at a control or check point located in the points as the
-  full run locates it (:func:`mmsqa.control.locate_control`: a plane fitted around a point on a
+  full run locates it (:func:`mmsqa.planes.control.locate_control`: a plane fitted around a point on a
   plane, a bright target on its host surface), and the ASPRS Edition 2 accuracy of the looks.
 
 The report says what could not be checked and why, and the verdict is at best amber: a QA of the
@@ -24,10 +24,10 @@ from typing import Any
 
 import numpy as np
 
-from .adjustment.check import Separation
-from .control import ControlObservation, NearControl, gather_near, locate_control
-from .mission import Mission, share_mission, task_mission
-from .parallel import Executor
+from ..adjustment.check import Separation
+from ..planes.control import ControlObservation, NearControl, gather_near, locate_control
+from ..project.mission import Mission, share_mission, task_mission
+from ..runtime.parallel import Executor
 from .separation import SeparationResult
 from .verdict import Verdict
 
@@ -48,7 +48,7 @@ class StripsResult:
 def _file_looks(job: tuple[str, int]) -> list[ControlObservation]:
     from scipy.spatial import cKDTree
 
-    from .io.las import LasSource, xyz_of
+    from ..io.las import LasSource, xyz_of
 
     mission = task_mission(job[0])
     k = job[1]
@@ -132,9 +132,10 @@ def _separations(mission: Mission, looks: list[ControlObservation]) -> list[Sepa
 def run_strips(mission: Mission, root: Path, executor: Executor) -> StripsResult:
     """The QA of a mission without a trajectory into ``root``/report: the swath separation (and
     its GeoTIFFs), the check points as delivered, the report and its verdict."""
-    from .provenance import write_record
-    from .report.strips import write_strips_report
-    from .stages import SourceFile, swath_separation
+    from ..planes.stage import SourceFile
+    from ..project.provenance import write_record
+    from ..report.strips import write_strips_report
+    from .swath import swath_separation
 
     log.info("no trajectory: the relative accuracy and the check points, as delivered")
     files = [SourceFile(s, str(p), 0) for s, p in mission.all_files()]

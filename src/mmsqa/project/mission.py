@@ -15,18 +15,18 @@ import numpy as np
 import pyproj
 from numpy.typing import NDArray
 
-from .config import ProjectConfig, from_mapping, load_project, to_mapping
-from .errors import ConfigError, CrsError, InputError
-from .frames import LocalFrame, PointCrs, crs_from_user
-from .georeference import SensorCalibration
-from .gpstime import week_seconds_from_adjusted
-from .io.ascii_trajectory import read_ascii_trajectory
-from .io.calibration import read_calibration
-from .io.control import ControlSet, read_control
-from .io.las import LasSource, extent
-from .io.sbet import read_sbet
-from .io.smrmsg import read_smrmsg
-from .trajectory import LocalTrajectory, Trajectory, TrajectoryAccuracy
+from ..core.frames import LocalFrame, PointCrs, crs_from_user
+from ..core.georeference import SensorCalibration
+from ..core.gpstime import week_seconds_from_adjusted
+from ..core.trajectory import LocalTrajectory, Trajectory, TrajectoryAccuracy
+from ..errors import ConfigError, CrsError, InputError
+from ..io.ascii_trajectory import read_ascii_trajectory
+from ..io.calibration import read_calibration
+from ..io.control import ControlSet, read_control
+from ..io.las import LasSource, extent
+from ..io.sbet import read_sbet
+from ..io.smrmsg import read_smrmsg
+from .settings import ProjectConfig, from_mapping, load_project, to_mapping
 
 __all__ = ["Mission", "load_mission", "PROJECT_FILE", "share_mission", "task_mission"]
 
@@ -151,7 +151,7 @@ class Mission:
     def decoded_copy(self, folder: str | Path, path: str | Path) -> Path:
         """Where the decoded copy of the point-cloud file ``path`` goes in ``folder``
         (:func:`mmsqa.io.decoded.copy_of`)."""
-        from .io.decoded import copy_of
+        from ..io.decoded import copy_of
 
         return copy_of(folder, self.paths().index(Path(path)), path)
 

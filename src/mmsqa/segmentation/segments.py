@@ -37,14 +37,14 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
-from .config import SegmentConfig
-from .errors import InputError
-from .io.las import LasSource
-from .progress import progress
-from .trajectory import TrajectoryAccuracy
+from ..core.trajectory import TrajectoryAccuracy
+from ..errors import InputError
+from ..io.las import LasSource
+from ..project.settings import SegmentConfig
+from ..runtime.progress import progress
 
 if TYPE_CHECKING:
-    from .mission import Mission
+    from ..project.mission import Mission
 
 __all__ = [
     "Segment",
@@ -147,7 +147,7 @@ class StreamPasses:
     lie more than the laser gap apart (forward, or back: a file that holds one pass after
     another out of time order). Within one of them every step is within the gap, so it lies in
     one laser-on interval of the mission; the intervals' passes are these, joined where another
-    file fills a gap (:func:`mmsqa.stages.extract_tie_planes` checks)."""
+    file fills a gap (:func:`mmsqa.planes.stage.extract_tie_planes` checks)."""
 
     def __init__(self, laser_gap: float) -> None:
         self.laser_gap = laser_gap
@@ -180,7 +180,7 @@ def laser_on_intervals(mission: Mission, laser_gap: float) -> list[tuple[float, 
     Times are binned at a quarter of ``laser_gap`` (:class:`TimeBins`); each bin keeps its
     earliest and latest time, so the interval ends are exact. Runs of bins whose gaps are at
     most ``laser_gap`` form one interval. A run finds them in the planes stage's read of the
-    points (:func:`mmsqa.stages.extract_tie_planes`); this reads the times alone (the segment
+    points (:func:`mmsqa.planes.stage.extract_tie_planes`); this reads the times alone (the segment
     command, a hand-edited segments file).
     """
     bins = TimeBins.of(mission, laser_gap)  # the trajectory is needed: said before any read

@@ -9,7 +9,7 @@ import sys
 from importlib.metadata import PackageNotFoundError, requires, version
 from pathlib import Path
 
-from . import __version__
+from .. import __version__
 
 __all__ = ["versions", "provenance"]
 
@@ -61,7 +61,7 @@ def provenance() -> dict[str, object]:
 
 def write_record(path: str | Path, config: object, **extra: object) -> None:
     """Write the effective config of a stage, its provenance and ``extra`` as TOML, atomically."""
-    from .config import to_mapping
-    from .io.serialize import write_toml
+    from ..io.serialize import write_toml
+    from .settings import to_mapping
 
     write_toml(path, {"config": to_mapping(config), "provenance": provenance(), **extra})

@@ -1,13 +1,13 @@
 """The inputs checked against each other before the expensive work: what stops a run (an
 accuracy file that does not cover the laser-on times) and what the verdict notes (a calibrated
 sensor with no files, control far from every pass). The scan-geometry check, which needs the
-points, is made where the planes stage reads them (:mod:`mmsqa.scangeometry`)."""
+points, is made where the planes stage reads them (:mod:`mmsqa.planes.scangeometry`)."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from .errors import InputError
+from ..errors import InputError
 from .mission import Mission
 
 __all__ = ["check_accuracy_covers", "check_accuracy_covers_times", "input_notes", "CONTROL_REACH"]

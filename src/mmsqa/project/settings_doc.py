@@ -1,5 +1,5 @@
 """The settings reference (``docs/settings.md``), written from the config's own field docs, so
-that it cannot drift from the code: ``python -m mmsqa.settings_doc > docs/settings.md`` (a test
+that it cannot drift from the code: ``python -m mmsqa.project.settings_doc > docs/settings.md`` (a test
 keeps the file in step)."""
 
 from __future__ import annotations
@@ -8,8 +8,8 @@ import dataclasses
 import typing
 from typing import Any
 
-from .config import ProjectConfig
-from .io.serialize import toml_value
+from ..io.serialize import toml_value
+from .settings import ProjectConfig
 
 __all__ = ["settings_reference"]
 
@@ -53,14 +53,14 @@ def _table(cls: Any, where: str, out: list[str], many: bool = False) -> None:
 
 def settings_reference() -> str:
     """Every section of a project file, every key with its default and meaning (units in
-    brackets), in the order of ``mmsqa.config``."""
+    brackets), in the order of ``mmsqa.project.settings``."""
     hints = typing.get_type_hints(ProjectConfig)
     out = [
         "# Settings reference",
         "",
         "Every key a project file (`project.toml`) may hold, with its default and meaning; units in "
         "brackets. Unknown keys are errors. Written from the code's own documentation by "
-        "`python -m mmsqa.settings_doc`.",
+        "`python -m mmsqa.project.settings_doc`.",
         "",
     ]
     for f in dataclasses.fields(ProjectConfig):

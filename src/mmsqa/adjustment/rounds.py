@@ -39,16 +39,18 @@ from typing import Any, Literal
 
 import numpy as np
 
-from .adjustment.corrections import Corrections
-from .adjustment.data import AdjustmentData
-from .adjustment.result import AdjustmentResult
-from .config import AdjustConfig
-from .mission import Mission
-from .parallel import Executor, check_stop
-from .planes.coarse import Agreement, agreement
-from .segmentation import Segmentation
-from .separation import CellsPlan
-from .stages import Segmenter, TiePlanesResult, adjust, executing, extract_tie_planes
+from ..planes.coarse import Agreement, agreement
+from ..planes.stage import Segmenter, TiePlanesResult, extract_tie_planes
+from ..project.mission import Mission
+from ..project.settings import AdjustConfig
+from ..qa.separation import CellsPlan
+from ..runtime.executing import executing
+from ..runtime.parallel import Executor, check_stop
+from ..segmentation.segments import Segmentation
+from .corrections import Corrections
+from .data import AdjustmentData
+from .result import AdjustmentResult
+from .stage import adjust
 
 __all__ = ["Round", "Calibrated", "tie_and_adjust", "widen_held_priors"]
 
@@ -163,13 +165,13 @@ def tie_and_adjust(
     decoded: Path | None = None,
 ) -> Calibrated:
     """Tie planes and the adjustment, coarse to fine as the data need (the module's steps).
-    ``store``: where the patches' samples wait (:func:`mmsqa.stages.extract_tie_planes`);
+    ``store``: where the patches' samples wait (:func:`mmsqa.planes.stage.extract_tie_planes`);
     ``adjust_workers``: how many local processes may form an adjustment's normal equations now
     (all cores by default); ``cells``: gather the swath separation's cells in the first read
     (of the points as delivered). ``segmentation``: the trajectory's, or a
-    :data:`mmsqa.stages.Segmenter` that makes it of the laser-on intervals the first read finds
+    :data:`mmsqa.planes.stage.Segmenter` that makes it of the laser-on intervals the first read finds
     (``Calibrated.tie_planes.segmentation``). ``decoded``: the folder of the files' decoded
-    copies (:func:`mmsqa.stages.decoded_folder`), written in the first read, read after it."""
+    copies (:func:`mmsqa.runtime.executing.decoded_folder`), written in the first read, read after it."""
 
     seconds = {"planes": 0.0, "adjust": 0.0}
 

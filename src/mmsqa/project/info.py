@@ -7,8 +7,8 @@ from typing import Any
 
 import numpy as np
 
-from .errors import TimeRangeError
-from .io.las import LasSource
+from ..errors import TimeRangeError
+from ..io.las import LasSource
 from .mission import Mission
 
 __all__ = ["mission_info", "format_info"]

@@ -5,7 +5,7 @@ The per-point work runs in blocks of ``BLOCK`` points (small enough to stay in t
 caches) on a pool of threads (:func:`block_pool`), or in the calling thread where there is one
 worker: a fresh thread sets PROJ up again for itself (90 ms, for every file read), and one thread
 gains nothing. numpy releases the GIL only inside its array loops, so the threads gain little
-(about 4% on 2 cores); the parallelism that pays is one process per file (:mod:`mmsqa.parallel`).
+(about 4% on 2 cores); the parallelism that pays is one process per file (:mod:`mmsqa.runtime.parallel`).
 """
 
 from __future__ import annotations
@@ -20,11 +20,11 @@ import laspy
 import numpy as np
 from numpy.typing import NDArray
 
-from .adjustment.corrections import Corrections
-from .georeference import SensorCalibration, scanner_vectors
-from .io.las import DEFAULT_CHUNK, LasSource, xyz_of
-from .mission import Mission
-from .trajectory import LocalTrajectory, Pose
+from ..adjustment.corrections import Corrections
+from ..core.georeference import SensorCalibration, scanner_vectors
+from ..core.trajectory import LocalTrajectory, Pose
+from ..io.las import DEFAULT_CHUNK, LasSource, xyz_of
+from ..project.mission import Mission
 
 __all__ = [
     "PointBatch",
@@ -179,13 +179,13 @@ def correction_shift_of(
     scanner: NDArray[np.float64] | None = None,
 ) -> NDArray[np.float64]:
     """How far ``corrections`` move the points ``local`` (N, 3) [m] of ``sensor`` at times ``t``
-    (:func:`mmsqa.georeference.correction_shift`; their scanner vectors recovered from them
+    (:func:`mmsqa.core.georeference.correction_shift`; their scanner vectors recovered from them
     first, unless given). Without scanner vectors, where the corrections are the calibration's
     boresight and lever arm and the trajectory's position (no scanner, attitude or latency
-    correction), in one compiled pass (:meth:`mmsqa.trajectory.LocalTrajectory.plain_shift`:
+    correction), in one compiled pass (:meth:`mmsqa.core.trajectory.LocalTrajectory.plain_shift`:
     the same formula, the last bits of its 3 x 3 products its own)."""
-    from .georeference import correction_shift
-    from .rotation import euler_zyx
+    from ..core.georeference import correction_shift
+    from ..core.rotation import euler_zyx
 
     traj = mission.local_trajectory
     calib = mission.calibration[sensor]

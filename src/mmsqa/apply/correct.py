@@ -1,8 +1,8 @@
 """Apply the estimated corrections: every point of every file, and the trajectory.
 
 For each chunk of a file the points are taken back to their scanner-frame vectors with the
-nominal calibration (:func:`mmsqa.pointstream.stream_points`), and the difference between
-equations (2) and (1) is added (:func:`mmsqa.georeference.correction_shift`: the vehicle's
+nominal calibration (:func:`mmsqa.runtime.pointstream.stream_points`), and the difference between
+equations (2) and (1) is added (:func:`mmsqa.core.georeference.correction_shift`: the vehicle's
 rotation enters only through a vector of centimetres, so it is interpolated between epochs
 element by element rather than by slerp). The correction of a point is a small vector in the
 local frame; the
@@ -28,13 +28,13 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from .adjustment.corrections import Corrections
-from .errors import OutputError
-from .io.las import LasSink, LasSource
-from .mission import Mission
-from .rotation import euler_zyx
-from .segmentation import pass_of
-from .separation import CellsPlan, CellSums, FileCells, pass_groups, require_split
+from ..adjustment.corrections import Corrections
+from ..core.rotation import euler_zyx
+from ..errors import OutputError
+from ..io.las import LasSink, LasSource
+from ..project.mission import Mission
+from ..qa.separation import CellsPlan, CellSums, FileCells, pass_groups, require_split
+from ..segmentation.segments import pass_of
 
 __all__ = ["apply_file", "apply_trajectory", "crs_jacobian", "AppliedFile", "APPLY_CHUNK"]
 
@@ -89,9 +89,9 @@ def apply_file(
     file's decoded copy (:mod:`mmsqa.io.decoded`), which the points are read from where it is
     complete (nothing decoded)."""
 
-    from .compiled.cells import column_sums, row_norms
-    from .compiled.las import shifted_integers
-    from .pointstream import block_pool, correction_shift_of, georeferenced
+    from ..compiled.cells import column_sums, row_norms
+    from ..compiled.las import shifted_integers
+    from ..runtime.pointstream import block_pool, correction_shift_of, georeferenced
 
     path, target = Path(path), Path(target)
     inputs = tuple(mission.paths())
@@ -184,8 +184,8 @@ def apply_file(
 
 def apply_trajectory(mission: Mission, corrections: Corrections, target: Path) -> Path:
     """Write the corrected trajectory as SBET (the recorded one's times and sampling)."""
-    from .io.sbet import write_sbet
-    from .trajectory import LocalTrajectory, Trajectory
+    from ..core.trajectory import LocalTrajectory, Trajectory
+    from ..io.sbet import write_sbet
 
     original = mission.require_trajectory("the corrected trajectory")
     local = mission.local_trajectory

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
-from .errors import ConfigError
+from ..errors import ConfigError
 
 __all__ = [
     "SensorInput",
@@ -590,7 +590,7 @@ class ControlInput:
 @dataclass(frozen=True)
 class SeparationConfig:
     """Swath separation: how far the passes and sensors lie apart on smooth surfaces, cell by
-    cell (:mod:`mmsqa.separation`); images (GeoTIFF, PNG) and RMS per pass pair."""
+    cell (:mod:`mmsqa.qa.separation`); images (GeoTIFF, PNG) and RMS per pass pair."""
 
     enabled: bool = _doc("measure the separations and write the images", default=True)
     passes: Literal["auto", "file", "point_source_id", "scanner_channel"] = _doc(

@@ -6,8 +6,8 @@ For point i of sensor s measured at time t::
 
 Frames and conventions
 ----------------------
-* ``x``, ``p``, ``dp``: local ENU frame [m] (:mod:`mmsqa.frames`).
-* ``R = R_local_body`` from the trajectory (:mod:`mmsqa.trajectory`); ``dR = euler_zyx(dtheta)``, a
+* ``x``, ``p``, ``dp``: local ENU frame [m] (:mod:`mmsqa.core.frames`).
+* ``R = R_local_body`` from the trajectory (:mod:`mmsqa.core.trajectory`); ``dR = euler_zyx(dtheta)``, a
   small rotation about the local east, north, up axes [rad] (trajectory attitude correction).
 * ``a``: lever arm, body frame (x forward, y right, z down) [m], from the IMU origin to the
   scanner origin; ``da`` its correction.
@@ -22,7 +22,7 @@ Frames and conventions
 * Latency ``dt_s`` [s]: the point stamped ``t`` was measured at ``t + dt_s`` (a scanner clock
   late by ``-dt_s`` against the INS). To first order the point moves by ``dt_s u``, with
   ``u = v + w x (x - p)`` the velocity of a point fixed to the vehicle
-  (:meth:`mmsqa.trajectory.LocalTrajectory.point_velocity`); at a few milliseconds the second
+  (:meth:`mmsqa.core.trajectory.LocalTrajectory.point_velocity`); at a few milliseconds the second
   order stays below a millimetre (0.005 s: 25 um at 2 m/s^2, 0.2 mm at 60 m range in a turn of
   30 deg/s). Every function here takes ``u`` as
   ``point_velocity`` and needs it only when the latency correction is not zero.
@@ -234,7 +234,7 @@ def correction_shift(
     With ``v = a + B r`` the body-frame vector of equation (1), ``u = x - p = R v`` and the
     change ``delta = da + dB B S(r) - B r``: ``shift = dp + (dR - I) u + dR R delta``. The
     rotation ``R`` enters only through ``R delta``, millimetres to centimetres long, so it may
-    come from :meth:`mmsqa.trajectory.LocalTrajectory.pose_near`; ``pose.position`` must be
+    come from :meth:`mmsqa.core.trajectory.LocalTrajectory.pose_near`; ``pose.position`` must be
     the trajectory's position at the points' times. A latency correction adds ``dt_s u``
     (``point_velocity``, module docstring)."""
     r = np.asarray(r, dtype=np.float64)
@@ -329,7 +329,7 @@ def georeference_partials(
     with ``attitude=False`` the attitude derivatives are not computed (an empty array): the
     adjustment does not estimate them unless asked to, and they are a third of the work. The
     latency's derivative is ``point_velocity`` (held constant: module docstring)."""
-    from .compiled.partials import turned_derivatives
+    from ..compiled.partials import turned_derivatives
 
     r = np.asarray(r, dtype=np.float64)
     m = _model(len(r), pose, sensor, correction, dp, dtheta)
