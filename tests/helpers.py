@@ -56,7 +56,7 @@ def simulated_run(
 
     from mmsqa.pipeline import run
     from mmsqa.project.mission import load_mission
-    from mmsqa.runtime.parallel import LocalExecutor
+    from mmsqa.runtime.executors import LocalExecutor
     from mmsqa.simulate.evaluate import point_errors
     from mmsqa.simulate.mission import simulate
     from mmsqa.simulate.presets import preset

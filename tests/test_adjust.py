@@ -17,12 +17,12 @@ from scipy.spatial.transform import Rotation
 
 from mmsqa.adjustment.data import AdjustmentData
 from mmsqa.adjustment.model import Layout, PointSet, point_rows
+from mmsqa.adjustment.settings import AdjustConfig
 from mmsqa.adjustment.spline import TrajectorySpline
 from mmsqa.adjustment.stage import adjust
 from mmsqa.core.rotation import euler_zyx
 from mmsqa.io.calibration import read_calibration
 from mmsqa.io.sbet import read_sbet
-from mmsqa.project.settings import AdjustConfig
 from mmsqa.segmentation.segments import segment_mission
 
 #: every test here runs a stage or more on the simulated mission
@@ -236,7 +236,7 @@ def test_trajectory_prior_is_the_bias_plus_the_process(mission, segmentation):
     """The sparse prior with its explicit bias parameters gives the coefficients, once the bias
     is eliminated, the covariance ``sb^2 1 1^T + D R D`` of a mission-wide bias plus a unit
     Ornstein-Uhlenbeck process scaled by the accuracy file's RMS at each coefficient's time."""
-    from mmsqa.adjustment.model import _rms_at, trajectory_prior
+    from mmsqa.adjustment.prior import rms_at, trajectory_prior
 
     cfg = mission.config.adjust
     spline = TrajectorySpline.from_segmentation(segmentation)
@@ -245,7 +245,7 @@ def test_trajectory_prior_is_the_bias_plus_the_process(mission, segmentation):
     assert info.shape == (3 * n + 3, 3 * n + 3)
     coefficients = np.linalg.inv(info)[: 3 * n, : 3 * n]
     g = np.array([np.mean(spline.support_knots(j)) for j in range(n)])
-    sig = _rms_at(mission.accuracy, "position", g, cfg)
+    sig = rms_at(mission.accuracy, "position", g, cfg)
     corr = np.exp(-np.abs(g[:, None] - g[None, :]) / cfg.prior_correlation)
     for ax in range(3):
         want = cfg.prior_bias**2 + sig[:, ax, None] * corr * sig[None, :, ax]
@@ -301,7 +301,7 @@ def test_attitude_auto_estimates_where_the_accuracy_file_says_the_ins_drifts(mis
     them (the held ones conditioned to zero) and no mission-wide attitude bias; true estimates
     all with the bias, false none."""
     from mmsqa.adjustment.attitude import plan_attitude
-    from mmsqa.adjustment.model import trajectory_prior
+    from mmsqa.adjustment.prior import trajectory_prior
 
     spline = TrajectorySpline.from_segmentation(segmentation)
     cfg = AdjustConfig()
@@ -353,7 +353,7 @@ def test_tie_samples_file_is_checked(tmp_path):
 
 def test_unknown_adjust_key_is_an_error(tmp_path):
     from mmsqa.errors import ConfigError
-    from mmsqa.project.settings import load_project
+    from mmsqa.project.loader import load_project
 
     p = tmp_path / "project.toml"
     p.write_text("[adjust]\nboresight_sigmaa = 0.1\n")

@@ -10,8 +10,9 @@ import dataclasses
 import numpy as np
 import pytest
 
+from mmsqa.adjustment.settings import AdjustConfig
 from mmsqa.planes.noise import FACTORS, derived_config
-from mmsqa.project.settings import AdjustConfig, PlanesConfig
+from mmsqa.planes.settings import PlanesConfig
 
 
 def test_thresholds_follow_the_noise_with_the_settings_as_floors():
@@ -44,7 +45,7 @@ def test_the_noise_is_measured_across_the_whole_of_every_file(mission, monkeypat
     to its last."""
     from mmsqa.io.las import LasSource
     from mmsqa.planes.stage import measure_noise
-    from mmsqa.runtime.parallel import LocalExecutor
+    from mmsqa.runtime.executors import LocalExecutor
 
     starts: dict[str, list[float]] = {}
     original = LasSource.window

@@ -153,3 +153,55 @@ def test_the_verbs_are_flat():
     assert mmsqa.adjust.__module__ == "mmsqa.adjustment.stage"  # the verb, not the subpackage
     importlib.import_module("mmsqa.adjustment.estimate")  # importing the subpackage ...
     assert callable(mmsqa.adjust)  # ... does not rebind the verb
+
+
+def test_the_top_level_holds_the_verbs_and_little_else():
+    """One package per stage: at the top, besides __init__ and __main__, at most 8 modules."""
+    top = [p.name for p in PACKAGE.glob("*.py") if p.name not in ("__init__.py", "__main__.py")]
+    assert len(top) <= 8, sorted(top)
+
+
+def test_no_module_is_longer_than_450_lines():
+    long = {
+        str(p.relative_to(PACKAGE)): n
+        for p in PACKAGE.rglob("*.py")
+        if (n := len(p.read_text().splitlines())) > 450
+    }
+    assert long == {}
+
+
+def _reach(module: str, graph: dict[str, set[str]]) -> set[str]:
+    """Every module ``module`` depends on, through others too (the package's own __init__,
+    which re-exports the verbs and gives the version, is not followed)."""
+    seen, todo = set(), [module]
+    while todo:
+        m = todo.pop()
+        if m not in seen:
+            seen.add(m)
+            todo += [d for d in graph.get(m, ()) if d != "mmsqa"]
+    return seen
+
+
+def test_the_shared_model_imports_only_the_kernels_and_the_errors():
+    graph = import_graph()
+    for m in (m for m in graph if m.startswith("mmsqa.core.")):
+        outside = {
+            d
+            for d in _reach(m, graph)
+            if not d.startswith(("mmsqa.core.", "mmsqa.compiled")) and d != "mmsqa.errors"
+        }
+        assert outside == set(), (m, sorted(outside))
+
+
+@pytest.mark.parametrize(
+    "package",
+    ["core", "io", "runtime", "project", "segmentation", "planes", "adjustment", "apply", "qa"],
+)
+def test_no_stage_reaches_up_to_the_report_the_pipeline_or_the_command_line(package):
+    """A stage computes and returns data; writing the report, composing the stages and the
+    command line are above it."""
+    graph = import_graph()
+    above = ("mmsqa.report", "mmsqa.pipeline", "mmsqa.cli")
+    for m in (m for m in graph if m.startswith(f"mmsqa.{package}.")):
+        up = sorted(d for d in _reach(m, graph) if d.startswith(above))
+        assert up == [], (m, up)

@@ -2,7 +2,8 @@ import subprocess
 import sys
 
 from mmsqa import __version__
-from mmsqa.cli import main, versions
+from mmsqa.cli import main
+from mmsqa.project.provenance import versions
 
 
 def test_version_and_help(capsys):

@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 from mmsqa.core.georeference import SensorCalibration, scanner_vectors
+from mmsqa.core.local_trajectory import LocalTrajectory
 from mmsqa.core.rotation import euler_zyx
-from mmsqa.core.trajectory import LocalTrajectory
 
 
 def _trajectory(n=400, rate=200.0):
@@ -995,7 +995,7 @@ def test_a_targets_likelihood_is_the_numpy_sum_with_the_far_terms_left_out():
     from scipy.special import log_ndtr
 
     from mmsqa.compiled import likelihood
-    from mmsqa.planes import control
+    from mmsqa.planes import targets as control
 
     address = likelihood.log_ndtr_address()
     assert address != 0  # this SciPy exports it: the compiled path is the one tested
@@ -1026,7 +1026,7 @@ def test_a_scipy_without_the_exported_log_ndtr_takes_the_numpy_steps(monkeypatch
     """Where SciPy does not export log_ndtr (the address 0), the centre's likelihood is the
     numpy steps', the same numbers."""
     from mmsqa.compiled import likelihood
-    from mmsqa.planes import control
+    from mmsqa.planes import targets as control
 
     r, bright, dark, cells, angle = next(_target_scenes(1))
     fast = (

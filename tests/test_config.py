@@ -3,7 +3,8 @@
 import pytest
 
 from mmsqa.errors import ConfigError
-from mmsqa.project.settings import ProjectConfig, from_mapping, load_project
+from mmsqa.project.loader import from_mapping, load_project
+from mmsqa.project.settings import ProjectConfig
 
 MINIMAL = """
 [project]

@@ -123,7 +123,7 @@ def test_the_copies_folder_is_off_when_asked_on_a_small_disk_and_never_an_old_on
 ):
     from mmsqa.io.decoded import DECODED_FOLDER
     from mmsqa.runtime.executing import decoded_folder
-    from mmsqa.runtime.parallel import LocalExecutor
+    from mmsqa.runtime.executors import LocalExecutor
 
     stale = tmp_path / DECODED_FOLDER
     stale.mkdir()
@@ -160,7 +160,7 @@ def test_a_folder_held_in_memory_is_told_by_its_mount():
 def test_no_copies_on_a_file_system_held_in_memory(mission, tmp_path, monkeypatch, caplog):
     import mmsqa.io.decoded
     from mmsqa.runtime.executing import decoded_folder
-    from mmsqa.runtime.parallel import LocalExecutor
+    from mmsqa.runtime.executors import LocalExecutor
 
     monkeypatch.setattr(mmsqa.io.decoded, "in_memory", lambda folder, mounts=None: True)
     with caplog.at_level(logging.INFO, logger="mmsqa.runtime.executing"):

@@ -139,7 +139,7 @@ def test_a_channel_on_a_point_format_without_one_is_refused(copy):
 
 
 def test_the_pass_of_a_time_is_its_laser_on_interval():
-    from mmsqa.segmentation.segments import pass_of
+    from mmsqa.segmentation.bins import pass_of
 
     intervals = [(10.0, 20.0), (30.0, 40.0)]
     t = np.array([9.9, 10.0, 15.0, 20.0, 25.0, 30.0, 40.0, 40.1])

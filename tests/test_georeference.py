@@ -11,8 +11,8 @@ from mmsqa.core.georeference import (
     inverse_georeference,
     scan_angle,
 )
+from mmsqa.core.local_trajectory import Pose
 from mmsqa.core.rotation import euler_zyx, rot_x
-from mmsqa.core.trajectory import Pose
 
 
 @pytest.fixture
@@ -117,7 +117,7 @@ def test_correction_shift_is_equation_2_minus_equation_1():
     interpolated element by element (a vehicle turning at 30 deg/s, 200 Hz trajectory) to well
     under a micrometre."""
     from mmsqa.core.georeference import correction_shift
-    from mmsqa.core.trajectory import LocalTrajectory
+    from mmsqa.core.local_trajectory import LocalTrajectory
 
     rng = np.random.default_rng(5)
     t = 100.0 + np.arange(400) / 200.0
@@ -148,7 +148,7 @@ def test_the_production_inverse_is_the_model_inverse():
     """``scanner_vectors`` (the reader's path: no rotation matrices formed) gives what
     ``inverse_georeference`` gives at the trajectory's interpolated poses, to a nanometre."""
     from mmsqa.core.georeference import scanner_vectors
-    from mmsqa.core.trajectory import LocalTrajectory
+    from mmsqa.core.local_trajectory import LocalTrajectory
 
     rng = np.random.default_rng(8)
     t = 50.0 + np.arange(300) / 200.0
@@ -187,7 +187,7 @@ def test_the_sensor_vector_names_its_parts():
 
 def _turning_trajectory():
     """A vehicle at 8 m/s turning at 30 deg/s and rocking, 200 Hz."""
-    from mmsqa.core.trajectory import LocalTrajectory
+    from mmsqa.core.local_trajectory import LocalTrajectory
 
     t = 100.0 + np.arange(400) / 200.0
     ang = np.column_stack([0.02 * np.sin(t), 0.03 * np.cos(2 * t), np.radians(30.0) * (t - t[0])])

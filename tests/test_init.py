@@ -5,7 +5,7 @@ several."""
 from __future__ import annotations
 
 from mmsqa.project.init import write_project_template
-from mmsqa.project.settings import load_project
+from mmsqa.project.loader import load_project
 
 
 def _touch(folder, *names):

@@ -10,7 +10,7 @@ import pytest
 from helpers import simulated_run
 
 from mmsqa.project.mission import load_mission
-from mmsqa.runtime.parallel import LocalExecutor
+from mmsqa.runtime.executors import LocalExecutor
 from mmsqa.simulate.mission import simulate
 
 pytestmark = pytest.mark.slow
@@ -65,7 +65,7 @@ def test_a_latency_is_recovered_where_the_street_turns_and_warned_of_when_not_es
 
     from mmsqa.adjustment.rounds import tie_and_adjust
     from mmsqa.adjustment.stage import adjust
-    from mmsqa.runtime.parallel import closing
+    from mmsqa.runtime.executors import closing
     from mmsqa.segmentation.stage import segment
 
     folder = tmp_path_factory.mktemp("latency") / "mission"

@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 
 from mmsqa.project.mission import load_mission
-from mmsqa.segmentation.segments import StreamPasses, TimeBins, segment_mission
+from mmsqa.segmentation.bins import StreamPasses, TimeBins
+from mmsqa.segmentation.segments import segment_mission
 
 
 def test_a_stream_is_split_where_its_times_jump_by_more_than_the_gap_forward_or_back():

@@ -28,7 +28,7 @@ def test_stream_is_the_same_with_one_or_more_threads(small_mission):
 
 
 def test_memory_budget_sets_the_number_of_workers():
-    from mmsqa.runtime.parallel import MAIN_MEMORY, WORKER_MEMORY, LocalExecutor, parse_memory
+    from mmsqa.runtime.executors import MAIN_MEMORY, WORKER_MEMORY, LocalExecutor, parse_memory
 
     assert parse_memory("4GB") == 4 * 2**30
     assert parse_memory("512 MB") == 512 * 2**20
@@ -43,7 +43,7 @@ def test_a_memory_budget_that_is_not_a_size_is_refused():
     import pytest
 
     from mmsqa.errors import ConfigError
-    from mmsqa.runtime.parallel import parse_memory
+    from mmsqa.runtime.executors import parse_memory
 
     with pytest.raises(ConfigError, match="'four gigs' is not a size.*like 4GB"):
         parse_memory("four gigs")
@@ -53,7 +53,7 @@ def test_a_memory_budget_too_small_for_one_worker_is_refused():
     import pytest
 
     from mmsqa.errors import ConfigError
-    from mmsqa.runtime.parallel import LocalExecutor
+    from mmsqa.runtime.executors import LocalExecutor
 
     with pytest.raises(ConfigError, match="holds no worker.*need 1.7 GB"):
         LocalExecutor(memory=2**30)
@@ -95,7 +95,7 @@ def test_results_are_the_same_on_one_process_and_on_a_dask_cluster(mission, plan
     from mmsqa.adjustment.stage import adjust
     from mmsqa.apply.stage import apply_corrections
     from mmsqa.planes.stage import extract_tie_planes
-    from mmsqa.runtime.parallel import DaskExecutor, LocalExecutor
+    from mmsqa.runtime.executors import DaskExecutor, LocalExecutor
     from mmsqa.segmentation.segments import segment_mission
 
     corr = adjust(mission, planes.samples, segment_mission(mission)).corrections
@@ -112,7 +112,7 @@ def test_results_are_the_same_on_one_process_and_on_a_dask_cluster(mission, plan
         # the command line connects its own client to a named scheduler and closes it after
         import argparse
 
-        from mmsqa.cli import _executor
+        from mmsqa.cli.commands import _executor
 
         args = argparse.Namespace(workers=None, scheduler=cluster.scheduler_address, memory=None)
         with _executor(mission, args) as own:
@@ -136,7 +136,7 @@ def test_a_scheduler_that_does_not_answer_is_named(monkeypatch):
     import pytest
 
     from mmsqa.errors import ConfigError
-    from mmsqa.runtime.parallel import DaskExecutor
+    from mmsqa.runtime.executors import DaskExecutor
 
     pytest.importorskip("distributed")
     with socket.socket() as s:  # a port that nothing listens on
@@ -152,7 +152,7 @@ def test_a_scheduler_without_the_dask_package_says_what_to_install(monkeypatch):
     import pytest
 
     from mmsqa.errors import ConfigError
-    from mmsqa.runtime.parallel import DaskExecutor
+    from mmsqa.runtime.executors import DaskExecutor
 
     monkeypatch.setitem(sys.modules, "distributed", None)  # as if not installed
     with pytest.raises(ConfigError, match=r"needs the package 'distributed'.*mmsqa\[dask\]"):
@@ -161,7 +161,8 @@ def test_a_scheduler_without_the_dask_package_says_what_to_install(monkeypatch):
 
 _STARTS_POOLS = """
 import math, sys
-from mmsqa.runtime.parallel import install_stop_handlers, map_processes
+from mmsqa.runtime.parallel import map_processes
+from mmsqa.runtime.signals import install_stop_handlers
 install_stop_handlers()  # as the command line does
 print("ready", flush=True)  # the test signals only once the handlers are in place
 try:
@@ -200,7 +201,7 @@ def test_sigterm_while_process_pools_start_always_unwinds():
 
 
 def test_the_budget_is_checked_again_against_what_the_main_process_holds(monkeypatch, caplog):
-    import mmsqa.runtime.parallel as par
+    import mmsqa.runtime.executors as par
 
     ex = par.LocalExecutor(workers=4, memory=par.MAIN_MEMORY + 3 * par.WORKER_MEMORY + 1)
     assert ex.workers == 3
@@ -221,7 +222,7 @@ def test_workers_share_the_stage_mission(mission, tmp_path):
     import shutil
 
     from mmsqa.project.mission import share_mission, task_mission
-    from mmsqa.runtime.parallel import LocalExecutor
+    from mmsqa.runtime.executors import LocalExecutor
 
     with share_mission(mission):
         assert task_mission(str(mission.path)) is mission
@@ -269,7 +270,7 @@ def test_background_outputs_are_there_after_the_join_and_their_error_comes_back(
     import os
 
     from mmsqa.errors import OutputError
-    from mmsqa.runtime.parallel import Background
+    from mmsqa.runtime.background import Background
 
     def write(name):
         (tmp_path / name).write_text(str(os.getpid()))
@@ -309,7 +310,7 @@ def test_a_task_alone_takes_every_core_and_gives_the_same(mission):
     from mmsqa.planes.scan import ScanJob, scan_file
     from mmsqa.project.mission import share_mission
     from mmsqa.runtime.executing import threads_for as _threads_for
-    from mmsqa.runtime.parallel import LocalExecutor
+    from mmsqa.runtime.executors import LocalExecutor
 
     assert LocalExecutor(2).threads_for(1) == 2 and LocalExecutor(2).threads_for(3) == 1
     assert LocalExecutor(1).threads_for(1) == 1

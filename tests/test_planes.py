@@ -172,7 +172,7 @@ def test_target_centre_and_its_covariance_from_few_points():
     (the small mission's density, 5 to 12 points on the disc), at random phase and line direction:
     the located centre is off by about 1.5 cm per axis, without bias, and the covariance that the
     fit reports matches the errors."""
-    from mmsqa.planes.control import _disc_centre
+    from mmsqa.planes.targets import _disc_centre
 
     rng = np.random.default_rng(3)
     radius, errors, z = 0.3, [], []
@@ -253,7 +253,7 @@ def _patch(file, centre, normal, size=4.0, n=200, seed=0):
 
 
 def test_a_wall_and_the_recess_beside_it_do_not_match():
-    from mmsqa.project.settings import PlanesConfig
+    from mmsqa.planes.settings import PlanesConfig
 
     cfg = PlanesConfig()
     wall = _patch(0, [0, 0, 2], [0, 1, 0])
@@ -323,7 +323,7 @@ def test_a_full_tile_is_handed_over_before_the_vehicle_leaves_it():
     import dataclasses
 
     from mmsqa.planes.extract import TileBuffer
-    from mmsqa.project.settings import PlanesConfig
+    from mmsqa.planes.settings import PlanesConfig
 
     cfg = dataclasses.replace(PlanesConfig(), tile_points=2500)
     buf = TileBuffer(cfg)
@@ -403,7 +403,7 @@ def test_a_target_that_is_not_there_is_not_located(small_mission, mission, plane
 
 
 def test_the_disc_evidence_tells_a_disc_from_scattered_bright_points():
-    from mmsqa.planes.control import EVIDENCE, INSIDE_BRIGHT, _contrast, _disc_evidence
+    from mmsqa.planes.targets import EVIDENCE, INSIDE_BRIGHT, _contrast, _disc_evidence
 
     rng = np.random.default_rng(4)
     rel = np.column_stack([rng.uniform(-0.6, 0.6, (400, 2)), np.zeros(400)])
@@ -422,7 +422,7 @@ def test_a_point_at_a_step_is_not_located_on_either_surface():
     surfaces at the point, and which was surveyed cannot be told from the data; a point on the
     road a metre from the curb is located."""
     from mmsqa.planes.control import _observe
-    from mmsqa.project.settings import PlanesConfig
+    from mmsqa.planes.settings import PlanesConfig
 
     rng = np.random.default_rng(2)
     g = np.arange(-1.0, 1.0, 0.05)
@@ -576,7 +576,7 @@ def test_pairs_tested_in_pieces_on_forked_processes_make_the_same_tie_planes(pla
 def test_the_target_likelihood_terms_for_all_points_at_once_are_those_point_by_point():
     from scipy.special import log_ndtr
 
-    from mmsqa.planes.control import _added, _distances, _square_margin
+    from mmsqa.planes.targets import _added, _distances, _square_margin
 
     rng = np.random.default_rng(10)
     pts, cells = rng.normal(0, 0.2, (40, 2)), rng.normal(0, 0.1, (300, 2))

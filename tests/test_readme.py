@@ -56,7 +56,7 @@ def test_the_python_example_runs(small_mission, tmp_path, capsys):
 
 
 def test_the_reference_lists_the_exit_codes_of_the_command_line():
-    from mmsqa.cli import EXIT_CODES
+    from mmsqa.cli.commands import EXIT_CODES
 
     text = REFERENCE.read_text()
     table = text.split("Exit codes:", 1)[1].split("\n\n", 1)[0]
@@ -69,7 +69,7 @@ def test_the_settings_reference_is_the_codes():
     section, with its default and meaning, as the config declares them."""
     import dataclasses
 
-    from mmsqa.project.settings import PlanesConfig
+    from mmsqa.planes.settings import PlanesConfig
     from mmsqa.project.settings_doc import settings_reference
 
     text = (ROOT / "docs" / "settings.md").read_text()
@@ -88,7 +88,8 @@ def test_the_references_segment_table_shows_the_defaults_and_its_qa_table_real_k
     import re
     import tomllib
 
-    from mmsqa.project.settings import QaConfig, SegmentConfig
+    from mmsqa.qa.settings import QaConfig
+    from mmsqa.segmentation.settings import SegmentConfig
 
     text = REFERENCE.read_text()
     blocks = [tomllib.loads(b) for b in re.findall(r"```toml\n(.*?)```", text, re.S)]

@@ -29,7 +29,7 @@ CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 def run(mission, tmp_path_factory):
     # one local worker, the tasks in this process: the whole run on the single-process path,
     # and the adjustment must follow it rather than take every core
-    from mmsqa.runtime.parallel import LocalExecutor
+    from mmsqa.runtime.executors import LocalExecutor
 
     return run_mission(mission, tmp_path_factory.mktemp("run"), executor=LocalExecutor(1))
 
@@ -72,7 +72,7 @@ def test_outputs_of_a_run(run):
     assert took["points"] == run.tie_planes.points and took["points_per_second"] > 0
     assert not list(f.rglob("*.part"))
     # the calibration's precision says what it assumes, and where that is written down
-    from mmsqa.report.qa import PRECISION_CAVEAT
+    from mmsqa.report.html import PRECISION_CAVEAT
 
     assert PRECISION_CAVEAT in (f / "report" / "report.html").read_text()
     docs = Path(__file__).resolve().parents[1] / "docs"
@@ -399,7 +399,7 @@ def test_the_cells_apply_gathers_are_those_of_the_corrected_file_read_back(missi
     """Apply gathers the corrected points' cells from the integers it writes, scaled as laspy
     scales them: the same cells, to the bit, as the corrected file streamed again."""
     from mmsqa.apply.correct import apply_file
-    from mmsqa.qa.separation import file_cells
+    from mmsqa.qa.cells import file_cells
     from mmsqa.qa.swath import cells_plan
 
     plan = cells_plan(mission)
@@ -472,7 +472,7 @@ def test_cli_apply_checks_its_file_arguments(small_mission, run, capsys):
 def test_init_writes_a_project_that_loads(small_mission, tmp_path):
     from mmsqa.errors import OutputError
     from mmsqa.project.init import write_project_template
-    from mmsqa.project.settings import load_project
+    from mmsqa.project.loader import load_project
 
     data = tmp_path / "survey"
     shutil.copytree(

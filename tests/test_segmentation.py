@@ -7,9 +7,10 @@ from helpers import segmented
 from mmsqa.core.trajectory import TrajectoryAccuracy
 from mmsqa.errors import ConfigError, InputError
 from mmsqa.io.segments import format_segments, read_segments, write_segments
-from mmsqa.project.settings import SegmentConfig
 from mmsqa.report.figures import figure_pages, segmentation_figure, segmentation_pngs
-from mmsqa.segmentation.segments import Segment, Segmentation, laser_on_intervals, split_interval
+from mmsqa.segmentation.bins import laser_on_intervals
+from mmsqa.segmentation.segments import Segment, Segmentation, split_interval
+from mmsqa.segmentation.settings import SegmentConfig
 
 CFG = SegmentConfig()
 
@@ -383,7 +384,7 @@ def test_format_lists_the_intervals(stage):
 def test_segment_config_errors(small_mission, tmp_path, section, message):
     p = tmp_path / "project.toml"
     p.write_text((small_mission / "project.toml").read_text() + "\n" + section)
-    from mmsqa.project.settings import load_project
+    from mmsqa.project.loader import load_project
 
     with pytest.raises(ConfigError, match=message):
         load_project(p)

@@ -9,8 +9,9 @@ import pyproj
 import pytest
 
 from mmsqa.errors import ConfigError
-from mmsqa.project.settings import SeparationConfig
-from mmsqa.qa.separation import NODATA, file_cells, grid_frame, separations, write_geotiff
+from mmsqa.qa.cells import file_cells, grid_frame
+from mmsqa.qa.separation import NODATA, separations, write_geotiff
+from mmsqa.qa.settings import SeparationConfig
 
 CFG = SeparationConfig()
 E0, N0, H0 = 691_800.0, 5_336_100.0, 100.0  # metres of EPSG:25832
@@ -188,7 +189,7 @@ def test_a_geographic_crs_has_no_separation():
     ],
 )
 def test_separation_settings_that_cannot_work_are_refused(small_mission, tmp_path, text, message):
-    from mmsqa.project.settings import load_project
+    from mmsqa.project.loader import load_project
 
     project = tmp_path / "project.toml"
     project.write_text((small_mission / "project.toml").read_text() + f"\n[separation]\n{text}\n")
@@ -198,7 +199,7 @@ def test_separation_settings_that_cannot_work_are_refused(small_mission, tmp_pat
 
 @pytest.mark.parametrize("room", [16384, 8])  # the hash table's room: ample, then grown often
 def test_cell_sums_added_chunk_by_chunk_are_those_of_merging_by_sorting(monkeypatch, room):
-    from mmsqa.qa.separation import _PAIRS, _Sums
+    from mmsqa.qa.cells import _PAIRS, _Sums
 
     monkeypatch.setattr(_Sums, "START", room)
     rng = np.random.default_rng(5)
@@ -237,7 +238,7 @@ def test_cell_sums_added_chunk_by_chunk_are_those_of_merging_by_sorting(monkeypa
 
 
 def test_cell_keys_of_points_inside_and_beyond_the_grid_are_those_of_the_plain_formula():
-    from mmsqa.qa.separation import _PACK, GridFrame
+    from mmsqa.qa.cells import _PACK, GridFrame
 
     frame = GridFrame(np.array([100.0, 200.0, 10.0]), 0.5, 1.0, 1.0, np.array([40, 30, 20]))
     rng = np.random.default_rng(11)

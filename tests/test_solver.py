@@ -13,10 +13,10 @@ from scipy.spatial.transform import Rotation
 
 from mmsqa.adjustment.data import AdjustmentData
 from mmsqa.adjustment.estimate import adjust_block, build_problem
+from mmsqa.adjustment.settings import AdjustConfig
 from mmsqa.adjustment.solve import normal_equations
 from mmsqa.core.georeference import SensorCalibration, georeference, scanner_vectors
-from mmsqa.core.trajectory import LocalTrajectory
-from mmsqa.project.settings import AdjustConfig
+from mmsqa.core.local_trajectory import LocalTrajectory
 from mmsqa.segmentation.segments import Segment, Segmentation
 
 SPEED = 5.0  #: [m/s]

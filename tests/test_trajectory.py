@@ -3,8 +3,9 @@
 import numpy as np
 import pytest
 
+from mmsqa.core.local_trajectory import LocalTrajectory
 from mmsqa.core.rotation import euler_zyx
-from mmsqa.core.trajectory import LocalTrajectory, Trajectory, TrajectoryAccuracy
+from mmsqa.core.trajectory import Trajectory, TrajectoryAccuracy
 from mmsqa.errors import InputError
 
 

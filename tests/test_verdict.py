@@ -8,7 +8,7 @@ import dataclasses
 
 import pytest
 
-from mmsqa.project.settings import QaConfig
+from mmsqa.qa.settings import QaConfig
 from mmsqa.qa.verdict import Verdict, judge
 
 CONTRACT = QaConfig(

@@ -16,7 +16,8 @@ import pytest
 import mmsqa.errors as errors
 from mmsqa.errors import InputError, MmsqaError, TimeRangeError, WorkerError
 from mmsqa.runtime import ends
-from mmsqa.runtime.parallel import Background, map_processes
+from mmsqa.runtime.background import Background
+from mmsqa.runtime.parallel import map_processes
 
 ERRORS = [getattr(errors, name) for name in errors.__all__]
 
@@ -252,7 +253,7 @@ def dask_client():
 @pytest.mark.slow
 @pytest.mark.parametrize("cls", ERRORS, ids=lambda c: c.__name__)
 def test_an_error_on_a_dask_worker_is_raised_here_word_for_word(dask_client, cls):
-    from mmsqa.runtime.parallel import DaskExecutor
+    from mmsqa.runtime.executors import DaskExecutor
 
     with pytest.raises(cls) as caught:
         DaskExecutor(dask_client).map(_raise_second, [(cls.__name__, i) for i in range(4)])
@@ -261,7 +262,7 @@ def test_an_error_on_a_dask_worker_is_raised_here_word_for_word(dask_client, cls
 
 @pytest.mark.slow
 def test_a_killed_dask_worker_is_said_in_words(dask_client):
-    from mmsqa.runtime.parallel import DaskExecutor
+    from mmsqa.runtime.executors import DaskExecutor
 
     start = time.monotonic()
     with pytest.raises(

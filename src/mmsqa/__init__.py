@@ -31,7 +31,8 @@ from .core.georeference import (
     georeference_partials,
     inverse_georeference,
 )
-from .core.trajectory import LocalTrajectory, Pose, Trajectory, TrajectoryAccuracy
+from .core.local_trajectory import LocalTrajectory, Pose
+from .core.trajectory import Trajectory, TrajectoryAccuracy
 from .errors import ConfigError, CrsError, InputError, MmsqaError, OutputError, TimeRangeError
 from .pipeline import RunResult, run
 from .planes.stage import TiePlanesResult, extract_tie_planes

@@ -21,8 +21,11 @@ from .qa.separation import SeparationResult
 from .qa.strips import StripsResult
 from .qa.swath import cells_plan, separation_of
 from .report.summary import QaSummary
+from .runtime.background import Background, Pending
 from .runtime.executing import decoded_copies, executing, release_copies
-from .runtime.parallel import Background, Executor, Pending, check_stop, default_workers
+from .runtime.executors import Executor
+from .runtime.parallel import default_workers
+from .runtime.signals import check_stop
 from .segmentation.segments import Segmentation
 from .segmentation.stage import SegmentResult, segment
 
@@ -261,11 +264,27 @@ def run_without_trajectory(
     separation and the check points as delivered, and a report that says what could not be
     checked."""
     from .io.lock import output_lock
-    from .qa.strips import run_strips
+    from .planes.stage import SourceFile
+    from .project.provenance import write_record
+    from .qa.strips import StripsResult, delivered_control, delivered_separations
+    from .qa.swath import swath_separation
+    from .report.strips import write_strips_report
 
     root = Path(out) if out is not None else mission.root / mission.config.project.output
     with executing(mission, workers, executor) as ex, output_lock(root):
-        return run_strips(mission, root, ex)
+        log.info("no trajectory: the relative accuracy and the check points, as delivered")
+        files = [SourceFile(s, str(p), 0) for s, p in mission.all_files()]
+        swath = swath_separation(mission, files, executor=ex)
+        looks = delivered_control(mission, ex)
+        seps = delivered_separations(mission, looks)
+        summary, verdict = write_strips_report(root / "report", mission, swath, looks, seps)
+        write_record(
+            root / "report" / "run.toml",
+            mission.config,
+            project=str(mission.path),
+            executor=ex.describe(),
+        )
+        return StripsResult(swath, tuple(looks), summary, verdict, root)
 
 
 def _remove_stale_corrections(mission: Mission, folder: Path) -> None:

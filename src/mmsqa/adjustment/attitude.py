@@ -10,7 +10,7 @@ that drift goes into the boresight heading and the points of the outage.
 So, with ``auto``: the *level* is the median attitude RMS over the laser-on time (per roll/pitch,
 taken together as the larger of the two, and heading); where the RMS exceeds ``attitude_auto_ratio``
 times its level, the attitude is *degraded*, and every spline coefficient whose support reaches a
-degraded time is estimated with the RMS as its prior (:func:`mmsqa.adjustment.model.trajectory_prior`);
+degraded time is estimated with the RMS as its prior (:func:`mmsqa.adjustment.prior.trajectory_prior`);
 every other coefficient is held at zero (the prior's information restricted to the estimated
 coefficients: a Gaussian conditioned on the held ones being zero), and there is no mission-wide
 attitude bias (that is the boresight's). ``true`` estimates every coefficient, with the bias;
@@ -28,7 +28,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..core.trajectory import TrajectoryAccuracy
-from ..project.settings import AdjustConfig
+from .settings import AdjustConfig
 from .spline import TrajectorySpline
 
 __all__ = ["AttitudePlan", "Stretch", "plan_attitude"]

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from ..core.trajectory import LocalTrajectory
+from ..core.local_trajectory import LocalTrajectory
 from ..planes.fit import fit_plane
 from .data import AdjustmentData
 from .model import Layout, PointSet, point_rows

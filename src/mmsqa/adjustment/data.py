@@ -134,8 +134,8 @@ class AdjustmentData:
         )
 
     def save(self, path: str | Path) -> None:
-        # not compressed: samples of float64 coordinates shrink by a third at most (the city:
-        # 19.6 -> 12.8 MB) and deflating them took 0.9 s of the run's side outputs, 0.04 s now
+        # not compressed: float64 samples shrink by a third at most, and deflating them costs
+        # twenty times the time of writing them
         with atomic_path(path) as tmp, open(tmp, "wb") as fh:
             np.savez(fh, **{f.name: getattr(self, f.name) for f in fields(self)})
 

@@ -34,9 +34,9 @@ from numpy.typing import NDArray
 
 from ..core.georeference import LATENCY
 from ..core.trajectory import TrajectoryAccuracy
-from ..project.settings import AdjustConfig
 from ..segmentation.segments import Segmentation
 from .model import Layout
+from .settings import AdjustConfig
 from .solve import Normals, Problem, normal_equations
 from .sparse import Covariance, Factor
 

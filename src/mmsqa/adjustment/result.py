@@ -26,11 +26,11 @@ from ..core.georeference import (
     SCAN_SCALE,
     SensorCalibration,
 )
-from ..project.settings import AdjustConfig
 from .check import Separation, separation_stats
 from .corrections import Corrections
 from .data import AdjustmentData
 from .model import Layout
+from .settings import AdjustConfig
 from .solve import Iteration, PlaneResidual
 from .sparse import Covariance
 from .variance import Components

@@ -42,14 +42,15 @@ import numpy as np
 from ..planes.coarse import Agreement, agreement
 from ..planes.stage import Segmenter, TiePlanesResult, extract_tie_planes
 from ..project.mission import Mission
-from ..project.settings import AdjustConfig
-from ..qa.separation import CellsPlan
+from ..qa.cells import CellsPlan
 from ..runtime.executing import executing
-from ..runtime.parallel import Executor, check_stop
+from ..runtime.executors import Executor
+from ..runtime.signals import check_stop
 from ..segmentation.segments import Segmentation
 from .corrections import Corrections
 from .data import AdjustmentData
 from .result import AdjustmentResult
+from .settings import AdjustConfig
 from .stage import adjust
 
 __all__ = ["Round", "Calibrated", "tie_and_adjust", "widen_held_priors"]

@@ -15,7 +15,7 @@ Observations and their a-priori sigmas:
   position (three equations), with the covariance of the look's disc fit plus ``target_sigma^2``
   plus ``looks`` times the survey's, so that the survey error, common to all looks, counts once;
 * the priors: every parameter near zero, the trajectory as its accuracy file says
-  (:class:`mmsqa.adjustment.model.Layout`, :func:`mmsqa.adjustment.model.trajectory_prior`).
+  (:class:`mmsqa.adjustment.model.Layout`, :func:`mmsqa.adjustment.prior.trajectory_prior`).
 
 Each plane is re-fitted to its corrected points at every iteration; its three parameters (two
 tilts of the normal and the offset, about that fit) are solved with the global ones and
@@ -39,7 +39,7 @@ from threadpoolctl import threadpool_limits
 from ..compiled.cells import unique_inverse
 from ..compiled.partials import mean_columns
 from ..core.georeference import SensorCalibration
-from ..core.trajectory import Pose
+from ..core.local_trajectory import Pose
 from .model import Layout, PointSet, point_rows
 from .sparse import Factor
 

@@ -10,10 +10,8 @@ from ..adjustment.data import AdjustmentData
 from ..adjustment.result import AdjustmentResult
 from ..planes.stage import TiePlanesResult
 from ..project.mission import Mission
-from ..project.settings import (
-    AdjustConfig,
-)
 from ..segmentation.segments import Segmentation
+from .settings import AdjustConfig
 
 if TYPE_CHECKING:
     pass

@@ -33,8 +33,8 @@ from ..core.rotation import euler_zyx
 from ..errors import OutputError
 from ..io.las import LasSink, LasSource
 from ..project.mission import Mission
-from ..qa.separation import CellsPlan, CellSums, FileCells, pass_groups, require_split
-from ..segmentation.segments import pass_of
+from ..qa.cells import CellsPlan, CellSums, FileCells, pass_groups, require_split
+from ..segmentation.bins import pass_of
 
 __all__ = ["apply_file", "apply_trajectory", "crs_jacobian", "AppliedFile", "APPLY_CHUNK"]
 
@@ -184,7 +184,8 @@ def apply_file(
 
 def apply_trajectory(mission: Mission, corrections: Corrections, target: Path) -> Path:
     """Write the corrected trajectory as SBET (the recorded one's times and sampling)."""
-    from ..core.trajectory import LocalTrajectory, Trajectory
+    from ..core.local_trajectory import LocalTrajectory
+    from ..core.trajectory import Trajectory
     from ..io.sbet import write_sbet
 
     original = mission.require_trajectory("the corrected trajectory")

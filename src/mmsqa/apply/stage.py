@@ -18,9 +18,9 @@ from ..errors import OutputError
 from ..io.calibration import write_calibration
 from ..project.mission import Mission, share_mission, task_mission
 from ..project.provenance import write_record
-from ..qa.separation import CellsPlan
+from ..qa.cells import CellsPlan
 from ..runtime.executing import corrected_room, executing, threads_for
-from ..runtime.parallel import Executor
+from ..runtime.executors import Executor
 from ..segmentation.segments import Segmentation
 
 if TYPE_CHECKING:

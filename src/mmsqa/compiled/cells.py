@@ -127,7 +127,7 @@ def chunk_cells(
 ) -> tuple[int, int, int]:
     """A chunk's points (their cells' ``keys`` and positions ``rel`` (N, 3) in them) from point
     ``start`` on, among the distinct keys of the chunks before, by a hash table kept from chunk
-    to chunk (:class:`mmsqa.qa.separation._Sums`): ``table`` (a power of two slots, at most half
+    to chunk (:class:`mmsqa.qa.cells._Sums`): ``table`` (a power of two slots, at most half
     of them taken: -1 or an id), ``ids`` (each id's key; ``m`` of them so far), and per id the
     ``chunk`` that last touched it (``stamp``) and its index among that chunk's cells
     (``local``; ``touched`` holds their ids, ``t`` of them so far). By that index, the chunk's

@@ -1,5 +1,5 @@
-"""The likelihood of a target's centre over candidate centres (:func:`mmsqa.planes.control._disc_centre`,
-:func:`mmsqa.planes.control._square_centre`), compiled: every point's term ``log_ndtr(margin / sigma)``
+"""The likelihood of a target's centre over candidate centres (:func:`mmsqa.planes.targets._disc_centre`,
+:func:`mmsqa.planes.targets._square_centre`), compiled: every point's term ``log_ndtr(margin / sigma)``
 added to every candidate's sum, point after point, as the numpy steps add the rows of their
 (points x candidates) arrays; the same numbers to the bit, without those arrays.
 

@@ -1,4 +1,4 @@
-"""The trajectory's interpolation point by point (:class:`mmsqa.core.trajectory.LocalTrajectory`):
+"""The trajectory's interpolation point by point (:class:`mmsqa.core.local_trajectory.LocalTrajectory`):
 where each time falls between the records, the body-frame vectors of points, the poses near a
 time, and apply's correction shift made of them. The formulas and their order are those of the
 numpy code they replaced (the docstrings of ``LocalTrajectory.to_body`` and ``pose_near``; the

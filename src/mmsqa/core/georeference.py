@@ -22,7 +22,7 @@ Frames and conventions
 * Latency ``dt_s`` [s]: the point stamped ``t`` was measured at ``t + dt_s`` (a scanner clock
   late by ``-dt_s`` against the INS). To first order the point moves by ``dt_s u``, with
   ``u = v + w x (x - p)`` the velocity of a point fixed to the vehicle
-  (:meth:`mmsqa.core.trajectory.LocalTrajectory.point_velocity`); at a few milliseconds the second
+  (:meth:`mmsqa.core.local_trajectory.LocalTrajectory.point_velocity`); at a few milliseconds the second
   order stays below a millimetre (0.005 s: 25 um at 2 m/s^2, 0.2 mm at 60 m range in a turn of
   30 deg/s). Every function here takes ``u`` as
   ``point_velocity`` and needs it only when the latency correction is not zero.
@@ -39,8 +39,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .local_trajectory import LocalTrajectory, NearPoses, Pose
 from .rotation import euler_zyx, euler_zyx_derivatives, rot_x
-from .trajectory import LocalTrajectory, NearPoses, Pose
 
 __all__ = [
     "SensorCalibration",
@@ -234,7 +234,7 @@ def correction_shift(
     With ``v = a + B r`` the body-frame vector of equation (1), ``u = x - p = R v`` and the
     change ``delta = da + dB B S(r) - B r``: ``shift = dp + (dR - I) u + dR R delta``. The
     rotation ``R`` enters only through ``R delta``, millimetres to centimetres long, so it may
-    come from :meth:`mmsqa.core.trajectory.LocalTrajectory.pose_near`; ``pose.position`` must be
+    come from :meth:`mmsqa.core.local_trajectory.LocalTrajectory.pose_near`; ``pose.position`` must be
     the trajectory's position at the points' times. A latency correction adds ``dt_s u``
     (``point_velocity``, module docstring)."""
     r = np.asarray(r, dtype=np.float64)

@@ -14,9 +14,12 @@ trajectory starts, unwrapped across a week boundary (so they may exceed 604800 a
 from __future__ import annotations
 
 import datetime as _dt
+from pathlib import Path
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+
+from ..errors import InputError
 
 __all__ = [
     "SECONDS_PER_WEEK",
@@ -27,6 +30,7 @@ __all__ = [
     "utc_from_gps_seconds",
     "unwrap_week_seconds",
     "week_seconds_from_adjusted",
+    "check_increasing",
 ]
 
 SECONDS_PER_WEEK = 604800.0
@@ -84,3 +88,21 @@ def week_seconds_from_adjusted(
                     gps_week = week
                     break
     return standard - gps_week * SECONDS_PER_WEEK, gps_week
+
+
+def check_increasing(time: NDArray[np.float64], source: Path | None, what: str) -> None:
+    """An error naming ``source`` unless ``time`` holds at least two finite times that
+    increase (the records of a trajectory or its accuracy, ``what``)."""
+    if time.ndim != 1 or time.size < 2:
+        raise InputError(source, f"the {what} has {time.size} records; at least 2 are needed")
+    if not np.isfinite(time).all():
+        raise InputError(source, f"the {what} has non-finite times", "Remove the broken records")
+    steps = np.diff(time)
+    if (steps <= 0).any():
+        i = int(np.argmax(steps <= 0))
+        raise InputError(
+            source,
+            f"the {what} times do not increase at record {i + 1} ({time[i]:.6f} s -> "
+            f"{time[i + 1]:.6f} s)",
+            "Sort the records by time and remove duplicates",
+        )

@@ -16,7 +16,7 @@ import numpy as np
 
 from ..core.georeference import SensorCalibration
 from ..errors import ConfigError
-from ..project.settings import read_toml
+from ..project.loader import read_toml
 from .atomic import atomic_write_text
 
 __all__ = ["read_calibration", "write_calibration"]

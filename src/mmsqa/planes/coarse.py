@@ -9,8 +9,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..project.settings import CoarseConfig, PlanesConfig
+from ..adjustment.settings import CoarseConfig
 from .match import TiePlane, common_plane
+from .settings import PlanesConfig
 
 __all__ = ["Agreement", "coarse_planes_config", "agreement"]
 

@@ -27,8 +27,8 @@ from ..compiled.cells import cell_keys, grouped_order, tile_keys, unique_inverse
 from ..compiled.eigen import symmetric_eigh
 from ..compiled.regions import finish_regions, grow_regions
 from ..core.cellgrid import column_min, occupied
-from ..project.settings import PlanesConfig
 from .fit import PlaneFit, fit_plane
+from .settings import PlanesConfig
 
 __all__ = [
     "Patch",

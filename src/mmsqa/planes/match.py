@@ -24,9 +24,9 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 from ..compiled.overlap import box_pairs, pair_overlaps
-from ..project.settings import PlanesConfig
 from .extract import Patch
 from .fit import PlaneFit, fit_plane
+from .settings import PlanesConfig
 
 __all__ = ["TiePlane", "match_patches", "candidate_pairs"]
 

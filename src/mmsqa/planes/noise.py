@@ -44,8 +44,8 @@ from typing import TYPE_CHECKING, Any
 import laspy
 import numpy as np
 
-from ..project.settings import PlanesConfig
 from .extract import CellThickness, cell_moments
+from .settings import PlanesConfig
 
 if TYPE_CHECKING:
     from ..adjustment.corrections import Corrections

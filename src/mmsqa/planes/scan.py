@@ -19,13 +19,13 @@ from ..core.georeference import scanner_vectors
 from ..io.las import LasSource
 from ..project.checks import check_accuracy_covers_times
 from ..project.mission import Mission
-from ..project.settings import PlanesConfig
-from ..qa.separation import CellsPlan, CellSums, FileCells, pass_groups, require_split
+from ..qa.cells import CellsPlan, CellSums, FileCells, pass_groups, require_split
 from ..runtime.pointstream import corrected_local, correction_shift_of
-from ..segmentation.segments import StreamPasses, TimeBins, pass_of
+from ..segmentation.bins import StreamPasses, TimeBins, pass_of
 from .control import ControlObservation, NearControl, gather_near, locate_control
 from .extract import CellThickness, Patch, Tile, TileBuffer, extract_patches
 from .scangeometry import SAMPLE, ScanGeometry
+from .settings import PlanesConfig
 
 __all__ = ["ScanJob", "FileScan", "scan_file", "store_samples", "load_samples", "sample_store"]
 
@@ -55,7 +55,7 @@ class ScanJob:
     #: from its copy, or its copy written as it is read; empty: the file is decoded
     decoded: str = ""
     #: threads for decoding and the blocks of points (more than one only for a task that runs
-    #: in the main process: :meth:`mmsqa.runtime.parallel.LocalExecutor.threads_for`)
+    #: in the main process: :meth:`mmsqa.runtime.executors.LocalExecutor.threads_for`)
     threads: int = 1
     #: the file's path, for messages (what a worker that died was working on)
     name: str = ""

@@ -17,9 +17,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..project.settings import PlanesConfig
 from ..segmentation.segments import Segmentation
 from .match import TiePlane
+from .settings import PlanesConfig
 
 __all__ = ["orientation_class", "select_tie_planes", "quality", "sample_times", "sees"]
 

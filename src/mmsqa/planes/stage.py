@@ -18,19 +18,17 @@ import numpy as np
 
 from ..adjustment.corrections import Corrections
 from ..adjustment.data import AdjustmentData
+from ..adjustment.settings import CoarseConfig
 from ..planes.control import ControlObservation
 from ..planes.extract import CellThickness
 from ..planes.match import TiePlane
 from ..planes.noise import SensorNoise
 from ..project.mission import Mission, share_mission
-from ..project.settings import (
-    CoarseConfig,
-    PlanesConfig,
-)
-from ..qa.separation import CellsPlan, FileCells
+from ..qa.cells import CellsPlan, FileCells
 from ..runtime.executing import executing, threads_for
-from ..runtime.parallel import Executor
+from ..runtime.executors import Executor
 from ..segmentation.segments import Segmentation
+from .settings import PlanesConfig
 
 if TYPE_CHECKING:
     from ..planes.scan import FileScan, ScanJob
@@ -93,7 +91,7 @@ def _sources(
     """The sources of the scans: one per pass of each file (most files are one pass), in file
     order, and the file (sample store) of each. Renumbers the patches' and looks' ``file`` to
     their source, so that two passes in one file are two looks at a surface, as two files are."""
-    from ..segmentation.segments import pass_of
+    from ..segmentation.bins import pass_of
 
     files: list[SourceFile] = []
     stores: list[int] = []
@@ -304,7 +302,7 @@ def _one_read(
     fills) is read again with the intervals. The same numbers as a read of the point times
     first, with one read of the files."""
     from ..planes.scan import scan_file
-    from ..segmentation.segments import TimeBins, pass_of
+    from ..segmentation.bins import TimeBins, pass_of
 
     bins = TimeBins.of(mission, mission.config.segment.laser_gap)
     for s in scans:

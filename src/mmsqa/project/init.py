@@ -19,18 +19,14 @@ import fnmatch
 import re
 from pathlib import Path
 
+from ..adjustment.settings import AdjustConfig, CoarseConfig
 from ..errors import OutputError
 from ..io.atomic import atomic_write_text
 from ..io.serialize import toml_value
-from .settings import (
-    AdjustConfig,
-    CoarseConfig,
-    ExecutionSection,
-    PlanesConfig,
-    QaConfig,
-    SegmentConfig,
-    TimeSection,
-)
+from ..planes.settings import PlanesConfig
+from ..qa.settings import QaConfig
+from ..segmentation.settings import SegmentConfig
+from .settings import ExecutionSection, TimeSection
 
 __all__ = ["write_project_template"]
 

@@ -62,6 +62,6 @@ def provenance() -> dict[str, object]:
 def write_record(path: str | Path, config: object, **extra: object) -> None:
     """Write the effective config of a stage, its provenance and ``extra`` as TOML, atomically."""
     from ..io.serialize import write_toml
-    from .settings import to_mapping
+    from .loader import to_mapping
 
     write_toml(path, {"config": to_mapping(config), "provenance": provenance(), **extra})

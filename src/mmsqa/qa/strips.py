@@ -27,11 +27,11 @@ import numpy as np
 from ..adjustment.check import Separation
 from ..planes.control import ControlObservation, NearControl, gather_near, locate_control
 from ..project.mission import Mission, share_mission, task_mission
-from ..runtime.parallel import Executor
+from ..runtime.executors import Executor
 from .separation import SeparationResult
 from .verdict import Verdict
 
-__all__ = ["StripsResult", "run_strips", "delivered_control"]
+__all__ = ["StripsResult", "delivered_control", "delivered_separations"]
 
 log = logging.getLogger(__name__)
 
@@ -99,7 +99,7 @@ def delivered_control(mission: Mission, executor: Executor) -> list[ControlObser
     return [o for part in parts for o in part]
 
 
-def _separations(mission: Mission, looks: list[ControlObservation]) -> list[Separation]:
+def delivered_separations(mission: Mission, looks: list[ControlObservation]) -> list[Separation]:
     """The located looks as :class:`~mmsqa.adjustment.check.Separation`, before = after =
     delivered. None is set aside for disagreeing with the other looks of its point, as the full
     run does after its adjustment: as delivered, looks disagree because the passes do, and
@@ -127,26 +127,3 @@ def _separations(mission: Mission, looks: list[ControlObservation]) -> list[Sepa
             )
         )
     return out
-
-
-def run_strips(mission: Mission, root: Path, executor: Executor) -> StripsResult:
-    """The QA of a mission without a trajectory into ``root``/report: the swath separation (and
-    its GeoTIFFs), the check points as delivered, the report and its verdict."""
-    from ..planes.stage import SourceFile
-    from ..project.provenance import write_record
-    from ..report.strips import write_strips_report
-    from .swath import swath_separation
-
-    log.info("no trajectory: the relative accuracy and the check points, as delivered")
-    files = [SourceFile(s, str(p), 0) for s, p in mission.all_files()]
-    swath = swath_separation(mission, files, executor=executor)
-    looks = delivered_control(mission, executor)
-    seps = _separations(mission, looks)
-    summary, verdict = write_strips_report(root / "report", mission, swath, looks, seps)
-    write_record(
-        root / "report" / "run.toml",
-        mission.config,
-        project=str(mission.path),
-        executor=executor.describe(),
-    )
-    return StripsResult(swath, tuple(looks), summary, verdict, root)

@@ -14,13 +14,12 @@ import numpy as np
 from ..apply.stage import corrected_path
 from ..planes.stage import SourceFile
 from ..project.mission import Mission, task_mission
-from ..project.settings import (
-    SeparationConfig,
-)
-from ..qa.separation import CellsPlan, FileCells, GridFrame, SeparationResult
+from ..qa.separation import SeparationResult
 from ..runtime.executing import executing
-from ..runtime.parallel import Executor
+from ..runtime.executors import Executor
 from ..segmentation.segments import Segmentation
+from .cells import CellsPlan, FileCells, GridFrame
+from .settings import SeparationConfig
 
 if TYPE_CHECKING:
     pass
@@ -35,7 +34,7 @@ def cells_plan(mission: Mission, config: SeparationConfig | None = None) -> Cell
     None where separation is off or the point CRS is not projected (a separation is a length;
     logged)."""
     from ..io.las import extent
-    from ..qa.separation import CellsPlan, grid_frame
+    from .cells import CellsPlan, grid_frame
 
     cfg = config or mission.config.separation
     if not cfg.enabled:
@@ -143,8 +142,8 @@ class _CellsJob(NamedTuple):
 
 
 def _cells_job(job: _CellsJob) -> list[FileCells]:
-    from ..qa.separation import file_cells, pass_groups
-    from ..segmentation.segments import pass_of
+    from ..segmentation.bins import pass_of
+    from .cells import file_cells, pass_groups
 
     group = None
     if job.project:

@@ -24,7 +24,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, Literal
 
-from ..project.settings import QaConfig
+from .settings import QaConfig
 
 __all__ = ["Reason", "Verdict", "judge", "judge_strips", "STATUS_ORDER"]
 

@@ -27,7 +27,7 @@ from ..io.atomic import atomic_path
 from ..project.mission import Mission
 
 if TYPE_CHECKING:  # the stages' results; the report is below the stages
-    from ..core.trajectory import LocalTrajectory
+    from ..core.local_trajectory import LocalTrajectory
     from ..segmentation.stage import SegmentResult
 
 __all__ = ["write_geopackage", "GPKG_FILE", "LAYERS"]

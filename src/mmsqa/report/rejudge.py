@@ -15,9 +15,10 @@ from ..errors import InputError
 from ..io.atomic import atomic_write_text
 from ..io.lock import output_lock
 from ..io.serialize import write_json
-from ..project.settings import QaConfig, from_mapping, to_mapping
+from ..project.loader import from_mapping, to_mapping
+from ..qa.settings import QaConfig
 from ..qa.verdict import Verdict, judge, judge_strips
-from .qa import VERDICT_END, VERDICT_START, verdict_html
+from .html import VERDICT_END, VERDICT_START, verdict_html
 
 __all__ = ["judge_again"]
 

@@ -12,8 +12,9 @@ import numpy as np
 
 from ..io.serialize import write_csv
 from ..project.mission import Mission
-from ..project.settings import SeparationConfig
-from ..qa.separation import CLASSES, SeparationResult, write_geotiff
+from ..qa.cells import CLASSES
+from ..qa.separation import SeparationResult, write_geotiff
+from ..qa.settings import SeparationConfig
 
 __all__ = ["write_separation_outputs", "separation_figure", "separation_rows", "band_labels"]
 

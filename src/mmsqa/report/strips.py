@@ -134,7 +134,7 @@ def write_strips_report(
 
 
 def _html(mission: Mission, doc: dict[str, Any], swath: Sequence[SeparationResult]) -> str:
-    from .qa import CSS, _Drawn, _fmt, _swath_section, _table, verdict_html
+    from .html import CSS, _Drawn, _fmt, _swath_section, _table, verdict_html
 
     name = html.escape(mission.config.project.name)
     parts = [

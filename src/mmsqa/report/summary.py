@@ -19,7 +19,7 @@ from ..io.serialize import plain
 from ..project.checks import input_notes
 from ..project.mission import Mission
 from ..project.provenance import provenance
-from ..project.settings import QaConfig
+from ..qa.settings import QaConfig
 from ..qa.verdict import Verdict, judge
 from .accuracy import accuracy, pass_pair_residuals
 

@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING
 
 from ..io.decoded import DECODED_FOLDER
 from ..project.mission import Mission
-from ..runtime.parallel import Executor, closing, make_executor
+from ..runtime.executors import Executor, closing, make_executor
 
 if TYPE_CHECKING:
     pass
@@ -71,7 +71,7 @@ def corrected_room(inputs: Sequence[Path]) -> int:
 def threads_for(executor: Executor, tasks: int) -> int:
     """Threads for each of ``tasks`` per-file tasks on ``executor``: all its cores for a task
     that runs alone in this process (a mission of one file), else one
-    (:meth:`mmsqa.runtime.parallel.LocalExecutor.threads_for`; one on a cluster)."""
+    (:meth:`mmsqa.runtime.executors.LocalExecutor.threads_for`; one on a cluster)."""
     threads_for = getattr(executor, "threads_for", None)
     return int(threads_for(tasks)) if threads_for is not None else 1
 
@@ -120,7 +120,7 @@ def decoded_folder(mission: Mission, root: Path, executor: Executor) -> Path | N
     the corrected files with DECODED_HEADROOM to spare (both logged)."""
     from ..io.decoded import copy_size, in_memory
     from ..io.las import LasSource
-    from ..runtime.parallel import LocalExecutor
+    from ..runtime.executors import LocalExecutor
 
     folder = Path(root) / DECODED_FOLDER
     shutil.rmtree(folder, ignore_errors=True)  # a crashed run's: never taken for this one's

@@ -22,7 +22,7 @@ from numpy.typing import NDArray
 
 from ..adjustment.corrections import Corrections
 from ..core.georeference import SensorCalibration, scanner_vectors
-from ..core.trajectory import LocalTrajectory, Pose
+from ..core.local_trajectory import LocalTrajectory, Pose
 from ..io.las import DEFAULT_CHUNK, LasSource, xyz_of
 from ..project.mission import Mission
 
@@ -182,7 +182,7 @@ def correction_shift_of(
     (:func:`mmsqa.core.georeference.correction_shift`; their scanner vectors recovered from them
     first, unless given). Without scanner vectors, where the corrections are the calibration's
     boresight and lever arm and the trajectory's position (no scanner, attitude or latency
-    correction), in one compiled pass (:meth:`mmsqa.core.trajectory.LocalTrajectory.plain_shift`:
+    correction), in one compiled pass (:meth:`mmsqa.core.local_trajectory.LocalTrajectory.plain_shift`:
     the same formula, the last bits of its 3 x 3 products its own)."""
     from ..core.georeference import correction_shift
     from ..core.rotation import euler_zyx

@@ -10,10 +10,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from ..project.mission import Mission
-from ..project.settings import (
-    SegmentConfig,
-)
 from ..segmentation.segments import Segmentation
+from .settings import SegmentConfig
 
 if TYPE_CHECKING:
     pass
@@ -48,9 +46,9 @@ def segment(
         availability,
         control_in_reach,
         describe_segments,
-        laser_on_intervals,
         segment_mission,
     )
+    from .bins import laser_on_intervals
 
     cfg = config or mission.config.segment
     if intervals is None:

@@ -18,7 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..core.georeference import SensorCalibration
-from ..core.trajectory import Pose
+from ..core.local_trajectory import Pose
 from .presets import ScannerSpec
 
 __all__ = ["Pulses", "fire", "beam_directions", "unit_beams"]
