@@ -25,10 +25,11 @@ import time
 import numpy as np
 
 from mmsqa.adjustment.data import AdjustmentData
+from mmsqa.adjustment.settings import AdjustConfig
 from mmsqa.core.georeference import SensorCalibration, georeference, inverse_georeference
+from mmsqa.core.local_trajectory import LocalTrajectory, Pose
 from mmsqa.core.rotation import euler_zyx
-from mmsqa.core.trajectory import LocalTrajectory, Pose, TrajectoryAccuracy
-from mmsqa.project.settings import AdjustConfig
+from mmsqa.core.trajectory import TrajectoryAccuracy
 from mmsqa.segmentation.segments import Segment, Segmentation
 
 SPEED = 8.0  #: [m/s]

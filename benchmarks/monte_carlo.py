@@ -44,7 +44,7 @@ def normalised_errors(
     from mmsqa.io.calibration import read_calibration
     from mmsqa.io.sbet import read_sbet
     from mmsqa.project.mission import load_mission
-    from mmsqa.runtime.parallel import LocalExecutor, closing
+    from mmsqa.runtime.executors import LocalExecutor, closing
     from mmsqa.segmentation.stage import segment
 
     mission = load_mission(project)
