@@ -16,22 +16,71 @@ calls. The tests hold
 each kernel against its numpy form. Compiled on first use into the package's ``__pycache__`` (``cache``:
 once per machine, not per process; ``NUMBA_CACHE_DIR`` moves it), with numpy's arithmetic
 errors (a division by zero gives inf or nan, as in numpy, instead of raising) and without the
-GIL (threads may run them side by side). numba's cache knows a kernel by its own file only: a
-kernel that calls another module's (``normals`` and ``overlap`` call ``regions``' plane kernels) keeps its cached
-code when only the other file changes; touch the caller (or remove ``__pycache__``) after
-changing a kernel that another module calls.
+GIL (threads may run them side by side). numba's cache knows a kernel by its own file only, and
+a kernel that calls another module's (``normals`` and ``overlap`` call ``regions``' plane
+kernels) carries the callee's code in its own: so a kernel's cached code here is keyed to the
+sources of every module in this folder too (:func:`stamp_directory`), and a change to any of
+them compiles every kernel of the folder anew.
 """
 
 from __future__ import annotations
 
+import hashlib
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any, TypeVar
 
 import numba
+from numba.core import caching
 
-__all__ = ["kernel", "load_runtime", "check_rows"]
+__all__ = ["kernel", "load_runtime", "check_rows", "stamp_directory"]
 
 F = TypeVar("F", bound=Callable[..., Any])
+
+
+#: folders whose kernels' cache entries are keyed to the hash of all their modules' sources
+_STAMPS: dict[Path, str] = {}
+
+
+def stamp_directory(folder: str | Path) -> None:
+    """Key the cached code of every kernel in ``folder``'s modules to the sources of all of
+    them (this package's own folder is keyed so from its import on)."""
+    folder = Path(folder).resolve()
+    digest = hashlib.sha256()
+    for source in sorted(folder.glob("*.py")):
+        digest.update(source.name.encode() + b"\0" + source.read_bytes())
+    _STAMPS[folder] = digest.hexdigest()
+
+
+def _stamped(base: type) -> type:
+    """numba's cache locator ``base``, its source stamp joined with the folder's hash."""
+
+    class Stamped(base):
+        def get_source_stamp(self) -> object:
+            return (super().get_source_stamp(), _STAMPS[Path(self._py_file).resolve().parent])
+
+        @classmethod
+        def from_function(cls, py_func: Any, py_file: str) -> Any:
+            if Path(py_file).resolve().parent not in _STAMPS:
+                return None
+            return super().from_function(py_func, py_file)
+
+    Stamped.__name__ = f"Stamped{base.__name__}"
+    return Stamped
+
+
+def _install_locators() -> None:
+    """Ahead of numba's own locators (its cache directory, or ``__pycache__`` beside the file),
+    the same two with the folder's hash in their stamp."""
+    impl = vars(caching).get("CacheImpl") or vars(caching)["_CacheImpl"]  # older numba: _CacheImpl
+    names = ("UserProvidedCacheLocator", "InTreeCacheLocator")
+    bases = [getattr(caching, n, None) or getattr(caching, f"_{n}") for n in names]
+    if not any(getattr(c, "__name__", "").startswith("Stamped") for c in impl._locator_classes):
+        impl._locator_classes[:0] = [_stamped(b) for b in bases]
+
+
+_install_locators()
+stamp_directory(Path(__file__).parent)
 
 
 def kernel(fn: F) -> F:
