@@ -158,11 +158,11 @@ def test_a_folder_held_in_memory_is_told_by_its_mount():
 
 
 def test_no_copies_on_a_file_system_held_in_memory(mission, tmp_path, monkeypatch, caplog):
-    import mmsqa.io.decoded
+    import mmsqa.runtime.executing
     from mmsqa.runtime.executing import decoded_folder
     from mmsqa.runtime.executors import LocalExecutor
 
-    monkeypatch.setattr(mmsqa.io.decoded, "in_memory", lambda folder, mounts=None: True)
+    monkeypatch.setattr(mmsqa.runtime.executing, "in_memory", lambda folder, mounts=None: True)
     with caplog.at_level(logging.INFO, logger="mmsqa.runtime.executing"):
         assert decoded_folder(mission, tmp_path, LocalExecutor(1)) is None
     assert "is held in memory, and their decoded copies would take" in caplog.text

@@ -14,13 +14,21 @@ from pathlib import Path
 from .adjustment.result import AdjustmentResult
 from .adjustment.rounds import Round, tie_and_adjust
 from .apply.stage import ApplyResult, apply_corrections, corrected_paths
-from .planes.stage import TiePlanesResult
+from .io.lock import output_lock
+from .planes.stage import SourceFile, TiePlanesResult
+from .project.checks import far_control, input_notes
 from .project.mission import Mission
 from .project.provenance import write_record
 from .qa.separation import SeparationResult
-from .qa.strips import StripsResult
-from .qa.swath import cells_plan, separation_of
-from .report.summary import QaSummary
+from .qa.strips import StripsResult, delivered_control, delivered_separations
+from .qa.swath import cells_plan, separation_of, swath_separation
+from .report.adjustment import write_adjust_outputs
+from .report.figures import keep_segmentation_pngs, segment_title
+from .report.planes import write_planes_outputs
+from .report.qa import write_report
+from .report.segments import write_segment_outputs
+from .report.strips import write_strips_report
+from .report.summary import QaSummary, input_checksums, summarize
 from .runtime.background import Background, Pending
 from .runtime.executing import decoded_copies, executing, release_copies
 from .runtime.executors import Executor
@@ -75,13 +83,6 @@ def run(
     writes no corrected files, unless ``force``. A mission without a trajectory:
     :func:`run_without_trajectory`."""
     mission.require_trajectory("the adjustment (mmsqa run does the QA of strips without one)")
-    from .io.lock import output_lock
-    from .project.checks import far_control, input_notes
-    from .report.figures import keep_segmentation_pngs, segment_title
-    from .report.planes import write_planes_outputs
-    from .report.qa import write_report
-    from .report.segments import write_segment_outputs
-    from .report.summary import input_checksums, summarize
 
     root = Path(out) if out is not None else mission.root / mission.config.project.output
     seconds = dict.fromkeys(("segment", "planes", "adjust", "apply", "separation", "report"), 0.0)
@@ -263,12 +264,6 @@ def run_without_trajectory(
     """The QA of strips delivered without a trajectory (:mod:`mmsqa.qa.strips`): the swath
     separation and the check points as delivered, and a report that says what could not be
     checked."""
-    from .io.lock import output_lock
-    from .planes.stage import SourceFile
-    from .project.provenance import write_record
-    from .qa.strips import StripsResult, delivered_control, delivered_separations
-    from .qa.swath import swath_separation
-    from .report.strips import write_strips_report
 
     root = Path(out) if out is not None else mission.root / mission.config.project.output
     with executing(mission, workers, executor) as ex, output_lock(root):
@@ -305,7 +300,6 @@ def write_adjustment(
     result: AdjustmentResult, mission: Mission, segmentation: Segmentation, folder: Path
 ) -> None:
     """The adjustment's outputs and its record."""
-    from .report.adjustment import write_adjust_outputs
 
     write_adjust_outputs(result, folder, segmentation)
     write_record(

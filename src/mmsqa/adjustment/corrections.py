@@ -17,6 +17,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..core.georeference import SensorCalibration, SensorCorrection
+from ..core.rotation import euler_zyx, euler_zyx_from_matrix
 from ..errors import InputError
 from ..io.atomic import atomic_path
 from .model import Layout
@@ -75,7 +76,6 @@ class Corrections:
     def calibrated(self, nominal: Mapping[str, SensorCalibration]) -> dict[str, SensorCalibration]:
         """The corrected calibration of every sensor: lever arm ``a + da`` and boresight
         ``dB B`` (the range offset and scan scale are scanner corrections, not in it)."""
-        from ..core.rotation import euler_zyx, euler_zyx_from_matrix
 
         out = {}
         for name in self.sensors:

@@ -35,6 +35,7 @@ from ..segmentation.segments import Segmentation
 from .check import control_separations
 from .corrections import Corrections
 from .data import AdjustmentData
+from .diagnose import diagnose, unmodelled_latency
 from .model import Layout, PointSet
 from .result import AdjustmentResult, PlaneOutcome, Removal, TargetOutcome
 from .robust import remove_outliers, with_variance_components
@@ -48,9 +49,11 @@ from .solve import (
     Problem,
     TargetLook,
     evaluate,
+    forms_in_processes,
     solve,
 )
 from .sparse import Factor
+from .spline import TrajectorySpline
 
 __all__ = ["adjust_block", "build_problem"]
 
@@ -86,7 +89,6 @@ def build_problem(
 ) -> Problem:
     """The adjustment's working state: the parameter layout and priors, every tie plane and
     control plane with its points, every target look."""
-    from .spline import TrajectorySpline
 
     spline = TrajectorySpline.from_segmentation(segmentation)
     sensors = tuple(sorted(set(data.file_sensor.tolist())))
@@ -188,7 +190,6 @@ def adjust_block(
     (:data:`mmsqa.adjustment.solve.BlockMap`, on ``workers`` processes); ``beside`` measures
     the control and check points in this process while its processes form the last two
     (:data:`mmsqa.adjustment.solve.Beside`). The result depends on neither."""
-    from .diagnose import diagnose
 
     # the point sigma: the setting, or what the noisiest sensor's measured noise needs
     cfg = dataclasses.replace(cfg, point_sigma=point_sigma(cfg.point_sigma, data.file_noise))
@@ -277,8 +278,6 @@ def _after_solving(
     forked processes (a formation's blocks gain little from a second process, two formations
     a second core); the same numbers as one after the other."""
     global _AFTER
-    from .diagnose import unmodelled_latency
-    from .solve import forms_in_processes
 
     whole = dataclasses.replace(prob, map=None)
     whole._blocks = getattr(prob, "_blocks", None)  # type: ignore[attr-defined]

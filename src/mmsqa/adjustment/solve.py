@@ -37,6 +37,7 @@ from numpy.typing import NDArray
 from threadpoolctl import threadpool_limits
 
 from ..compiled.cells import unique_inverse
+from ..compiled.normals import plane_normals
 from ..compiled.partials import mean_columns
 from ..core.georeference import SensorCalibration
 from ..core.local_trajectory import Pose
@@ -241,7 +242,6 @@ def _plane_normals(
     equations (its parameter indices, reduced matrix and vector, and unreduced matrix).
     ``rows``: the points, parameter indices and derivatives of all of its points. Compiled
     (:func:`mmsqa.compiled.normals.plane_normals`: the products over each point's nonzeros)."""
-    from ..compiled.normals import plane_normals
 
     idx = np.flatnonzero(g.active)
     x, cols, jac = (np.take(a, idx, axis=0) for a in rows)  # a[idx], gathered faster

@@ -7,9 +7,11 @@ import logging
 from typing import TYPE_CHECKING
 
 from ..adjustment.data import AdjustmentData
+from ..adjustment.estimate import adjust_block
 from ..adjustment.result import AdjustmentResult
 from ..planes.stage import TiePlanesResult
 from ..project.mission import Mission
+from ..runtime.parallel import default_workers, process_map, while_workers_run
 from ..segmentation.segments import Segmentation
 from .settings import AdjustConfig
 
@@ -32,8 +34,6 @@ def adjust(
     tie planes and the control, and measure control and check points before and after.
     ``workers``: local processes that form the normal equations of a large problem (all cores
     by default); the result does not depend on their number."""
-    from ..adjustment.estimate import adjust_block
-    from ..runtime.parallel import default_workers, process_map, while_workers_run
 
     data = tie_planes.samples if isinstance(tie_planes, TiePlanesResult) else tie_planes
     n = workers or default_workers()

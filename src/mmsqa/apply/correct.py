@@ -29,11 +29,17 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..adjustment.corrections import Corrections
+from ..compiled.cells import column_sums, row_norms
+from ..compiled.las import shifted_integers
+from ..core.local_trajectory import LocalTrajectory
 from ..core.rotation import euler_zyx
+from ..core.trajectory import Trajectory
 from ..errors import OutputError
 from ..io.las import LasSink, LasSource
+from ..io.sbet import write_sbet
 from ..project.mission import Mission
 from ..qa.cells import CellsPlan, CellSums, FileCells, pass_groups, require_split
+from ..runtime.pointstream import block_pool, correction_shift_of, georeferenced
 from ..segmentation.bins import pass_of
 
 __all__ = ["apply_file", "apply_trajectory", "crs_jacobian", "AppliedFile", "APPLY_CHUNK"]
@@ -88,10 +94,6 @@ def apply_file(
     intervals, or ``cells.split``), for the sensors of the mission's files. ``decoded``: the
     file's decoded copy (:mod:`mmsqa.io.decoded`), which the points are read from where it is
     complete (nothing decoded)."""
-
-    from ..compiled.cells import column_sums, row_norms
-    from ..compiled.las import shifted_integers
-    from ..runtime.pointstream import block_pool, correction_shift_of, georeferenced
 
     path, target = Path(path), Path(target)
     inputs = tuple(mission.paths())
@@ -184,9 +186,6 @@ def apply_file(
 
 def apply_trajectory(mission: Mission, corrections: Corrections, target: Path) -> Path:
     """Write the corrected trajectory as SBET (the recorded one's times and sampling)."""
-    from ..core.local_trajectory import LocalTrajectory
-    from ..core.trajectory import Trajectory
-    from ..io.sbet import write_sbet
 
     original = mission.require_trajectory("the corrected trajectory")
     local = mission.local_trajectory

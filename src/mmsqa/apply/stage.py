@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..adjustment.corrections import Corrections
-from ..apply.correct import AppliedFile
+from ..apply.correct import AppliedFile, apply_file, apply_trajectory
 from ..errors import OutputError
 from ..io.calibration import write_calibration
 from ..project.mission import Mission, share_mission, task_mission
@@ -21,6 +21,7 @@ from ..project.provenance import write_record
 from ..qa.cells import CellsPlan
 from ..runtime.executing import corrected_room, executing, threads_for
 from ..runtime.executors import Executor
+from ..runtime.parallel import while_workers_run
 from ..segmentation.segments import Segmentation
 
 if TYPE_CHECKING:
@@ -75,8 +76,6 @@ def apply_corrections(
     as they are written (``AppliedFile.cells``; passes by ``segmentation``'s laser-on intervals
     unless ``cells.split`` says otherwise). ``decoded``: the folder of the files' decoded
     copies (:func:`decoded_folder`), which they are read from where complete."""
-    from ..apply.correct import apply_trajectory
-    from ..runtime.parallel import while_workers_run
 
     folder = Path(folder)
     # one output a file, whichever sensors' points it holds
@@ -174,7 +173,6 @@ def _apply_job(
         int,
     ],
 ) -> AppliedFile:
-    from ..apply.correct import apply_file
 
     project, corrections, path, target, sensors, cells, intervals, decoded, threads = job
     return apply_file(

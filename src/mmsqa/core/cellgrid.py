@@ -11,6 +11,8 @@ from typing import TypeVar
 import numpy as np
 from numpy.typing import NDArray
 
+from ..compiled.cells import unique_inverse
+
 __all__ = ["column_min", "column_max", "occupied"]
 
 _T = TypeVar("_T", bound=np.generic)
@@ -34,8 +36,6 @@ def occupied(flat: NDArray[np.int64], size: int) -> tuple[NDArray[np.int64], NDA
     dense grid where it is not much larger than the points (no sort), else by a hash table
     (:func:`mmsqa.compiled.cells.unique_inverse`)."""
     if size > 8 * flat.size + 65536:
-        from ..compiled.cells import unique_inverse
-
         return unique_inverse(np.ascontiguousarray(flat, np.int64))
     taken = np.bincount(flat, minlength=size) > 0
     ukeys = np.flatnonzero(taken)

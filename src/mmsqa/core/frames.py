@@ -22,6 +22,7 @@ import numpy as np
 import pyproj
 from numpy.typing import ArrayLike, NDArray
 
+from ..compiled.polynomial import cubic_local
 from ..errors import CrsError
 from .rotation import ecef_from_enu, ecef_from_ned
 
@@ -209,7 +210,6 @@ class PointCrs:
         point goes through pyproj. The polynomial is evaluated point by point, compiled
         (:mod:`mmsqa.compiled.polynomial`).
         """
-        from ..compiled.polynomial import cubic_local
 
         x, y, z = (np.asarray(a, dtype=np.float64) for a in (x, y, z))
         out = np.empty((x.size, 3)) if out is None else out

@@ -39,6 +39,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..compiled.partials import turned_derivatives
 from .local_trajectory import LocalTrajectory, NearPoses, Pose
 from .rotation import euler_zyx, euler_zyx_derivatives, rot_x
 
@@ -329,7 +330,6 @@ def georeference_partials(
     with ``attitude=False`` the attitude derivatives are not computed (an empty array): the
     adjustment does not estimate them unless asked to, and they are a third of the work. The
     latency's derivative is ``point_velocity`` (held constant: module docstring)."""
-    from ..compiled.partials import turned_derivatives
 
     r = np.asarray(r, dtype=np.float64)
     m = _model(len(r), pose, sensor, correction, dp, dtheta)

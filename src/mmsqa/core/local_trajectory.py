@@ -10,6 +10,8 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..compiled import check_rows
+from ..compiled.trajectory import body_vectors, near_poses, plain_shift, rotate_near
 from ..errors import TimeRangeError
 from .gpstime import check_increasing
 from .rotation import matrix_to_rotvec
@@ -44,8 +46,6 @@ class NearPoses:
 
     def _formed(self) -> Pose:
         if self._pose is None:
-            from ..compiled.trajectory import near_poses
-
             tr, n = self.trajectory, self.t.size
             position, rotation = np.empty((n, 3)), np.empty((n, 3, 3))
             near_poses(
@@ -74,8 +74,6 @@ class NearPoses:
 
     def rotate(self, v: NDArray[np.float64]) -> NDArray[np.float64]:
         """``R v`` of every vector ``v`` (N, 3): the same numbers as :meth:`Pose.rotate`."""
-        from ..compiled import check_rows
-        from ..compiled.trajectory import rotate_near
 
         if self._pose is not None:
             return self._pose.rotate(v)
@@ -215,8 +213,6 @@ class LocalTrajectory:
         it), into ``out`` if given; ``t`` is not checked. Compiled
         (:func:`mmsqa.compiled.trajectory.body_vectors`): ``R(t)^T`` applied as
         ``exp(f K)^T R_i^T (x - p)`` with Rodrigues' formula, ``u - a (w x u) + b w x (w x u)``."""
-        from ..compiled import check_rows
-        from ..compiled.trajectory import body_vectors
 
         t = np.ascontiguousarray(t, dtype=np.float64)
         x = np.ascontiguousarray(x, dtype=np.float64)
@@ -254,8 +250,6 @@ class LocalTrajectory:
         be nodes (G,) and values (G, 3) of the position correction, interpolated at ``t`` in the
         same pass as ``np.interp`` interpolates them
         (:meth:`mmsqa.adjustment.corrections.Corrections.position_nodes`)."""
-        from ..compiled import check_rows
-        from ..compiled.trajectory import plain_shift
 
         t = np.ascontiguousarray(t, dtype=np.float64)
         if isinstance(dp, tuple) and not all(np.isfinite(a).all() for a in dp):

@@ -21,9 +21,11 @@ import numpy as np
 import pyproj
 from numpy.typing import NDArray
 
+from ..compiled.las import scaled_xyz
 from ..core.frames import PointCrs
 from ..errors import CrsError, InputError, OutputError
 from .atomic import atomic_path
+from .decoded import DecodedWriter, is_complete, read_records
 
 __all__ = ["LasSource", "LasSink", "xyz_of", "extent", "DEFAULT_CHUNK"]
 
@@ -125,7 +127,6 @@ def read_las_crs(header: laspy.LasHeader, path: Path) -> PointCrs | None:
 def xyz_of(points: laspy.ScaleAwarePointRecord) -> NDArray[np.float64]:
     """Scaled coordinates (N, 3) in the file's CRS units: laspy's ``x``, ``y``, ``z`` in one
     compiled pass (the same numbers)."""
-    from ..compiled.las import scaled_xyz
 
     return scaled_xyz(
         np.asarray(points.X),
@@ -182,7 +183,6 @@ class LasSource:
         the points are read from it (every dimension) and nothing is decoded; where it is not,
         with ``keep``, every dimension is decoded and :meth:`chunks` writes the copy as it
         reads the file through."""
-        from .decoded import is_complete
 
         path = Path(path)
         if not path.is_file():
@@ -258,7 +258,6 @@ class LasSource:
         """Yield the points in chunks of at most ``size``; NaN-free by construction (integers).
         From the decoded copy where there is one; else decoded, and written into the copy that
         ``keep`` asked for (it takes its name when the last chunk was read)."""
-        from .decoded import DecodedWriter
 
         if self._copy is not None:
             for start in range(0, self.point_count, size):
@@ -307,7 +306,6 @@ class LasSource:
     def _from_copy(self, start: int, count: int) -> laspy.ScaleAwarePointRecord:
         """``count`` records from ``start`` on, read from the decoded copy (:meth:`read` goes on
         after them); a copy lost meanwhile is an error (it is scratch of this run)."""
-        from .decoded import read_records
 
         assert self._copy is not None, "only with a decoded copy"
         try:

@@ -27,6 +27,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ..compiled.cells import near_squares
+from ..compiled.ransac import best_plane_try, choose_triples
 from .fit import PlaneFit, fit_plane, plane_basis
 from .settings import PlanesConfig
 from .targets import (
@@ -105,7 +107,6 @@ def _near_control(control: NDArray, reach: float, local: NDArray) -> NDArray[np.
     point's (its own and the eight beside it): all that can lie within ``reach`` of one, found
     on a grid over the chunk before the tree is asked about the few (a chunk holds a million
     points, a control point's reach a few hundred)."""
-    from ..compiled.cells import near_squares
 
     if len(local) == 0 or len(control) == 0:
         return np.zeros(0, np.int64)
@@ -154,7 +155,6 @@ def fit_plane_robust(
     scored by its support right at the point (within ``NEAR`` along the plane): a control point
     lies on its plane, and the wall behind a point on the ground, or the road beside a point on
     the sidewalk, may have more points in all."""
-    from ..compiled.ransac import best_plane_try, choose_triples
 
     # the tries' points: numpy's choice of three, drawn from the generator's raw stream in one
     # pass (compiled: the same triples; five 32-bit draws a try, and the rare rejection)

@@ -23,7 +23,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from ..compiled.cells import cell_keys, grouped_order, tile_keys, unique_inverse
+from ..compiled.cells import binned_sums, cell_keys, grouped_order, tile_keys, unique_inverse
 from ..compiled.eigen import symmetric_eigh
 from ..compiled.regions import finish_regions, grow_regions
 from ..core.cellgrid import column_min, occupied
@@ -86,7 +86,6 @@ def _cell_stats(
 ) -> tuple[NDArray, NDArray, NDArray]:
     """Count, sums and sums of outer products (m, 3, 3) of the points ``xyz - origin`` per
     cell (compiled: :func:`mmsqa.compiled.cells.binned_sums`)."""
-    from ..compiled.cells import binned_sums
 
     cnt, s, six = binned_sums(inv, m, xyz, origin)
     ss = np.empty((m, 3, 3))

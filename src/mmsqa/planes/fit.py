@@ -12,6 +12,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from ..compiled.regions import plane_fit
+
 __all__ = ["PlaneFit", "fit_plane", "plane_basis"]
 
 
@@ -38,7 +40,6 @@ def fit_plane(n: float, s: NDArray, ss: NDArray) -> PlaneFit:
     with a sign convention so that equal planes have equal normals (upward, else east).
     Compiled (:func:`mmsqa.compiled.regions.plane_fit`: numba's ``eigh`` is LAPACK's, as
     numpy's is; the same numbers, in a quarter of the time a call)."""
-    from ..compiled.regions import plane_fit
 
     c, normal, w = plane_fit(float(n), np.asarray(s, np.float64), np.asarray(ss, np.float64))
     return PlaneFit(c, normal, w)

@@ -44,6 +44,9 @@ from typing import TYPE_CHECKING, Any
 import laspy
 import numpy as np
 
+from ..io.las import LasSource, xyz_of
+from ..project.mission import task_mission
+from ..runtime.pointstream import corrected_local
 from .extract import CellThickness, cell_moments
 from .settings import PlanesConfig
 
@@ -90,8 +93,6 @@ class NoiseJob:
 
 def probe_file(job: NoiseJob) -> tuple[str, CellThickness]:
     """The RMS of the planar cells at ``WINDOWS`` places spread over one file (a worker task)."""
-    from ..io.las import LasSource, xyz_of
-    from ..project.mission import task_mission
 
     mission = task_mission(job.project)
     sensor, path = mission.all_files()[job.file]
@@ -120,8 +121,6 @@ def probe_file(job: NoiseJob) -> tuple[str, CellThickness]:
             xyz = np.concatenate([xyz_of(p) for p in pieces])[keep]
             local = mission.point_crs.to_local(mission.frame, xyz[:, 0], xyz[:, 1], xyz[:, 2])
             if job.corrections is not None:
-                from ..runtime.pointstream import corrected_local
-
                 t = mission.point_times(src, gps[keep])
                 local = corrected_local(mission, sensor, t, local, job.corrections)
             cells = cell_moments(local, job.cell_size, job.min_cell_points)

@@ -16,11 +16,12 @@ from numpy.typing import NDArray
 
 from ..adjustment.corrections import Corrections
 from ..core.georeference import scanner_vectors
+from ..io.atomic import atomic_path
 from ..io.las import LasSource
 from ..project.checks import check_accuracy_covers_times
-from ..project.mission import Mission
+from ..project.mission import Mission, task_mission
 from ..qa.cells import CellsPlan, CellSums, FileCells, pass_groups, require_split
-from ..runtime.pointstream import corrected_local, correction_shift_of
+from ..runtime.pointstream import corrected_local, correction_shift_of, stream_points
 from ..segmentation.bins import StreamPasses, TimeBins, pass_of
 from .control import ControlObservation, NearControl, gather_near, locate_control
 from .extract import CellThickness, Patch, Tile, TileBuffer, extract_patches
@@ -65,7 +66,6 @@ def store_samples(patches: list[Patch], path: Path) -> None:
     """Write the samples of ``patches`` (one file's) to ``path`` and drop them from the patches,
     all but their times: only the few selected as tie planes are needed again
     (:func:`load_samples`), and a mission's patches would otherwise fill the main process."""
-    from ..io.atomic import atomic_path
 
     start = 0
     for p in patches:
@@ -148,9 +148,6 @@ def scan_file(job: ScanJob) -> FileScan:
     """Extract the patches of one file and locate the control in it (a worker-process task).
     With ``job.store``, the patches' samples go to a store there (:func:`store_samples`)."""
     from scipy.spatial import cKDTree
-
-    from ..project.mission import task_mission
-    from ..runtime.pointstream import stream_points
 
     mission = task_mission(job.project)
     k = job.file

@@ -19,15 +19,27 @@ import numpy as np
 from ..adjustment.corrections import Corrections
 from ..adjustment.data import AdjustmentData
 from ..adjustment.settings import CoarseConfig
+from ..planes.coarse import coarse_planes_config
 from ..planes.control import ControlObservation
 from ..planes.extract import CellThickness
-from ..planes.match import TiePlane
-from ..planes.noise import SensorNoise
+from ..planes.match import TiePlane, match_patches
+from ..planes.noise import (
+    NoiseJob,
+    SensorNoise,
+    derived_config,
+    matching_config,
+    probe_file,
+    sensor_noise,
+)
+from ..planes.scan import ScanJob, load_samples, scan_file
+from ..planes.select import select_tie_planes
 from ..project.mission import Mission, share_mission
 from ..qa.cells import CellsPlan, FileCells
 from ..runtime.executing import executing, threads_for
 from ..runtime.executors import Executor
-from ..segmentation.segments import Segmentation
+from ..runtime.parallel import default_workers, process_map
+from ..segmentation.bins import TimeBins, pass_of
+from ..segmentation.segments import Segmentation, segment_mission
 from .settings import PlanesConfig
 
 if TYPE_CHECKING:
@@ -91,7 +103,6 @@ def _sources(
     """The sources of the scans: one per pass of each file (most files are one pass), in file
     order, and the file (sample store) of each. Renumbers the patches' and looks' ``file`` to
     their source, so that two passes in one file are two looks at a surface, as two files are."""
-    from ..segmentation.bins import pass_of
 
     files: list[SourceFile] = []
     stores: list[int] = []
@@ -122,7 +133,6 @@ def measure_noise(
 ) -> dict[str, SensorNoise]:
     """Every sensor's noise, from cells sampled across each of its files (:mod:`mmsqa.planes.noise`),
     on the geometry ``corrections`` give (as delivered by default)."""
-    from ..planes.noise import NoiseJob, probe_file, sensor_noise
 
     cfg = config or mission.config.planes
     jobs = [
@@ -180,13 +190,6 @@ def extract_tie_planes(
     reads it), or a :data:`Segmenter`: then the laser-on intervals are found in this read, the
     point times binned as the points stream by (:func:`_one_read`), and the segmentation made
     of them is ``TiePlanesResult.segmentation``."""
-    from ..planes.coarse import coarse_planes_config
-    from ..planes.match import match_patches
-    from ..planes.noise import derived_config, matching_config
-    from ..planes.scan import ScanJob, load_samples, scan_file
-    from ..planes.select import select_tie_planes
-    from ..runtime.parallel import default_workers, process_map
-    from ..segmentation.segments import segment_mission
 
     cfg = config or mission.config.planes
     segmenter = (
@@ -301,8 +304,6 @@ def _one_read(
     numbered as the intervals); a file whose own passes do not (a gap in it that another file
     fills) is read again with the intervals. The same numbers as a read of the point times
     first, with one read of the files."""
-    from ..planes.scan import scan_file
-    from ..segmentation.bins import TimeBins, pass_of
 
     bins = TimeBins.of(mission, mission.config.segment.laser_gap)
     for s in scans:

@@ -8,6 +8,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.special import log_ndtr
 
+from ..compiled.likelihood import disc_loglik, log_ndtr_address, square_loglik
 from .fit import plane_basis
 
 __all__ = [
@@ -110,7 +111,6 @@ def _disc_loglik(bright: NDArray, dark: NDArray, cells: NDArray, radius: float) 
     """The log-likelihood of every candidate centre ``cells`` (M, 2) of a disc of ``radius``
     from the ``bright`` points inside it and the ``dark`` ones outside (P, 2), in the plane
     (compiled: :mod:`mmsqa.compiled.likelihood`, the numpy steps' numbers)."""
-    from ..compiled.likelihood import disc_loglik, log_ndtr_address
 
     if address := log_ndtr_address():
         return disc_loglik(
@@ -125,7 +125,6 @@ def _square_loglik(
     bright: NDArray, dark: NDArray, cells: NDArray, half: float, angle: float
 ) -> NDArray:
     """As :func:`_disc_loglik` for a square of half side ``half`` turned by ``angle`` [rad]."""
-    from ..compiled.likelihood import log_ndtr_address, square_loglik
 
     if address := log_ndtr_address():
         return square_loglik(

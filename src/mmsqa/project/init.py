@@ -20,8 +20,9 @@ import re
 from pathlib import Path
 
 from ..adjustment.settings import AdjustConfig, CoarseConfig
-from ..errors import OutputError
+from ..errors import InputError, OutputError
 from ..io.atomic import atomic_write_text
+from ..io.las import LasSource
 from ..io.serialize import toml_value
 from ..planes.settings import PlanesConfig
 from ..qa.settings import QaConfig
@@ -85,9 +86,6 @@ def _channels(path: Path) -> list[int]:
     """The LAS scanner channels among a file's first points (none for formats without them, or
     a file that cannot be read: the run will say why)."""
     import numpy as np
-
-    from ..errors import InputError
-    from ..io.las import LasSource
 
     try:
         with LasSource.open(path, only=("z",), threads=False) as src:

@@ -23,6 +23,7 @@ from ..errors import ConfigError, InputError
 from ..io.ascii_trajectory import read_ascii_trajectory
 from ..io.calibration import read_calibration
 from ..io.control import ControlSet
+from ..io.decoded import copy_of
 from ..io.las import LasSource
 from ..io.sbet import read_sbet
 from ..io.smrmsg import read_smrmsg
@@ -160,7 +161,6 @@ class Mission:
     def decoded_copy(self, folder: str | Path, path: str | Path) -> Path:
         """Where the decoded copy of the point-cloud file ``path`` goes in ``folder``
         (:func:`mmsqa.io.decoded.copy_of`)."""
-        from ..io.decoded import copy_of
 
         return copy_of(folder, self.paths().index(Path(path)), path)
 

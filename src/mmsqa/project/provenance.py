@@ -10,6 +10,8 @@ from importlib.metadata import PackageNotFoundError, requires, version
 from pathlib import Path
 
 from .. import __version__
+from ..io.serialize import write_toml
+from .loader import to_mapping
 
 __all__ = ["versions", "provenance"]
 
@@ -61,7 +63,5 @@ def provenance() -> dict[str, object]:
 
 def write_record(path: str | Path, config: object, **extra: object) -> None:
     """Write the effective config of a stage, its provenance and ``extra`` as TOML, atomically."""
-    from ..io.serialize import write_toml
-    from .loader import to_mapping
 
     write_toml(path, {"config": to_mapping(config), "provenance": provenance(), **extra})

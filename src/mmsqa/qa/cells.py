@@ -11,6 +11,10 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
+from ..compiled.cells import add_parts, chunk_cells, grid_keys, rehash
+from ..compiled.eigen import symmetric_eigh
+from ..errors import InputError
+from ..io.las import LasSource, xyz_of
 from .settings import SeparationConfig
 
 __all__ = [
@@ -57,7 +61,6 @@ class GridFrame:
 
     def keys(self, xyz_m: NDArray[np.float64]) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
         """Each point's cell key and its position relative to the cell's corner [m]."""
-        from ..compiled.cells import grid_keys
 
         # floor((x - origin) / cell), clipped to the grid; x - origin - ijk cell (compiled)
         xyz = np.ascontiguousarray(xyz_m, np.float64)
@@ -116,7 +119,6 @@ class _Sums:
 
     def _room(self, size: int) -> None:
         """Room for ``size`` cells (the first ``_m`` kept), and the hash table rebuilt."""
-        from ..compiled.cells import rehash
 
         m = self._m
         self._ids, self._stamp = _grown(self._ids, size, m, 0), _grown(self._stamp, size, m, -1)
@@ -126,7 +128,6 @@ class _Sums:
         rehash(self._ids, m, self._table)
 
     def add(self, keys: NDArray[np.int64], rel: NDArray[np.float64]) -> None:
-        from ..compiled.cells import add_parts, chunk_cells
 
         assert not self._closed, "the sums were closed: no chunk adds to them"
         keys, rel = np.ascontiguousarray(keys, np.int64), np.ascontiguousarray(rel)
@@ -249,7 +250,6 @@ def _fit(
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """Centroid (m, 3), eigenvalues (m, 3) ascending and eigenvectors (m, 3, 3) of the sums
     (compiled Jacobi rotations: :mod:`mmsqa.compiled.eigen`, a third of LAPACK's time)."""
-    from ..compiled.eigen import symmetric_eigh
 
     c = s / cnt[:, None]
     second = ss / cnt[:, None]
@@ -403,7 +403,6 @@ def file_cells(
     ``pass_number``, or with ``split`` (a LAS dimension: ``point_source_id``,
     ``scanner_channel``) one per value of it, the value being the pass; or with ``group``
     (source, chunk) -> the pass of each point (read with its GPS time; -1: leave it out)."""
-    from ..io.las import LasSource, xyz_of
 
     sums = CellSums(frame)
     # the scanner channel comes with x and y in LAS 1.4 LAZ (its XY_RETURNS_CHANNEL layer)
@@ -422,7 +421,6 @@ def file_cells(
 
 def require_split(src: Any, split: str) -> None:
     """An error when ``split`` (a LAS dimension that tells passes apart) is not in the file."""
-    from ..errors import InputError
 
     if split and split not in src.header.point_format.dimension_names:
         raise InputError(

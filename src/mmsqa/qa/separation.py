@@ -38,6 +38,8 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
+from ..compiled.swath import pair_separations
+from ..io.atomic import atomic_path
 from .cells import _PACK, CLASSES, FileCells, GridFrame
 from .settings import SeparationConfig
 
@@ -128,7 +130,6 @@ def separations(
     columns: dict[str, list[tuple[NDArray[np.int64], NDArray[np.float64]]]] = {
         c: [] for c in CLASSES
     }
-    from ..compiled.swath import pair_separations
 
     owned = [_Owned.of(c) for c in cells]  # once per file, not per pair
     file_pairs = [
@@ -256,8 +257,6 @@ def write_geotiff(
     atomically."""
     import rasterio
     from rasterio.transform import Affine
-
-    from ..io.atomic import atomic_path
 
     data = np.where(np.isfinite(image), image, NODATA).astype(np.float32)
     # north up: x = west + col * pixel, y = north - row * pixel

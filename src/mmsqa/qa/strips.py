@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from ..adjustment.check import Separation
+from ..io.las import LasSource, xyz_of
 from ..planes.control import ControlObservation, NearControl, gather_near, locate_control
 from ..project.mission import Mission, share_mission, task_mission
 from ..runtime.executors import Executor
@@ -47,8 +48,6 @@ class StripsResult:
 
 def _file_looks(job: tuple[str, int]) -> list[ControlObservation]:
     from scipy.spatial import cKDTree
-
-    from ..io.las import LasSource, xyz_of
 
     mission = task_mission(job[0])
     k = job[1]

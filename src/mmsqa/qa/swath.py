@@ -12,13 +12,15 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 import numpy as np
 
 from ..apply.stage import corrected_path
+from ..io.las import extent
 from ..planes.stage import SourceFile
 from ..project.mission import Mission, task_mission
-from ..qa.separation import SeparationResult
+from ..qa.separation import SeparationResult, separations
 from ..runtime.executing import executing
 from ..runtime.executors import Executor
+from ..segmentation.bins import pass_of
 from ..segmentation.segments import Segmentation
-from .cells import CellsPlan, FileCells, GridFrame
+from .cells import CellsPlan, FileCells, GridFrame, file_cells, grid_frame, pass_groups
 from .settings import SeparationConfig
 
 if TYPE_CHECKING:
@@ -33,8 +35,6 @@ def cells_plan(mission: Mission, config: SeparationConfig | None = None) -> Cell
     """The swath separation's grid over the mission's files and how passes are told apart;
     None where separation is off or the point CRS is not projected (a separation is a length;
     logged)."""
-    from ..io.las import extent
-    from .cells import CellsPlan, grid_frame
 
     cfg = config or mission.config.separation
     if not cfg.enabled:
@@ -54,7 +54,6 @@ def separation_of(
 ) -> SeparationResult:
     """The swath separation of one state ("before", "after") from the files' smooth cells, its
     pairs of files on ``threads`` threads."""
-    from ..qa.separation import separations
 
     cells = sorted(cells, key=lambda c: (c.file, c.pass_number))
     if plan.split and all(c.pass_number == 0 for c in cells):  # the files do not set it
@@ -142,8 +141,6 @@ class _CellsJob(NamedTuple):
 
 
 def _cells_job(job: _CellsJob) -> list[FileCells]:
-    from ..segmentation.bins import pass_of
-    from .cells import file_cells, pass_groups
 
     group = None
     if job.project:

@@ -18,6 +18,8 @@ if TYPE_CHECKING:  # the stages' results; the report module is below the stages
     pass
 from typing import TYPE_CHECKING
 
+from ..qa.verdict import Verdict
+
 __all__ = ["CSS", "PRECISION_CAVEAT", "VERDICT_END", "VERDICT_START", "verdict_html"]
 
 
@@ -96,7 +98,6 @@ def _table(rows: Sequence[Sequence[object]], head: list[str]) -> str:
 
 def verdict_html(verdict: dict[str, Any]) -> str:
     """The verdict block: the status and every reason, between the markers."""
-    from ..qa.verdict import Verdict
 
     v = Verdict.from_dict(verdict)
     items = "".join(

@@ -24,6 +24,7 @@ from ..project.mission import Mission
 from ..qa.separation import SeparationResult
 from ..runtime.parallel import call_forked
 from . import qa_figures
+from .adjustment import group_correlations
 from .figures import drawn_segmentation_pngs, segment_title, segmentation_pages, segmentation_png
 from .gis import write_geopackage
 from .html import (
@@ -350,7 +351,6 @@ def _html(
                 )
     parts.append(_table(rows, ["parameter", "correction", "std", "unit"]))
     parts.append(f"<p>{PRECISION_CAVEAT}</p>")
-    from .adjustment import group_correlations
 
     corr_rows = [
         r

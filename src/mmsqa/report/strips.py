@@ -20,6 +20,7 @@ from ..project.provenance import provenance
 from ..qa.separation import SeparationResult
 from ..qa.verdict import Verdict, judge_strips
 from .accuracy import accuracy
+from .html import CSS, _Drawn, _fmt, _swath_section, _table, verdict_html
 from .separation import write_separation_outputs
 from .summary import input_checksums
 
@@ -134,7 +135,6 @@ def write_strips_report(
 
 
 def _html(mission: Mission, doc: dict[str, Any], swath: Sequence[SeparationResult]) -> str:
-    from .html import CSS, _Drawn, _fmt, _swath_section, _table, verdict_html
 
     name = html.escape(mission.config.project.name)
     parts = [

@@ -22,6 +22,7 @@ from ..project.provenance import provenance
 from ..qa.settings import QaConfig
 from ..qa.verdict import Verdict, judge
 from .accuracy import accuracy, pass_pair_residuals
+from .adjustment import UNITS
 
 if TYPE_CHECKING:  # the stages' results; the report is below the stages
     from ..adjustment.rounds import Round
@@ -140,7 +141,6 @@ def summarize(
 
 
 def _calibration(adj: AdjustmentResult) -> tuple[dict[str, Any], ...]:
-    from .adjustment import UNITS
 
     lay, std = adj.layout, adj.std
     rows = []

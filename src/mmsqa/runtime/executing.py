@@ -10,9 +10,10 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from ..io.decoded import DECODED_FOLDER
+from ..io.decoded import DECODED_FOLDER, copy_size, in_memory
+from ..io.las import LasSource
 from ..project.mission import Mission
-from ..runtime.executors import Executor, closing, make_executor
+from ..runtime.executors import Executor, LocalExecutor, closing, make_executor
 
 if TYPE_CHECKING:
     pass
@@ -118,9 +119,6 @@ def decoded_folder(mission: Mission, root: Path, executor: Executor) -> Path | N
     copies over the network), the output folder is on a file system held in memory (tmpfs:
     the copies would hold the mission in memory), or its disk cannot hold the copies beside
     the corrected files with DECODED_HEADROOM to spare (both logged)."""
-    from ..io.decoded import copy_size, in_memory
-    from ..io.las import LasSource
-    from ..runtime.executors import LocalExecutor
 
     folder = Path(root) / DECODED_FOLDER
     shutil.rmtree(folder, ignore_errors=True)  # a crashed run's: never taken for this one's

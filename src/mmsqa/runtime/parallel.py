@@ -14,6 +14,7 @@ from collections.abc import Callable, Iterable, Sequence
 from functools import partial
 from typing import Any, Generic, TypeVar
 
+from ..compiled import load_runtime
 from ..errors import WorkerError
 from .forkpool import POLL, fork_map
 from .signals import check_stop, deferred, stop_requested
@@ -47,7 +48,6 @@ def before_fork() -> None:
     """Set up here, once, what every forked process would otherwise set up for itself:
     numba's code generator (:func:`mmsqa.compiled.load_runtime`, a third of a second a
     process; a run forks some thirty)."""
-    from ..compiled import load_runtime
 
     load_runtime()
 

@@ -21,8 +21,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..adjustment.corrections import Corrections
-from ..core.georeference import SensorCalibration, scanner_vectors
+from ..core.georeference import SensorCalibration, correction_shift, scanner_vectors
 from ..core.local_trajectory import LocalTrajectory, Pose
+from ..core.rotation import euler_zyx
 from ..io.las import DEFAULT_CHUNK, LasSource, xyz_of
 from ..project.mission import Mission
 
@@ -184,8 +185,6 @@ def correction_shift_of(
     boresight and lever arm and the trajectory's position (no scanner, attitude or latency
     correction), in one compiled pass (:meth:`mmsqa.core.local_trajectory.LocalTrajectory.plain_shift`:
     the same formula, the last bits of its 3 x 3 products its own)."""
-    from ..core.georeference import correction_shift
-    from ..core.rotation import euler_zyx
 
     traj = mission.local_trajectory
     calib = mission.calibration[sensor]

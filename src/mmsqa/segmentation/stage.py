@@ -9,8 +9,17 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from ..io.segments import read_segments
+from ..project.checks import check_accuracy_covers
 from ..project.mission import Mission
-from ..segmentation.segments import Segmentation
+from ..segmentation.segments import (
+    Segmentation,
+    availability,
+    control_in_reach,
+    describe_segments,
+    segment_mission,
+)
+from .bins import laser_on_intervals
 from .settings import SegmentConfig
 
 if TYPE_CHECKING:
@@ -40,15 +49,6 @@ def segment(
     """Segment the trajectory (section 3.2), or take a hand-edited segments file. The
     laser-on ``intervals`` where they are known (a run finds them in the planes stage's read:
     :func:`extract_tie_planes`); else the files' point times are read for them."""
-    from ..io.segments import read_segments
-    from ..project.checks import check_accuracy_covers
-    from ..segmentation.segments import (
-        availability,
-        control_in_reach,
-        describe_segments,
-        segment_mission,
-    )
-    from .bins import laser_on_intervals
 
     cfg = config or mission.config.segment
     if intervals is None:

@@ -34,7 +34,7 @@ import laspy
 import numpy as np
 
 from .. import __version__
-from ..core.frames import LocalFrame, PointCrs, crs_from_user
+from ..core.frames import LocalFrame, PointCrs, crs_from_user, ecef_to_geodetic
 from ..core.georeference import SensorCalibration
 from ..core.gpstime import ADJUSTED_OFFSET, SECONDS_PER_WEEK, gps_seconds_from_utc
 from ..core.local_trajectory import LocalTrajectory
@@ -264,8 +264,6 @@ def _simulate_into(
     week = int(gps0 // SECONDS_PER_WEEK)
     sow = gps0 - week * SECONDS_PER_WEEK + motion.time
     wander = 0.4 + 1e-4 * motion.time
-
-    from ..core.frames import ecef_to_geodetic
 
     lat, lon, h = ecef_to_geodetic(frame.geocentric, crs.geodetic, frame.to_ecef(motion.position))
     plain = Trajectory(sow, lat, lon, h, motion.roll, motion.pitch, motion.heading)

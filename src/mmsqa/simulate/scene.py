@@ -17,6 +17,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..compiled.raycast import nearest_rect_hits
+
 __all__ = ["Scene", "RayHits", "PLANAR_KINDS", "CLUTTER_KINDS"]
 
 PLANAR_KINDS = (
@@ -222,7 +224,6 @@ class Scene:
         brefl = np.zeros(n)
         if len(idx) == 0:
             return best, bid, brefl
-        from ..compiled.raycast import nearest_rect_hits
 
         c, nrm, u, v = self.rc[idx], self.rn[idx], self.ru[idx], self.rv[idx]
         # the (N, R) products by BLAS, as before; the distances, the tests and the nearest hit
