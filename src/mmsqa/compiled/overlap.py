@@ -148,7 +148,7 @@ def pair_overlaps(
     pairs: Any, cells: Any, at: Any, normals: Any, cell: float, min_area: float, min_fraction: float
 ) -> Any:
     """Which candidate ``pairs`` (P, 2) of patches overlap in the plane of the first one
-    (``mmsqa.planes.match._overlap``, pair by pair): the cells of patch ``i`` are
+    (the overlap rule of :mod:`mmsqa.planes.match`, pair by pair): the cells of patch ``i`` are
     ``cells[at[i]:at[i + 1]]``, its plane's normal ``normals[i]``; the smaller patch's cells
     with one of the other's within 0.75 ``cell`` [m] count, their area (count x cell^2) must
     reach ``min_area`` [m^2] and their share of the smaller one ``min_fraction``
