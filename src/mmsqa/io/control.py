@@ -142,11 +142,11 @@ def _headerless(path: Path, rows: list[list[str]]) -> list[str]:
         for r in rows
     ]
     if any(documented) and not all(documented):
-        line = documented.index(not documented[0]) + 1
+        yes, no = documented.index(True) + 1, documented.index(False) + 1
         raise InputError(
             path,
             "the file has no header line, and its 5th and 6th columns hold a kind and a role "
-            f"(plane/target, control/check) on some lines but not on line {line}, so its layout "
+            f"(plane/target, control/check) on line {yes} but not on line {no}, so its layout "
             "cannot be told",
             f"Add a header line: {','.join(REQUIRED)}[,sigma_h,sigma_v] for the "
             "documented columns, or P,N,E,Z,D for point, northing, easting, height, description",
