@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import hashlib
+import os
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -74,3 +77,42 @@ def simulated_run(
     result = run(mission, executor=LocalExecutor(2))
     corrected = None if result.applied is None else result.folder / "corrected" / "lidar"
     return mission, result, point_errors(mission, corrected)
+
+
+def digest(paths: Iterable[Path]) -> dict[Path, str]:
+    """Each file's SHA-256, to show that inputs were not touched."""
+    return {Path(p): hashlib.sha256(Path(p).read_bytes()).hexdigest() for p in paths}
+
+
+def _running() -> list[tuple[int, int, int]]:
+    """(pid, parent, process group) of every process that has not exited. Workers that died
+    are zombies until their parent or the machine's init reaps them (this sandbox's init takes
+    1 to 2 s): exited, not left running."""
+    running = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except (OSError, IndexError):  # gone while we looked
+            continue
+        state, parent, group = fields[0], int(fields[1]), int(fields[2])  # after the name
+        if state not in ("Z", "X"):
+            running.append((int(stat.parent.name), parent, group))
+    return running
+
+
+def running_in_group(pgid: int) -> list[int]:
+    """The processes of process group ``pgid`` that have not exited. Where /proc cannot tell,
+    any process of the group counts (``killpg(pgid, 0)``)."""
+    if not Path("/proc/self/stat").exists():
+        try:
+            os.killpg(pgid, 0)
+        except ProcessLookupError:
+            return []
+        return [pgid]
+    return [pid for pid, _, group in _running() if group == pgid]
+
+
+def running_children(parent: int | None = None) -> list[int]:
+    """The child processes of ``parent`` (this process by default) that have not exited."""
+    parent = os.getpid() if parent is None else parent
+    return [pid for pid, ppid, _ in _running() if ppid == parent]

@@ -11,7 +11,6 @@ memory (``test_cli``), a file with no points or in two sensors, a disk too small
 
 from __future__ import annotations
 
-import hashlib
 import json
 import subprocess
 from pathlib import Path
@@ -19,14 +18,11 @@ from pathlib import Path
 import laspy
 import numpy as np
 import pytest
+from helpers import digest
 
 from mmsqa.cli import main
 
 pytestmark = pytest.mark.slow
-
-
-def _digest(paths: list[Path]) -> dict[Path, str]:
-    return {p: hashlib.sha256(p.read_bytes()).hexdigest() for p in paths}
 
 
 def _inputs(folder: Path) -> list[Path]:
@@ -55,12 +51,12 @@ def _reference() -> dict:
 def test_an_output_folder_nobody_may_write_is_a_message(small_mission, immutable, capsys):
     """... before any work, leaving nothing behind (that a run into a folder after a failed one
     gives the undisturbed result is the killed run's test, test_run.py)."""
-    before = _digest(_inputs(small_mission))
+    before = digest(_inputs(small_mission))
     code = main(["run", str(small_mission), "--out", str(immutable / "out"), "--workers", "1"])
     err = capsys.readouterr().err
     assert code == 2 and "Traceback" not in err
     assert err.startswith("mmsqa: error: ") and "locked" in err and "Operation not permitted" in err
-    assert _digest(_inputs(small_mission)) == before
+    assert digest(_inputs(small_mission)) == before
     assert not list(immutable.iterdir())
 
 
@@ -88,7 +84,7 @@ def test_a_disk_too_small_for_the_corrected_files_refuses_with_the_numbers(
     corrections = adjust(mission, planes.samples, segment_mission(mission)).corrections
     saved = tmp_path / "corrections.npz"
     corrections.save(saved)
-    before = _digest(_inputs(small_mission))
+    before = digest(_inputs(small_mission))
     code = main(
         [
             "apply",
@@ -105,7 +101,7 @@ def test_a_disk_too_small_for_the_corrected_files_refuses_with_the_numbers(
     assert not list((small_disk / "corrected").rglob("*.laz")) and not list(
         small_disk.rglob("*.part")
     )
-    assert _digest(_inputs(small_mission)) == before
+    assert digest(_inputs(small_mission)) == before
     # onto a disk with room, the same command writes the undisturbed run's corrected files
     from fingerprint import _hash
 

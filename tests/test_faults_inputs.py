@@ -9,7 +9,6 @@ fixture), one thing changed."""
 
 from __future__ import annotations
 
-import hashlib
 import os
 import re
 import signal
@@ -22,6 +21,7 @@ import laspy
 import numpy as np
 import pytest
 from conftest import pass_one
+from helpers import digest, running_in_group
 
 from mmsqa.core.gpstime import ADJUSTED_OFFSET, SECONDS_PER_WEEK
 from mmsqa.io.sbet import SBET_DTYPE
@@ -126,27 +126,10 @@ CASES = {
 }
 
 
-def _digest(folder: Path) -> dict[str, str]:
-    return {
-        str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()
-        for p in sorted(folder.rglob("*"))
-        if p.is_file() and "out" not in p.relative_to(folder).parts
-    }
-
-
-def _group_alive(pgid: int) -> list[int]:
-    """The processes of a process group that still run (zombies excepted)."""
-    alive = []
-    for entry in os.listdir("/proc"):
-        if not entry.isdigit():
-            continue
-        try:
-            fields = open(f"/proc/{entry}/stat").read().rsplit(")", 1)[1].split()
-        except OSError:
-            continue
-        if int(fields[2]) == pgid and fields[0] != "Z":
-            alive.append(int(entry))
-    return alive
+def _inputs(folder: Path) -> list[Path]:
+    return sorted(
+        p for p in folder.rglob("*") if p.is_file() and "out" not in p.relative_to(folder).parts
+    )
 
 
 def _run(folder: Path, *execution: str) -> tuple[int, str, float]:
@@ -176,9 +159,9 @@ def _run(folder: Path, *execution: str) -> tuple[int, str, float]:
         raise AssertionError("the run hangs") from None
     took = time.monotonic() - start
     deadline = time.monotonic() + 2.0
-    while _group_alive(proc.pid) and time.monotonic() < deadline:
+    while running_in_group(proc.pid) and time.monotonic() < deadline:
         time.sleep(0.05)
-    left = _group_alive(proc.pid)
+    left = running_in_group(proc.pid)
     if left:
         os.killpg(proc.pid, signal.SIGKILL)
     assert not left, f"processes of the run left 2 s after it ended: {left}"
@@ -210,7 +193,7 @@ def test_a_bad_input_is_one_clear_message_on_every_executor(
 ):
     damage, said = CASES[case]
     damage(copy)
-    before = _digest(copy)
+    before = digest(_inputs(copy))
     if execution == "dask":
         args = ["--scheduler", request.getfixturevalue("cluster").scheduler_address]
     else:
@@ -220,7 +203,7 @@ def test_a_bad_input_is_one_clear_message_on_every_executor(
     lines = err.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("mmsqa: error: "), err
     assert re.search(said, lines[0]), lines[0]
-    assert _digest(copy) == before, "an input changed"
+    assert digest(_inputs(copy)) == before, "an input changed"
     out = copy / "out"
     assert not list(out.rglob("*.part")) and not (out / "corrected").exists()
     assert took < 2 * undisturbed, f"{took:.1f} s against {undisturbed:.1f} s undisturbed"

@@ -4,7 +4,6 @@ and the demo command, which simulates a mission of its own."""
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import signal
@@ -15,38 +14,12 @@ from pathlib import Path
 
 import laspy
 import pytest
+from helpers import digest, running_in_group
 
 from mmsqa.pipeline import run as run_mission
 
 #: every test here runs a stage or more on a simulated mission
 pytestmark = pytest.mark.slow
-
-
-def _running_in_group(pgid: int) -> list[int]:
-    """The processes of process group ``pgid`` that have not exited. A killed run's workers
-    that died are zombies until the machine's init reaps them, which is its own business (this
-    sandbox's init takes 1 to 2 s, with the session-12 code as with this): exited, not left
-    running. Where /proc cannot tell, any process of the group counts (``killpg(pgid, 0)``)."""
-    if not Path("/proc/self/stat").exists():
-        try:
-            os.killpg(pgid, 0)
-        except ProcessLookupError:
-            return []
-        return [pgid]
-    running = []
-    for stat in Path("/proc").glob("[0-9]*/stat"):
-        try:
-            fields = stat.read_text().rsplit(")", 1)[1].split()
-        except (OSError, IndexError):  # gone while we looked
-            continue
-        state, group = fields[0], int(fields[2])  # after the name: state, ppid, pgrp
-        if group == pgid and state not in ("Z", "X"):
-            running.append(int(stat.parent.name))
-    return running
-
-
-def _digest(paths) -> dict:
-    return {p: hashlib.sha256(Path(p).read_bytes()).hexdigest() for p in paths}
 
 
 def test_a_run_that_finds_no_tie_plane_is_red_and_corrects_nothing(mission, tmp_path, capsys):
@@ -84,7 +57,7 @@ def test_an_interrupted_run_leaves_inputs_untouched_and_no_partial_output(
     small_mission, mission, tmp_path
 ):
     inputs = [str(p) for _, p in mission.all_files()] + [str(small_mission / "trajectory.sbet")]
-    before = _digest(inputs)
+    before = digest(inputs)
     out = tmp_path / "out"
     proc = subprocess.Popen(
         [sys.executable, "-m", "mmsqa", "run", str(small_mission), "--out", str(out)],
@@ -101,7 +74,7 @@ def test_an_interrupted_run_leaves_inputs_untouched_and_no_partial_output(
     _, err = proc.communicate(timeout=240)
     assert proc.returncode == 130, err.decode()
     assert b"interrupted" in err
-    assert _digest(inputs) == before
+    assert digest(inputs) == before
     assert not list(out.rglob("*.part"))
     for laz in (out / "corrected").rglob("*.laz"):  # whatever was finished is whole
         src = next(p for _, p in mission.all_files() if p.name == laz.name)
@@ -162,7 +135,7 @@ def test_a_killed_run_leaves_no_worker_and_the_next_run_succeeds(small_mission, 
     proc.wait(timeout=30)
     gone = False
     for _ in range(40):  # 2 s
-        if not _running_in_group(proc.pid):  # anyone left running in the run's process group?
+        if not running_in_group(proc.pid):  # anyone left running in the run's process group?
             gone = True
             break
         time.sleep(0.05)

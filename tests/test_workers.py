@@ -12,6 +12,7 @@ import time
 
 import numpy as np
 import pytest
+from helpers import running_children
 
 import mmsqa.errors as errors
 from mmsqa.errors import InputError, MmsqaError, TimeRangeError, WorkerError
@@ -65,22 +66,6 @@ def test_an_error_in_a_background_process_is_raised_at_the_join(cls):
     assert str(caught.value) == str(_make(cls))
 
 
-def _children() -> list[int]:
-    """This process's live child processes (zombies excepted)."""
-    found = []
-    for entry in os.listdir("/proc"):
-        if not entry.isdigit():
-            continue
-        try:
-            stat = open(f"/proc/{entry}/stat").read()
-        except OSError:
-            continue
-        fields = stat.rsplit(")", 1)[1].split()
-        if int(fields[1]) == os.getpid() and fields[0] != "Z":
-            found.append(int(entry))
-    return found
-
-
 def _dies_while_another_sends(i: int) -> object:
     if i == 0:
         time.sleep(0.3)
@@ -98,7 +83,7 @@ def test_a_worker_killed_while_another_sends_a_large_result_ends_in_seconds():
     with pytest.raises(WorkerError, match=r"killed by SIGKILL \(9\) while working on item 1 of 4"):
         map_processes(_dies_while_another_sends, range(4), workers=2)
     assert time.monotonic() - start < 10
-    assert _children() == []
+    assert running_children() == []
 
 
 class _NoPickle(Exception):
@@ -156,7 +141,7 @@ def test_a_worker_whose_error_cannot_travel_or_that_ends_is_said(kind, said):
     with pytest.raises(WorkerError, match=said):
         map_processes(_fails_second, [(kind, i) for i in range(4)], workers=2)
     assert time.monotonic() - start < 10
-    assert _children() == []
+    assert running_children() == []
 
 
 @pytest.mark.parametrize(
@@ -178,7 +163,7 @@ def test_a_background_process_whose_error_cannot_travel_or_that_ends_is_said(kin
     side.start("the figures", lambda: _fails(kind))
     with pytest.raises(WorkerError, match=said):
         side.join()
-    assert _children() == []
+    assert running_children() == []
 
 
 def _killed(i: int) -> int:
@@ -233,7 +218,7 @@ def test_a_task_error_lets_the_running_items_finish_and_starts_no_new_one(tmp_pa
     with pytest.raises(TimeRangeError):
         map_processes(marking, range(8), workers=2)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["started0", "started1"]
-    assert _children() == []
+    assert running_children() == []
 
 
 @pytest.fixture(scope="module")

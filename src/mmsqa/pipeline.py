@@ -16,7 +16,7 @@ from .adjustment.rounds import Round, tie_and_adjust
 from .apply.stage import ApplyResult, apply_corrections, corrected_paths
 from .io.lock import output_lock
 from .planes.stage import SourceFile, TiePlanesResult
-from .project.checks import far_control, input_notes
+from .project.checks import far_control, unused_sensors
 from .project.mission import Mission
 from .project.provenance import write_record
 from .qa.separation import SeparationResult
@@ -107,9 +107,10 @@ def run(
         # the inputs' checksums as the run found them, taken beside the work (they read every
         # input once more: gigabytes on a day's mission)
         checksums = side.start("the inputs' checksums", lambda: input_checksums(mission))
-        for note in input_notes(mission):  # before the work; the verdict repeats them
-            log.info("input note: %s", note)
-        # on stderr as well: a wrong CRS or swapped axes are worth a look before the work
+        # the inputs' notes before the work (the verdict repeats them); far control on stderr:
+        # a wrong CRS or swapped axes are worth a look before the work
+        if unused := unused_sensors(mission):
+            log.info("input note: %s", unused)
         if far := far_control(mission):
             log.warning("%s: %s", mission.control.source if mission.control else mission.path, far)
         log.info("tie planes and control, and the adjustment, coarse to fine as the data need")

@@ -10,7 +10,14 @@ import numpy as np
 from ..errors import InputError
 from .mission import Mission
 
-__all__ = ["check_accuracy_covers", "check_accuracy_covers_times", "input_notes", "CONTROL_REACH"]
+__all__ = [
+    "check_accuracy_covers",
+    "check_accuracy_covers_times",
+    "input_notes",
+    "unused_sensors",
+    "far_control",
+    "CONTROL_REACH",
+]
 
 CONTROL_REACH = 100.0  #: [m] control further than this from every trajectory epoch is listed
 
@@ -43,17 +50,18 @@ def check_accuracy_covers_times(mission: Mission, a: float, b: float, where: str
 def input_notes(mission: Mission) -> list[str]:
     """What the verdict notes about the inputs: calibrated sensors with no files, and control
     points far from every trajectory epoch (another project's, or in another CRS)."""
-    notes = []
+    return [note for note in (unused_sensors(mission), far_control(mission)) if note]
+
+
+def unused_sensors(mission: Mission) -> str:
+    """The sentence that names the calibrated sensors with no point-cloud files ("" if none)."""
     unused = sorted(set(mission.calibration) - set(mission.files))
-    if unused:
-        notes.append(
-            f"the calibration names sensors with no point-cloud files: {', '.join(unused)} (a missing "
-            "[[sensors]] table, or files in another sensor's group)"
-        )
-    far = far_control(mission)
-    if far:
-        notes.append(far)
-    return notes
+    if not unused:
+        return ""
+    return (
+        f"the calibration names sensors with no point-cloud files: {', '.join(unused)} (a missing "
+        "[[sensors]] table, or files in another sensor's group)"
+    )
 
 
 def far_control(mission: Mission) -> str:

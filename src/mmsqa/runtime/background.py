@@ -13,7 +13,7 @@ from multiprocessing.connection import wait as wait_ready
 from typing import Any, Generic
 
 from ..errors import WorkerError
-from .ends import how_it_ended, oom_kills
+from .ends import error_text, how_it_ended, oom_kills
 from .forkpool import GRACE, die_with_parent
 from .parallel import R, before_fork
 
@@ -115,8 +115,9 @@ def _background(fn: Callable[[], object], send: Connection, parent: int) -> None
     try:
         message = pickle.dumps(outcome)
     except Exception as exc:  # a value or an error that does not pickle: its text
-        what = f"{type(outcome[1]).__name__}: {outcome[1]}" if code else "its result"
-        code, message = 1, pickle.dumps(("text", f"{what}, which could not be sent back ({exc})"))
+        what = error_text(outcome[1]) if isinstance(outcome[1], BaseException) else "its result"
+        text = f"{what}, which could not be sent back ({error_text(exc)})"
+        code, message = 1, pickle.dumps(("text", text))
     send.send_bytes(message)
     send.close()
     for handler in logging.getLogger().handlers:  # os._exit flushes nothing
@@ -146,7 +147,7 @@ def _outcome(
     except Exception as exc:  # an error that pickles but does not unpickle
         return WorkerError(
             f"writing {what} failed in a background process, with an error that could not "
-            f"be read back here ({type(exc).__name__}: {exc})"
+            f"be read back here ({error_text(exc)})"
         )
     if kind == "done":
         return (value,)

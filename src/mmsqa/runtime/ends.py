@@ -13,7 +13,7 @@ import signal
 from collections.abc import Sequence
 from pathlib import Path
 
-__all__ = ["oom_kills", "resident", "total_resident", "describe_item", "how_it_ended"]
+__all__ = ["oom_kills", "resident", "total_resident", "describe_item", "error_text", "how_it_ended"]
 
 NEAR_BUDGET = 0.9  #: a share of the memory budget held at a SIGKILL that points to memory
 
@@ -82,6 +82,12 @@ def describe_item(item: object, index: int, count: int) -> str:
             if isinstance(value, (str, Path)) and str(value).lower().endswith((".las", ".laz")):
                 return str(value)
     return f"item {index + 1} of {count}"
+
+
+def error_text(exc: BaseException) -> str:
+    """An error as a message quotes it: its type and its words."""
+    text = str(exc)
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
 
 
 def _signal_name(number: int) -> str:

@@ -6,12 +6,13 @@ number of workers."""
 from __future__ import annotations
 
 import logging
+import os
 from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
 from typing import Any, Protocol
 
 from ..errors import ConfigError, WorkerError
-from .ends import describe_item
+from .ends import describe_item, resident
 from .forkpool import POLL
 from .parallel import R, T, default_workers, map_processes, single_threaded
 from .signals import (
@@ -77,14 +78,7 @@ def parse_memory(text: str, where: str = "--memory") -> int:
 
 def resident_memory() -> int | None:
     """This process's resident memory now [bytes], where the system tells it (Linux)."""
-    try:
-        with open("/proc/self/status") as fh:
-            for line in fh:
-                if line.startswith("VmRSS:"):
-                    return int(line.split()[1]) * 1024
-    except OSError:
-        pass
-    return None
+    return resident(os.getpid()) or None
 
 
 class Executor(Protocol):

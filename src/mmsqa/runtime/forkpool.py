@@ -33,7 +33,7 @@ from multiprocessing.connection import wait as wait_ready
 from typing import Any, TypeVar
 
 from ..errors import WorkerError
-from .ends import describe_item, how_it_ended, oom_kills, total_resident
+from .ends import describe_item, error_text, how_it_ended, oom_kills, total_resident
 from .signals import deferred, stop_requested
 
 log = logging.getLogger(__name__)
@@ -71,11 +71,6 @@ def _on_stop(signum: int, frame: object) -> None:
     raise _Stopped
 
 
-def _error_text(exc: BaseException) -> str:
-    text = str(exc)
-    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
-
-
 def _serve(
     call: Callable[[Any], Any],
     items: Sequence[Any],
@@ -110,12 +105,12 @@ def _answer(results: Connection, i: int, call: Callable[[Any], Any], item: Any) 
         raise
     except BaseException as exc:  # every error goes back, KeyboardInterrupt too
         value, ok, trace = exc, False, traceback.format_exc()
-    text = "" if ok else _error_text(value)
+    text = "" if ok else error_text(value)
     try:
         payload = pickle.dumps(value, protocol=pickle.HIGHEST_PROTOCOL)
     except Exception as exc:  # a value or an error that does not pickle: its text
         what = text or f"its result ({type(value).__name__})"
-        payload, ok, text = b"", False, f"{what}, which could not be sent back ({_error_text(exc)})"
+        payload, ok, text = b"", False, f"{what}, which could not be sent back ({error_text(exc)})"
     results.send_bytes(pickle.dumps((i, ok, text, trace)))
     results.send_bytes(payload)
 
@@ -244,7 +239,7 @@ def _receive(run: _Run, w: _Worker, out: list[Any], done: Callable[[int], None])
         value = pickle.loads(payload) if payload else None
     except Exception as exc:  # an error (or a value) that pickles but does not unpickle
         value = None
-        text = f"{text or 'its result'}, which could not be read back here ({_error_text(exc)})"
+        text = f"{text or 'its result'}, which could not be read back here ({error_text(exc)})"
         ok = False
     if trace:
         log.debug("in the worker working on %s:\n%s", run.doing(i), trace)
