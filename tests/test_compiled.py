@@ -215,7 +215,7 @@ def _near_control_numpy(control, reach, local):
 
 
 def test_the_points_near_control_are_those_of_the_numpy_grid():
-    from mmsqa.planes.control import _near_control
+    from mmsqa.planes.near import _near_control
 
     rng = np.random.default_rng(14)
     local = np.column_stack(

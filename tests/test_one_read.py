@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from mmsqa.project.mission import load_mission
+from mmsqa.runtime.executing import executing
 from mmsqa.segmentation.bins import StreamPasses, TimeBins
 from mmsqa.segmentation.segments import segment_mission
 
@@ -67,12 +68,14 @@ def _same_tie_planes(a, b):
     ]
 
 
-def _segmenter(mission, made):
-    def segmenter(intervals):
-        made.append(list(intervals))
-        return segment_mission(mission, intervals=list(intervals))
+def _found(mission, **kw):
+    """The tie planes of a read that finds the laser-on intervals itself, and those
+    intervals' segmentation."""
+    from mmsqa.planes.stage import scan_mission, tie_planes_of
 
-    return segmenter
+    scanned = scan_mission(mission, None, **kw)
+    seg = segment_mission(mission, intervals=list(scanned.intervals))
+    return tie_planes_of(mission, scanned, seg), list(scanned.intervals)
 
 
 def test_the_planes_read_finds_the_intervals_and_the_tie_planes_of_a_read_that_knew_them(
@@ -81,12 +84,10 @@ def test_the_planes_read_finds_the_intervals_and_the_tie_planes_of_a_read_that_k
     from mmsqa.planes.stage import extract_tie_planes
     from mmsqa.qa.swath import cells_plan
 
-    made: list = []
-    got = extract_tie_planes(
-        mission, _segmenter(mission, made), workers=2, cells=cells_plan(mission)
-    )
+    with executing(mission, 2) as ex:
+        got, made = _found(mission, executor=ex, cells=cells_plan(mission))
     seg = segment_mission(mission)
-    assert made == [list(seg.intervals)] and got.segmentation.intervals == seg.intervals
+    assert made == list(seg.intervals) and got.segmentation.intervals == seg.intervals
     want = extract_tie_planes(mission, seg, workers=2, cells=cells_plan(mission))
     _same_tie_planes(got, want)
 
@@ -106,12 +107,11 @@ def test_a_file_whose_gap_another_file_fills_is_read_again(small_mission, tmp_pa
     las.points = las.points[np.abs(las.gps_time - mid) > 2.0]
     las.write(path)
     mission = load_mission(folder)
-    made: list = []
-    with caplog.at_level(logging.INFO, logger="mmsqa.planes.stage"):
-        got = extract_tie_planes(mission, _segmenter(mission, made), workers=2)
+    with caplog.at_level(logging.INFO, logger="mmsqa.planes.stage"), executing(mission, 2) as ex:
+        got, made = _found(mission, executor=ex)
     assert "1 file(s) have gaps that other files fill" in caplog.text
     seg = segment_mission(mission)
-    assert made == [list(seg.intervals)]
+    assert made == list(seg.intervals)
     _same_tie_planes(got, extract_tie_planes(mission, seg, workers=2))
 
 
@@ -121,7 +121,6 @@ def test_an_accuracy_file_short_of_the_points_is_refused_at_the_first_chunk_it_m
     from mmsqa.core.trajectory import TrajectoryAccuracy
     from mmsqa.errors import InputError
     from mmsqa.io.smrmsg import read_smrmsg, write_smrmsg
-    from mmsqa.planes.stage import extract_tie_planes
 
     acc = read_smrmsg(copy / "trajectory.smrmsg")
     keep = slice(0, len(acc.time) // 10)
@@ -134,4 +133,5 @@ def test_an_accuracy_file_short_of_the_points_is_refused_at_the_first_chunk_it_m
         match=r"trajectory.smrmsg: the accuracy file covers .* but "
         r"the lasers are on from .* \(in pass\d\d_S\d.laz\)",
     ):
-        extract_tie_planes(mission, _segmenter(mission, []), workers=1)
+        with executing(mission, 1) as ex:
+            _found(mission, executor=ex)

@@ -322,8 +322,8 @@ def test_a_full_tile_is_handed_over_before_the_vehicle_leaves_it():
     the rest of the visit makes a tile of its own; every point comes out exactly once."""
     import dataclasses
 
-    from mmsqa.planes.extract import TileBuffer
     from mmsqa.planes.settings import PlanesConfig
+    from mmsqa.planes.tiles import TileBuffer
 
     cfg = dataclasses.replace(PlanesConfig(), tile_points=2500)
     buf = TileBuffer(cfg)
@@ -474,7 +474,7 @@ def test_the_planar_neighbours_are_those_a_lookup_per_offset_finds_in_its_order(
 def test_the_points_gathered_near_the_control_are_all_within_reach_and_no_more():
     from scipy.spatial import cKDTree
 
-    from mmsqa.planes.control import NearControl, gather_near
+    from mmsqa.planes.near import NearControl, gather_near
 
     rng = np.random.default_rng(4)
     control = np.array([[10.0, 5.0, 1.0], [10.4, 5.3, 0.0], [80.0, -20.0, 2.0], [500.0, 0, 0]])

@@ -399,7 +399,7 @@ def test_the_cells_apply_gathers_are_those_of_the_corrected_file_read_back(missi
     """Apply gathers the corrected points' cells from the integers it writes, scaled as laspy
     scales them: the same cells, to the bit, as the corrected file streamed again."""
     from mmsqa.apply.correct import apply_file
-    from mmsqa.qa.cells import file_cells
+    from mmsqa.qa.gather import file_cells
     from mmsqa.qa.swath import cells_plan
 
     plan = cells_plan(mission)

@@ -9,7 +9,8 @@ import pyproj
 import pytest
 
 from mmsqa.errors import ConfigError
-from mmsqa.qa.cells import file_cells, grid_frame
+from mmsqa.qa.cells import grid_frame
+from mmsqa.qa.gather import file_cells
 from mmsqa.qa.separation import NODATA, separations, write_geotiff
 from mmsqa.qa.settings import SeparationConfig
 

@@ -1,24 +1,27 @@
-"""The procedure, as the paper's method section reads: each stage computes (its package's
-``stage`` module: :mod:`mmsqa.segmentation.stage`, :mod:`mmsqa.planes.stage`, ...)
-and its writer puts the result into its folder of the run (:mod:`mmsqa.report`)."""
+"""The procedure, as the paper's method section reads: one read of the files as delivered
+(:func:`mmsqa.planes.stage.scan_mission`), the segmentation of the laser-on intervals it found,
+tie planes and the adjustment coarse to fine, the verdict, the corrections applied, the swath
+separation before and after, the report. Each stage computes (its package's ``stage`` module)
+and its writer puts the result into its folder of the run (:mod:`mmsqa.report`); the executor,
+the clocks, the side outputs and the release of memory and disk are the run's context
+(:class:`mmsqa.runtime.context.RunContext`)."""
 
 from __future__ import annotations
 
 import dataclasses
 import logging
-import time
-from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from .adjustment.result import AdjustmentResult
-from .adjustment.rounds import Round, tie_and_adjust
+from .adjustment.rounds import Round, first_coarse, tie_and_adjust
 from .apply.stage import ApplyResult, apply_corrections, corrected_paths
 from .io.lock import output_lock
-from .planes.stage import SourceFile, TiePlanesResult
+from .planes.stage import SourceFile, TiePlanesResult, scan_mission
 from .project.checks import far_control, unused_sensors
 from .project.mission import Mission
 from .project.provenance import write_record
+from .qa.cells import CellsPlan
 from .qa.separation import SeparationResult
 from .qa.strips import StripsResult, delivered_control, delivered_separations
 from .qa.swath import cells_plan, separation_of, swath_separation
@@ -29,10 +32,9 @@ from .report.qa import write_report
 from .report.segments import write_segment_outputs
 from .report.strips import write_strips_report
 from .report.summary import QaSummary, input_checksums, summarize
-from .runtime.background import Background, Pending
-from .runtime.executing import decoded_copies, executing, release_copies
+from .runtime.context import RunContext
+from .runtime.executing import executing
 from .runtime.executors import Executor
-from .runtime.parallel import default_workers
 from .runtime.signals import check_stop
 from .segmentation.segments import Segmentation
 from .segmentation.stage import SegmentResult, segment
@@ -83,169 +85,169 @@ def run(
     writes no corrected files, unless ``force``. A mission without a trajectory:
     :func:`run_without_trajectory`."""
     mission.require_trajectory("the adjustment (mmsqa run does the QA of strips without one)")
-
     root = Path(out) if out is not None else mission.root / mission.config.project.output
-    seconds = dict.fromkeys(("segment", "planes", "adjust", "apply", "separation", "report"), 0.0)
-    clock = time.perf_counter()
-
-    def lap(stage: str) -> None:  # the time since the last lap goes to ``stage``
-        nonlocal clock
-        now = time.perf_counter()
-        seconds[stage] = seconds.get(stage, 0.0) + now - clock
-        clock = now
-
-    # the stages' side outputs (tables, figures) are written by forked processes while this
-    # one goes on to apply the corrections (with more than one worker); all there at the end
-    with (
-        executing(mission, workers, executor) as ex,
-        output_lock(root),
-        decoded_copies(mission, root, ex) as decoded,
-        Background(enabled=getattr(ex, "workers", 1) > 1) as side,
-    ):
-        where = ex.describe()
-        log.info("running on %s", where)
-        # the inputs' checksums as the run found them, taken beside the work (they read every
-        # input once more: gigabytes on a day's mission)
-        checksums = side.start("the inputs' checksums", lambda: input_checksums(mission))
-        # the inputs' notes before the work (the verdict repeats them); far control on stderr:
-        # a wrong CRS or swapped axes are worth a look before the work
-        if unused := unused_sensors(mission):
-            log.info("input note: %s", unused)
-        if far := far_control(mission):
-            log.warning("%s: %s", mission.control.source if mission.control else mission.path, far)
-        log.info("tie planes and control, and the adjustment, coarse to fine as the data need")
-        # the planes stage's first read bins the point times too: the laser-on intervals, and
-        # the segmentation made of them, come out of it (one read of the files, not two)
-        segmented: list[SegmentResult] = []
-        seg_figures: list[Pending[list[Path]]] = []
-
-        def segmenter(intervals: Sequence[tuple[float, float]]) -> Segmentation:
-            start = time.perf_counter()
+    with RunContext(mission, root, workers, executor) as run:
+        log.info("running on %s", run.executor.describe())
+        # the inputs' checksums as the run found them, beside the work (one more read of each)
+        checksums = run.beside("the inputs' checksums", lambda: input_checksums(mission))
+        _note_inputs(mission)
+        plan = cells_plan(mission)  # the swath separation's cells, gathered where files are read
+        with run.stage("planes"):  # one read of the files as delivered, for every consumer
+            log.info("reading the files: patches, control, time bins, separation cells")
+            first = scan_mission(
+                mission,
+                executor=run.executor,
+                store=run.samples,
+                coarse=first_coarse(mission),
+                cells=plan,
+                decoded=run.decoded,
+            )
+        with run.stage("segment"):  # made of the laser-on intervals the read found
             log.info("segmenting the trajectory")
-            segmented.append(segment(mission, intervals=intervals))
-            if not seg_figures:  # the first segmentation's outputs, drawn beside matching and
-                # the adjustment (where a core is often idle), not beside apply (where none is)
-                first = segmented[0]
-                seg_figures.append(
-                    side.start(
-                        "the segmentation's outputs",
-                        lambda: write_segment_outputs(first, mission, root / "segments"),
-                    )
-                )
-            seconds["segment"] += time.perf_counter() - start
-            return segmented[-1].segmentation
-
-        # the patches' samples wait beside the outputs (where a cluster's workers reach them);
-        # an adjustment forms its normal equations on as many local processes as the budget
-        # holds then (all cores beside a cluster)
-        # the swath separation's cells are gathered where the planes stage and apply read
-        plan = cells_plan(mission)
+            seg = segment(mission, intervals=first.intervals)
+        seg_figures = run.beside(
+            "the segmentation's outputs",
+            lambda: write_segment_outputs(seg, mission, root / "segments"),
+        )
+        log.info("tie planes and control, and the adjustment, coarse to fine as the data need")
         cal = tie_and_adjust(
             mission,
-            segmenter,
-            executor=ex,
-            store=root / "planes" / ".patch-samples",
-            adjust_workers=getattr(ex, "fitting_workers", None),
-            cells=plan,
-            decoded=decoded,
-        )
-        ties, adj = cal.tie_planes, cal.adjustment
-        lap("planes")  # the adjustments' share goes to "adjust", the segmentation's to "segment"
-        seconds["planes"] -= cal.seconds.get("adjust", 0.0) + seconds["segment"]
-        seconds["adjust"] += cal.seconds.get("adjust", 0.0)
-        seg = segmented[0]
-        lap("segment")
-        # the separation as delivered now, and its cells let go (hundreds of MB on a city)
-        cores = min(getattr(ex, "workers", 1), default_workers())  # this process's threads
-        swath = [] if plan is None else [separation_of(plan, ties.cells, "before", cores)]
-        ties = dataclasses.replace(ties, cells=())
-        lap("separation")
-
-        def planes_and_adjustment() -> None:
-            write_planes_outputs(ties, mission, seg.segmentation, root / "planes")
-            write_adjustment(adj, mission, seg.segmentation, root / "adjust")
-
-        side.start("the tie planes' and the adjustment's outputs", planes_and_adjustment)
-        log_adjustment_warnings(adj)  # here, not in the process that writes the outputs
-        lap("planes")
-        check_stop()
-        # the verdict before the corrections are applied: an untrustworthy run corrects nothing
-        verdict = summarize(mission, adj, tie_planes=ties, rounds=cal.rounds).verdict
-        lap("adjust")
-        applied = None
-        if verdict.untrustworthy and not force:
-            log.info(
-                "the run is untrustworthy: no corrected files are written (force them with --force)"
-            )
-            _remove_stale_corrections(mission, root / "corrected")
-        else:
-            log.info("applying the corrections")
-            applied = apply_corrections(
-                mission,
-                adj.corrections,
-                root / "corrected",
-                executor=ex,
-                cells=plan,
-                segmentation=seg.segmentation,
-                decoded=decoded,
-            )
-        # the last read of the files: their copies' room given back, beside what follows
-        copies_removed = release_copies(decoded)
-        lap("apply")
-        check_stop()
-        log.info("measuring the swath separation")
-        # the corrected points' cells were gathered where apply wrote them
-        if plan is not None and applied is not None:
-            swath.append(
-                separation_of(plan, [c for f in applied.files for c in f.cells], "after", cores)
-            )
-            applied = dataclasses.replace(
-                applied, files=tuple(dataclasses.replace(f, cells=()) for f in applied.files)
-            )
-        lap("separation")
-        check_stop()
-        side.join()  # every side output is there before the report and the run's record
-        # the report shows the segmentation's figures as the segments folder has them
-        keep_segmentation_pngs(
             seg.segmentation,
-            mission.accuracy,
-            seg.rows,
-            segment_title(mission),
-            [p.read_bytes() for p in seg_figures[0].result()],
+            first,
+            executor=run.executor,
+            store=run.samples,
+            adjust_workers=getattr(run.executor, "fitting_workers", None),
+            cells=plan,
+            decoded=run.decoded,
         )
-        log.info("writing the report")
-        summary = write_report(
-            root / "report",
-            mission,
-            seg,
-            adj,
-            applied,
-            ties,
-            checksums.result(),
-            cal.rounds,
-            tuple(swath),
-            cores,
+        run.count(cal.seconds)
+        ties, adj = cal.tie_planes, cal.adjustment
+        with run.stage("separation"):  # as delivered; its cells let go (hundreds of MB)
+            before = [] if plan is None else [separation_of(plan, ties.cells, "before", run.cores)]
+            ties = dataclasses.replace(ties, cells=())
+        run.beside(
+            "the tie planes' and the adjustment's outputs",
+            lambda: _write_planes_and_adjustment(ties, adj, mission, seg.segmentation, root),
         )
-        copies_removed()
-        lap("report")
-        total = sum(seconds.values())
-        timing = {
-            **{k: round(v, 3) for k, v in seconds.items()},
-            "total": round(total, 3),
-            "points": ties.points,
-            "points_per_second": round(ties.points / total) if total else 0,
-        }
-        # whether each file was decoded once (its copy kept for apply) or at every read
-        write_record(
-            root / "report" / "run.toml",
-            mission.config,
-            project=str(mission.path),
-            executor=where,
-            seconds=timing,
-            decoded_once=decoded is not None,
+        log_adjustment_warnings(adj)  # here, not in the process that writes the outputs
+        check_stop()
+        with run.stage("adjust"):  # judged before the corrections are applied
+            verdict = summarize(mission, adj, tie_planes=ties, rounds=cal.rounds).verdict
+        with run.stage("apply"):
+            applied = _apply(mission, adj, seg, verdict.untrustworthy and not force, run, plan)
+            run.release_copies()  # the last read of the files
+        check_stop()
+        with run.stage("separation"):  # the corrected points' cells, gathered where apply wrote
+            after, applied = _separation_after(plan, applied, run.cores)
+        swath = tuple(before + after)
+        check_stop()
+        run.side.join()  # every side output is there before the report and the run's record
+        with run.stage("report"):
+            log.info("writing the report")
+            # the report shows the segmentation's figures as the segments folder has them
+            keep_segmentation_pngs(
+                seg.segmentation,
+                mission.accuracy,
+                seg.rows,
+                segment_title(mission),
+                [p.read_bytes() for p in seg_figures.result()],
+            )
+            summary = write_report(
+                root / "report",
+                mission,
+                seg,
+                adj,
+                applied,
+                ties,
+                checksums.result(),
+                cal.rounds,
+                swath,
+                run.cores,
+            )
+            run.wait_for_copies()
+        _write_run_record(run, ties.points)
+    log.info("stage times: %s", describe_seconds(run.seconds, ties.points))
+    return RunResult(seg, ties, adj, applied, summary, root, cal.rounds, run.seconds, swath)
+
+
+def _note_inputs(mission: Mission) -> None:
+    """The inputs' notes before the work (the verdict repeats them); far control on stderr:
+    a wrong CRS or swapped axes are worth a look before the work."""
+    if unused := unused_sensors(mission):
+        log.info("input note: %s", unused)
+    if far := far_control(mission):
+        log.warning("%s: %s", mission.control.source if mission.control else mission.path, far)
+
+
+def _write_planes_and_adjustment(
+    ties: TiePlanesResult,
+    adj: AdjustmentResult,
+    mission: Mission,
+    segmentation: Segmentation,
+    root: Path,
+) -> None:
+    write_planes_outputs(ties, mission, segmentation, root / "planes")
+    write_adjustment(adj, mission, segmentation, root / "adjust")
+
+
+def _apply(
+    mission: Mission,
+    adj: AdjustmentResult,
+    seg: SegmentResult,
+    untrustworthy: bool,
+    run: RunContext,
+    plan: CellsPlan | None,
+) -> ApplyResult | None:
+    """The corrected files, unless the verdict found the run untrustworthy (then an earlier
+    run's corrected files are removed: none stands beside a verdict that says no)."""
+    if untrustworthy:
+        log.info(
+            "the run is untrustworthy: no corrected files are written (force them with --force)"
         )
-    log.info("stage times: %s", describe_seconds(seconds, ties.points))
-    return RunResult(seg, ties, adj, applied, summary, root, cal.rounds, seconds, tuple(swath))
+        _remove_stale_corrections(mission, run.root / "corrected")
+        return None
+    log.info("applying the corrections")
+    return apply_corrections(
+        mission,
+        adj.corrections,
+        run.root / "corrected",
+        executor=run.executor,
+        cells=plan,
+        segmentation=seg.segmentation,
+        decoded=run.decoded,
+    )
+
+
+def _separation_after(
+    plan: CellsPlan | None, applied: ApplyResult | None, cores: int
+) -> tuple[list[SeparationResult], ApplyResult | None]:
+    """The swath separation of the corrected points, and the applied files' cells let go."""
+    if plan is None or applied is None:
+        return [], applied
+    log.info("measuring the swath separation")
+    after = separation_of(plan, [c for f in applied.files for c in f.cells], "after", cores)
+    files = tuple(dataclasses.replace(f, cells=()) for f in applied.files)
+    return [after], dataclasses.replace(applied, files=files)
+
+
+def _write_run_record(run: RunContext, points: int) -> None:
+    """The run's record: the effective config, the executor and every stage's time."""
+    total = sum(run.seconds.values())
+    timing = {
+        **{k: round(v, 3) for k, v in run.seconds.items()},
+        "total": round(total, 3),
+        "points": points,
+        "points_per_second": round(points / total) if total else 0,
+    }
+    # whether each file was decoded once (its copy kept for apply) or at every read
+    write_record(
+        run.root / "report" / "run.toml",
+        run.mission.config,
+        project=str(run.mission.path),
+        executor=run.executor.describe(),
+        seconds=timing,
+        decoded_once=run.decoded is not None,
+    )
 
 
 def describe_seconds(seconds: dict[str, float], points: int) -> str:

@@ -40,7 +40,7 @@ from typing import Any, Literal
 import numpy as np
 
 from ..planes.coarse import Agreement, agreement
-from ..planes.stage import Segmenter, TiePlanesResult, extract_tie_planes
+from ..planes.stage import Scanned, TiePlanesResult, extract_tie_planes, tie_planes_of
 from ..project.mission import Mission
 from ..qa.cells import CellsPlan
 from ..runtime.executing import executing
@@ -50,10 +50,10 @@ from ..segmentation.segments import Segmentation
 from .corrections import Corrections
 from .data import AdjustmentData
 from .result import AdjustmentResult
-from .settings import AdjustConfig
+from .settings import AdjustConfig, CoarseConfig
 from .stage import adjust
 
-__all__ = ["Round", "Calibrated", "tie_and_adjust", "widen_held_priors"]
+__all__ = ["Round", "Calibrated", "tie_and_adjust", "widen_held_priors", "first_coarse"]
 
 log = logging.getLogger(__name__)
 
@@ -155,9 +155,17 @@ def _covering(cfg: AdjustConfig, corrections: Corrections) -> AdjustConfig:
     )
 
 
+def first_coarse(mission: Mission) -> CoarseConfig | None:
+    """The coarse settings the first read extracts coarse patches with (step 1), or None where
+    no coarse round can follow it ([coarse] mode = "never", or max_rounds = 0)."""
+    coarse = mission.config.coarse
+    return None if coarse.mode == "never" or coarse.max_rounds == 0 else coarse
+
+
 def tie_and_adjust(
     mission: Mission,
-    segmentation: Segmentation | Segmenter,
+    segmentation: Segmentation,
+    first: Scanned | None = None,
     workers: int | None = None,
     executor: Executor | None = None,
     store: str | Path | None = None,
@@ -166,13 +174,14 @@ def tie_and_adjust(
     decoded: Path | None = None,
 ) -> Calibrated:
     """Tie planes and the adjustment, coarse to fine as the data need (the module's steps).
+    ``first``: the first round's read of the points as delivered, when it was made already (a
+    run makes it first, its laser-on intervals the segmentation's:
+    :func:`mmsqa.planes.stage.scan_mission`, with :func:`first_coarse`); else this reads.
     ``store``: where the patches' samples wait (:func:`mmsqa.planes.stage.extract_tie_planes`);
     ``adjust_workers``: how many local processes may form an adjustment's normal equations now
     (all cores by default); ``cells``: gather the swath separation's cells in the first read
-    (of the points as delivered). ``segmentation``: the trajectory's, or a
-    :data:`mmsqa.planes.stage.Segmenter` that makes it of the laser-on intervals the first read finds
-    (``Calibrated.tie_planes.segmentation``). ``decoded``: the folder of the files' decoded
-    copies (:func:`mmsqa.runtime.executing.decoded_folder`), written in the first read, read after it."""
+    (of the points as delivered). ``decoded``: the folder of the files' decoded copies
+    (:func:`mmsqa.runtime.executing.decoded_folder`), written in the first read, read after it."""
 
     seconds = {"planes": 0.0, "adjust": 0.0}
 
@@ -180,7 +189,6 @@ def tie_and_adjust(
         check_stop()
         n = adjust_workers() if adjust_workers is not None else None
         start = time.perf_counter()
-        assert isinstance(segmentation, Segmentation)  # the first read made it
         try:
             return adjust(mission, data, segmentation, config=config, workers=n)
         finally:
@@ -197,18 +205,20 @@ def tie_and_adjust(
             last = coarse.mode == "never" or k == coarse.max_rounds
             check_stop()
             start = time.perf_counter()
-            ties = extract_tie_planes(
-                mission,
-                segmentation,
-                executor=ex,
-                store=store,
-                corrections=corrections,
-                coarse=None if last else coarse,
-                cells=cells if k == 0 else None,
-                decoded=decoded,
-            )
+            if k == 0 and first is not None:
+                ties = tie_planes_of(mission, first, segmentation, workers)
+            else:
+                ties = extract_tie_planes(
+                    mission,
+                    segmentation,
+                    executor=ex,
+                    store=store,
+                    corrections=corrections,
+                    coarse=None if last else coarse,
+                    cells=cells if k == 0 else None,
+                    decoded=decoded,
+                )
             seconds["planes"] += time.perf_counter() - start
-            segmentation = ties.segmentation or segmentation  # made in the first read if asked
             delivered = delivered or ties.cells  # the first round reads the files as delivered
             if ties.coarse is None:
                 break

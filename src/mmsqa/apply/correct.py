@@ -38,7 +38,8 @@ from ..errors import OutputError
 from ..io.las import LasSink, LasSource
 from ..io.sbet import write_sbet
 from ..project.mission import Mission
-from ..qa.cells import CellsPlan, CellSums, FileCells, pass_groups, require_split
+from ..qa.cells import CellsPlan, FileCells
+from ..qa.gather import CellSums, pass_groups, require_split
 from ..runtime.pointstream import block_pool, correction_shift_of, georeferenced
 from ..segmentation.bins import pass_of
 

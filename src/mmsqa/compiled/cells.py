@@ -293,7 +293,7 @@ def row_norms(a: Any) -> Any:
 def near_squares(local: Any, control: Any, reach: float) -> Any:
     """The indices of the points ``local`` (N, 3), in order, that lie in the square of side
     ``reach`` of a ``control`` point (C, 3) or in one of the eight beside it, on the grid of
-    :func:`mmsqa.planes.control._near_control` (``floor(x / reach)``), in two passes over the points
+    :func:`mmsqa.planes.near._near_control` (``floor(x / reach)``), in two passes over the points
     and no array of them; with True, or False where that grid would be larger than
     ``4 N + 65536`` squares (scattered points: no indices then)."""
     n = local.shape[0]

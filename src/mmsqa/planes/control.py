@@ -20,16 +20,16 @@ and reported, as are control points that no file sees.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from ..compiled.cells import near_squares
 from ..compiled.ransac import best_plane_try, choose_triples
 from .fit import PlaneFit, fit_plane, plane_basis
+from .near import NearControl, gather_near
 from .settings import PlanesConfig
 from .targets import (
     CONTRAST,
@@ -44,76 +44,15 @@ from .targets import (
     _surrounded,
 )
 
-__all__ = ["ControlObservation", "NearControl", "gather_near", "locate_control", "fit_plane_robust"]
+if TYPE_CHECKING:
+    from ..project.mission import Mission
+    from ..runtime.reading import Chunk
+
+__all__ = ["ControlObservation", "ControlLocator", "locate_control", "fit_plane_robust"]
 
 INLIER = 0.015  #: [m] the default of [planes] control_inlier
 NEAR = 0.3  #: [m] a control point's plane is the one with most points this close to it, along the plane
 LOOK_GAP = 1.0  #: [s]
-
-
-@dataclass
-class NearControl:
-    """Lidar points of one file around one control point (for :mod:`mmsqa.planes.control`)."""
-
-    xyz: list = field(default_factory=list)  #: local [m]
-    t: list = field(default_factory=list)  #: [s]
-    r: list = field(default_factory=list)  #: scanner vectors [m]
-    intensity: list = field(default_factory=list)
-    index: list = field(default_factory=list)
-
-    def arrays(self) -> tuple[NDArray, NDArray, NDArray, NDArray, NDArray]:
-        if not self.xyz:
-            z = np.zeros((0, 3))
-            return z, np.zeros(0), z, np.zeros(0), np.zeros(0, np.int64)
-        return (
-            np.concatenate(self.xyz),
-            np.concatenate(self.t),
-            np.concatenate(self.r),
-            np.concatenate(self.intensity),
-            np.concatenate(self.index),
-        )
-
-
-def gather_near(
-    near: dict[int, NearControl],
-    tree: Any,
-    reach: float,
-    local: NDArray,
-    t: NDArray,
-    r: NDArray | Callable[[NDArray[np.int64]], NDArray],
-    intensity: NDArray,
-    index: NDArray,
-) -> None:
-    """Add the points of one chunk within ``reach`` [m] of a control point (``tree``: a cKDTree
-    of the control in the local frame) to ``near``, by control point. ``r``: the scanner
-    vectors of the chunk's points, or a function that gives those of the points at the
-    indices it is handed (the few near control)."""
-    candidates = _near_control(np.asarray(tree.data), reach, local)
-    dist, which = tree.query(local[candidates], distance_upper_bound=reach)
-    found = np.isfinite(dist)
-    hit, which = candidates[found], which[found]
-    for c in np.unique(which):
-        sel = hit[which == c]
-        nc = near.setdefault(int(c), NearControl())
-        nc.xyz.append(local[sel])
-        nc.t.append(t[sel])
-        nc.r.append(r(sel) if callable(r) else r[sel])
-        nc.intensity.append(np.asarray(intensity[sel], np.float64))
-        nc.index.append(index[sel])
-
-
-def _near_control(control: NDArray, reach: float, local: NDArray) -> NDArray[np.int64]:
-    """The indices of the points ``local`` in the squares of side ``reach`` around a control
-    point's (its own and the eight beside it): all that can lie within ``reach`` of one, found
-    on a grid over the chunk before the tree is asked about the few (a chunk holds a million
-    points, a control point's reach a few hundred)."""
-
-    if len(local) == 0 or len(control) == 0:
-        return np.zeros(0, np.int64)
-    near, gridded = near_squares(
-        np.asarray(local, np.float64), np.asarray(control, np.float64), float(reach)
-    )
-    return near if gridded else np.arange(len(local))  # scattered points: the tree alone
 
 
 @dataclass
@@ -409,3 +348,54 @@ def locate_control(
             points = (xyz[look], t[look], r[look], intensity[look])
             out.append(_observe(c, kinds[c], control_local[c], file, points, cfg, shape))
     return out
+
+
+class ControlLocator:
+    """The read engine's consumer that locates the control in a file: the points within reach
+    of each control point gathered per pass as the chunks stream by (:func:`gather_near`; they
+    never leave the worker), then every look at each fitted (:meth:`looks`)."""
+
+    def __init__(self, mission: Mission, file: int, cfg: PlanesConfig) -> None:
+        from scipy.spatial import cKDTree
+
+        self.file, self.cfg = file, cfg
+        self.local = mission.control_local()
+        self.tree = cKDTree(self.local) if len(self.local) else None
+        self.reach = max(cfg.control_radius, cfg.target_radius)
+        self.near: dict[int, dict[int, NearControl]] = {}  # by pass, then control point
+        ctrl = mission.control
+        self.kinds = [] if ctrl is None else list(ctrl.kind)
+        self.shapes = (
+            []
+            if ctrl is None
+            else [
+                (ctrl.target_shape(i, cfg.target_shape), ctrl.target_size(i, cfg.target_size))
+                for i in range(len(ctrl))
+            ]
+        )
+
+    def take(self, chunk: Chunk) -> None:
+        if self.tree is None:
+            return
+        intensity = np.asarray(chunk.batch.points.intensity)
+        for p, sel in chunk.groups:
+            gather_near(
+                self.near.setdefault(p, {}),
+                self.tree,
+                self.reach,
+                chunk.local[sel],
+                chunk.batch.time[sel],
+                chunk.vectors(sel),
+                intensity[sel],
+                chunk.index[sel],
+            )
+
+    def looks(self) -> list[ControlObservation]:
+        """Every look at a control point in the file, pass by pass."""
+        return [
+            o
+            for p in sorted(self.near)
+            for o in locate_control(
+                self.local, self.kinds, self.near[p], self.file, self.cfg, self.shapes
+            )
+        ]

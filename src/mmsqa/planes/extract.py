@@ -15,7 +15,6 @@ their scanner-frame vectors for the adjustment.
 
 from __future__ import annotations
 
-from collections.abc import Iterator
 from dataclasses import dataclass, field
 from functools import cached_property
 from typing import NamedTuple
@@ -23,7 +22,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from ..compiled.cells import binned_sums, cell_keys, grouped_order, tile_keys, unique_inverse
+from ..compiled.cells import binned_sums, cell_keys, grouped_order
 from ..compiled.eigen import symmetric_eigh
 from ..compiled.regions import finish_regions, grow_regions
 from ..core.cellgrid import column_min, occupied
@@ -33,7 +32,6 @@ from .settings import PlanesConfig
 __all__ = [
     "Patch",
     "extract_patches",
-    "TileBuffer",
     "Tile",
     "CellThickness",
     "CellMoments",
@@ -269,58 +267,3 @@ class CellThickness:
             return float("nan")
         k = int(np.searchsorted(np.cumsum(self.counts), q * self.cells))
         return float(THICKNESS_BINS[min(k, len(THICKNESS_BINS) - 1)])
-
-
-class TileBuffer:
-    """Collects a file's points per tile and hands a tile over once the vehicle has left it, or
-    once it holds ``tile_points`` points (then the rest of the visit makes a tile of its own, as
-    a second visit would)."""
-
-    def __init__(self, cfg: PlanesConfig) -> None:
-        self.cfg = cfg
-        self.parts: dict[tuple[int, int], list[Tile]] = {}
-        self.last: dict[tuple[int, int], float] = {}
-        self.count: dict[tuple[int, int], int] = {}
-
-    def add(self, xyz: NDArray, t: NDArray, r: NDArray, index: NDArray) -> Iterator[Tile]:
-        """Add a chunk; yield (xyz, t, r, index) of every tile that is complete now."""
-        size = self.cfg.tile_size
-        # floor(x / size) * 1_000_003 + floor(y / size), compiled (the same numbers)
-        key = tile_keys(np.asarray(xyz, np.float64), size, 1_000_003)
-        # the points tile by tile, the tiles in key order, the points in theirs (a stable sort
-        # by key: compiled, by a hash table of the keys and counting)
-        uk, inv = unique_inverse(key)
-        order, bounds = grouped_order(inv, uk.size)
-        for i in range(len(uk)):
-            sel = order[bounds[i] : bounds[i + 1]]
-            first = xyz[sel[0]]  # the tile's indices, from its first point
-            k = (int(np.floor(first[0] / size)), int(np.floor(first[1] / size)))
-            # rows gathered by take: the same numbers as xyz[sel], 4x faster for (N, 3)
-            self.parts.setdefault(k, []).append(
-                (np.take(xyz, sel, axis=0), t[sel], np.take(r, sel, axis=0), index[sel])
-            )
-            self.last[k] = float(t[sel].max())
-            self.count[k] = self.count.get(k, 0) + sel.size
-        now = float(t.max()) if t.size else 0.0
-        done = [
-            k
-            for k, last in self.last.items()
-            if now - last > self.cfg.tile_idle or self.count[k] >= self.cfg.tile_points
-        ]
-        for k in done:
-            yield self._pop(k)
-
-    def flush(self) -> Iterator[Tile]:
-        for k in list(self.parts):
-            yield self._pop(k)
-
-    def _pop(self, k: tuple[int, int]) -> Tile:
-        parts = self.parts.pop(k)
-        self.last.pop(k)
-        self.count.pop(k)
-        return (
-            np.concatenate([p[0] for p in parts]),
-            np.concatenate([p[1] for p in parts]),
-            np.concatenate([p[2] for p in parts]),
-            np.concatenate([p[3] for p in parts]),
-        )

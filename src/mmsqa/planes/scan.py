@@ -1,6 +1,7 @@
-"""The planes stage's task for one file: read it in chunks, extract its planar patches tile by
-tile, locate the control in it, and leave the patches' samples in a store beside the outputs
-(only the few selected as tie planes are read back into the main process).
+"""The planes stage's task for one file: its one read (:mod:`mmsqa.runtime.reading`) feeds the
+time bins, the tile extractor, the control locator, the scan geometry and the swath
+separation's cells; the patches' samples wait in a store beside the outputs (only the few
+selected as tie planes are read back into the main process).
 """
 
 from __future__ import annotations
@@ -15,18 +16,19 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..adjustment.corrections import Corrections
-from ..core.georeference import scanner_vectors
 from ..io.atomic import atomic_path
-from ..io.las import LasSource
-from ..project.checks import check_accuracy_covers_times
 from ..project.mission import Mission, task_mission
-from ..qa.cells import CellsPlan, CellSums, FileCells, pass_groups, require_split
-from ..runtime.pointstream import corrected_local, correction_shift_of, stream_points
-from ..segmentation.bins import StreamPasses, TimeBins, pass_of
-from .control import ControlObservation, NearControl, gather_near, locate_control
-from .extract import CellThickness, Patch, Tile, TileBuffer, extract_patches
-from .scangeometry import SAMPLE, ScanGeometry
+from ..qa.cells import CellsPlan, FileCells
+from ..qa.gather import CellGatherer
+from ..runtime.pointstream import correction_shift_of
+from ..runtime.reading import read_once
+from ..segmentation.bins import KnownPasses, StreamPasses, TimeBins
+from ..segmentation.stage import BinTimes
+from .control import ControlLocator, ControlObservation
+from .extract import CellThickness, Patch
+from .scangeometry import ScanGeometry
 from .settings import PlanesConfig
+from .tiles import PatchExtractor
 
 __all__ = ["ScanJob", "FileScan", "scan_file", "store_samples", "load_samples", "sample_store"]
 
@@ -145,154 +147,76 @@ class FileScan:
 
 
 def scan_file(job: ScanJob) -> FileScan:
-    """Extract the patches of one file and locate the control in it (a worker-process task).
-    With ``job.store``, the patches' samples go to a store there (:func:`store_samples`)."""
-    from scipy.spatial import cKDTree
+    """Read one file once (a worker-process task: :func:`mmsqa.runtime.reading.read_once`) for
+    its consumers: the time bins where the laser-on intervals are not known yet, its patches,
+    its looks at the control, its scan geometry and its cells for the swath separation. With
+    ``job.store``, the patches' samples go to a store there (:func:`store_samples`)."""
 
     mission = task_mission(job.project)
     k = job.file
     sensor, path = mission.all_files()[k]
     cfg = job.config or mission.config.planes
-    tiles: dict[int, TileBuffer] = {}  # by pass: two passes in one file never share a tile
-    thickness = CellThickness()
-    geometry = ScanGeometry(sensor)
-    patches: list[Patch] = []
-    coarse: list[Patch] = []
-    ctrl_local = mission.control_local()
-    tree = cKDTree(ctrl_local) if len(ctrl_local) else None
-    near: dict[int, dict[int, NearControl]] = {}  # by pass, then control point
-    reach = max(cfg.control_radius, cfg.target_radius)
-    offset = 0
-
     # the intervals not known yet: the times binned for them, the file split at its own gaps
-    bins = TimeBins.of(mission, job.laser_gap) if job.laser_gap > 0 else None
-    stream = StreamPasses(job.laser_gap) if job.laser_gap > 0 else None
-    swath = None if job.cells is None else CellSums(job.cells.frame)
-    split = "" if job.cells is None else job.cells.split
-    if split:
-        with LasSource.open(path, only=("z",), threads=False) as src:
-            require_split(src, split)
-
-    def extract(tile: Tile) -> None:
-        patches.extend(extract_patches(k, *tile, cfg, thickness))
-        if job.coarse is not None:
-            coarse.extend(extract_patches(k, *tile, job.coarse))
+    bins = BinTimes(mission, job.laser_gap, Path(path).name) if job.laser_gap > 0 else None
+    own = StreamPasses(job.laser_gap) if job.laser_gap > 0 else None
+    geometry = ScanGeometry(sensor, calibration=mission.calibration)
+    patches = PatchExtractor(k, cfg, job.coarse)
+    control = ControlLocator(mission, k, cfg)
+    by_time = bool(job.intervals) or own is not None
+    cells = None if job.cells is None else CellGatherer(job.cells, path, k, by_time)
+    consumers = [c for c in (geometry, bins, cells, patches, control) if c is not None]
 
     # as delivered, the scanner vectors are needed of few points (the patches' samples, the
     # points near control, every SAMPLE-th for the scan geometry): worked out for those alone.
     # A corrected round needs them all, to correct the points and to take the samples back
-    everyone = job.corrections is not None
+    split = "" if job.cells is None else job.cells.split
     # what the scan reads of the points: x, y, z, time, intensity (the targets), the split
     only = ("intensity", split) if split else ("intensity",)
     # the copy is written by the first of the file's sensors (a file of several scanners is
     # scanned once for each); with it, every dimension is decoded
     copy = mission.decoded_copy(job.decoded, path) if job.decoded else None
     keep = [p for _, p in mission.all_files()].index(path) == k
-    for batch in stream_points(
+    points = read_once(
         mission,
         sensor,
         path,
-        workers=job.threads,
-        scanner=everyone,
+        consumers,
+        own or KnownPasses(job.intervals),
+        corrections=job.corrections,
         only=only,
         decoded=copy,
         keep=keep,
-    ):
-        n = len(batch.time)
-        index = np.arange(offset, offset + n)
-        offset += n
-        geometry.add(batch.scanner_at(slice(None, None, SAMPLE)), mission.calibration, sampled=True)
-        local = batch.local
-        if job.corrections is not None:
-            local = corrected_local(
-                mission, sensor, batch.time, local, job.corrections, batch.scanner
-            )
-        if bins is not None and stream is not None:
-            if n:  # the accuracy file must cover the lasers' times: said at the first chunk
-                check_accuracy_covers_times(
-                    mission, float(batch.time.min()), float(batch.time.max()), Path(path).name
-                )
-            bins.add(batch.time)
-            passes = stream.of(batch.time)
-        else:
-            passes = pass_of(job.intervals, batch.time)
-        if swath is not None:
-            by_time = passes if job.intervals or stream is not None else None
-            swath.add(batch.xyz, pass_groups(batch.points, split, by_time, k + 1))
-        # one pass in the chunk, as most are: no sort of its every point
-        seen = passes[:1] if passes.size and passes.min() == passes.max() else np.unique(passes)
-        intensity = np.asarray(batch.points.intensity)
-        for p in seen:
-            sel = slice(None) if seen.size == 1 else np.flatnonzero(passes == p)
-            t = batch.time[sel]
-            # no vectors: a tile's points carry none, its patches' samples get theirs below
-            r = batch.scanner[sel] if everyone else np.empty((len(t), 0))
-            for tile in tiles.setdefault(int(p), TileBuffer(cfg)).add(local[sel], t, r, index[sel]):
-                extract(tile)
-            if tree is not None:
-                # the pass's i-th point is the batch's sel[i] (itself where the batch is one pass)
-                at = None if isinstance(sel, slice) else sel
-                vectors = (
-                    r
-                    if everyone
-                    else (lambda i, at=at, b=batch: b.scanner_at(i if at is None else at[i]))
-                )
-                gather_near(
-                    near.setdefault(int(p), {}),
-                    tree,
-                    reach,
-                    local[sel],
-                    t,
-                    vectors,
-                    intensity[sel],
-                    index[sel],
-                )
-    for buffer in tiles.values():
-        for tile in buffer.flush():
-            extract(tile)
-    if not everyone:  # the samples' vectors, from the delivered points they are
-        traj, calib = mission.local_trajectory, mission.calibration[sensor]
-        for patch in patches + coarse:
-            patch.sample_r = scanner_vectors(traj, calib, patch.sample_t, patch.sample_xyz)
-    ctrl = mission.control
-    kinds = [] if ctrl is None else list(ctrl.kind)
-    shapes = (
-        []
-        if ctrl is None
-        else [
-            (ctrl.target_shape(i, cfg.target_shape), ctrl.target_size(i, cfg.target_size))
-            for i in range(len(ctrl))
-        ]
+        threads=job.threads,
     )
-    looks = [
-        o for p in sorted(near) for o in locate_control(ctrl_local, kinds, near[p], k, cfg, shapes)
-    ]
+    delivered = job.corrections is None
+    patches.finish(mission.local_trajectory, mission.calibration[sensor] if delivered else None)
+    found, coarse = patches.patches, patches.coarse
+    looks = control.looks()
     if job.corrections is not None:  # back to the delivered coordinates the adjustment starts from
-        for p in patches + coarse:
+        for p in found + coarse:
             p.sample_xyz = _delivered(
                 mission, sensor, p.sample_t, p.sample_xyz, p.sample_r, job.corrections
             )
         looks = [_delivered_look(mission, sensor, o, job.corrections) for o in looks]
-    for p in patches + coarse:  # each plane fitted here (cached with the patch): the main
+    for p in found + coarse:  # each plane fitted here (cached with the patch): the main
         p.plane  # noqa: B018  process matches tens of thousands of patches
     if job.store:
-        store_samples(patches, sample_store(Path(job.store), k))
+        store_samples(found, sample_store(Path(job.store), k))
         store_samples(coarse, sample_store(Path(job.store), k, "coarse"))
-    cells = [] if swath is None or job.cells is None else swath.cells(k, sensor, job.cells.config)
     return FileScan(
         k,
         sensor,
         str(path),
-        offset,
-        patches,
+        points,
+        found,
         looks,
-        thickness,
+        patches.thickness,
         geometry,
         coarse,
-        tuple(sorted(tiles)),
-        cells,
-        bins,
-        () if stream is None else tuple(stream.starts),
+        patches.passes,
+        [] if cells is None else cells.cells(sensor),
+        None if bins is None else bins.bins,
+        () if own is None else tuple(own.starts),
     )
 
 

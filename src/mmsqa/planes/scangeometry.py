@@ -33,11 +33,15 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 
 from ..core.georeference import SensorCalibration, scan_angle
+
+if TYPE_CHECKING:
+    from ..runtime.reading import Chunk
 
 __all__ = ["ScanGeometry", "SCAN_PLANE_TOLERANCE", "out_of_plane", "find_beams"]
 
@@ -159,6 +163,8 @@ class ScanGeometry:
     own: float = 0.0  #: sum of |alpha - its beam| [rad]
     #: sum of |alpha - its beam| [rad] under each other sensor's calibration
     others: dict[str, float] = field(default_factory=dict)
+    #: every sensor's nominal calibration, for :meth:`take` (:meth:`add` is handed it)
+    calibration: Mapping[str, SensorCalibration] = field(default_factory=dict, repr=False)
 
     @property
     def multi_beam(self) -> bool:
@@ -207,6 +213,11 @@ class ScanGeometry:
                 self.others[name] = self.others.get(name, 0.0) + float(
                     np.abs(other - self.beams[self._beam_of(other)]).sum()
                 )
+
+    def take(self, chunk: Chunk) -> None:
+        """The read engine's consumer (:mod:`mmsqa.runtime.reading`): every ``SAMPLE``-th
+        point of the chunk, its vector worked out for it alone where the chunk has none."""
+        self.add(chunk.batch.scanner_at(slice(None, None, SAMPLE)), self.calibration, sampled=True)
 
     def _fit(self) -> tuple[NDArray[np.float64], float]:
         k = len(self.atb)

@@ -1,6 +1,7 @@
 """The planes stage (section 3.1): planes extracted per sensor and pass, matched into tie
-planes and selected, and the control located in every look; one read of the files, whose
-time bins also give the laser-on intervals where they are not known yet."""
+planes and selected, and the control located in every look. One read of the files
+(:func:`scan_mission`), whose time bins also give the laser-on intervals where they are not
+known yet (the segmentation is made of them), then the matching (:func:`tie_planes_of`)."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ import dataclasses
 import logging
 import shutil
 import tempfile
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from functools import reduce
 from pathlib import Path
@@ -50,7 +51,9 @@ __all__ = [
     "TiePlanesResult",
     "measure_noise",
     "CoarseTies",
-    "Segmenter",
+    "Scanned",
+    "scan_mission",
+    "tie_planes_of",
     "extract_tie_planes",
 ]
 
@@ -92,8 +95,7 @@ class TiePlanesResult:
     #: the smooth cells of every file as delivered, for the swath separation (gathered in the
     #: same read; empty when it is off, or extracted on corrected geometry)
     cells: tuple[FileCells, ...] = ()
-    #: the segmentation it was extracted and selected with (made of this read's intervals
-    #: where it was given a :data:`Segmenter`)
+    #: the segmentation it was selected with
     segmentation: Segmentation | None = None
 
 
@@ -153,16 +155,26 @@ class CoarseTies:
     config: PlanesConfig
 
 
-#: what makes the segmentation of the laser-on intervals that a read found (a run's segment
-#: stage: :func:`extract_tie_planes` reads the point times with the points)
-Segmenter = Callable[[Sequence[tuple[float, float]]], Segmentation]
+@dataclass
+class Scanned:
+    """The planes stage's read of every file (:func:`scan_mission`), before its patches are
+    matched: what :func:`tie_planes_of` makes the tie planes of."""
+
+    scans: list[FileScan]
+    jobs: list[ScanJob]
+    folder: Path  #: the store of the patches' samples (:func:`mmsqa.planes.scan.store_samples`)
+    noise: Mapping[str, SensorNoise]  #: every sensor's measured noise
+    matching: PlanesConfig  #: the settings the patches are matched with
+    #: the laser-on intervals the read found (with ``find_intervals``), or those it was given
+    intervals: tuple[tuple[float, float], ...]
+    corrections: Corrections | None  #: the geometry it read; None: as delivered
+    coarse: CoarseConfig | None  #: the coarse round's settings, when its patches were extracted
 
 
-def extract_tie_planes(
+def scan_mission(
     mission: Mission,
-    segmentation: Segmentation | Segmenter | None = None,
+    intervals: Sequence[tuple[float, float]] | None = None,
     config: PlanesConfig | None = None,
-    workers: int | None = None,
     executor: Executor | None = None,
     store: str | Path | None = None,
     noise: Mapping[str, SensorNoise] | None = None,
@@ -170,36 +182,17 @@ def extract_tie_planes(
     coarse: CoarseConfig | None = None,
     cells: CellsPlan | None = None,
     decoded: Path | None = None,
-) -> TiePlanesResult:
-    """Extract planes per sensor and pass, match them into tie planes, select them, locate the
-    control (section 3.1). The files are scanned on ``executor`` (by default as the project's
-    [execution] says, ``workers`` overriding its number of local workers). The patches' samples
-    wait in ``store`` (a folder, removed afterwards; a temporary one by default, which a Dask
-    cluster's workers must be able to reach: give a folder on the shared file system).
-
-    The thresholds follow each sensor's ``noise`` (measured first by :func:`measure_noise` when
-    not given and [planes] from_data is on). ``corrections``: extract on the geometry they give
-    (a later round of coarse to fine); ``coarse``: also extract and match the coarse round's
-    patches (:func:`mmsqa.planes.coarse.coarse_planes_config`), in the same read; ``cells``
-    (:func:`cells_plan`): also gather the swath separation's cells of the points as delivered
-    (``TiePlanesResult.cells``; not with ``corrections``). ``decoded``: the folder of the
-    files' decoded copies (:func:`decoded_folder`): each file is read from its copy, or its copy
-    written as it is read.
-
-    ``segmentation``: the trajectory's (by default :func:`mmsqa.segmentation.segments.segment_mission`
-    reads it), or a :data:`Segmenter`: then the laser-on intervals are found in this read, the
-    point times binned as the points stream by (:func:`_one_read`), and the segmentation made
-    of them is ``TiePlanesResult.segmentation``."""
+) -> Scanned:
+    """Read every file once for the planes stage (:func:`mmsqa.planes.scan.scan_file`, on
+    ``executor``): its patches, its looks at the control, and where asked its swath cells.
+    ``intervals``: the laser-on intervals; None: found in this read (the point times binned as
+    the points stream by, each file split at its own gaps: :func:`_one_read`), for the
+    segmentation to be made of (``Scanned.intervals``). The other arguments: as
+    :func:`extract_tie_planes` takes them."""
 
     cfg = config or mission.config.planes
-    segmenter = (
-        None if segmentation is None or isinstance(segmentation, Segmentation) else segmentation
-    )
-    if segmentation is None:
-        segmentation = segment_mission(mission)
-    known = segmentation.intervals if isinstance(segmentation, Segmentation) else ()
-    laser_gap = mission.config.segment.laser_gap if segmenter is not None else 0.0
-    with executing(mission, workers, executor) as ex:
+    laser_gap = mission.config.segment.laser_gap if intervals is None else 0.0
+    with executing(mission, None, executor) as ex:
         if noise is None:
             noise = (
                 measure_noise(mission, cfg, corrections, executor=ex)
@@ -207,7 +200,6 @@ def extract_tie_planes(
                 else {}
             )
         per_sensor = {s: derived_config(cfg, n.noise) for s, n in noise.items()}
-        matching = matching_config(cfg, noise)
         # the workers leave the patches' samples in a store; the selected tie planes' samples
         # are read back, the others never enter the main process
         folder = (
@@ -224,7 +216,7 @@ def extract_tie_planes(
                 c,
                 None if coarse is None else coarse_planes_config(c, coarse),
                 corrections,
-                known,
+                tuple(intervals or ()),
                 plan,
                 laser_gap,
                 "" if decoded is None else str(decoded),
@@ -236,34 +228,57 @@ def extract_tie_planes(
         try:
             with share_mission(mission):
                 scans = ex.map(scan_file, jobs, progress="planes")
-                if segmenter is not None:
+                if intervals is None:
                     intervals, scans = _one_read(mission, scans, jobs, ex)
-                    segmentation = segmenter(intervals)
-            assert isinstance(segmentation, Segmentation)
-            files, stores = _sources(scans, segmentation.intervals)
-            patches = [p for s in scans for p in s.patches]
-            pair_map = process_map(workers or default_workers())  # forked: the patches stay here
-            ties, ambiguous = match_patches(patches, matching, pair_map)
-            selected = select_tie_planes(ties, matching, segmentation)
-            load_samples([p for t in selected for p in t.patches], folder, stores=stores)
-            coarse_selected: list[TiePlane] = []
-            coarse_matching = None if coarse is None else coarse_planes_config(matching, coarse)
-            if coarse_matching is not None:
-                coarse_ties, _ = match_patches(
-                    [p for s in scans for p in s.coarse], coarse_matching, pair_map
-                )
-                coarse_selected = select_tie_planes(coarse_ties, coarse_matching, segmentation)
-                load_samples(
-                    [p for t in coarse_selected for p in t.patches], folder, "coarse", stores
-                )
-        finally:
+        except BaseException:
             shutil.rmtree(folder, ignore_errors=True)
+            raise
+    return Scanned(
+        scans,
+        jobs,
+        folder,
+        noise,
+        matching_config(cfg, noise),
+        tuple(intervals),
+        corrections,
+        coarse,
+    )
+
+
+def tie_planes_of(
+    mission: Mission,
+    scanned: Scanned,
+    segmentation: Segmentation,
+    workers: int | None = None,
+) -> TiePlanesResult:
+    """Match the patches of a read into tie planes and select them with ``segmentation``;
+    the selected ones' samples read back from the read's store, which is removed then."""
+
+    scans = scanned.scans
+    matching, coarse, folder = scanned.matching, scanned.coarse, scanned.folder
+    try:
+        files, stores = _sources(scans, segmentation.intervals)
+        patches = [p for s in scans for p in s.patches]
+        pair_map = process_map(workers or default_workers())  # forked: the patches stay here
+        ties, ambiguous = match_patches(patches, matching, pair_map)
+        selected = select_tie_planes(ties, matching, segmentation)
+        load_samples([p for t in selected for p in t.patches], folder, stores=stores)
+        coarse_selected: list[TiePlane] = []
+        coarse_matching = None if coarse is None else coarse_planes_config(matching, coarse)
+        if coarse_matching is not None:
+            coarse_ties, _ = match_patches(
+                [p for s in scans for p in s.coarse], coarse_matching, pair_map
+            )
+            coarse_selected = select_tie_planes(coarse_ties, coarse_matching, segmentation)
+            load_samples([p for t in coarse_selected for p in t.patches], folder, "coarse", stores)
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
     # by control point, then file, each file's looks in their order
     observations = sorted((o for s in scans for o in s.control), key=lambda o: (o.control, o.file))
     seen = {o.control for o in observations if o.seen}
     ids = [] if mission.control is None else list(mission.control.ids)
     unseen = tuple(ids[c] for c in range(len(ids)) if c not in seen)
-    levels = {s: n.noise for s, n in noise.items()}
+    levels = {s: n.noise for s, n in scanned.noise.items()}
     samples = AdjustmentData.from_planes(mission, selected, observations, files, levels)
     coarse_result = None
     if coarse_matching is not None:
@@ -286,12 +301,51 @@ def extract_tie_planes(
         matching,
         thickness,
         tuple({"file": s.path, **s.geometry.summary()} for s in scans if s.geometry),
-        tuple(noise.values()),
-        corrections,
+        tuple(scanned.noise.values()),
+        scanned.corrections,
         coarse_result,
         tuple(c for s in scans for c in s.cells),
         segmentation,
     )
+
+
+def extract_tie_planes(
+    mission: Mission,
+    segmentation: Segmentation | None = None,
+    config: PlanesConfig | None = None,
+    workers: int | None = None,
+    executor: Executor | None = None,
+    store: str | Path | None = None,
+    noise: Mapping[str, SensorNoise] | None = None,
+    corrections: Corrections | None = None,
+    coarse: CoarseConfig | None = None,
+    cells: CellsPlan | None = None,
+    decoded: Path | None = None,
+) -> TiePlanesResult:
+    """Extract planes per sensor and pass, match them into tie planes, select them, locate the
+    control (section 3.1): :func:`scan_mission`, then :func:`tie_planes_of`. The files are
+    scanned on ``executor`` (by default as the project's [execution] says, ``workers``
+    overriding its number of local workers). The patches' samples wait in ``store`` (a folder,
+    removed afterwards; a temporary one by default, which a Dask cluster's workers must be able
+    to reach: give a folder on the shared file system).
+
+    ``segmentation``: the trajectory's (by default
+    :func:`mmsqa.segmentation.segments.segment_mission` makes it). The thresholds follow each
+    sensor's ``noise`` (measured first by :func:`measure_noise` when not given and [planes]
+    from_data is on). ``corrections``: extract on the geometry they give (a later round of
+    coarse to fine); ``coarse``: also extract and match the coarse round's patches
+    (:func:`mmsqa.planes.coarse.coarse_planes_config`), in the same read; ``cells``
+    (:func:`mmsqa.qa.swath.cells_plan`): also gather the swath separation's cells of the
+    points as delivered (``TiePlanesResult.cells``; not with ``corrections``). ``decoded``: the
+    folder of the files' decoded copies (:mod:`mmsqa.io.decoded`): each file is read from its
+    copy, or its copy written as it is read."""
+
+    seg = segmentation if segmentation is not None else segment_mission(mission)
+    with executing(mission, workers, executor) as ex:
+        scanned = scan_mission(
+            mission, seg.intervals, config, ex, store, noise, corrections, coarse, cells, decoded
+        )
+    return tie_planes_of(mission, scanned, seg, workers)
 
 
 def _one_read(

@@ -26,7 +26,8 @@ import numpy as np
 
 from ..adjustment.check import Separation
 from ..io.las import LasSource, xyz_of
-from ..planes.control import ControlObservation, NearControl, gather_near, locate_control
+from ..planes.control import ControlObservation, locate_control
+from ..planes.near import NearControl, gather_near
 from ..project.mission import Mission, share_mission, task_mission
 from ..runtime.executors import Executor
 from .separation import SeparationResult

@@ -20,7 +20,8 @@ from ..runtime.executing import executing
 from ..runtime.executors import Executor
 from ..segmentation.bins import pass_of
 from ..segmentation.segments import Segmentation
-from .cells import CellsPlan, FileCells, GridFrame, file_cells, grid_frame, pass_groups
+from .cells import CellsPlan, FileCells, GridFrame, grid_frame
+from .gather import file_cells, pass_groups
 from .settings import SeparationConfig
 
 if TYPE_CHECKING:

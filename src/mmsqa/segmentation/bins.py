@@ -16,9 +16,14 @@ from ..runtime.progress import progress
 
 if TYPE_CHECKING:
     from ..project.mission import Mission
-from typing import TYPE_CHECKING
 
-__all__ = ["StreamPasses", "TimeBins", "laser_on_intervals", "pass_of"]
+__all__ = [
+    "KnownPasses",
+    "StreamPasses",
+    "TimeBins",
+    "laser_on_intervals",
+    "pass_of",
+]
 
 
 class TimeBins:
@@ -80,7 +85,7 @@ class StreamPasses:
     lie more than the laser gap apart (forward, or back: a file that holds one pass after
     another out of time order). Within one of them every step is within the gap, so it lies in
     one laser-on interval of the mission; the intervals' passes are these, joined where another
-    file fills a gap (:func:`mmsqa.planes.stage.extract_tie_planes` checks)."""
+    file fills a gap (:func:`mmsqa.planes.stage.scan_mission` checks)."""
 
     def __init__(self, laser_gap: float) -> None:
         self.laser_gap = laser_gap
@@ -107,13 +112,24 @@ class StreamPasses:
         return ids.astype(np.int64)
 
 
+class KnownPasses:
+    """The passes of a read where the laser-on intervals are known: the interval of each point
+    (:func:`pass_of`; none known: every point's pass is 0)."""
+
+    def __init__(self, intervals: Sequence[tuple[float, float]]) -> None:
+        self.intervals = intervals
+
+    def of(self, t: NDArray[np.float64]) -> NDArray[np.int64]:
+        return pass_of(self.intervals, t)
+
+
 def laser_on_intervals(mission: Mission, laser_gap: float) -> list[tuple[float, float]]:
     """Laser-on intervals from the point times of every file (streamed, order-independent).
 
     Times are binned at a quarter of ``laser_gap`` (:class:`TimeBins`); each bin keeps its
     earliest and latest time, so the interval ends are exact. Runs of bins whose gaps are at
     most ``laser_gap`` form one interval. A run finds them in the planes stage's read of the
-    points (:func:`mmsqa.planes.stage.extract_tie_planes`); this reads the times alone (the segment
+    points (:func:`mmsqa.planes.stage.scan_mission`); this reads the times alone (the segment
     command, a hand-edited segments file).
     """
     bins = TimeBins.of(mission, laser_gap)  # the trajectory is needed: said before any read

@@ -10,22 +10,22 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from ..io.segments import read_segments
-from ..project.checks import check_accuracy_covers
+from ..project.checks import check_accuracy_covers, check_accuracy_covers_times
 from ..project.mission import Mission
-from ..segmentation.segments import (
+from .bins import TimeBins, laser_on_intervals
+from .segments import (
     Segmentation,
     availability,
     control_in_reach,
     describe_segments,
     segment_mission,
 )
-from .bins import laser_on_intervals
 from .settings import SegmentConfig
 
 if TYPE_CHECKING:
-    pass
+    from ..runtime.reading import Chunk
 
-__all__ = ["SegmentResult", "segment"]
+__all__ = ["SegmentResult", "segment", "BinTimes"]
 
 log = logging.getLogger(__name__)
 
@@ -48,7 +48,7 @@ def segment(
 ) -> SegmentResult:
     """Segment the trajectory (section 3.2), or take a hand-edited segments file. The
     laser-on ``intervals`` where they are known (a run finds them in the planes stage's read:
-    :func:`extract_tie_planes`); else the files' point times are read for them."""
+    :func:`mmsqa.planes.stage.scan_mission`); else the files' point times are read for them."""
 
     cfg = config or mission.config.segment
     if intervals is None:
@@ -63,3 +63,19 @@ def segment(
         seg = segment_mission(mission, cfg, intervals, ctrl)
     rows = describe_segments(seg, mission.accuracy, ctrl, None, cfg.min_ties)
     return SegmentResult(seg, tuple(rows), cfg, None if edited is None else Path(edited))
+
+
+class BinTimes:
+    """The read engine's consumer (:mod:`mmsqa.runtime.reading`) that bins a file's point times
+    for the laser-on intervals, where they are not known yet: ``bins`` when the read is done.
+    The accuracy file must cover the lasers' times: an error at the first chunk it does not."""
+
+    def __init__(self, mission: Mission, laser_gap: float, name: str) -> None:
+        self.mission, self.name = mission, name
+        self.bins = TimeBins.of(mission, laser_gap)
+
+    def take(self, chunk: Chunk) -> None:
+        t = chunk.batch.time
+        if t.size:
+            check_accuracy_covers_times(self.mission, float(t.min()), float(t.max()), self.name)
+        self.bins.add(t)
