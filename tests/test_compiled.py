@@ -4,6 +4,7 @@ numbers to the bit (the same operations in the same order; no AVX-512 libm here)
 import numpy as np
 import pytest
 
+from mmsqa.compiled import numpy_forms
 from mmsqa.core.georeference import SensorCalibration, scanner_vectors
 from mmsqa.core.local_trajectory import LocalTrajectory
 from mmsqa.core.rotation import euler_zyx
@@ -26,35 +27,11 @@ def _points(traj, n=20_000, seed=3):
     return t, rng.normal(0, 30, (n, 3))
 
 
-def _to_body_numpy(traj, t, x):
-    """LocalTrajectory.to_body as it was written in numpy (session 11)."""
-    i = np.clip(np.searchsorted(traj.time, t, side="right") - 1, 0, traj.time.size - 2)
-    t0 = traj.time[i]
-    f = (t - t0) / (traj.time[i + 1] - t0)
-    d = x - traj.position[i] - f[:, None] * np.diff(traj.position, axis=0)[i]
-    rows = traj.rotation.reshape(-1, 9)
-    d0, d1, d2 = d[:, 0], d[:, 1], d[:, 2]
-    u0 = rows[:, 0][i] * d0 + rows[:, 3][i] * d1 + rows[:, 6][i] * d2
-    u1 = rows[:, 1][i] * d0 + rows[:, 4][i] * d1 + rows[:, 7][i] * d2
-    u2 = rows[:, 2][i] * d0 + rows[:, 5][i] * d1 + rows[:, 8][i] * d2
-    w = traj._increments[i]
-    theta = traj._angles[i]
-    phi = f * theta
-    tiny = theta < 1e-6
-    safe = np.where(tiny, 1.0, theta)
-    a = np.where(tiny, f, np.sin(phi) / safe)
-    b = np.where(tiny, 0.5 * f * f, (1.0 - np.cos(phi)) / (safe * safe))
-    w0, w1, w2 = w[:, 0], w[:, 1], w[:, 2]
-    c0, c1, c2 = w1 * u2 - w2 * u1, w2 * u0 - w0 * u2, w0 * u1 - w1 * u0
-    e0, e1, e2 = w1 * c2 - w2 * c1, w2 * c0 - w0 * c2, w0 * c1 - w1 * c0
-    return np.column_stack([u0 - a * c0 + b * e0, u1 - a * c1 + b * e1, u2 - a * c2 + b * e2])
-
-
 def test_body_and_scanner_vectors_are_the_numpy_numbers():
     traj = _trajectory()
     assert (traj._angles < 1e-6).any() and (traj._angles > 1e-6).any()  # both branches
     t, x = _points(traj)
-    body = _to_body_numpy(traj, t, x)
+    body = numpy_forms.body_vectors(traj, t, x)
     assert np.array_equal(traj.to_body(t, x), body)
     calib = SensorCalibration("S", [0.3, -0.2, -1.1], np.radians([1.0, -2.0, 91.0]))
     v = body - calib.lever_arm
@@ -199,21 +176,6 @@ def test_unique_inverse_of_a_flattened_table_is_numpys():
     assert np.array_equal(got_u, uniq) and np.array_equal(got_i, inv.ravel())
 
 
-def _near_control_numpy(control, reach, local):
-    """control._near_control as it was written in numpy (session 12)."""
-    ij = np.floor(local[:, :2] / reach).astype(np.int64)
-    lo, hi = ij.min(axis=0), ij.max(axis=0)
-    shape = hi - lo + 1
-    if shape.prod() > 4 * len(local) + 65536:
-        return np.arange(len(local))
-    marked = np.zeros(shape, bool)
-    for c in np.floor(control[:, :2] / reach).astype(np.int64) - lo:
-        a, b = np.maximum(c - 1, 0), np.minimum(c + 2, shape)
-        if np.all(a < b):
-            marked[a[0] : b[0], a[1] : b[1]] = True
-    return np.flatnonzero(marked[ij[:, 0] - lo[0], ij[:, 1] - lo[1]])
-
-
 def test_the_points_near_control_are_those_of_the_numpy_grid():
     from mmsqa.planes.near import _near_control
 
@@ -234,10 +196,12 @@ def test_the_points_near_control_are_those_of_the_numpy_grid():
     )
     for reach in (0.6, 1.0, 3.0):
         got = _near_control(control, reach, local)
-        assert got.size > 50 and np.array_equal(got, _near_control_numpy(control, reach, local))
+        assert got.size > 50 and np.array_equal(
+            got, numpy_forms.near_squares(control, reach, local)
+        )
     scattered = np.vstack([local[:10], [[1e6, 1e6, 0.0]]])  # a grid too large: every point
     assert np.array_equal(_near_control(control, 0.6, scattered), np.arange(11))
-    assert np.array_equal(_near_control_numpy(control, 0.6, scattered), np.arange(11))
+    assert np.array_equal(numpy_forms.near_squares(control, 0.6, scattered), np.arange(11))
 
 
 def test_tile_keys_are_the_numpy_formula():
@@ -343,19 +307,6 @@ def test_grid_keys_are_the_numpy_keys_and_clip_to_the_grid():
     assert np.array_equal(rel, d - ijk * cell)
 
 
-def _fit_plane_numpy(n, s, ss):
-    """planes.fit.fit_plane as it was written in numpy (session 13)."""
-    from mmsqa.planes.fit import PlaneFit
-
-    c = s / n
-    cov = ss / n - np.outer(c, c)
-    w, v = np.linalg.eigh(cov)
-    normal = v[:, 0]
-    if normal[2] < -1e-9 or (abs(normal[2]) <= 1e-9 and normal[0] < 0):
-        normal = -normal
-    return PlaneFit(c, normal, w)
-
-
 def test_fit_plane_is_the_numpy_fit():
     """Compiled, the plane of the sums has numpy's numbers: numba's eigh is LAPACK's as numpy's
     is. Thin and thick planes at any orientation, vertical and horizontal ones (the sign
@@ -373,49 +324,9 @@ def test_fit_plane_is_the_numpy_fit():
         cases.append((float(len(p)), p.sum(0), p.T @ p))
     cases.append((4, np.array([4.0, 8, 12]), np.full((3, 3), 50.0)))  # integers, an int count
     for n, s, ss in cases:
-        got, want = fit_plane(n, s, ss), _fit_plane_numpy(n, s, ss)
+        got, want = fit_plane(n, s, ss), numpy_forms.plane_fit(n, s, ss)
         for name in ("centroid", "normal", "eigenvalues"):
             assert np.array_equal(getattr(got, name), getattr(want, name)), name
-
-
-def _grow_numpy(order, first, nbrs, normals, centroid, cells, cnt, s, ss, cos_max, distance):
-    """The growing loop of planes.extract as it was written in Python (session 11)."""
-    from collections import deque
-
-    fit_plane = _fit_plane_numpy
-
-    region = [-1] * len(normals)
-    regions = []
-    for seed in order:
-        if region[seed] >= 0:
-            continue
-        rid = len(regions)
-        members = [seed]
-        region[seed] = rid
-        n_acc = cnt[cells[seed]]
-        s_acc, ss_acc = s[cells[seed]].copy(), ss[cells[seed]].copy()
-        plane = fit_plane(n_acc, s_acc, ss_acc)
-        queue = deque([seed])
-        while queue:
-            cur = queue.popleft()
-            for j in nbrs[first[cur] : first[cur + 1]]:
-                if region[j] >= 0:
-                    continue
-                if abs(normals[j] @ plane.normal) < cos_max:
-                    continue
-                if abs(plane.normal @ (centroid[j] - plane.centroid)) > distance:
-                    continue
-                region[j] = rid
-                members.append(j)
-                queue.append(j)
-                k = cells[j]
-                n_acc += cnt[k]
-                s_acc += s[k]
-                ss_acc += ss[k]
-                if len(members) % 4 == 0:
-                    plane = fit_plane(n_acc, s_acc, ss_acc)
-        regions.append(members)
-    return region, regions
 
 
 def _road_and_wall(rng, n, slope, crown, wall_y, bend):
@@ -457,83 +368,12 @@ def test_grown_regions_are_those_of_the_python_loop():
     cos_max = np.cos(np.radians(5.0))
     args = (order, first, nbrs, normals, centroid, cells, cm.cnt, cm.s, cm.ss, cos_max, 0.05)
     region, joined, starts = grow_regions(*args)
-    want_region, want_regions = _grow_numpy(*args)
+    want_region, want_regions = numpy_forms.grow_regions(*args)
     assert len(want_regions) > 3 and max(len(r) for r in want_regions) > 100
     assert region.tolist() == want_region
     assert [
         joined[a:b].tolist() for a, b in zip(starts[:-1], starts[1:], strict=True)
     ] == want_regions
-
-
-def _finish_numpy(
-    joined,
-    starts,
-    cells,
-    cnt,
-    s,
-    ss,
-    normals,
-    centroid,
-    by_region,
-    first,
-    inv,
-    xyz,
-    t,
-    min_cells,
-    max_angle,
-    region_distance,
-    min_points,
-    max_thickness,
-    samples,
-):
-    """How planes.extract made patches of the grown regions in numpy (session 17): each region
-    trimmed, its points fitted, the close ones kept, summed (BLAS) and sampled."""
-    from mmsqa.planes.fit import fit_plane
-
-    def trim(members):
-        cos_keep = np.cos(np.radians(max_angle / 3.0))
-        for _ in range(3):
-            k = cells[members]
-            fit = fit_plane(cnt[k].sum(), s[k].sum(axis=0), ss[k].sum(axis=0))
-            ok = (np.abs(normals[members] @ fit.normal) >= cos_keep) & (
-                np.abs((centroid[members] - fit.centroid) @ fit.normal) <= 0.5 * region_distance
-            )
-            if ok.all():
-                break
-            members = members[ok]
-            if len(members) < min_cells:
-                break
-        return members
-
-    out = []
-    for rid in range(starts.size - 1):
-        grown = joined[starts[rid] : starts[rid + 1]]
-        if len(grown) < min_cells:
-            continue
-        kept = trim(grown)
-        if len(kept) < min_cells:
-            continue
-        keep_cell = np.zeros(cnt.size, bool)
-        keep_cell[cells[kept]] = True
-        sel = by_region[first[rid] : first[rid + 1]]
-        sel = sel[keep_cell[inv[sel]]]
-        if sel.size < min_points:
-            continue
-        pts = xyz[sel]
-        fit = fit_plane(float(sel.size), pts.sum(axis=0), pts.T @ pts)
-        if fit.thickness > max_thickness:
-            continue
-        close = np.abs((pts - fit.centroid) @ fit.normal) < 2.0 * max(fit.thickness, 0.003)
-        keep = sel[close]
-        if keep.size < min_points:
-            continue
-        kp, tk = pts[close], t[keep]
-        order_t = keep[np.argsort(tk, kind="stable")]
-        pick = order_t[
-            np.linspace(0, order_t.size - 1, min(samples, order_t.size)).astype(np.int64)
-        ]
-        out.append((rid, keep.size, kp.sum(axis=0), kp.T @ kp, tk.min(), tk.max(), kept, pick))
-    return out
 
 
 @pytest.mark.parametrize(("samples", "ordered"), [(1, False), (2, False), (40, False), (40, True)])
@@ -585,7 +425,7 @@ def test_finished_regions_are_those_of_the_numpy_steps(samples, ordered):
         xyz,
         t,
     )
-    want = _finish_numpy(*common, 4, 8.0, 0.08, 50, 0.006, samples)
+    want = numpy_forms.finish_regions(*common, 4, 8.0, 0.08, 50, 0.006, samples)
     got = finish_regions(*common, 4, np.cos(np.radians(8.0 / 3.0)), 0.04, 50, 0.006, samples)
     found, count, sums, outer, t_min, t_max, kept, kept_at, picks, pick_at = got
     # some regions trimmed, some too thick, some patches
@@ -616,31 +456,6 @@ def test_plane_normal_is_fit_plane():
         assert np.array_equal(got, fit.normal) and np.array_equal(centre, fit.centroid)
 
 
-def _best_try_numpy(xyz, triples, through, reach, inlier, near):
-    """The tries of control.fit_plane_robust as they were written in numpy (session 11)."""
-
-    best, best_score = np.zeros(len(xyz), bool), 0
-    for ia, ib, ic in triples:
-        a, b, c = xyz[ia], xyz[ib], xyz[ic]
-        n = np.cross(b - a, c - a)  # what control._cross gave, to the bit (session 11's test)
-        norm = np.linalg.norm(n)
-        if norm < 1e-6:
-            continue
-        if through is not None and abs((through - a) @ n) / norm > reach:
-            continue
-        unit = n / norm
-        inl = np.abs((xyz - a) @ unit) < inlier
-        if through is not None:
-            rel = xyz - through
-            along = rel - np.outer(rel @ unit, unit)
-            score = int((inl & (np.einsum("ij,ij->i", along, along) < near**2)).sum())
-        else:
-            score = int(inl.sum())
-        if score > best_score:
-            best, best_score = inl, score
-    return best
-
-
 def test_the_best_plane_try_is_the_numpy_loops():
     from mmsqa.compiled.ransac import best_plane_try
 
@@ -664,7 +479,7 @@ def test_the_best_plane_try_is_the_numpy_loops():
         (np.array([0.5, 2.0, 0.15]), 0.4),
         (np.array([0.5, -1.0, 0.0]), 0.05),
     ):
-        want = _best_try_numpy(xyz, triples, through, reach, 0.02, 0.5)
+        want = numpy_forms.best_plane_try(xyz, triples, through, reach, 0.02, 0.5)
         at = np.full(3, np.nan) if through is None else through
         got = best_plane_try(xyz, triples, at, reach, 0.02, 0.5)
         assert want.any() and np.array_equal(got, want)
@@ -793,28 +608,6 @@ def test_the_cubic_at_the_points_is_the_designs_product_to_rounding():
     assert not np.array_equal(out, expected)  # it is not the products themselves
 
 
-def _grid_pairs(lo, hi, files, grid=10.0):
-    """The candidate pairs as the matching found them before box_pairs: a hash grid of 10 m,
-    every pair of boxes in one grid cell tested."""
-    cells = {}
-    for i in range(len(lo)):
-        for gx in range(int(np.floor(lo[i, 0] / grid)), int(np.floor(hi[i, 0] / grid)) + 1):
-            for gy in range(int(np.floor(lo[i, 1] / grid)), int(np.floor(hi[i, 1] / grid)) + 1):
-                cells.setdefault((gx, gy), []).append(i)
-    pairs = [np.zeros((0, 2), np.int64)]
-    for members in cells.values():
-        m = np.array(members)
-        a, b = np.triu_indices(m.size, 1)
-        ii, jj = m[a], m[b]
-        keep = (
-            (files[ii] != files[jj])
-            & np.all(lo[ii] <= hi[jj], axis=1)
-            & np.all(lo[jj] <= hi[ii], axis=1)
-        )
-        pairs.append(np.column_stack([ii[keep], jj[keep]]))
-    return np.unique(np.sort(np.vstack(pairs), axis=1), axis=0)
-
-
 def test_box_pairs_are_the_grids_pairs():
     """compiled.overlap.box_pairs (a sweep along x) finds the pairs the hash grid found: boxes
     of different files that meet, touching ones included, in the same order."""
@@ -829,41 +622,8 @@ def test_box_pairs_are_the_grids_pairs():
     hi[50:100] = lo[50:100] + 3.0
     files = rng.integers(0, 6, n)
     got = box_pairs(lo, hi, files)
-    assert len(got) > 1000 and np.array_equal(got, _grid_pairs(lo, hi, files))
+    assert len(got) > 1000 and np.array_equal(got, numpy_forms.box_pairs(lo, hi, files))
     assert box_pairs(lo[:1], hi[:1], files[:1]).shape == (0, 2)
-
-
-def _numpy_pair_separations(
-    a_rows,
-    a_keys,
-    a_step,
-    a_normal,
-    a_centroid,
-    b_rows,
-    b_keys,
-    b_normal,
-    b_centroid,
-    cos_max,
-    up,
-    side,
-):
-    """The numpy steps the swath separation took before compiled.swath (kept as the test's
-    reference): the owners by a search per offset, then gathers and einsum."""
-    found = np.full(a_rows.size, -1, np.int64)
-    for off in (0, -1, 1):
-        want = a_keys + off * a_step
-        at = np.clip(np.searchsorted(b_keys, want), 0, b_keys.size - 1)
-        hit = (b_keys[at] == want) & (found < 0)
-        found[hit] = b_rows[at[hit]]
-    keep = found >= 0
-    ia, ib = a_rows[keep], found[keep]
-    na, nb = a_normal[ia], b_normal[ib]
-    agree = np.einsum("ij,ij->i", na, nb) >= cos_max
-    ia, ib, n = ia[agree], ib[agree], na[agree] + nb[agree]
-    n /= np.linalg.norm(n, axis=1)[:, None]
-    d = np.einsum("ij,ij->i", b_centroid[ib] - a_centroid[ia], n)
-    kind = np.where(np.abs(n[:, 2]) >= up, 0, np.where(np.abs(n[:, 2]) <= side, 1, 2))
-    return ia, d, kind
 
 
 def test_pair_separations_are_the_numpy_steps():
@@ -902,28 +662,12 @@ def test_pair_separations_are_the_numpy_steps():
         np.sin(np.radians(30.0)),
     )
     rows, d, kind = pair_separations(*args)
-    rows0, d0, kind0 = _numpy_pair_separations(*args)
+    rows0, d0, kind0 = numpy_forms.pair_separations(*args)
     assert rows.size > 1000 and np.array_equal(rows, rows0) and np.array_equal(kind, kind0)
     assert np.abs(d - d0).max() <= 4 * np.spacing(0.5)
     assert set(kind.tolist()) >= {0, 1}
     empty = pair_separations(*args[:5], b_rows[:0], keys[:0], nb, cb, *args[9:])
     assert [a.size for a in empty] == [0, 0, 0]
-
-
-def _nearest_rect_numpy(o, d, c, nrm, u, v, half, max_range):
-    """The simulator's numpy steps before the kernel (mmsqa.simulate.scene, session 14)."""
-    n = len(o)
-    denom = d @ nrm.T
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = ((c * nrm).sum(1)[None, :] - o @ nrm.T) / denom
-    ou = o @ u.T - (c * u).sum(1)[None, :]
-    ov = o @ v.T - (c * v).sum(1)[None, :]
-    qu = ou + t * (d @ u.T)
-    qv = ov + t * (d @ v.T)
-    ok = (t > 0.05) & (t < max_range) & (np.abs(qu) <= half[:, 0]) & (np.abs(qv) <= half[:, 1])
-    t = np.where(ok, t, np.inf)
-    k = np.argmin(t, axis=1)
-    return t[np.arange(n), k], k
 
 
 def test_the_nearest_rectangle_hit_is_the_numpy_steps():
@@ -946,7 +690,7 @@ def test_the_nearest_rectangle_hit_is_the_numpy_steps():
     c = rng.uniform(-20, 20, (r, 3))
     c[11], nrm[11], u[11], v[11] = c[10], nrm[10], u[10], v[10]  # a rectangle twice
     half = rng.uniform(1, 15, (r, 2))
-    want_t, want_k = _nearest_rect_numpy(o, d, c, nrm, u, v, half, 40.0)
+    want_t, want_k = numpy_forms.nearest_rect_hits(o, d, c, nrm, u, v, half, 40.0)
     t, k = nearest_rect_hits(
         d @ nrm.T,
         o @ nrm.T,

@@ -12,8 +12,11 @@ twenty terms in four partial sums; a patch's sums, ``regions.finish_regions``, p
 plane's normal equations, ``normals``, over each point's nonzeros); so do the two kernels that compute another way
 on purpose, the swath separation's (``eigen``: Jacobi rotations for LAPACK's eigen-solver;
 ``swath``: its dot products in the order of the axes), whose last bits differ; ``likelihood`` calls SciPy's own ``log_ndtr``, the function its ufunc
-calls. The tests hold
-each kernel against its numpy form. Compiled on first use into the package's ``__pycache__`` (``cache``:
+calls. The readable numpy forms of the loops that are more than one numpy expression live
+beside the kernels, in :mod:`mmsqa.compiled.numpy_forms` (region growing and patch finishing,
+the robust plane tries, the world-to-body vectors, the control's grid, the box pairs, the
+swath separation's pairs, the simulator's ray cast); the tests hold each kernel to its numpy
+form, to the bit where the rule holds. Compiled on first use into the package's ``__pycache__`` (``cache``:
 once per machine, not per process; ``NUMBA_CACHE_DIR`` moves it), with numpy's arithmetic
 errors (a division by zero gives inf or nan, as in numpy, instead of raising) and without the
 GIL (threads may run them side by side). numba's cache knows a kernel by its own file only, and
