@@ -3,7 +3,10 @@ simulated mission per test session."""
 
 from __future__ import annotations
 
+import fcntl
 import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -20,13 +23,62 @@ def shared_file(*parts: str) -> Path:
     return path
 
 
-@pytest.fixture(scope="session")
-def small_mission(tmp_path_factory) -> Path:
-    """A simulated mission (preset small, seed 7): the folder with project.toml and truth/."""
+SMALL = "small-mission-seed7"  #: the shared simulation's folder, beside the test processes'
+
+
+def _simulate_small(out: Path) -> None:
     from mmsqa.simulate.mission import simulate
 
-    out = tmp_path_factory.mktemp("sim") / "mission"
     simulate(out, seed=7, preset_name="small", show_progress=False)
+
+
+def _simulate_shared(shared: Path) -> None:
+    """Simulate into ``shared`` whole, or not at all (a failed simulation leaves nothing)."""
+    partial = shared.with_name(shared.name + ".part")
+    shutil.rmtree(partial, ignore_errors=True)
+    _simulate_small(partial)
+    partial.rename(shared)
+
+
+def pytest_sessionstart(session: pytest.Session) -> None:
+    """With several test processes: the small mission simulated once, in a process of its own
+    started here, while the test processes run the tests that do not need it. It holds the
+    lock on the shared folder until the mission is there; the fixture waits on that lock."""
+    config = session.config
+    if hasattr(config, "workerinput") or not getattr(config.option, "numprocesses", None):
+        return
+    shared = config._tmp_path_factory.getbasetemp() / SMALL  # type: ignore[attr-defined]
+    lock = open(f"{shared}.lock", "w")  # handed on to the process below
+    fcntl.flock(lock, fcntl.LOCK_EX)
+    code = f"import conftest, pathlib; conftest._simulate_shared(pathlib.Path({str(shared)!r}))"
+    config._small_mission = subprocess.Popen(  # type: ignore[attr-defined]
+        [sys.executable, "-c", code], cwd=Path(__file__).parent, pass_fds=[lock.fileno()]
+    )
+    lock.close()  # the process holds the lock now, until it ends
+
+
+def pytest_sessionfinish(session: pytest.Session) -> None:
+    simulating = getattr(session.config, "_small_mission", None)
+    if simulating is not None:
+        simulating.wait()
+
+
+@pytest.fixture(scope="session")
+def small_mission(tmp_path_factory, worker_id) -> Path:
+    """A simulated mission (preset small, seed 7): the folder with project.toml and truth/,
+    this test process's own. Simulated once for the session's test processes (beside the
+    first tests: :func:`pytest_sessionstart`) and copied for each, so that no test process
+    sees another's outputs."""
+    out = tmp_path_factory.mktemp("sim") / "mission"
+    if worker_id == "master":  # one test process
+        _simulate_small(out)
+        return out
+    shared = tmp_path_factory.getbasetemp().parent / SMALL
+    with open(f"{shared}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)  # released when the file is closed
+        if not (shared / "project.toml").exists():  # its process failed: said here
+            _simulate_shared(shared)
+    shutil.copytree(shared, out)
     return out
 
 

@@ -4,6 +4,7 @@ too: they are dependencies all the same), the pure core below the stages, and th
 from __future__ import annotations
 
 import ast
+import functools
 import importlib
 from pathlib import Path
 
@@ -38,7 +39,8 @@ def _nodes(tree: ast.AST):
         todo += list(ast.iter_child_nodes(node))
 
 
-def import_graph() -> dict[str, set[str]]:
+@functools.cache  # the sources do not change while the tests run: parsed once
+def import_graph() -> dict[str, frozenset[str]]:
     """mmsqa module -> the mmsqa modules it imports at run time (anywhere in it)."""
     modules = {_module_name(p): p for p in PACKAGE.rglob("*.py")}
     graph: dict[str, set[str]] = {}
@@ -61,7 +63,7 @@ def import_graph() -> dict[str, set[str]]:
                 if c in modules and c != name:
                     deps.add(c)
                     break
-        graph[name] = deps
+        graph[name] = frozenset(deps)
     return graph
 
 
