@@ -94,7 +94,7 @@ def differences(a: dict, b: dict, rtol: float = 1e-6, atol: float = 1e-9) -> lis
     for k in a["corrections"]:
         va = np.array(a["corrections"][k]["values"])
         vb = np.array(b["corrections"].get(k, {}).get("values", []))
-        if va.shape != vb.shape or not np.allclose(va, vb, rtol=rtol, atol=atol):
+        if va.shape != vb.shape or not np.allclose(va, vb, rtol=rtol, atol=atol, equal_nan=True):
             out.append(f"corrections {k} differ")
     for k in sorted(b["summary"]):
         x, y = a["summary"].get(k), b["summary"][k]

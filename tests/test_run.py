@@ -203,7 +203,9 @@ def test_outputs_are_those_recorded(run):
     to stop at the parameters whose step is below the tolerance (one corrected point of 1.5
     million moved by one unit of its grid, the corrections by 4.5e-10 m at most) and the swath
     separation's cell planes came from compiled Jacobi rotations (its statistics in the last
-    bits; the separation was not recorded before). A change that means to alter the results
+    bits; the separation was not recorded before), and again when the held common vertical
+    lever arm lost its standard deviation (NaN in the corrections and the summary; nothing
+    else changed). A change that means to alter the results
     records a new reference: ``python tests/fingerprint.py RUN > tests/data/...``."""
     from fingerprint import differences, fingerprint
 
@@ -631,3 +633,33 @@ def test_a_single_airborne_strip_says_it_holds_one_pass(tmp_path):
     said = " | ".join(r["text"] for r in s["verdict"]["reasons"])
     assert s["verdict"]["status"] == "amber"
     assert "the relative accuracy is not checked: the points hold one pass (36 (ALS))" in said
+
+
+def test_the_held_common_vertical_lever_arm_has_no_standard_deviation_anywhere(run):
+    """The sensors' common vertical lever arm is a datum (lever_arm_vertical = "relative"): no
+    ± for it in the tables, the summary, the report or the corrected calibration, which say
+    it is held; the difference the data determine between the two sensors has its own."""
+    import csv
+    import tomllib
+
+    f = run.folder
+    rows = {r["parameter"]: r for r in csv.DictReader(open(f / "adjust" / "parameters.csv"))}
+    for s in ("S1", "S2"):
+        z = rows[f"lever arm z {s}"]
+        assert z["std"] == "" and z["determined"].startswith("relative: common part held")
+        assert rows[f"lever arm x {s}"]["determined"] == "estimated"
+        assert float(rows[f"lever arm x {s}"]["std"]) > 0
+    diff = rows["lever arm z S2 - S1"]
+    assert diff["group"] == "lever arm differences" and diff["determined"].startswith("estimated")
+    doc = tomllib.loads((f / "adjust" / "adjustment.toml").read_text())
+    assert "held at the installation value" in doc["sensors"]["S1"]["held"]["lever arm z"]
+    std = doc["lever_arm_differences"]["lever arm z S2 - S1"]["std_m"]
+    assert 0 < std < 0.01 and abs(std - float(diff["std"])) <= 5e-5  # the CSV: 4 decimals
+    estimates = run.adjustment.sensor_estimates()
+    assert all(e.held == ("lever arm z",) for e in estimates.values())
+    assert [d["parameter"] for d in run.adjustment.datum_differences()] == ["lever arm z S2 - S1"]
+    report = (f / "report" / "report.html").read_text()
+    assert report.count("common part held *") == 2 and "lever arm z S2 - S1" in report
+    assert "held at the installation value" in report
+    calibration = (f / "corrected" / "calibration.toml").read_text()
+    assert "common vertical lever arm is held at the installation" in calibration

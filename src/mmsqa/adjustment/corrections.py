@@ -37,7 +37,10 @@ class Corrections:
     sensor: NDArray[
         np.float64
     ]  #: (S, 8) boresight x y z [rad], lever arm x y z [m], range offset [m], scan scale
-    sensor_std: NDArray[np.float64]  #: (S, 8), 0 where held fixed
+    #: (S, 8), 0 where held fixed, NaN where the common part is a datum held at the
+    #: installation value and only the differences between the sensors are determined (the
+    #: vertical lever arms: :attr:`mmsqa.adjustment.model.Layout.datum`)
+    sensor_std: NDArray[np.float64]
     spline: TrajectorySpline
     position: NDArray[np.float64]  #: (coefficients, 3) east, north, up [m]
     attitude: NDArray[np.float64]  #: (coefficients, 3) about east, north, up [rad]
@@ -51,6 +54,7 @@ class Corrections:
     def from_result(cls, layout: Layout, theta: NDArray, covariance: Covariance) -> Corrections:
         pad = np.append(theta, 0.0)
         std = np.append(covariance.std, 0.0)
+        std[list(layout.datum)] = np.nan  # a datum: no standard deviation
         n = layout.spline.size
         band = np.zeros((n, DEGREE + 1, 3))
         if layout.position >= 0:

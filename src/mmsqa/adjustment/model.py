@@ -102,6 +102,10 @@ class Layout:
     attitude_plan: AttitudePlan
     #: (spline coefficients,) index of each attitude coefficient's east parameter, -1 if held
     attitude_index: NDArray[np.int64]
+    #: parameters whose common part is a datum held at the installation value, not estimated:
+    #: the sensors' vertical lever arms with ``lever_arm_vertical = "relative"`` (their mean
+    #: held at zero); only their differences are determined (:meth:`differences`)
+    datum: tuple[int, ...] = ()
 
     @property
     def size(self) -> int:
@@ -179,6 +183,7 @@ class Layout:
         prior = sp.diags(1.0 / np.nan_to_num(own, nan=np.inf) ** 2, format="csr")
         for first, block in blocks:
             prior = prior + _placed(block, first, size)
+        datum: tuple[int, ...] = ()
         if cfg.lever_arm and cfg.lever_arm_vertical == "relative":
             # a level vehicle cannot tell a vertical lever arm common to all sensors from the
             # trajectory height: their mean correction is held at zero (a datum, not a
@@ -189,6 +194,7 @@ class Layout:
                 (ones, (np.repeat(z, z.size), np.tile(z, z.size))), shape=(size, size)
             )
             prior = prior + zz
+            datum = tuple(int(i) for i in z)
         return cls(
             tuple(sensors),
             spline,
@@ -201,6 +207,7 @@ class Layout:
             own,
             plan,
             attitude_index,
+            datum,
         )
 
     @property

@@ -13,7 +13,7 @@ summaries (as the reports give them).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -108,9 +108,18 @@ class TargetOutcome:
     after: NDArray[np.float64] | None
 
 
+#: what the report says of a datum choice instead of a standard deviation
+HELD_DATUM = (
+    "held at the installation value: a level vehicle cannot tell a vertical lever arm common to"
+    " all sensors from the trajectory height, so only the differences between the sensors are"
+    " determined"
+)
+
+
 @dataclass(frozen=True)
 class SensorEstimate:
-    """One sensor's estimated corrections and their standard deviations (0 where held fixed)."""
+    """One sensor's estimated corrections and their standard deviations (0 where held fixed;
+    NaN where the common part is a datum held at the installation value: :data:`HELD_DATUM`)."""
 
     name: str
     boresight_deg: tuple[float, float, float]  #: about the body x, y, z axes
@@ -123,6 +132,12 @@ class SensorEstimate:
     scan_scale_std: float
     latency_s: float = 0.0  #: the points stamped t were measured at t + latency [s]
     latency_std_s: float = 0.0
+
+    @property
+    def held(self) -> tuple[str, ...]:
+        """The corrections whose common part is a datum, not estimated (``"lever arm z"``)."""
+        std = self.lever_arm_std_m
+        return tuple(f"lever arm {ax}" for ax, e in zip("xyz", std, strict=True) if e != e)
 
 
 @dataclass(frozen=True)
@@ -229,6 +244,27 @@ class AdjustmentResult:
                 float(e[SCAN_SCALE]),
                 float(v[LATENCY]),
                 float(e[LATENCY]),
+            )
+        return out
+
+    def datum_differences(self) -> list[dict[str, Any]]:
+        """What the data determine of parameters whose common part is a datum (the sensors'
+        vertical lever arms, :attr:`mmsqa.adjustment.model.Layout.datum`): every sensor's
+        against the first's, the difference [m] and its standard deviation [m]."""
+        lay = self.layout
+        at = np.array(lay.datum, np.int64)
+        if at.size < 2:
+            return []
+        cov = self.covariance.block(at)
+        out = []
+        for k in range(1, at.size):
+            var = cov[k, k] + cov[0, 0] - 2.0 * cov[0, k]
+            out.append(
+                {
+                    "parameter": f"lever arm z {lay.sensors[k]} - {lay.sensors[0]}",
+                    "value_m": float(self.theta[at[k]] - self.theta[at[0]]),
+                    "std_m": float(np.sqrt(max(var, 0.0))),
+                }
             )
         return out
 

@@ -115,7 +115,8 @@ def apply_corrections(
     write_calibration(
         folder / CALIBRATION_FILE,
         corrections.calibrated(mission.calibration),
-        "the calibration corrected by mmsqa: nominal calibration with the estimated corrections",
+        "the calibration corrected by mmsqa: nominal calibration with the estimated corrections"
+        + _held_note(corrections),
     )
     write_record(
         folder / RECORD_FILE,
@@ -134,6 +135,17 @@ TRAJECTORY_FILE, CALIBRATION_FILE, RECORD_FILE = (
     "calibration.toml",
     "apply-run.toml",
 )
+
+
+def _held_note(corrections: Corrections) -> str:
+    """What the corrected calibration file says of a datum held (the vertical lever arms)."""
+    if not np.isnan(corrections.sensor_std[:, 5]).any():
+        return ""
+    return (
+        "\nlever_arm_m z: the sensors' common vertical lever arm is held at the installation"
+        "\nvalue (the data cannot tell it from the trajectory height); only the differences"
+        "\nbetween the sensors are estimated"
+    )
 
 
 def corrected_path(folder: Path, source: str | Path) -> Path:

@@ -19,7 +19,8 @@ def _print_sensors(estimates: dict[str, SensorEstimate]) -> None:
         bs = ", ".join(f"{x:+.4f}" for x in e.boresight_deg)
         la = ", ".join(f"{x * 1000:+.1f}" for x in e.lever_arm_m)
         late = f", latency {1000 * e.latency_s:+.2f} ms" if e.latency_std_s else ""
-        print(f"  {name}: boresight [{bs}] deg, lever arm [{la}] mm{late}")
+        held = f" ({', '.join(e.held)}: common part held)" if e.held else ""
+        print(f"  {name}: boresight [{bs}] deg, lever arm [{la}] mm{held}{late}")
 
 
 def _print_verdict(verdict: Verdict) -> None:

@@ -4,6 +4,8 @@
   corrections with their standard deviations, residuals per observation group before and after,
   control and check points, removed observations, warnings;
 * ``parameters.csv``: every estimated parameter with its value, standard deviation and prior;
+  a parameter whose common part is a datum (the vertical lever arms) has no standard deviation
+  and says so, and the differences the data determine follow as rows of their own;
 * ``correlations.csv``: the largest correlation between every two parameter groups that an
   observation or a prior term links;
 * ``trajectory-corrections.csv``: the position and attitude corrections every 0.5 s of laser-on
@@ -22,11 +24,11 @@ from typing import Any
 
 import numpy as np
 
-from ..adjustment.result import AdjustmentResult
+from ..adjustment.result import HELD_DATUM, AdjustmentResult
 from ..io.serialize import write_csv, write_toml
 from ..segmentation.segments import Segmentation
 
-__all__ = ["write_adjust_outputs", "group_correlations"]
+__all__ = ["write_adjust_outputs", "group_correlations", "parameter_rows"]
 
 UNITS = {
     "boresight": ("deg", np.degrees(1.0)),
@@ -73,28 +75,50 @@ def group_correlations(result: AdjustmentResult) -> list[dict[str, Any]]:
     return out
 
 
-def write_adjust_outputs(
-    result: AdjustmentResult, folder: Path, segmentation: Segmentation
-) -> None:
-    """Write every output of the adjustment into ``folder``."""
-    folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
+def parameter_rows(result: AdjustmentResult) -> list[dict[str, Any]]:
+    """Every parameter: value, standard deviation, prior and whether the data determine it;
+    a datum (the common vertical lever arm) has no standard deviation, and the differences the
+    data determine follow it."""
     lay = result.layout
     std = result.std
+    datum = set(lay.datum)
     rows = []
     for i, (name, group) in enumerate(zip(lay.names, lay.groups, strict=True)):
         unit, scale = UNITS[group.split()[0]]
+        held = i in datum
         rows.append(
             {
                 "parameter": name,
                 "group": group,
                 "unit": unit,
                 "value": result.theta[i] * scale,
-                "std": std[i] * scale,
+                "std": None if held else std[i] * scale,
                 "prior_sigma": lay.sigma[i] * scale,
+                "determined": "relative: common part " + HELD_DATUM if held else "estimated",
             }
         )
-    write_csv(folder / "parameters.csv", rows)
+    for d in result.datum_differences():
+        rows.append(
+            {
+                "parameter": d["parameter"],
+                "group": "lever arm differences",
+                "unit": "m",
+                "value": d["value_m"],
+                "std": d["std_m"],
+                "prior_sigma": None,
+                "determined": "estimated (a difference of the rows above)",
+            }
+        )
+    return rows
+
+
+def write_adjust_outputs(
+    result: AdjustmentResult, folder: Path, segmentation: Segmentation
+) -> None:
+    """Write every output of the adjustment into ``folder``."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    write_csv(folder / "parameters.csv", parameter_rows(result))
     write_csv(folder / "correlations.csv", group_correlations(result))
     corrections = result.corrections
     times = np.concatenate(
@@ -164,8 +188,13 @@ def write_adjust_outputs(
     }
     doc["sensors"] = {
         name: {k: v for k, v in asdict(e).items() if k != "name"}
+        | ({"held": {h: HELD_DATUM for h in e.held}} if e.held else {})
         for name, e in result.sensor_estimates().items()
     }
+    if differences := result.datum_differences():
+        doc["lever_arm_differences"] = {
+            d["parameter"]: {"value_m": d["value_m"], "std_m": d["std_m"]} for d in differences
+        }
     doc["residuals"] = {
         g: {"rms_before_m": d["before"], "rms_after_m": d["after"]}
         for g, d in summary["residuals"].items()

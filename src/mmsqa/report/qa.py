@@ -17,7 +17,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from ..adjustment.result import AdjustmentResult
+from ..adjustment.result import HELD_DATUM, AdjustmentResult
 from ..io.atomic import atomic_write_text
 from ..io.serialize import write_csv, write_json
 from ..project.mission import Mission
@@ -323,15 +323,13 @@ def _html(
             ("lever arm", "lever_arm_m", 1000.0, 1, "mm"),
         ):
             for k, ax in enumerate("xyz"):
+                std = s[key.replace("_deg", "_std_deg").replace("_m", "_std_m")][k]
+                held = std is None or std != std  # a datum: no standard deviation
                 rows.append(
                     [
                         f"{name} {what} {ax}",
                         _fmt(s[key][k], scale, digits),
-                        _fmt(
-                            s[key.replace("_deg", "_std_deg").replace("_m", "_std_m")][k],
-                            scale,
-                            digits,
-                        ),
+                        "common part held *" if held else _fmt(std, scale, digits),
                         unit,
                     ]
                 )
@@ -349,7 +347,14 @@ def _html(
                         unit,
                     ]
                 )
+    differences = res.datum_differences()
+    for d in differences:
+        rows.append(
+            [d["parameter"], _fmt(d["value_m"], 1000.0, 1), _fmt(d["std_m"], 1000.0, 1), "mm"]
+        )
     parts.append(_table(rows, ["parameter", "correction", "std", "unit"]))
+    if res.layout.datum:
+        parts.append(f"<p>* The common vertical lever arm is {html.escape(HELD_DATUM)}.</p>")
     parts.append(f"<p>{PRECISION_CAVEAT}</p>")
 
     corr_rows = [
