@@ -347,7 +347,7 @@ def build_corridor(cfg: SimulationConfig, rng: np.random.Generator) -> Corridor:
         ids = _street(scene, leg, u0, u1)
         b0 = 2.0 if i == 0 else JUNCTION + 1.0
         b1 = leg.length - (2.0 if i == n - 1 else JUNCTION + 1.0)
-        for side in (1.0, -1.0):
+        for side in (1.0,) if cfg.open_side else (1.0, -1.0):
             _buildings(scene, leg, b0, b1, side, rng, control, roofs=cfg.altitude > 0)
         _clutter(scene, leg, b0, b1, cfg.passes, rng, control, ids["road"], ids["sidewalk"])
         if i < n - 1:  # junction square at the end of this leg

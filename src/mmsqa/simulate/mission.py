@@ -51,6 +51,7 @@ from ..io.smrmsg import write_smrmsg
 from ..project.provenance import provenance
 from ..runtime.progress import progress
 from .corridor import TARGET_RADIUS, Corridor, build_corridor
+from .errors import family_errors
 from .motion import drive
 from .perturb import TrajectoryErrors, trajectory_errors
 from .presets import SimulationConfig, preset
@@ -271,7 +272,15 @@ def _simulate_into(
         plain.in_frame(frame, crs.geodetic), frame, crs.geodetic, wander
     )
     true_local = true_sbet.in_frame(frame, crs.geodetic)
-    errs = trajectory_errors(cfg, motion.time, motion.passes, rng)
+    # the direction of travel, for the error processes that follow the track
+    velocity = np.gradient(true_local.position[:, :2], motion.time, axis=0)
+    speed = np.linalg.norm(velocity, axis=1, keepdims=True)
+    travel = np.where(speed > 0.1, velocity / np.maximum(speed, 1e-9), [1.0, 0.0])
+    errs = (
+        trajectory_errors(cfg, motion.time, motion.passes, rng)
+        if cfg.error_process == "bump"
+        else family_errors(cfg, motion.time, motion.passes, travel, rng)
+    )
     rec_sbet = Trajectory.from_local(
         LocalTrajectory(
             sow,

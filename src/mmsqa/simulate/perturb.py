@@ -65,7 +65,8 @@ def trajectory_errors(
     passes: list[tuple[float, float]],
     rng: np.random.Generator,
 ) -> TrajectoryErrors:
-    """Draw the position errors of the recorded trajectory and the RMS that goes with them."""
+    """Draw the position errors of the recorded trajectory and the RMS that goes with them (the
+    "bump" process; the others: :func:`mmsqa.simulate.errors.family_errors`)."""
     t0, t1 = float(time[0]), float(time[-1])
     u = (time - t0) / (t1 - t0)
     offset = rng.normal(0.0, cfg.offset_sigma, 3)

@@ -72,6 +72,15 @@ class SimulationConfig:
     base_attitude_rms_deg: tuple[float, float, float] = (0.005, 0.005, 0.015)
     #: peak attitude error in the outage: roll, pitch, heading [deg] (a lesser INS's drift)
     outage_attitude_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    #: the trajectory error's process (:mod:`mmsqa.simulate.errors`): "bump" (the default: a
+    #: sin² bump in a random direction in the outage and the multipath episode), or one the
+    #: adjustment does not assume: "ins-drift", "multipath-jumps", "random-walk",
+    #: "pass-offset", "attitude-wander", "heading-drift", "mixture"; "none": no trajectory
+    #: error at all (the floor)
+    error_process: str = "bump"
+    #: the buildings on one side of every street left out (a park, a river bank): facades on
+    #: one side only
+    open_side: bool = False
     #: the vehicle flies this high above the road, level (a UAV); 0: a car on the road [m]
     altitude: float = 0.0
     #: control: at most this many of the corridor's candidates (the small one has 40 and 14),
