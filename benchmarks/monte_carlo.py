@@ -38,11 +38,7 @@ GROUPS = ("boresight", "lever arm", "trajectory")
 def normalised_errors(
     project: Path, truth: Path, settings: dict[str, dict[str, object]] | None = None
 ) -> dict[str, list[float]]:
-    from scipy.spatial.transform import Rotation
-
     from mmsqa.adjustment.rounds import tie_and_adjust
-    from mmsqa.io.calibration import read_calibration
-    from mmsqa.io.sbet import read_sbet
     from mmsqa.project.mission import load_mission
     from mmsqa.runtime.executors import LocalExecutor, closing
     from mmsqa.segmentation.stage import segment
@@ -53,6 +49,17 @@ def normalised_errors(
     seg = segment(mission).segmentation
     with closing(LocalExecutor(2)) as ex:
         adj = tie_and_adjust(mission, seg, executor=ex).adjustment
+    return errors_of(mission, seg, adj, truth)
+
+
+def errors_of(mission, seg, adj, truth: Path) -> dict[str, list[float]]:
+    """Every estimate with a truth the data can see, divided by its standard deviation."""
+    from scipy.spatial.transform import Rotation
+
+    from mmsqa.core.rotation import euler_zyx
+    from mmsqa.io.calibration import read_calibration
+    from mmsqa.io.sbet import read_sbet
+
     corr = adj.corrections
     true_cal = read_calibration(truth / "calibration.toml")
     out: dict[str, list[float]] = {g: [] for g in GROUPS}
@@ -60,8 +67,6 @@ def normalised_errors(
     for s, name in enumerate(corr.sensors):
         nominal, true = mission.calibration[name], true_cal[name]
         want = Rotation.from_matrix(true.matrix @ nominal.matrix.T).as_rotvec()
-        from mmsqa.core.rotation import euler_zyx
-
         got = Rotation.from_matrix(euler_zyx(corr.sensor[s, 0:3])).as_rotvec()
         bore = (got - want) / corr.sensor_std[s, 0:3]
         out["boresight"] += list(bore)
@@ -114,6 +119,123 @@ def table(errors: dict[str, list[float]]) -> str:
     return "\n".join(rows)
 
 
+#: the geometries of the family runs: changes to the small preset's simulation
+GEOMETRIES: dict[str, dict[str, object]] = {
+    "both-sides": {},  # facades on both sides of every street
+    "one-side": {"open_side": True},  # one side open: a park, a river bank
+    "long-straight": {"legs": ((220.0, 0.0, 0.008),)},  # no turn, no cross street
+    "curves": {"legs": ((60.0, 40.0, 0.010), (60.0, -50.0, 0.005), (60.0, 45.0, 0.0))},
+}
+
+
+def accuracy_of(folder: Path, work: Path, settings: dict[str, dict[str, object]]) -> dict:
+    """One simulated mission run as `mmsqa run` adjusts and applies it: the normalised errors,
+    every point's RMS 3-D error before and after, the along-track, cross-track and vertical
+    RMS after, and inside the GNSS outage against outside it on the same pass."""
+    import tomllib
+
+    from mmsqa.adjustment.rounds import tie_and_adjust
+    from mmsqa.apply.stage import apply_corrections
+    from mmsqa.project.mission import load_mission
+    from mmsqa.runtime.executors import LocalExecutor, closing
+    from mmsqa.segmentation.stage import segment
+    from mmsqa.simulate.evaluate import point_errors, track_errors
+
+    mission = load_mission(folder / "project.toml")
+    if settings:
+        mission = mission.with_settings(**settings)
+    seg = segment(mission).segmentation
+    with closing(LocalExecutor(2)) as ex:
+        adj = tie_and_adjust(mission, seg, executor=ex).adjustment
+        apply_corrections(mission, adj.corrections, work / "corrected", executor=ex)
+    lidar = work / "corrected" / "lidar"
+    total = point_errors(mission, lidar)
+    track = track_errors(mission, lidar)
+    truth = tomllib.loads((folder / "truth" / "truth.toml").read_text())
+    out = {
+        "errors": errors_of(mission, seg, adj, folder / "truth"),
+        "before": total.before,
+        "after": total.after,
+        "along_cross_up": track.rms(-np.inf, np.inf),
+        "outage_in": float("nan"),
+        "outage_out": float("nan"),
+    }
+    outage = [e for e in truth["episodes"] if e["kind"] == "outage"]
+    if outage:
+        e = outage[0]
+        (ps,) = [q for q in truth["passes"] if q["start"] <= e["start"] <= q["end"]] or [None]
+        if ps is not None:
+            out["outage_in"] = track.rms(e["start"], min(e["end"], ps["end"]))[0]
+            out["outage_out"] = track.rms_outside(ps["start"], ps["end"], e["start"], e["end"])[0]
+    return out
+
+
+def family_table(results: dict[tuple[str, str], list[dict]]) -> str:
+    """Per geometry and family: accuracy (every point's RMS 3-D, its floor, along / across /
+    vertical, the outage's along-track against the rest of its pass) and precision (RMS of the
+    normalised errors per group, and the share beyond 2.5)."""
+    rows = [
+        "| geometry | family | seeds | RMS 3-D before [mm] | after [mm] | floor [mm] "
+        "| along / cross / vertical [mm] | outage along in/out | boresight | lever arm "
+        "| trajectory | beyond 2.5 |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for (geometry, family), runs in results.items():
+        floor = results.get((geometry, "none"), [])
+        acu = np.array([r["along_cross_up"] for r in runs])
+        ratio = np.array([r["outage_in"] / r["outage_out"] for r in runs])
+        ratio = ratio[np.isfinite(ratio)]
+        groups = {g: np.concatenate([np.asarray(r["errors"][g]) for r in runs]) for g in GROUPS}
+        pooled = np.concatenate(list(groups.values()))
+        rms = {
+            g: float(np.sqrt(np.mean(v**2))) if v.size else float("nan") for g, v in groups.items()
+        }
+        rows.append(
+            f"| {geometry} | {family} | {len(runs)} "
+            f"| {1000 * np.mean([r['before'] for r in runs]):.1f} "
+            f"| {1000 * np.mean([r['after'] for r in runs]):.1f} "
+            f"| {1000 * np.mean([r['after'] for r in floor]) if floor else float('nan'):.1f} "
+            f"| {' / '.join(f'{1000 * v:.1f}' for v in np.sqrt(np.mean(acu**2, axis=0)))} "
+            f"| {np.median(ratio) if ratio.size else float('nan'):.2f} "
+            f"| {rms['boresight']:.2f} | {rms['lever arm']:.2f} | {rms['trajectory']:.2f} "
+            f"| {np.mean(np.abs(pooled) > 2.5):.1%} |"
+        )
+    return "\n".join(rows)
+
+
+def run_families(args: argparse.Namespace, settings: dict[str, dict[str, object]]) -> None:
+    """The family runs: every geometry, every family and the floor, every seed."""
+    from mmsqa.simulate.mission import simulate
+    from mmsqa.simulate.presets import preset
+
+    families = [f for f in args.families.split(",") if f]
+    if "none" not in families:
+        families.append("none")  # the floor: the same seeds with no trajectory error
+    results: dict[tuple[str, str], list[dict]] = {}
+    for geometry in args.geometries.split(","):
+        for family in families:
+            config = preset(args.preset).with_(error_process=family, **GEOMETRIES[geometry])
+            runs = results.setdefault((geometry, family), [])
+            for seed in range(args.first_seed, args.first_seed + args.seeds):
+                with tempfile.TemporaryDirectory(prefix="mmsqa-mc-") as tmp:
+                    sim = simulate(Path(tmp) / "m", seed=seed, config=config, show_progress=False)
+                    one = accuracy_of(sim.folder, Path(tmp) / "run", settings)
+                runs.append(one)
+                print(
+                    f"{geometry} {family} seed {seed}: {1000 * one['before']:.1f} -> "
+                    f"{1000 * one['after']:.1f} mm RMS 3-D, along/cross/up "
+                    + " / ".join(f"{1000 * v:.1f}" for v in one["along_cross_up"])
+                    + f" mm, outage along in {1000 * one['outage_in']:.1f} out "
+                    f"{1000 * one['outage_out']:.1f} mm",
+                    flush=True,
+                )
+                if args.json:
+                    args.json.write_text(
+                        json.dumps({f"{g} {f}": v for (g, f), v in results.items()})
+                    )
+    print(family_table(results))
+
+
 def _pairs(items: list[str]) -> dict[str, object]:
     """``["a=1", "b=[0, 0]"]`` -> ``{"a": 1, "b": [0, 0]}`` (values are JSON; lists become
     tuples, as the simulation settings hold them)."""
@@ -152,6 +274,17 @@ def main() -> None:
         metavar="SECTION.KEY=VALUE",
         help="a project setting (a JSON value), e.g. --set adjust.variance_components=false",
     )
+    p.add_argument(
+        "--families",
+        default="",
+        help="comma-separated error processes (mmsqa.simulate.errors.FAMILIES): run each with "
+        "apply and report every point's accuracy; the floor (none) is added",
+    )
+    p.add_argument(
+        "--geometries",
+        default="both-sides",
+        help=f"comma-separated geometries for --families: {', '.join(GEOMETRIES)}",
+    )
     args = p.parse_args()
     from mmsqa.simulate.mission import simulate
     from mmsqa.simulate.presets import preset
@@ -162,6 +295,9 @@ def main() -> None:
         section, _, name = key.partition(".")
         settings.setdefault(section, {})[name] = value
 
+    if args.families:
+        run_families(args, settings)
+        return
     errors: dict[str, list[float]] = {g: [] for g in GROUPS}
     for seed in range(args.first_seed, args.first_seed + args.seeds):
         if args.keep:
