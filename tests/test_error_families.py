@@ -110,3 +110,32 @@ def test_the_mixture_holds_every_part_smaller():
 def test_an_unknown_process_is_refused_with_the_choices():
     with pytest.raises(ValueError, match="unknown error process 'gauss'.*ins-drift"):
         _errors("gauss")
+
+
+def test_one_seed_gives_every_family_the_same_scene_calibration_control_and_noise(tmp_path):
+    """The families draw from a stream of their own: a family's run and its floor differ only in
+    the trajectory error (paired comparisons in the Monte Carlo)."""
+    import tomllib
+
+    import laspy
+
+    from mmsqa.simulate.mission import simulate
+    from mmsqa.simulate.presets import preset
+
+    cfg = preset("small").with_(
+        legs=((40.0, 0.0, 0.01),), passes=2, control_planes=4, control_targets=1
+    )
+    runs = {
+        f: simulate(tmp_path / f, seed=3, config=cfg.with_(error_process=f), show_progress=False)
+        for f in ("none", "ins-drift")
+    }
+    a, b = (tmp_path / f for f in runs)
+    assert (a / "control.csv").read_text() == (b / "control.csv").read_text()
+    assert (a / "calibration.toml").read_text() == (b / "calibration.toml").read_text()
+    truth = [tomllib.loads((m / "truth" / "truth.toml").read_text()) for m in (a, b)]
+    assert truth[0]["passes"] == truth[1]["passes"]
+    ta, tb = (laspy.read(m / "truth" / "lidar" / "pass01_S1.laz") for m in (a, b))
+    np.testing.assert_array_equal(ta.xyz, tb.xyz)  # the same true points, the same noise
+    # the outage is on pass 2
+    da, db = (laspy.read(m / "lidar" / "pass02_S1.laz") for m in (a, b))
+    assert np.abs(da.xyz - db.xyz).max() > 0.05  # and only the trajectory error between

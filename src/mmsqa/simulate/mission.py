@@ -276,10 +276,14 @@ def _simulate_into(
     velocity = np.gradient(true_local.position[:, :2], motion.time, axis=0)
     speed = np.linalg.norm(velocity, axis=1, keepdims=True)
     travel = np.where(speed > 0.1, velocity / np.maximum(speed, 1e-9), [1.0, 0.0])
+    # a family's errors come from a stream of their own, so that with one seed every family
+    # (and the floor, "none") has the same scene, calibration, control and noise: paired
     errs = (
         trajectory_errors(cfg, motion.time, motion.passes, rng)
         if cfg.error_process == "bump"
-        else family_errors(cfg, motion.time, motion.passes, travel, rng)
+        else family_errors(
+            cfg, motion.time, motion.passes, travel, np.random.default_rng([seed, 36])
+        )
     )
     rec_sbet = Trajectory.from_local(
         LocalTrajectory(
