@@ -131,7 +131,8 @@ GEOMETRIES: dict[str, dict[str, object]] = {
 def accuracy_of(folder: Path, work: Path, settings: dict[str, dict[str, object]]) -> dict:
     """One simulated mission run as `mmsqa run` adjusts and applies it: the normalised errors,
     every point's RMS 3-D error before and after, the along-track, cross-track and vertical
-    RMS after, and inside the GNSS outage against outside it on the same pass."""
+    RMS after, and inside the GNSS outage against outside it on the same pass; the 1-s bins
+    of the along-track, cross-track and vertical squares (``track``) for other measures."""
     import tomllib
 
     from mmsqa.adjustment.rounds import tie_and_adjust
@@ -160,13 +161,20 @@ def accuracy_of(folder: Path, work: Path, settings: dict[str, dict[str, object]]
         "outage_in": float("nan"),
         "outage_out": float("nan"),
     }
+    out["track"] = {k: getattr(track, k).tolist() for k in ("start", "count", "squares")}
     outage = [e for e in truth["episodes"] if e["kind"] == "outage"]
     if outage:
         e = outage[0]
         (ps,) = [q for q in truth["passes"] if q["start"] <= e["start"] <= q["end"]] or [None]
         if ps is not None:
-            out["outage_in"] = track.rms(e["start"], min(e["end"], ps["end"]))[0]
-            out["outage_out"] = track.rms_outside(ps["start"], ps["end"], e["start"], e["end"])[0]
+            # the outage proper, GNSS off: the episode's end includes the drift's recovery
+            # tail; the simulator draws the outage this long (errors._outage)
+            length = min(
+                truth["simulation"]["config"]["outage_duration"], 0.6 * (ps["end"] - ps["start"])
+            )
+            a, b = e["start"], min(e["start"] + length, ps["end"])
+            out["outage_in"] = track.rms(a, b)[0]
+            out["outage_out"] = track.rms_outside(ps["start"], ps["end"], a, b)[0]
     return out
 
 
@@ -204,7 +212,8 @@ def family_table(results: dict[tuple[str, str], list[dict]]) -> str:
 
 
 def run_families(args: argparse.Namespace, settings: dict[str, dict[str, object]]) -> None:
-    """The family runs: every geometry, every family and the floor, every seed."""
+    """The family runs: every seed, and for each every geometry, every family and the floor
+    (seeds outermost, so that a run cut short holds every family at the seeds it reached)."""
     from mmsqa.simulate.mission import simulate
     from mmsqa.simulate.presets import preset
 
@@ -212,14 +221,21 @@ def run_families(args: argparse.Namespace, settings: dict[str, dict[str, object]
     if "none" not in families:
         families.append("none")  # the floor: the same seeds with no trajectory error
     results: dict[tuple[str, str], list[dict]] = {}
-    for geometry in args.geometries.split(","):
-        for family in families:
-            config = preset(args.preset).with_(error_process=family, **GEOMETRIES[geometry])
-            runs = results.setdefault((geometry, family), [])
-            for seed in range(args.first_seed, args.first_seed + args.seeds):
+    for seed in range(args.first_seed, args.first_seed + args.seeds):
+        for geometry in args.geometries.split(","):
+            for family in families:
+                config = preset(args.preset).with_(error_process=family, **GEOMETRIES[geometry])
+                runs = results.setdefault((geometry, family), [])
                 with tempfile.TemporaryDirectory(prefix="mmsqa-mc-") as tmp:
-                    sim = simulate(Path(tmp) / "m", seed=seed, config=config, show_progress=False)
-                    one = accuracy_of(sim.folder, Path(tmp) / "run", settings)
+                    folder = Path(tmp) / "m"
+                    if args.keep:  # the same missions for every model tried
+                        folder = args.keep / f"{args.preset}-{geometry}-{family}-{seed}"
+                    if not (folder / "project.toml").exists():
+                        simulate(
+                            folder, seed=seed, config=config, show_progress=False, replace=True
+                        )
+                    one = accuracy_of(folder, Path(tmp) / "run", settings)
+                one["seed"] = seed
                 runs.append(one)
                 print(
                     f"{geometry} {family} seed {seed}: {1000 * one['before']:.1f} -> "
@@ -231,9 +247,15 @@ def run_families(args: argparse.Namespace, settings: dict[str, dict[str, object]
                 )
                 if args.json:
                     args.json.write_text(
-                        json.dumps({f"{g} {f}": v for (g, f), v in results.items()})
+                        json.dumps({f"{g}|{f}": v for (g, f), v in results.items()})
                     )
     print(family_table(results))
+
+
+def read_results(path: Path) -> dict[tuple[str, str], list[dict]]:
+    """The family runs a ``--json`` file holds, keyed as :func:`run_families` keys them."""
+    raw = json.loads(path.read_text())
+    return {tuple(k.split("|", 1)): v for k, v in raw.items()}  # type: ignore[misc]
 
 
 def _pairs(items: list[str]) -> dict[str, object]:
@@ -257,7 +279,8 @@ def main() -> None:
         "--keep",
         type=Path,
         metavar="DIR",
-        help="keep the simulated missions in DIR/<preset>-<seed> and reuse those already there "
+        help="keep the simulated missions in DIR/<preset>-<seed> (with --families "
+        "DIR/<preset>-<geometry>-<family>-<seed>) and reuse those already there "
         "(a city mission takes about 20 minutes to simulate); without it they are deleted",
     )
     p.add_argument(
@@ -285,7 +308,16 @@ def main() -> None:
         default="both-sides",
         help=f"comma-separated geometries for --families: {', '.join(GEOMETRIES)}",
     )
+    p.add_argument(
+        "--table",
+        type=Path,
+        metavar="JSON",
+        help="print the family table of a --json file written by an earlier --families run",
+    )
     args = p.parse_args()
+    if args.table:
+        print(family_table(read_results(args.table)))
+        return
     from mmsqa.simulate.mission import simulate
     from mmsqa.simulate.presets import preset
 
