@@ -7,6 +7,7 @@ The figures these tests assert are measured and recorded in the issue notes.
 
 from __future__ import annotations
 
+import csv
 import dataclasses
 
 import numpy as np
@@ -86,8 +87,9 @@ def test_calibration_is_recovered(mission, small_mission, adjusted):
     assert np.abs(bore[:, :2]).max() < 0.005  # roll and pitch of the mounting to 0.005 deg
     # heading: on this 200 m corridor its standard deviation is 0.0045 deg (0.005 deg moves a
     # point by 0.9 mm at 10 m); the city mission, with longer ranges, gets 0.0012 deg. Within
-    # three of its reported standard deviations (and 0.015 deg)
-    heading_std = np.degrees(adjusted.corrections.sensor_std[:, 2])
+    # three of the standard deviations the data give it (the simulated INS makes no attitude
+    # error, so the boresight's as a calibration, with the INS's 0.015 deg in it, would be loose)
+    heading_std = np.degrees(adjusted.result.sensor_data_std()[:, 2])
     assert np.all(np.abs(bore[:, 2]) < 3 * heading_std) and np.abs(bore[:, 2]).max() < 0.015
 
 
@@ -132,14 +134,15 @@ def test_points_and_check_points(mission, small_mission, adjusted, samples):
 
 def test_sigma0_and_precision_are_honest(mission, small_mission, adjusted):
     """The a-posteriori point noise (sigma0 times the estimated component) is the point-to-plane
-    noise (5 mm range noise seen at an angle), and the reported standard deviations match the
-    actual calibration errors."""
+    noise (5 mm range noise seen at an angle), and the standard deviations the data give match
+    the actual calibration errors (the simulated INS makes no attitude error: a boresight's as a
+    calibration, with the INS's stated accuracy in it, is tested apart)."""
     res = adjusted.result
     assert 0.002 < res.summary().point_sigma_a_posteriori_m < 0.005
     err = _calibration_errors(mission, small_mission, adjusted)
     z = []
     for s, name in enumerate(adjusted.corrections.sensors):
-        std = adjusted.corrections.sensor_std[s]
+        std = adjusted.result.sensor_data_std()[s]
         lever, bore = err[name]
         z += list(lever[:2] / std[3:5]) + list(bore / np.degrees(std[0:3]))
     ratio = float(np.sqrt(np.mean(np.square(z))))
@@ -337,6 +340,45 @@ def test_attitude_auto_estimates_where_the_accuracy_file_says_the_ins_drifts(mis
     theta[layout.attitude :] = 1e-4
     coef = layout.attitude_coefficients(theta)
     assert (coef[plan.estimated] == 1e-4).all() and (coef[~plan.estimated] == 0).all()
+
+
+def test_a_boresight_is_known_only_as_well_as_the_ins_holds_its_attitude(
+    mission, segmentation, adjusted
+):
+    """Where the attitude is held, an attitude error common to the mission cannot be told from a
+    boresight common to the sensors: the INS's stated accuracy in good GNSS (the median RMS over
+    the laser-on time) enters every boresight's standard deviation as a calibration, about the
+    body x, y (roll/pitch) and z (heading) axes, in parameters.csv and corrections.npz; the
+    covariance keeps what the data determine. With the attitude estimated everywhere (its
+    mission-wide bias in the normal equations) nothing is added."""
+    from mmsqa.adjustment.attitude import plan_attitude
+
+    spline = TrajectorySpline.from_segmentation(segmentation)
+    plan = plan_attitude(spline, mission.accuracy, AdjustConfig())
+    level, heading = plan.typical
+    assert plan.absorbed == (level, level, heading)
+    assert np.degrees(heading) == pytest.approx(0.015, rel=0.05)  # the small preset's INS
+    assert plan_attitude(spline, mission.accuracy, AdjustConfig(attitude=True)).absorbed == (
+        0.0,
+        0.0,
+        0.0,
+    )
+    unstated = plan_attitude(spline, None, AdjustConfig()).absorbed
+    assert unstated == pytest.approx((np.radians(AdjustConfig().attitude_sigma),) * 3)
+
+    res = adjusted.result
+    bore = res.layout.sensor_index[:, 0:3]
+    data = np.sqrt(res.covariance.diagonal[bore])
+    want = np.sqrt(data**2 + np.square(res.layout.attitude_plan.absorbed))
+    np.testing.assert_allclose(res.std[bore], want)
+    np.testing.assert_allclose(res.corrections.sensor_std[:, 0:3], want)
+    assert (want[:, 2] >= heading).all() and (data[:, 2] < heading).all()
+    rows = {r["parameter"]: r for r in csv.DictReader(open(adjusted.folder / "parameters.csv"))}
+    assert float(rows["boresight z S1"]["std"]) == pytest.approx(np.degrees(want[0, 2]), abs=1e-4)
+    assert "the INS" in rows["boresight z S1"]["determined"]
+    # the lever arms take nothing from the attitude
+    lever = res.layout.sensor_index[:, 3:5]
+    np.testing.assert_allclose(res.std[lever], np.sqrt(res.covariance.diagonal[lever]))
 
 
 def test_tie_samples_file_is_checked(tmp_path):

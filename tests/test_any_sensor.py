@@ -238,7 +238,7 @@ def test_a_prior_that_holds_the_estimate_back_is_widened_until_the_data_decide()
     assert 1 <= len(rounds) <= 2 and "held back by its prior: boresight" in rounds[0][1]
     assert last.config.boresight_sigma > 0.5  # twice the 0.35 deg it was held from
     err = _estimated_minus_wanted(last, nominal)
-    std = np.degrees(last.corrections.sensor_std[0, 0:3])
+    std = np.degrees(last.sensor_data_std()[0, 0:3])
     assert np.all(np.abs(err) < 4 * std), (err, std)
     assert not last.prior_pulls(3.0)
     assert np.abs(err).max() < np.abs(_estimated_minus_wanted(first, nominal)).max()

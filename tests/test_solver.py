@@ -150,7 +150,7 @@ def test_the_boresight_error_is_recovered_to_its_precision():
     data, traj, nominal = _data()
     res = adjust_block(data, SEGMENTATION, traj, None, {"S1": nominal}, CFG)
     err = _estimated_minus_wanted(res, nominal)
-    std = np.degrees(res.corrections.sensor_std[0, 0:3])
+    std = np.degrees(res.sensor_data_std()[0, 0:3])
     assert res.converged and len(res.iterations) <= 6
     assert np.all(std < 0.01) and np.all(np.abs(err) < 4 * std), (err, std)
     # sigma0 times the a-priori point sigma is the noise along the normals
@@ -228,7 +228,7 @@ def test_the_standard_deviations_describe_the_errors_when_patches_share_an_error
         cfg = dataclasses.replace(CFG, variance_components=True, patch_sigma=0.001)
         for c, out in ((cfg, ratios), (CFG, naive)):
             res = adjust_block(data, SEGMENTATION, traj, None, {"S1": nominal}, c)
-            std = np.degrees(res.corrections.sensor_std[0, 0:3])
+            std = np.degrees(res.sensor_data_std()[0, 0:3])
             out.extend(_estimated_minus_wanted(res, nominal) / std)
     rms = float(np.sqrt(np.mean(np.square(ratios))))
     assert 0.7 < rms < 1.4, rms

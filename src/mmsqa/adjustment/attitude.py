@@ -16,6 +16,14 @@ coefficients: a Gaussian conditioned on the held ones being zero), and there is 
 attitude bias (that is the boresight's). ``true`` estimates every coefficient, with the bias;
 ``false`` none.
 
+Where the attitude is held, an attitude error the INS makes over the whole mission cannot be told
+apart from a boresight common to the sensors: the boresights take it, and the points are right,
+but a boresight is then known only as well as the INS holds its attitude. So the plan carries the
+INS's stated accuracy of it (:attr:`AttitudePlan.absorbed`: the level and heading RMS in good
+GNSS, or ``attitude_sigma`` where the accuracy file has none), which the boresights' standard
+deviations include (:meth:`mmsqa.adjustment.model.Layout.absorbed_variance`); with ``true`` the
+mission-wide bias is estimated and the normal equations hold it.
+
 Angles: the accuracy file's roll, pitch and heading RMS [rad]; the corrections are rotations about
 east, north, up (:mod:`mmsqa.core.georeference`).
 """
@@ -57,6 +65,10 @@ class AttitudePlan:
     threshold: tuple[float, float]  #: above these the attitude counts as degraded [rad]
     reason: str  #: one sentence for the report
     bias: bool  #: whether a mission-wide attitude bias is estimated
+    #: [rad] the INS's stated accuracy of an attitude error common to the mission, about the
+    #: body x, y, z axes (roll/pitch, roll/pitch, heading), which the boresights take where the
+    #: attitude is held (module docstring); zeros with the bias estimated
+    absorbed: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     @property
     def any(self) -> bool:
@@ -95,6 +107,7 @@ def plan_attitude(
             nan2,
             "held everywhere ([adjust] attitude = false)",
             False,
+            _unstated(cfg),
         )
     if accuracy is None or accuracy.attitude_rms is None:
         return AttitudePlan(
@@ -105,6 +118,7 @@ def plan_attitude(
             nan2,
             "held everywhere: the accuracy file gives no attitude RMS",
             False,
+            _unstated(cfg),
         )
     t = accuracy.time
     inside = spline.interval_of(t) >= 0
@@ -117,6 +131,7 @@ def plan_attitude(
             nan2,
             "held everywhere: the accuracy file has no record in laser-on time",
             False,
+            _unstated(cfg),
         )
     rms = accuracy.attitude_rms
     level = rms[:, :2].max(axis=1)
@@ -151,4 +166,19 @@ def plan_attitude(
             f"held everywhere: the attitude RMS stays below {cfg.attitude_auto_ratio:g} times its"
             f" median ({deg(typical[0]):.4f} deg roll/pitch, {deg(typical[1]):.4f} deg heading)"
         )
-    return AttitudePlan("auto", estimated, tuple(stretches), typical, threshold, reason, False)
+    return AttitudePlan(
+        "auto",
+        estimated,
+        tuple(stretches),
+        typical,
+        threshold,
+        reason,
+        False,
+        (typical[0], typical[0], typical[1]),
+    )
+
+
+def _unstated(cfg: AdjustConfig) -> tuple[float, float, float]:
+    """What the boresights take where the accuracy file states no attitude accuracy."""
+    a = float(np.radians(cfg.attitude_sigma))
+    return (a, a, a)

@@ -37,7 +37,9 @@ class Corrections:
     sensor: NDArray[
         np.float64
     ]  #: (S, 8) boresight x y z [rad], lever arm x y z [m], range offset [m], scan scale
-    #: (S, 8), 0 where held fixed, NaN where the common part is a datum held at the
+    #: (S, 8), 0 where held fixed (a boresight's includes the INS's stated attitude accuracy
+    #: where the attitude is held: :attr:`mmsqa.adjustment.attitude.AttitudePlan.absorbed`),
+    #: NaN where the common part is a datum held at the
     #: installation value and only the differences between the sensors are determined (the
     #: vertical lever arms: :attr:`mmsqa.adjustment.model.Layout.datum`)
     sensor_std: NDArray[np.float64]
@@ -53,7 +55,8 @@ class Corrections:
     @classmethod
     def from_result(cls, layout: Layout, theta: NDArray, covariance: Covariance) -> Corrections:
         pad = np.append(theta, 0.0)
-        std = np.append(covariance.std, 0.0)
+        # a boresight's as a calibration: with the INS's attitude where it is held
+        std = np.append(np.sqrt(covariance.diagonal + layout.absorbed_variance()), 0.0)
         std[list(layout.datum)] = np.nan  # a datum: no standard deviation
         n = layout.spline.size
         band = np.zeros((n, DEGREE + 1, 3))

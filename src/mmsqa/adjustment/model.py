@@ -111,6 +111,18 @@ class Layout:
     def size(self) -> int:
         return len(self.names)
 
+    def absorbed_variance(self) -> NDArray[np.float64]:
+        """(G,) what a boresight's variance gains from the INS's attitude where it is held
+        (:attr:`mmsqa.adjustment.attitude.AttitudePlan.absorbed`) [rad^2], 0 elsewhere: the
+        covariance holds what the data determine; a boresight's standard deviation as a
+        calibration adds this."""
+        out = np.zeros(self.size)
+        bore = self.sensor_index[:, 0:3]
+        add = np.broadcast_to(np.square(self.attitude_plan.absorbed), bore.shape)
+        on = bore < self.size
+        out[bore[on]] = add[on]
+        return out
+
     @property
     def sigma(self) -> NDArray[np.float64]:
         """A-priori sigma of every parameter alone (radians, metres): 1 / sqrt(diag(prior))."""

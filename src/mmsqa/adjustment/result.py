@@ -116,6 +116,17 @@ HELD_DATUM = (
 )
 
 
+def absorbed_note(accuracy: str) -> str:
+    """What the report says of a boresight's standard deviation that includes the INS's stated
+    attitude accuracy (``accuracy``: that accuracy in words, e.g. "0.0150 deg")."""
+    return (
+        f"includes the INS's stated attitude accuracy ({accuracy}): where the trajectory"
+        " attitude is held, an attitude error common to the mission cannot be told apart from a"
+        " boresight common to the sensors, so the boresight is known only as well as the INS"
+        " holds its attitude (the points are right either way)"
+    )
+
+
 @dataclass(frozen=True)
 class SensorEstimate:
     """One sensor's estimated corrections and their standard deviations (0 where held fixed;
@@ -196,7 +207,19 @@ class AdjustmentResult:
 
     @property
     def std(self) -> NDArray[np.float64]:
+        """Every parameter's standard deviation; a boresight's includes the INS's attitude
+        where it is held (:meth:`mmsqa.adjustment.model.Layout.absorbed_variance`)."""
+        return np.sqrt(self.covariance.diagonal + self.layout.absorbed_variance())
+
+    @property
+    def data_std(self) -> NDArray[np.float64]:
+        """Every parameter's standard deviation as the data determine it (the covariance's): a
+        boresight's relative to the INS's attitude where that is held."""
         return self.covariance.std
+
+    def sensor_data_std(self) -> NDArray[np.float64]:
+        """(S, 9) :attr:`data_std` of every sensor's parameters (0 where held fixed)."""
+        return np.append(self.data_std, 0.0)[self.layout.sensor_index]
 
     @property
     def tie_planes(self) -> tuple[PlaneOutcome, ...]:

@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from ..adjustment.result import HELD_DATUM, AdjustmentResult
+from ..adjustment.result import HELD_DATUM, AdjustmentResult, absorbed_note
 from ..io.serialize import write_csv, write_toml
 from ..segmentation.segments import Segmentation
 
@@ -82,10 +82,17 @@ def parameter_rows(result: AdjustmentResult) -> list[dict[str, Any]]:
     lay = result.layout
     std = result.std
     datum = set(lay.datum)
+    absorbed = np.sqrt(lay.absorbed_variance())
     rows = []
     for i, (name, group) in enumerate(zip(lay.names, lay.groups, strict=True)):
         unit, scale = UNITS[group.split()[0]]
         held = i in datum
+        determined = "estimated"
+        if held:
+            determined = "relative: common part " + HELD_DATUM
+        elif absorbed[i] > 0:
+            accuracy = f"{np.degrees(absorbed[i]):.4f} deg"
+            determined = "estimated; its standard deviation " + absorbed_note(accuracy)
         rows.append(
             {
                 "parameter": name,
@@ -94,7 +101,7 @@ def parameter_rows(result: AdjustmentResult) -> list[dict[str, Any]]:
                 "value": result.theta[i] * scale,
                 "std": None if held else std[i] * scale,
                 "prior_sigma": lay.sigma[i] * scale,
-                "determined": "relative: common part " + HELD_DATUM if held else "estimated",
+                "determined": determined,
             }
         )
     for d in result.datum_differences():
@@ -186,11 +193,17 @@ def write_adjust_outputs(
     doc: dict[str, Any] = {
         "adjustment": {k: v for k, v in summary.items() if k not in ("residuals", "warnings")}
     }
-    doc["sensors"] = {
-        name: {k: v for k, v in asdict(e).items() if k != "name"}
-        | ({"held": {h: HELD_DATUM for h in e.held}} if e.held else {})
-        for name, e in result.sensor_estimates().items()
-    }
+    # a boresight's standard deviation includes the INS's attitude where it is held
+    absorbed = np.append(np.degrees(np.sqrt(result.layout.absorbed_variance())), 0.0)
+    doc["sensors"] = {}
+    for (name, e), index in zip(
+        result.sensor_estimates().items(), result.layout.sensor_index, strict=True
+    ):
+        doc["sensors"][name] = {k: v for k, v in asdict(e).items() if k != "name"}
+        if e.held:
+            doc["sensors"][name]["held"] = {h: HELD_DATUM for h in e.held}
+        if (ins := absorbed[index[0:3]]).any():
+            doc["sensors"][name]["boresight_std_includes_ins_attitude_deg"] = ins.tolist()
     if differences := result.datum_differences():
         doc["lever_arm_differences"] = {
             d["parameter"]: {"value_m": d["value_m"], "std_m": d["std_m"]} for d in differences

@@ -13,11 +13,12 @@ from __future__ import annotations
 
 import html
 import json
+import math
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from ..adjustment.result import HELD_DATUM, AdjustmentResult
+from ..adjustment.result import HELD_DATUM, AdjustmentResult, absorbed_note
 from ..io.atomic import atomic_write_text
 from ..io.serialize import write_csv, write_json
 from ..project.mission import Mission
@@ -317,6 +318,9 @@ def _html(
     # --- calibration
     parts.append("<h2>Calibration corrections and their precision</h2>")
     rows = []
+    plan = res.layout.attitude_plan
+    fixed = res.layout.sensor_index[0, 0] >= res.layout.size  # boresight not estimated
+    absorbed = [0.0, 0.0, 0.0] if fixed else [math.degrees(a) for a in plan.absorbed]
     for name, s in summary["sensors"].items():
         for what, key, scale, digits, unit in (
             ("boresight", "boresight_deg", 1.0, 4, "deg"),
@@ -325,11 +329,12 @@ def _html(
             for k, ax in enumerate("xyz"):
                 std = s[key.replace("_deg", "_std_deg").replace("_m", "_std_m")][k]
                 held = std is None or std != std  # a datum: no standard deviation
+                mark = " †" if what == "boresight" and absorbed[k] > 0 else ""
                 rows.append(
                     [
                         f"{name} {what} {ax}",
                         _fmt(s[key][k], scale, digits),
-                        "common part held *" if held else _fmt(std, scale, digits),
+                        "common part held *" if held else _fmt(std, scale, digits) + mark,
                         unit,
                     ]
                 )
@@ -355,6 +360,10 @@ def _html(
     parts.append(_table(rows, ["parameter", "correction", "std", "unit"]))
     if res.layout.datum:
         parts.append(f"<p>* The common vertical lever arm is {html.escape(HELD_DATUM)}.</p>")
+    if any(absorbed):
+        accuracy = f"{absorbed[0]:.4f} deg roll and pitch, {absorbed[2]:.4f} deg heading"
+        note = "A boresight's standard deviation " + absorbed_note(accuracy)
+        parts.append(f"<p>† {html.escape(note)}.</p>")
     parts.append(f"<p>{PRECISION_CAVEAT}</p>")
 
     corr_rows = [
