@@ -33,6 +33,9 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 GROUPS = ("boresight", "lever arm", "trajectory")
+#: the boresights against what the data determine (the INS's held attitude error in them) and
+#: by the data's standard deviation alone, without the INS's stated attitude accuracy
+RELATIVE = "boresight in the INS's attitude"
 
 
 def normalised_errors(
@@ -63,13 +66,20 @@ def errors_of(mission, seg, adj, truth: Path) -> dict[str, list[float]]:
     corr = adj.corrections
     true_cal = read_calibration(truth / "calibration.toml")
     out: dict[str, list[float]] = {g: [] for g in GROUPS}
+    out[RELATIVE] = []
     first = corr.sensors[0]
+    frame, geo = mission.frame, mission.point_crs.geodetic
+    true_traj = read_sbet(truth / "trajectory.sbet").in_frame(frame, geo)
+    absorbed = _absorbed_attitude(mission, seg, adj, true_traj)
+    data_std = np.sqrt(adj.covariance.diagonal)
     for s, name in enumerate(corr.sensors):
         nominal, true = mission.calibration[name], true_cal[name]
         want = Rotation.from_matrix(true.matrix @ nominal.matrix.T).as_rotvec()
         got = Rotation.from_matrix(euler_zyx(corr.sensor[s, 0:3])).as_rotvec()
         bore = (got - want) / corr.sensor_std[s, 0:3]
         out["boresight"] += list(bore)
+        # what the data determine: the boresight with the INS's held attitude error in it
+        out[RELATIVE] += list((got - want - absorbed) / data_std[adj.layout.sensor_index[s, 0:3]])
         lever = true.lever_arm - nominal.lever_arm
         arm = (corr.sensor[s, 3:5] - lever[:2]) / corr.sensor_std[s, 3:5]
         out["lever arm"] += list(arm)
@@ -83,8 +93,6 @@ def errors_of(mission, seg, adj, truth: Path) -> dict[str, list[float]]:
             var = adj.covariance.entries(np.array([a, b, a]), np.array([a, b, b]))
             out["lever arm"].append(dz / np.sqrt(var[0] + var[1] - 2 * var[2]))
             out.setdefault(f"{name} z - {first} z", []).append(float(out["lever arm"][-1]))
-    frame, geo = mission.frame, mission.point_crs.geodetic
-    true_traj = read_sbet(truth / "trajectory.sbet").in_frame(frame, geo)
     t = np.concatenate([np.arange(a + 1.0, b - 1.0, 2.0) for a, b in seg.intervals])
     common = np.mean(
         [true_cal[n].lever_arm[2] - mission.calibration[n].lever_arm[2] for n in corr.sensors]
@@ -96,6 +104,24 @@ def errors_of(mission, seg, adj, truth: Path) -> dict[str, list[float]]:
     err = (corr.position_at(t) - want_p) / corr.position_std_at(t)
     out["trajectory"] += list(err.ravel())
     return out
+
+
+def _absorbed_attitude(mission, seg, adj, true_traj) -> np.ndarray:
+    """(3,) [rad] the recorded attitude's error about the body axes, averaged over the laser-on
+    time where the adjustment holds the attitude: what the boresights take (a common body-frame
+    rotation cannot be told from a boresight); the true correction is ``want - this``."""
+    from scipy.spatial.transform import Rotation
+
+    t = np.concatenate([np.arange(a, b, 0.1) for a, b in seg.intervals])
+    for st in adj.layout.attitude_plan.stretches:  # estimated there: the corrections take it
+        t = t[(t < st.start) | (t > st.end)]
+    if t.size == 0:
+        return np.zeros(3)
+    rec = mission.local_trajectory.pose_at(t).rotation
+    true = true_traj.pose_at(t).rotation
+    # R_rec dB B = R_true B_true: dB = (R_rec^T R_true) B_true B^T
+    body = Rotation.from_matrix(np.einsum("nji,njk->nik", rec, true)).as_rotvec()
+    return body.mean(axis=0)
 
 
 def _row(name: str, e: np.ndarray) -> str:
@@ -185,8 +211,8 @@ def family_table(results: dict[tuple[str, str], list[dict]]) -> str:
     rows = [
         "| geometry | family | seeds | RMS 3-D before [mm] | after [mm] | floor [mm] "
         "| along / cross / vertical [mm] | outage along in/out | boresight | lever arm "
-        "| trajectory | beyond 2.5 |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| trajectory | beyond 2.5 | boresight in the INS's attitude |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for (geometry, family), runs in results.items():
         floor = results.get((geometry, "none"), [])
@@ -206,9 +232,15 @@ def family_table(results: dict[tuple[str, str], list[dict]]) -> str:
             f"| {' / '.join(f'{1000 * v:.1f}' for v in np.sqrt(np.mean(acu**2, axis=0)))} "
             f"| {np.median(ratio) if ratio.size else float('nan'):.2f} "
             f"| {rms['boresight']:.2f} | {rms['lever arm']:.2f} | {rms['trajectory']:.2f} "
-            f"| {np.mean(np.abs(pooled) > 2.5):.1%} |"
+            f"| {np.mean(np.abs(pooled) > 2.5):.1%} "
+            f"| {_rms(runs, RELATIVE):.2f} |"
         )
     return "\n".join(rows)
+
+
+def _rms(runs: list[dict], group: str) -> float:
+    v = np.concatenate([np.asarray(r["errors"].get(group, []), np.float64) for r in runs])
+    return float(np.sqrt(np.mean(v**2))) if v.size else float("nan")
 
 
 def run_families(args: argparse.Namespace, settings: dict[str, dict[str, object]]) -> None:
