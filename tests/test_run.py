@@ -663,3 +663,6 @@ def test_the_held_common_vertical_lever_arm_has_no_standard_deviation_anywhere(r
     assert "held at the installation value" in report
     calibration = (f / "corrected" / "calibration.toml").read_text()
     assert "common vertical lever arm is held at the installation" in calibration
+    summary = json.loads((f / "report" / "summary.json").read_text())
+    held = [p for p in summary["calibration"] if p["parameter"].startswith("lever arm z")]
+    assert len(held) == 2 and all(p["std"] is None for p in held)

@@ -153,7 +153,8 @@ def _calibration(adj: AdjustmentResult) -> tuple[dict[str, Any], ...]:
                 "group": group,
                 "unit": unit,
                 "value": float(adj.theta[i] * scale),
-                "std": float(std[i] * scale),
+                # a datum (the common vertical lever arm) has none
+                "std": None if i in lay.datum else float(std[i] * scale),
                 "prior_sigma": float(lay.own_sigma[i] * scale),
             }
         )
