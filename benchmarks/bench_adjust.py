@@ -149,6 +149,7 @@ def _planes(args, rng, true_traj, rec_traj, true_cal, nominal, seg, length):
     return AdjustmentData(
         file_sensor=np.array([f[0] for f in files]),
         file_pass=np.array([f[1] for f in files]),
+        file_noise=np.zeros(len(files)),  # not measured: the point sigma is the setting's
         tie_xyz=np.concatenate(xyz),
         tie_t=np.concatenate(tt),
         tie_r=np.concatenate(rr),
@@ -184,6 +185,9 @@ def main() -> None:
     ap.add_argument("--segment", type=float, default=2.5, help="segment length [s]")
     ap.add_argument("--samples", type=int, default=24, help="points per patch")
     ap.add_argument("--workers", type=int, default=0, help="processes (default: one per core)")
+    ap.add_argument(
+        "--no-robust", action="store_true", help="[adjust] robust_precision = false (its cost)"
+    )
     args = ap.parse_args()
     from mmsqa.adjustment import solve as solve_module
     from mmsqa.adjustment.estimate import adjust_block
@@ -194,7 +198,7 @@ def main() -> None:
     true_traj, rec_traj, acc, true_cal, nominal, seg, length = _mission(args, rng)
     data = _planes(args, rng, true_traj, rec_traj, true_cal, nominal, seg, length)
     t_make = time.perf_counter() - t0
-    cfg = AdjustConfig(attitude=False)
+    cfg = AdjustConfig(attitude=False, robust_precision=not args.no_robust)
     calls = []
     inner = solve_module.normal_equations
 
@@ -214,8 +218,19 @@ def main() -> None:
         inverse.append((time.perf_counter() - t, self.size, self.fill))
         return out
 
+    from mmsqa.adjustment import estimate
+
+    robust, inner_robust = [], estimate.robust_factors
+
+    def timed_robust(*a, **kw):
+        t = time.perf_counter()
+        out = inner_robust(*a, **kw)
+        robust.append(time.perf_counter() - t)
+        return out
+
     solve_module.normal_equations = timed
     sparse.Factor.covariance = timed_inverse
+    estimate.robust_factors = timed_robust
     t0 = time.perf_counter()
     workers = args.workers or default_workers()
     res = adjust_block(data, seg, rec_traj, acc, nominal, cfg, process_map(workers), workers)
@@ -252,6 +267,11 @@ def main() -> None:
         f"covariance         {sec:7.2f} s (selected inverse of {size:,} parameters; factor "
         f"{fill:,} entries, {fill / (size * (size - 1) / 2):.1%} of a dense triangle)"
     )
+    if robust:
+        print(
+            f"robust precision   {robust[0]:7.2f} s (one formation with the scores per time block; "
+            f"largest widening {np.sqrt(res.precision_factors.max()):.2f})"
+        )
     child = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
     print(
         f"peak memory        {peak:7.0f} MB main, {child:.0f} MB largest worker (RSS, shared pages counted)"

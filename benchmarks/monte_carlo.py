@@ -36,6 +36,9 @@ GROUPS = ("boresight", "lever arm", "trajectory")
 #: the boresights against what the data determine (the INS's held attitude error in them) and
 #: by the data's standard deviation alone, without the INS's stated attitude accuracy
 RELATIVE = "boresight in the INS's attitude"
+#: the calibration by the stochastic model's standard deviations, before the robust precision
+#: widened them (mmsqa.adjustment.sandwich): what main gave before it
+MODEL = {"boresight": "boresight (model)", "lever arm": "lever arm (model)"}
 
 
 def normalised_errors(
@@ -72,6 +75,13 @@ def errors_of(mission, seg, adj, truth: Path) -> dict[str, list[float]]:
     true_traj = read_sbet(truth / "trajectory.sbet").in_frame(frame, geo)
     absorbed = _absorbed_attitude(mission, seg, adj, true_traj)
     data_std = np.sqrt(adj.covariance.diagonal)
+    widened = np.ones(adj.layout.size)
+    if adj.precision_factors is not None:
+        widened[adj.layout.calibration_index] = adj.precision_factors
+    model_var = np.append(adj.covariance.diagonal / widened + adj.layout.absorbed_variance(), 0)
+    model_std = np.sqrt(model_var)
+    for g in MODEL.values():
+        out[g] = []
     for s, name in enumerate(corr.sensors):
         nominal, true = mission.calibration[name], true_cal[name]
         want = Rotation.from_matrix(true.matrix @ nominal.matrix.T).as_rotvec()
@@ -83,6 +93,9 @@ def errors_of(mission, seg, adj, truth: Path) -> dict[str, list[float]]:
         lever = true.lever_arm - nominal.lever_arm
         arm = (corr.sensor[s, 3:5] - lever[:2]) / corr.sensor_std[s, 3:5]
         out["lever arm"] += list(arm)
+        at = adj.layout.sensor_index[s]
+        out[MODEL["boresight"]] += list((got - want) / model_std[at[0:3]])
+        out[MODEL["lever arm"]] += list((corr.sensor[s, 3:5] - lever[:2]) / model_std[at[3:5]])
         for axis, v in zip(("roll", "pitch", "heading", "x", "y"), [*bore, *arm], strict=True):
             out.setdefault(f"{name} {axis}", []).append(float(v))
         if name != first:
@@ -92,6 +105,9 @@ def errors_of(mission, seg, adj, truth: Path) -> dict[str, list[float]]:
             a, b = adj.layout.sensor_index[s, 5], adj.layout.sensor_index[0, 5]
             var = adj.covariance.entries(np.array([a, b, a]), np.array([a, b, b]))
             out["lever arm"].append(dz / np.sqrt(var[0] + var[1] - 2 * var[2]))
+            f = np.sqrt(widened[[a, b]])
+            model = var / np.array([f[0] ** 2, f[1] ** 2, f[0] * f[1]])
+            out[MODEL["lever arm"]].append(dz / np.sqrt(model[0] + model[1] - 2 * model[2]))
             out.setdefault(f"{name} z - {first} z", []).append(float(out["lever arm"][-1]))
     t = np.concatenate([np.arange(a + 1.0, b - 1.0, 2.0) for a, b in seg.intervals])
     common = np.mean(
@@ -211,8 +227,9 @@ def family_table(results: dict[tuple[str, str], list[dict]]) -> str:
     rows = [
         "| geometry | family | seeds | RMS 3-D before [mm] | after [mm] | floor [mm] "
         "| along / cross / vertical [mm] | outage along in/out | boresight | lever arm "
-        "| trajectory | beyond 2.5 | boresight in the INS's attitude |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| trajectory | beyond 2.5 | boresight in the INS's attitude "
+        "| boresight / lever arm (model) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for (geometry, family), runs in results.items():
         floor = results.get((geometry, "none"), [])
@@ -233,8 +250,18 @@ def family_table(results: dict[tuple[str, str], list[dict]]) -> str:
             f"| {np.median(ratio) if ratio.size else float('nan'):.2f} "
             f"| {rms['boresight']:.2f} | {rms['lever arm']:.2f} | {rms['trajectory']:.2f} "
             f"| {np.mean(np.abs(pooled) > 2.5):.1%} "
-            f"| {_rms(runs, RELATIVE):.2f} |"
+            f"| {_rms(runs, RELATIVE):.2f} "
+            f"| {_rms(runs, MODEL['boresight']):.2f} / {_rms(runs, MODEL['lever arm']):.2f} |"
         )
+    pooled = [
+        np.concatenate([np.asarray(r["errors"][g]) for g in GROUPS])
+        for (_, family), runs in results.items()
+        if family != "none"
+        for r in runs
+    ]
+    if pooled:
+        share = np.mean(np.abs(np.concatenate(pooled)) > 2.5)
+        rows.append(f"\nbeyond 2.5, pooled over the families (the floor aside): {share:.1%}")
     return "\n".join(rows)
 
 

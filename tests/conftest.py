@@ -106,6 +106,20 @@ def planes(mission, tmp_path_factory):
     return planes_written(mission, tmp_path_factory.mktemp("planes"), workers=2)
 
 
+@pytest.fixture(scope="session")
+def segmentation(mission):
+    """The small mission's segmentation, as the run makes it."""
+    from mmsqa.segmentation.segments import segment_mission
+
+    return segment_mission(mission)
+
+
+@pytest.fixture(scope="session")
+def samples(planes):
+    """The small mission's tie-plane and control samples (the adjustment's input)."""
+    return planes.samples
+
+
 INPUTS = ("project.toml", "calibration.toml", "trajectory.sbet", "trajectory.smrmsg", "control.csv")
 
 

@@ -41,6 +41,21 @@ def planes_written(mission: Any, folder: Path, segmentation: Any = None, **kw: A
     return Written(result, Path(folder))
 
 
+def small_problem(mission: Any, samples: Any, segmentation: Any) -> Any:
+    """The adjustment's working state (:class:`mmsqa.adjustment.solve.Problem`) of a mission's
+    samples, with the project's settings."""
+    from mmsqa.adjustment.estimate import build_problem
+
+    return build_problem(
+        samples,
+        segmentation,
+        mission.local_trajectory,
+        mission.accuracy,
+        mission.calibration,
+        mission.config.adjust,
+    )
+
+
 def adjusted(mission: Any, samples: Any, segmentation: Any, folder: Path, **kw: Any) -> Written:
     from mmsqa.adjustment.stage import adjust
     from mmsqa.pipeline import write_adjustment

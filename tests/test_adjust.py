@@ -13,7 +13,7 @@ import dataclasses
 import numpy as np
 import pytest
 from helpers import adjusted as adjusted_written
-from helpers import planes_written
+from helpers import planes_written, small_problem
 from scipy.spatial.transform import Rotation
 
 from mmsqa.adjustment.data import AdjustmentData
@@ -28,16 +28,6 @@ from mmsqa.segmentation.segments import segment_mission
 
 #: every test here runs a stage or more on the simulated mission
 pytestmark = pytest.mark.slow
-
-
-@pytest.fixture(scope="module")
-def segmentation(mission):
-    return segment_mission(mission)
-
-
-@pytest.fixture(scope="module")
-def samples(planes):
-    return planes.samples
 
 
 @pytest.fixture(scope="module")
@@ -193,18 +183,10 @@ def test_sparse_covariance_equals_the_dense_inverse(mission, samples, segmentati
     its pattern, and in the calibration's whole columns, it equals the dense inverse; so do the
     position's standard deviations at any time."""
     from mmsqa.adjustment.corrections import Corrections
-    from mmsqa.adjustment.estimate import build_problem
     from mmsqa.adjustment.solve import normal_equations
     from mmsqa.adjustment.sparse import Factor
 
-    prob = build_problem(
-        samples,
-        segmentation,
-        mission.local_trajectory,
-        mission.accuracy,
-        mission.calibration,
-        mission.config.adjust,
-    )
+    prob = small_problem(mission, samples, segmentation)
     lay = prob.layout
     ne = normal_equations(prob, np.zeros(lay.size))
     dense = np.linalg.inv(ne.matrix.toarray())
@@ -588,17 +570,9 @@ def test_a_planes_normal_equations_are_numpys_to_rounding(
     point), with and without an error its patches share: the compiled sums over each point's
     nonzeros give numpy's cost, residuals, plane and reduced normal equations to rounding."""
     from mmsqa.adjustment import solve as solve_module
-    from mmsqa.adjustment.estimate import build_problem
     from mmsqa.adjustment.model import point_rows
 
-    prob = build_problem(
-        samples,
-        segmentation,
-        mission.local_trajectory,
-        mission.accuracy,
-        mission.calibration,
-        mission.config.adjust,
-    )
+    prob = small_problem(mission, samples, segmentation)
     prob = dataclasses.replace(prob, patch_sigma=patch_sigma)
     theta = np.random.default_rng(3).normal(0, 0.2, prob.layout.size) * prob.layout.sigma
     compared = surveyed = 0
@@ -641,7 +615,6 @@ def test_the_adjustment_does_not_depend_on_the_number_of_workers(
 
     import mmsqa.runtime.parallel
     from mmsqa.adjustment import solve as solve_module
-    from mmsqa.adjustment.estimate import build_problem
 
     monkeypatch.setattr(solve_module, "BLOCK", 3000)  # many blocks on the small mission
     monkeypatch.setattr(solve_module, "PARALLEL_FROM", 0)  # and processes for them
@@ -672,14 +645,7 @@ def test_the_adjustment_does_not_depend_on_the_number_of_workers(
     assert [pid for pid, _ in measured] == [os.getpid()] * 2
     assert measured[0][1] == 0 and measured[1][1] >= 1
     assert pickle.dumps(one.separations) == pickle.dumps(two.separations)
-    prob = build_problem(
-        samples,
-        segmentation,
-        mission.local_trajectory,
-        mission.accuracy,
-        mission.calibration,
-        mission.config.adjust,
-    )
+    prob = small_problem(mission, samples, segmentation)
     blocks = solve_module._blocks(prob)
     ties = [all(prob.planes[k].control < 0 for k in members) for members, _, _ in blocks]
     views = [np.shares_memory(pts.pose.rotation, prob.shared.pose.rotation) for _, pts, _ in blocks]

@@ -39,6 +39,7 @@ from .diagnose import diagnose, unmodelled_latency
 from .model import Layout, PointSet
 from .result import AdjustmentResult, PlaneOutcome, Removal, TargetOutcome
 from .robust import remove_outliers, with_variance_components
+from .sandwich import robust_factors
 from .settings import AdjustConfig
 from .solve import (
     Beside,
@@ -221,6 +222,10 @@ def adjust_block(
     # points, which far outnumber the control, and a sigma0 below 1 (points less noisy than the
     # a-priori point sigma) says nothing about the survey sigmas that fix the datum
     covariance = inv.scaled(max(sigma0, 1.0) ** 2)
+    factors = None
+    if cfg.robust_precision:  # widened where the residuals say more than the model
+        factors = robust_factors(prob, theta, inv, max(sigma0, 1.0), cfg.robust_block)
+        covariance = covariance.inflated(prob.layout.calibration_index, factors)
     warnings = diagnose(prob, ne, segmentation)
     # the looks at the control and check points, measured here while forked processes form
     # the last two normal equations (where they do)
@@ -253,6 +258,7 @@ def adjust_block(
         calibration=dict(prob.calibration),
         config=cfg,
         variance=components,
+        precision_factors=factors,
     )
 
 

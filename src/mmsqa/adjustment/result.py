@@ -36,6 +36,7 @@ from .sparse import Covariance
 from .variance import Components
 
 __all__ = [
+    "widened_note",
     "RemovalKind",
     "Removal",
     "PlaneOutcome",
@@ -114,6 +115,17 @@ HELD_DATUM = (
     " all sensors from the trajectory height, so only the differences between the sensors are"
     " determined"
 )
+
+
+def widened_note(block: float) -> str:
+    """What the report says of a calibration standard deviation that the robust precision
+    widened (``block``: the time blocks' length [s])."""
+    return (
+        f"widened to what the residuals show: taken in blocks of {block:g} s, they vary more, or"
+        " more alike within a block, than the adjustment's stochastic model says (an error it"
+        " does not assume, as a trajectory error of another kind than its prior), so the larger"
+        " figure is given"
+    )
 
 
 def absorbed_note(accuracy: str) -> str:
@@ -204,6 +216,22 @@ class AdjustmentResult:
     config: AdjustConfig  #: the settings it was made with
     #: the variance components it weighted with, as estimated; None: not estimated
     variance: Components | None = None
+    #: per calibration parameter (``layout.calibration_index``), the factor >= 1 its variance
+    #: was widened by to what the residuals say (:mod:`mmsqa.adjustment.sandwich`); None: not
+    #: asked for (``[adjust] robust_precision``)
+    precision_factors: NDArray[np.float64] | None = None
+
+    def widened(self) -> dict[str, float]:
+        """Each calibration parameter's standard deviation over the model's (>= 1; empty where
+        the robust precision was not asked for)."""
+        if self.precision_factors is None:
+            return {}
+        lay = self.layout
+        return {  # a datum's (the common vertical lever arm's) is no standard deviation
+            lay.names[i]: float(np.sqrt(f))
+            for i, f in zip(lay.calibration_index, self.precision_factors, strict=True)
+            if i not in lay.datum
+        }
 
     @property
     def std(self) -> NDArray[np.float64]:

@@ -111,6 +111,19 @@ class AdjustConfig:
         " benchmarks/monte_carlo.py)",
         default=False,
     )
+    robust_precision: bool = documented(
+        "widen a calibration parameter's standard deviation to what the tie points' residuals"
+        " say, where they say more than the stochastic model: errors the model does not assume"
+        " (a trajectory error of another process, errors shared within seconds) counted from the"
+        " data, time block by time block (a cluster-robust sandwich: mmsqa.adjustment.sandwich);"
+        " never narrowed",
+        default=True,
+    )
+    robust_block: float = documented(
+        "length of the time blocks whose observations robust_precision takes as sharing their"
+        " errors [s]",
+        default=10.0,
+    )
     patch_sigma: float = documented(
         "a-priori sigma of the error the points of one patch share (the trajectory at that"
         " instant, the scanner's local bias): where the variance components start, or what is"

@@ -44,17 +44,8 @@ from ..core.local_trajectory import Pose
 from .model import Layout, PointSet, point_rows
 from .sparse import Factor
 
-__all__ = [
-    "Problem",
-    "PlaneGroup",
-    "TargetLook",
-    "PlaneResidual",
-    "BlockMap",
-    "Beside",
-    "solve",
-    "Iteration",
-    "evaluate",
-]
+__all__ = ["Problem", "PlaneGroup", "TargetLook", "PlaneResidual", "BlockMap", "Beside"]
+__all__ += ["solve", "Iteration", "evaluate", "normal_equations", "Scores"]
 
 log = logging.getLogger(__name__)
 
@@ -153,6 +144,7 @@ class Normals:
     plane_unknowns: int
     planes: list[PlaneResidual | None] = field(default_factory=list)
     targets: list[NDArray[np.float64] | None] = field(default_factory=list)  #: residual (3,)
+    scores: list[Scores] = field(default_factory=list)  #: the planes' (when asked for)
 
 
 #: a group's part of the normal equations: its parameter indices, its reduced matrix and vector
@@ -166,6 +158,10 @@ Block = tuple[list[int], PointSet, NDArray[np.int64]]
 Rows = tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.float64]]
 #: one plane's cost, observations and state
 PlaneState = tuple[int, float, int, "PlaneResidual | None"]
+#: a group's reduced vector in parts that add up to it, per cluster (nc,) of its observations
+#: (time blocks; a surveyed point -1 - its plane's index): the columns (k,), the parts (nc, k)
+Scores = tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.float64]]
+BlockResult = tuple[list[PlaneState], "Assembled | None", list[Scores]]  #: :func:`_block_normals`
 
 
 def _assemble(parts: list[Contribution], size: int, data: bool) -> Assembled:
@@ -236,12 +232,14 @@ def _blocks(prob: Problem) -> list[Block]:
 
 
 def _plane_normals(
-    prob: Problem, g: PlaneGroup, rows: Rows
-) -> tuple[float, int, PlaneResidual | None, Contribution | None]:
+    prob: Problem, g: PlaneGroup, rows: Rows, cluster: NDArray[np.int64] | None = None
+) -> tuple[float, int, PlaneResidual | None, Contribution | None, Scores | None]:
     """Plane ``g``'s cost, observations, residuals and reduced contribution to the normal
     equations (its parameter indices, reduced matrix and vector, and unreduced matrix).
     ``rows``: the points, parameter indices and derivatives of all of its points. Compiled
-    (:func:`mmsqa.compiled.normals.plane_normals`: the products over each point's nonzeros)."""
+    (:func:`mmsqa.compiled.normals.plane_normals`: the products over each point's nonzeros).
+    With each point's ``cluster``, also the vector's parts per cluster (:data:`Scores`; the
+    surveyed point's cluster -1)."""
 
     idx = np.flatnonzero(g.active)
     x, cols, jac = (np.take(a, idx, axis=0) for a in rows)  # a[idx], gathered faster
@@ -250,61 +248,75 @@ def _plane_normals(
     sigma = np.zeros(2) if g.survey_sigma is None else np.asarray(g.survey_sigma, np.float64)
     if g.survey is not None:
         assert g.survey_sigma is not None, "a control plane carries its survey sigma"
-    solved, cost, nobs, unit, centroid, residual, offset, uniq, reduced, vector, full = (
-        plane_normals(
-            np.ascontiguousarray(x),
-            np.ascontiguousarray(cols),
-            np.ascontiguousarray(jac),
-            np.ascontiguousarray(g.file[idx], dtype=np.int64),
-            survey,
-            sigma,
-            1.0 / own**2,
-            own**2,
-            prob.patch_sigma**2,
-        )
+    out = plane_normals(
+        np.ascontiguousarray(x),
+        np.ascontiguousarray(cols),
+        np.ascontiguousarray(jac),
+        np.ascontiguousarray(g.file[idx], dtype=np.int64),
+        survey,
+        sigma,
+        1.0 / own**2,
+        own**2,
+        prob.patch_sigma**2,
+        np.zeros(0, np.int64) if cluster is None else np.ascontiguousarray(cluster[idx]),
     )
+    solved, cost, nobs, unit, centroid, residual, offset, uniq, reduced, vector, full = out[:11]
     if not solved:
-        return 0.0, 0, None, None
+        return 0.0, 0, None, None, None
+    scores = None
+    if cluster is not None:  # the surveyed point's part last, in cluster -1
+        ids, values = out[11], out[12]
+        if g.survey is not None:
+            ids, values = np.append(ids, -1), np.vstack([values, out[13]])
+        scores = (ids, uniq, values)
     return (
         float(cost),
         int(nobs),
         PlaneResidual(unit, centroid, residual, float(offset)),
         (uniq, reduced, vector, full),
+        scores,
     )
 
 
 def _block_normals(
-    prob: Problem, theta: NDArray[np.float64], block: Block, data: bool
-) -> tuple[list[PlaneState], Assembled | None]:
-    """The planes of one block: [(plane index, cost, observations, state)] and the block's part
-    of the normal equations (:func:`_assemble`)."""
+    prob: Problem, theta: NDArray[np.float64], block: Block, data: bool, length: float = 0.0
+) -> BlockResult:
+    """The planes of one block: [(plane index, cost, observations, state)], the block's part
+    of the normal equations (:func:`_assemble`) and, for time blocks of ``length`` [s] (0:
+    none), its planes' :data:`Scores`."""
     members, pts, offsets = block
     if all(prob.planes[k].removed for k in members):
-        return [], None
+        return [], None, []
     x, cols, jac = point_rows(prob.layout, theta, pts, prob.calibration)
     # only the columns some point uses: the groups held fixed (attitude by default) drop out
     used = np.flatnonzero((cols < prob.layout.size).any(axis=0))
     cols, jac = np.take(cols, used, axis=1), np.take(jac, used, axis=2)  # [:, used], faster
-    out, parts = [], []
+    cluster = np.floor(pts.t / length).astype(np.int64) if length > 0 else None
+    out, parts, scores = [], [], []
     for j, k in enumerate(members):
         g = prob.planes[k]
         if g.removed or g.active.sum() < 4:
             continue
         sl = slice(offsets[j], offsets[j + 1])
-        cost, nobs, state, contribution = _plane_normals(prob, g, (x[sl], cols[sl], jac[sl]))
+        rows = (x[sl], cols[sl], jac[sl])
+        cost, nobs, state, contribution, score = _plane_normals(
+            prob, g, rows, None if cluster is None else cluster[sl]
+        )
         out.append((k, cost, nobs, state))
         if contribution is not None:
             parts.append(contribution)
-    return out, _assemble(parts, prob.layout.size, data)
+        if score is not None:
+            scores.append((np.where(score[0] == -1, -1 - k, score[0]), *score[1:]))
+    return out, _assemble(parts, prob.layout.size, data), scores
 
 
-#: the problem, parameters and ``data`` flag of the call whose forked workers form the blocks
-_FORKED: tuple[Problem, NDArray[np.float64], bool] | None = None
+#: the problem, parameters, ``data`` and ``length`` of the call whose forked workers form blocks
+_FORKED: tuple[Problem, NDArray[np.float64], bool, float] | None = None
 
 
-def _forked_block(i: int) -> tuple[list[PlaneState], Assembled | None]:
-    prob, theta, data = _FORKED  # type: ignore[misc]
-    return _block_normals(prob, theta, _blocks(prob)[i], data)
+def _forked_block(i: int) -> BlockResult:
+    prob, theta, data, length = _FORKED  # type: ignore[misc]
+    return _block_normals(prob, theta, _blocks(prob)[i], data, length)
 
 
 def forms_in_processes(prob: Problem) -> bool:
@@ -319,8 +331,8 @@ def forms_in_processes(prob: Problem) -> bool:
 
 
 def _block_results(
-    prob: Problem, theta: NDArray[np.float64], data: bool
-) -> list[tuple[list[PlaneState], Assembled | None]]:
+    prob: Problem, theta: NDArray[np.float64], data: bool, length: float = 0.0
+) -> list[BlockResult]:
     """:func:`_block_normals` of every block, in block order: through ``prob.map`` for a large
     problem (forked processes inherit the problem as it is now, so only the block's index goes
     out and its results come back; threads would hold the GIL through the many small NumPy
@@ -328,8 +340,8 @@ def _block_results(
     global _FORKED
     blocks = _blocks(prob)
     if prob.map is None or not forms_in_processes(prob):
-        return [_block_normals(prob, theta, b, data) for b in blocks]
-    _FORKED = (prob, theta, data)
+        return [_block_normals(prob, theta, b, data, length) for b in blocks]
+    _FORKED = (prob, theta, data, length)
     try:
         return prob.map(_forked_block, range(len(blocks)))
     finally:
@@ -360,19 +372,24 @@ def _add(
     return n_mat + part[0], None if d_mat is None else d_mat + part[1], rhs + part[2]
 
 
-def normal_equations(prob: Problem, theta: NDArray[np.float64], data: bool = False) -> Normals:
+def normal_equations(
+    prob: Problem, theta: NDArray[np.float64], data: bool = False, scores: float = 0.0
+) -> Normals:
     """The reduced normal equations at ``theta``; with ``data``, also the observations-only
-    matrix (for the diagnostics), else ``Normals.data`` is None."""
+    matrix (for the diagnostics), else ``Normals.data`` is None; with ``scores``, the planes'
+    :data:`Scores` per time block of that length [s]."""
     size = prob.layout.size
     n_mat = sp.csr_matrix((size, size))
     d_mat = sp.csr_matrix((size, size)) if data else None
     rhs = np.zeros(size)
     cost, nobs, unknown = 0.0, 0, 0
     plane_states: list = [None] * len(prob.planes)
+    plane_scores: list[Scores] = []
     # the blocks are independent: computed in parallel, added up in their order, so that the sum
     # does not depend on the number of workers
     with threadpool_limits(limits=1, user_api="blas"):
-        for planes, part in _block_results(prob, theta, data):
+        for planes, part, score in _block_results(prob, theta, data, scores):
+            plane_scores += score
             for k, c, o, state in planes:
                 cost += c
                 nobs += o
@@ -399,7 +416,9 @@ def normal_equations(prob: Problem, theta: NDArray[np.float64], data: bool = Fal
     rhs = rhs + held
     cost += float(theta @ held)
     nobs += size
-    return Normals(n_mat, d_mat, rhs, cost, nobs, unknown, plane_states, target_states)
+    return Normals(
+        n_mat, d_mat, rhs, cost, nobs, unknown, plane_states, target_states, plane_scores
+    )
 
 
 def solve(

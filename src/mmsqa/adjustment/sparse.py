@@ -55,6 +55,20 @@ class Covariance:
             {k: v * factor for k, v in self.columns.items()},
         )
 
+    def inflated(self, index: NDArray[np.int64], factor: NDArray[np.float64]) -> Covariance:
+        """The variances of the parameters ``index`` times ``factor`` (>= 1), their covariances
+        with every other parameter times the root of it: the correlations kept."""
+        root = np.ones(self.size)
+        root[np.asarray(index, np.int64)] = np.sqrt(factor)
+        rows, cols = np.divmod(self.keys, self.size)
+        return Covariance(
+            self.size,
+            self.diagonal * root**2,
+            self.keys,
+            self.values * root[rows] * root[cols],
+            {k: v * root * root[k] for k, v in self.columns.items()},
+        )
+
     def entries(self, rows: NDArray[np.int64], cols: NDArray[np.int64]) -> NDArray[np.float64]:
         """The entries at (rows, cols), any shape; NaN where the pattern holds none (two
         parameters that nothing links, when neither is a stored column)."""

@@ -67,6 +67,7 @@ def plane_normals(
     w: float,
     own_var: float,
     patch_var: float,
+    cluster: Any,
 ) -> tuple[Any, ...]:
     """A plane's contribution from its active points ``x`` (m, 3) [m], their parameter indices
     ``cols`` (m, C) and derivatives ``jac`` (m, 3, C), their files ``file`` (m,) (a patch: its
@@ -77,7 +78,13 @@ def plane_normals(
     Returns (solved: False where its 3 x 3 system is singular, cost, observations, unit normal
     (3,), centroid (3,), residuals (m,) [m], the surveyed point's offset [m] (NaN: none), the
     parameter indices (k,) sorted, the reduced matrix (k, k) and vector (k,), the matrix before
-    elimination (k, k)): ``_plane_normals``'s numbers."""
+    elimination (k, k)): ``_plane_normals``'s numbers.
+
+    With each point's ``cluster`` (m,) (a time block; empty: none), also the clusters (nc,)
+    sorted, their scores (nc, k) and the surveyed point's (k,): the reduced vector's parts,
+    each observation's derivative with the plane's parameters projected out times its weighted
+    residual about the plane at its optimum, summed per cluster (they add up to the vector):
+    :mod:`mmsqa.adjustment.sandwich`'s meat."""
     m, width = cols.shape
     # the plane (its points' sums in order), its basis and the offsets
     s, ss = point_moments(x, m)
@@ -174,6 +181,7 @@ def plane_normals(
     bp = prod[:3, size - 1].copy()
     cost = prod[size - 1, size - 1]
     nobs = m
+    sig, fq, hq = 1.0, 0.0, np.zeros(3)
     if survey[0] == survey[0]:  # a surveyed point on the plane (not NaN)
         q0, q1, q2 = survey[0] - c0[0], survey[1] - c0[1], survey[2] - c0[2]
         sig = np.hypot(np.hypot(n0[0], n0[1]) * survey_sigma[0], n0[2] * survey_sigma[1])
@@ -196,8 +204,14 @@ def plane_normals(
     centroid = np.zeros(3)
     residual = np.zeros(m)
     offset = np.nan
+    ids = np.empty(0, np.int64)
+    scores = np.zeros((0, k))
+    survey_score = np.zeros(k)
     if not solved:
-        return False, 0.0, 0, unit, centroid, residual, offset, uniq, reduced, vector, full
+        return (
+            False, 0.0, 0, unit, centroid, residual, offset, uniq, reduced, vector, full,
+            ids, scores, survey_score,
+        )  # fmt: skip
     for a in range(k):
         for b in range(k):
             acc = 0.0
@@ -222,4 +236,79 @@ def plane_normals(
             + unit[1] * (survey[1] - centroid[1])
             + unit[2] * (survey[2] - centroid[2])
         )
-    return True, cost, nobs, unit, centroid, residual, offset, uniq, reduced, vector, full
+    if cluster.size:
+        ids, scores, survey_score = _scores(
+            x, cols, jac, file, cluster, n0, h, f, dp, sol, place, k, w, own_var, patch_var
+        )
+        if survey[0] == survey[0]:
+            eq = fq + hq[0] * dp[0] + hq[1] * dp[1] + hq[2] * dp[2]
+            for a in range(k):
+                survey_score[a] = -(sol[0, a] * hq[0] + sol[1, a] * hq[1] + sol[2, a] * hq[2])
+                survey_score[a] *= eq / sig**2
+    return (
+        True, cost, nobs, unit, centroid, residual, offset, uniq, reduced, vector, full,
+        ids, scores, survey_score,
+    )  # fmt: skip
+
+
+@kernel
+def _scores(
+    x: Any,
+    cols: Any,
+    jac: Any,
+    file: Any,
+    cluster: Any,
+    n0: Any,
+    h: Any,
+    f: Any,
+    dp: Any,
+    sol: Any,
+    place: Any,
+    k: int,
+    w: float,
+    own_var: float,
+    patch_var: float,
+) -> tuple[Any, Any, Any]:
+    """:func:`plane_normals`'s scores per cluster of its points: with ``e`` the residuals about
+    the plane at its optimum (``f + h dp``) and ``W e`` their weighted form (a patch's shared
+    error taken out, as in the normal equations), ``sum a_i (W e)_i - sol^T sum h_i (W e)_i``
+    per cluster, ``a_i`` the point's derivatives (a column met twice takes its last, as there)."""
+    m, width = cols.shape
+    e = np.empty(m)
+    for i in range(m):
+        e[i] = f[i] + h[i, 0] * dp[0] + h[i, 1] * dp[1] + h[i, 2] * dp[2]
+    ew = w * e
+    if patch_var > 0:
+        files = np.unique(file)
+        total = np.zeros(files.size)
+        count = np.zeros(files.size)
+        for i in range(m):
+            j = np.searchsorted(files, file[i])
+            total[j] += e[i]
+            count[j] += 1.0
+        for i in range(m):
+            j = np.searchsorted(files, file[i])
+            ew[i] -= w * total[j] * patch_var / (own_var + count[j] * patch_var)
+    ids = np.unique(cluster)
+    sa = np.zeros((ids.size, k))
+    sh = np.zeros((ids.size, 3))
+    d = np.zeros(k)
+    mark = np.full(k, -1)
+    for i in range(m):
+        c = np.searchsorted(ids, cluster[i])
+        for t in range(width):  # the last derivative of a column met twice
+            q = place[i, t]
+            mark[q] = i
+            d[q] = n0[0] * jac[i, 0, t] + n0[1] * jac[i, 1, t] + n0[2] * jac[i, 2, t]
+        for t in range(width):
+            q = place[i, t]
+            if mark[q] == i:
+                sa[c, q] += d[q] * ew[i]
+                mark[q] = -1
+        for t in range(3):
+            sh[c, t] += h[i, t] * ew[i]
+    out = sa.copy()
+    for c in range(ids.size):
+        for a in range(k):
+            out[c, a] -= sol[0, a] * sh[c, 0] + sol[1, a] * sh[c, 1] + sol[2, a] * sh[c, 2]
+    return ids, out, np.zeros(k)

@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from ..adjustment.result import HELD_DATUM, AdjustmentResult, absorbed_note
+from ..adjustment.result import HELD_DATUM, AdjustmentResult, absorbed_note, widened_note
 from ..io.serialize import write_csv, write_toml
 from ..segmentation.segments import Segmentation
 
@@ -39,6 +39,10 @@ UNITS = {
     "position": ("m", 1.0),
     "attitude": ("deg", np.degrees(1.0)),
 }
+
+
+#: a standard deviation widened by more than this is said to be (:mod:`mmsqa.adjustment.sandwich`)
+WIDENED = 1.005
 
 
 def group_correlations(result: AdjustmentResult) -> list[dict[str, Any]]:
@@ -83,6 +87,7 @@ def parameter_rows(result: AdjustmentResult) -> list[dict[str, Any]]:
     std = result.std
     datum = set(lay.datum)
     absorbed = np.sqrt(lay.absorbed_variance())
+    widened = result.widened()
     rows = []
     for i, (name, group) in enumerate(zip(lay.names, lay.groups, strict=True)):
         unit, scale = UNITS[group.split()[0]]
@@ -93,6 +98,10 @@ def parameter_rows(result: AdjustmentResult) -> list[dict[str, Any]]:
         elif absorbed[i] > 0:
             accuracy = f"{np.degrees(absorbed[i]):.4f} deg"
             determined = "estimated; its standard deviation " + absorbed_note(accuracy)
+        if not held and widened.get(name, 1.0) > WIDENED:
+            block = result.config.robust_block
+            determined += f"; its standard deviation {widened[name]:.2f} times the model's, "
+            determined += widened_note(block)
         rows.append(
             {
                 "parameter": name,
@@ -204,6 +213,13 @@ def write_adjust_outputs(
             doc["sensors"][name]["held"] = {h: HELD_DATUM for h in e.held}
         if (ins := absorbed[index[0:3]]).any():
             doc["sensors"][name]["boresight_std_includes_ins_attitude_deg"] = ins.tolist()
+    if (widened := result.widened()) and result.config.robust_precision:
+        doc["robust_precision"] = {
+            "block_s": result.config.robust_block,
+            "note": "each calibration standard deviation over the stochastic model's (>= 1): "
+            + widened_note(result.config.robust_block),
+            "std_over_model": widened,
+        }
     if differences := result.datum_differences():
         doc["lever_arm_differences"] = {
             d["parameter"]: {"value_m": d["value_m"], "std_m": d["std_m"]} for d in differences

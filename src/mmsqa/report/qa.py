@@ -18,14 +18,14 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from ..adjustment.result import HELD_DATUM, AdjustmentResult, absorbed_note
+from ..adjustment.result import HELD_DATUM, AdjustmentResult, absorbed_note, widened_note
 from ..io.atomic import atomic_write_text
 from ..io.serialize import write_csv, write_json
 from ..project.mission import Mission
 from ..qa.separation import SeparationResult
 from ..runtime.parallel import call_forked
 from . import qa_figures
-from .adjustment import group_correlations
+from .adjustment import WIDENED, group_correlations
 from .figures import drawn_segmentation_pngs, segment_title, segmentation_pages, segmentation_png
 from .gis import write_geopackage
 from .html import (
@@ -321,6 +321,7 @@ def _html(
     plan = res.layout.attitude_plan
     fixed = res.layout.sensor_index[0, 0] >= res.layout.size  # boresight not estimated
     absorbed = [0.0, 0.0, 0.0] if fixed else [math.degrees(a) for a in plan.absorbed]
+    widened = {k: v for k, v in res.widened().items() if v > WIDENED}
     for name, s in summary["sensors"].items():
         for what, key, scale, digits, unit in (
             ("boresight", "boresight_deg", 1.0, 4, "deg"),
@@ -330,6 +331,7 @@ def _html(
                 std = s[key.replace("_deg", "_std_deg").replace("_m", "_std_m")][k]
                 held = std is None or std != std  # a datum: no standard deviation
                 mark = " †" if what == "boresight" and absorbed[k] > 0 else ""
+                mark += " ‡" if f"{what} {ax} {name}" in widened else ""
                 rows.append(
                     [
                         f"{name} {what} {ax}",
@@ -364,6 +366,11 @@ def _html(
         accuracy = f"{absorbed[0]:.4f} deg roll and pitch, {absorbed[2]:.4f} deg heading"
         note = "A boresight's standard deviation " + absorbed_note(accuracy)
         parts.append(f"<p>† {html.escape(note)}.</p>")
+    if widened:
+        note = "A standard deviation marked so is " + widened_note(res.config.robust_block)
+        largest = max(widened, key=widened.__getitem__)
+        note += f" (up to {widened[largest]:.1f} times the model's, {largest})"
+        parts.append(f"<p>‡ {html.escape(note)}.</p>")
     parts.append(f"<p>{PRECISION_CAVEAT}</p>")
 
     corr_rows = [

@@ -143,6 +143,7 @@ def summarize(
 def _calibration(adj: AdjustmentResult) -> tuple[dict[str, Any], ...]:
 
     lay, std = adj.layout, adj.std
+    widened = adj.widened()
     rows = []
     for i in lay.calibration_index:
         group = lay.groups[i]
@@ -156,6 +157,7 @@ def _calibration(adj: AdjustmentResult) -> tuple[dict[str, Any], ...]:
                 # a datum (the common vertical lever arm) has none
                 "std": None if i in lay.datum else float(std[i] * scale),
                 "prior_sigma": float(lay.own_sigma[i] * scale),
+                "std_over_model": widened.get(lay.names[i], 1.0),
             }
         )
     return tuple(rows)
