@@ -370,12 +370,18 @@ def main() -> None:
     p.add_argument(
         "--table",
         type=Path,
+        nargs="+",
         metavar="JSON",
-        help="print the family table of a --json file written by an earlier --families run",
+        help="print the family table of --json files written by earlier --families runs (the "
+        "runs of several, e.g. of other seeds, together)",
     )
     args = p.parse_args()
     if args.table:
-        print(family_table(read_results(args.table)))
+        merged: dict[tuple[str, str], list[dict]] = {}
+        for path in args.table:
+            for key, runs in read_results(path).items():
+                merged.setdefault(key, []).extend(runs)
+        print(family_table(merged))
         return
     from mmsqa.simulate.mission import simulate
     from mmsqa.simulate.presets import preset

@@ -28,16 +28,18 @@ VERDICT_START, VERDICT_END = "<!-- verdict -->", "<!-- /verdict -->"
 
 
 #: what the calibration's standard deviations assume, and how far they held on simulated
-#: missions with known truth (docs/precision.md: benchmarks/monte_carlo.py, 20 seeds)
+#: missions with known truth (docs/precision.md: benchmarks/monte_carlo.py)
 PRECISION_CAVEAT = (
     "What these standard deviations assume (docs/precision.md): tie points independent (or as "
-    "the variance components say), the control's survey sigmas, the accuracy file's RMS as the "
-    "trajectory's prior, and a trajectory error that the quadratic pieces between segment "
-    "boundaries can follow (short pieces wherever the RMS is poor for the mission, none longer "
-    "than 20 s). On 20 simulated missions with known truth the errors divided by them had an RMS "
-    "of 0.90 for the boresight and 0.82 for the lever arms; on three city missions 0.50 and 0.65 "
-    "(cautious). Where the accuracy file understates the trajectory's errors they are too small: "
-    "the pass-to-pass residuals and the check points show it."
+    "the variance components say; where the residuals, taken in 10 s blocks, show otherwise, the "
+    "calibration's are widened to what they show), the control's survey sigmas, the accuracy "
+    "file's RMS as the trajectory's prior, and a trajectory error that the quadratic pieces "
+    "between segment boundaries can follow. On 20 simulated missions with known truth the errors "
+    "divided by them had an RMS of 0.90 for the boresight and 0.82 for the lever arms; on 160 "
+    "with seven trajectory error processes the model does not assume, at most 2.7 for the lever "
+    "arms (up to 6.8 before the widening): a trajectory offset per pass can pass for a common "
+    "along-track lever arm. Where the accuracy file understates the trajectory's errors they are "
+    "too small: the pass-to-pass residuals and the check points show it."
 )
 
 
