@@ -16,7 +16,7 @@ from helpers import small_problem
 
 from mmsqa.adjustment import solve as solve_module
 from mmsqa.adjustment.model import point_rows
-from mmsqa.adjustment.sandwich import _scores, score_matrix
+from mmsqa.adjustment.sandwich import score_matrix
 from mmsqa.adjustment.stage import adjust
 from mmsqa.report.adjustment import write_adjust_outputs
 
@@ -126,8 +126,8 @@ def test_the_blocks_scores_add_up_to_the_normal_equations_vector(mission, sample
     the priors' part, and every block is a row (a surveyed point a block of its own)."""
     prob = _problem(mission, samples, segmentation)
     theta = np.random.default_rng(6).normal(0, 0.2, prob.layout.size) * prob.layout.sigma
-    ne = solve_module.normal_equations(prob, theta)
-    scores = _scores(prob, theta, LENGTH)
+    ne = solve_module.normal_equations(prob, theta, scores=LENGTH)
+    scores = ne.scores
     s = score_matrix(scores, prob.layout.size)
     want = ne.rhs - prob.layout.prior @ theta
     np.testing.assert_allclose(

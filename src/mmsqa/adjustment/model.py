@@ -316,6 +316,12 @@ class PointSet:
         return self.velocity[sel] + np.cross(self.rate[sel], arm)
 
 
+def time_blocks(t: NDArray[np.float64], length: float) -> NDArray[np.int64]:
+    """The block of ``length`` seconds that each time ``t`` [s] falls in (the clusters of the
+    robust precision's scores, :mod:`mmsqa.adjustment.sandwich`)."""
+    return np.floor(np.asarray(t) / length).astype(np.int64)
+
+
 def point_rows(
     layout: Layout,
     theta: NDArray[np.float64],

@@ -36,28 +36,13 @@ import logging
 import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
-from threadpoolctl import threadpool_limits
 
-from .solve import Problem, Scores, _target_normals, normal_equations
+from .solve import Problem, Scores, normal_equations
 from .sparse import Covariance
 
 __all__ = ["robust_factors"]
 
 log = logging.getLogger(__name__)
-
-
-def _scores(prob: Problem, theta: NDArray[np.float64], length: float) -> list[Scores]:
-    """Every observation group's :data:`~mmsqa.adjustment.solve.Scores` at ``theta``: the
-    planes' and the target looks' (one block each, by its points' median time)."""
-    out = list(normal_equations(prob, theta, scores=length).scores)
-    with threadpool_limits(limits=1, user_api="blas"):
-        for tl in prob.targets:
-            if tl.removed:
-                continue
-            _, _, _, (uniq, _, vector, _) = _target_normals(prob, tl, theta)
-            block = np.array([int(np.floor(np.median(tl.points.t) / length))])
-            out.append((block, uniq, vector[None, :]))
-    return out
 
 
 def score_matrix(scores: list[Scores], size: int) -> sp.csr_matrix:
@@ -94,7 +79,7 @@ def robust_factors(
     if index.size == 0:
         return np.ones(0)
     x = np.column_stack([inverse.columns[int(i)] for i in index])
-    s = score_matrix(_scores(prob, theta, length), prob.layout.size)
+    s = score_matrix(normal_equations(prob, theta, scores=length).scores, prob.layout.size)
     k = s.shape[0]
     if k < 2:
         return np.ones(index.size)

@@ -41,7 +41,7 @@ from ..compiled.normals import plane_normals
 from ..compiled.partials import mean_columns
 from ..core.georeference import SensorCalibration
 from ..core.local_trajectory import Pose
-from .model import Layout, PointSet, point_rows
+from .model import Layout, PointSet, point_rows, time_blocks
 from .sparse import Factor
 
 __all__ = ["Problem", "PlaneGroup", "TargetLook", "PlaneResidual", "BlockMap", "Beside"]
@@ -144,7 +144,7 @@ class Normals:
     plane_unknowns: int
     planes: list[PlaneResidual | None] = field(default_factory=list)
     targets: list[NDArray[np.float64] | None] = field(default_factory=list)  #: residual (3,)
-    scores: list[Scores] = field(default_factory=list)  #: the planes' (when asked for)
+    scores: list[Scores] = field(default_factory=list)  #: every group's (when asked for)
 
 
 #: a group's part of the normal equations: its parameter indices, its reduced matrix and vector
@@ -291,7 +291,7 @@ def _block_normals(
     # only the columns some point uses: the groups held fixed (attitude by default) drop out
     used = np.flatnonzero((cols < prob.layout.size).any(axis=0))
     cols, jac = np.take(cols, used, axis=1), np.take(jac, used, axis=2)  # [:, used], faster
-    cluster = np.floor(pts.t / length).astype(np.int64) if length > 0 else None
+    cluster = time_blocks(pts.t, length) if length > 0 else None
     out, parts, scores = [], [], []
     for j, k in enumerate(members):
         g = prob.planes[k]
@@ -334,9 +334,8 @@ def _block_results(
     prob: Problem, theta: NDArray[np.float64], data: bool, length: float = 0.0
 ) -> list[BlockResult]:
     """:func:`_block_normals` of every block, in block order: through ``prob.map`` for a large
-    problem (forked processes inherit the problem as it is now, so only the block's index goes
-    out and its results come back; threads would hold the GIL through the many small NumPy
-    calls per plane), in this process otherwise."""
+    problem (forked processes inherit it as it is now, only the block's index goes out; threads
+    would hold the GIL through the many small NumPy calls per plane), here otherwise."""
     global _FORKED
     blocks = _blocks(prob)
     if prob.map is None or not forms_in_processes(prob):
@@ -377,19 +376,19 @@ def normal_equations(
 ) -> Normals:
     """The reduced normal equations at ``theta``; with ``data``, also the observations-only
     matrix (for the diagnostics), else ``Normals.data`` is None; with ``scores``, the planes'
-    :data:`Scores` per time block of that length [s]."""
+    and the looks' :data:`Scores` per time block of that length [s]."""
     size = prob.layout.size
     n_mat = sp.csr_matrix((size, size))
     d_mat = sp.csr_matrix((size, size)) if data else None
     rhs = np.zeros(size)
     cost, nobs, unknown = 0.0, 0, 0
     plane_states: list = [None] * len(prob.planes)
-    plane_scores: list[Scores] = []
+    scored: list[Scores] = []
     # the blocks are independent: computed in parallel, added up in their order, so that the sum
     # does not depend on the number of workers
     with threadpool_limits(limits=1, user_api="blas"):
         for planes, part, score in _block_results(prob, theta, data, scores):
-            plane_scores += score
+            scored += score
             for k, c, o, state in planes:
                 cost += c
                 nobs += o
@@ -408,6 +407,9 @@ def normal_equations(
         nobs += o
         target_states.append(r)
         parts.append(look)
+        if scores > 0:  # a look in the block of its points' median time
+            at = time_blocks(np.array([np.median(tl.points.t)]), scores)
+            scored.append((at, look[0], look[2][None]))
     if parts:
         n_mat, d_mat, rhs = _add(n_mat, d_mat, rhs, _assemble(parts, size, data))
     prior = prob.layout.prior
@@ -416,9 +418,7 @@ def normal_equations(
     rhs = rhs + held
     cost += float(theta @ held)
     nobs += size
-    return Normals(
-        n_mat, d_mat, rhs, cost, nobs, unknown, plane_states, target_states, plane_scores
-    )
+    return Normals(n_mat, d_mat, rhs, cost, nobs, unknown, plane_states, target_states, scored)
 
 
 def solve(

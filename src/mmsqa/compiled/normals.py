@@ -237,7 +237,7 @@ def plane_normals(
             + unit[2] * (survey[2] - centroid[2])
         )
     if cluster.size:
-        ids, scores, survey_score = _scores(
+        ids, scores = _scores(
             x, cols, jac, file, cluster, n0, h, f, dp, sol, place, k, w, own_var, patch_var
         )
         if survey[0] == survey[0]:
@@ -268,7 +268,7 @@ def _scores(
     w: float,
     own_var: float,
     patch_var: float,
-) -> tuple[Any, Any, Any]:
+) -> tuple[Any, Any]:
     """:func:`plane_normals`'s scores per cluster of its points: with ``e`` the residuals about
     the plane at its optimum (``f + h dp``) and ``W e`` their weighted form (a patch's shared
     error taken out, as in the normal equations), ``sum a_i (W e)_i - sol^T sum h_i (W e)_i``
@@ -311,4 +311,4 @@ def _scores(
     for c in range(ids.size):
         for a in range(k):
             out[c, a] -= sol[0, a] * sh[c, 0] + sol[1, a] * sh[c, 1] + sol[2, a] * sh[c, 2]
-    return ids, out, np.zeros(k)
+    return ids, out

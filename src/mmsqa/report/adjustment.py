@@ -213,7 +213,7 @@ def write_adjust_outputs(
             doc["sensors"][name]["held"] = {h: HELD_DATUM for h in e.held}
         if (ins := absorbed[index[0:3]]).any():
             doc["sensors"][name]["boresight_std_includes_ins_attitude_deg"] = ins.tolist()
-    if (widened := result.widened()) and result.config.robust_precision:
+    if widened := result.widened():  # empty unless [adjust] robust_precision
         doc["robust_precision"] = {
             "block_s": result.config.robust_block,
             "note": "each calibration standard deviation over the stochastic model's (>= 1): "
